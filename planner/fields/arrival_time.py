@@ -1,0 +1,64 @@
+"""Arrival-time map T_C to the goal (paper 4.3): |grad T| = 1 / C by fast marching.
+
+C = 1 in water and known obstacles are impassable (masked), so T_C is metres of travel
+around the known obstacles. Every node gets a finite value: obstacle nodes and pockets
+that cannot reach the goal get `unreachable_value`, larger than any reachable time.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import skfmm
+
+from planner.grid import Grid
+
+
+@dataclass
+class ArrivalTime:
+    """T_C on `grid` (metres, finite) and the unit direction of steepest descent."""
+
+    grid: Grid
+    T: np.ndarray
+    descent: tuple[np.ndarray, np.ndarray]  # (dx, dy) unit vectors of -grad T
+    unreachable_value: float
+
+
+def goal_phi(grid: Grid, goal: tuple[float, float]) -> tuple[np.ndarray, float]:
+    """Signed distance to a goal disc of one cell radius, and that radius."""
+    X, Y = grid.mesh()
+    r0 = grid.res
+    return np.hypot(X - goal[0], Y - goal[1]) - r0, r0
+
+
+def arrival_time(
+    blocked: np.ndarray,
+    grid: Grid,
+    goal: tuple[float, float],
+    phi_goal: np.ndarray | None = None,
+    order: int = 2,
+) -> ArrivalTime:
+    """Fast-marching arrival time from the goal around the `blocked` nodes (ny, nx)."""
+    if phi_goal is None:
+        phi_goal, r0 = goal_phi(grid, goal)
+    else:
+        r0 = grid.res
+    ny, nx = grid.shape
+    big = 2.0 * (ny + nx) * grid.res
+    try:
+        tt = skfmm.travel_time(
+            np.ma.MaskedArray(phi_goal, mask=blocked), np.ones(grid.shape), dx=grid.res,
+            order=order,
+        )
+        T = np.ma.filled(tt.astype(float), np.nan)
+    except ValueError:  # the goal disc is entirely inside known obstacles
+        T = np.full(grid.shape, np.nan)
+    T = np.where(phi_goal < 0, -T, T) + r0  # travel_time is unsigned: flip inside the disc
+    reach = np.isfinite(T)
+    unreachable = (np.max(T[reach]) if reach.any() else 0.0) + big
+    T[~reach] = unreachable
+    gy, gx = np.gradient(T, grid.res)
+    norm = np.hypot(gx, gy)
+    norm[norm == 0] = 1.0
+    return ArrivalTime(grid, T, (-gx / norm, -gy / norm), unreachable)

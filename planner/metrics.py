@@ -1,0 +1,69 @@
+"""Run metrics, named as in docs/scenario-format.md ("Results")."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from planner.sim import Simulation
+
+
+@dataclass
+class Metrics:
+    reached: bool
+    collided: bool
+    min_clearance: float
+    path_length: float
+    travel_time: float
+    steps: int
+    step_time_ms: dict[str, float]
+    infeasible_steps: int
+    planner: str
+    # extensions
+    status: str  # reached | collided | timeout | running
+    fallback_steps: dict[str, int]
+    field_updates: int
+    wall_time_s: float | None
+    realtime_factor: float | None
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def step_time_summary(ms: list[float]) -> dict[str, float]:
+    if not ms:
+        return {"median": 0.0, "p95": 0.0, "max": 0.0}
+    a = np.asarray(ms)
+    return {
+        "median": round(float(np.median(a)), 4),
+        "p95": round(float(np.percentile(a, 95)), 4),
+        "max": round(float(a.max()), 4),
+    }
+
+
+def summarise(sim: Simulation, wall_s: float | None = None) -> Metrics:
+    recs = sim.records
+    fallbacks: dict[str, int] = {}
+    for r in recs:
+        if r.decision.fallback:
+            fallbacks[r.decision.fallback] = fallbacks.get(r.decision.fallback, 0) + 1
+    collided = sim.status == "collided"
+    return Metrics(
+        reached=sim.status == "reached",
+        collided=collided,
+        min_clearance=0.0 if collided else round(float(sim.min_clearance), 4),
+        path_length=round(sim.path_length, 4),
+        travel_time=round(sim.t, 4),
+        steps=len(recs),
+        step_time_ms=step_time_summary([r.planner_ms for r in recs]),
+        infeasible_steps=sum(1 for r in recs if r.decision.fallback is not None),
+        planner=sim.planner_name,
+        status=sim.status,
+        fallback_steps=fallbacks,
+        field_updates=sum(1 for r in recs if r.decision.field_updated),
+        wall_time_s=None if wall_s is None else round(wall_s, 4),
+        realtime_factor=None if not wall_s else round(sim.t / wall_s, 2),
+    )

@@ -1,0 +1,1 @@
+"""The planners, one module each, behind the protocol in `base`."""

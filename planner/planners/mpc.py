@@ -1,0 +1,317 @@
+"""MPC-FMCBF: the receding-horizon controller of paper eq. 5 (method page, section 3).
+
+With control horizon c = 1 the decision is one velocity (u, r), held over the p-step
+prediction. Objective and constraints:
+
+    J = Q sum_{i=1}^{p-1} t_c(x_i) + Qp t_c(x_p) + R r^2  [+ w (1 - cos(psi_p - psi_des))]
+    0 <= u <= u_max, |r| <= r_max, u - u_prev in [du_min, du_max], |r - r_prev| <= dr_max
+    t_c(x_p) <= t_c(x_0)                                   (no reversing)
+    h(x_{i+1}, t_{i+1}) - h(x_i, t_i) >= -gamma h(x_i, t_i), i = 0..p-1  (discrete CBF)
+
+The bracketed heading term is this project's *heading cure* (a departure from the paper,
+method page section 7): with c = 1, u >= 0 and no reversing, a vehicle stopped facing
+uphill in t_c can only choose u = 0 and then nothing but R r^2 depends on r, so it never
+turns. `psi_des` is the direction of -grad T_C at the horizon's end. `heading_weight=0`
+gives the paper's literal formulation (and its deadlocks).
+
+The MPC takes its barrier as a parameter (`build_barrier`), so the comparison planners
+(MPC-APFCBF, MPC-DC) differ from this one only in h.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from planner.fields.arrival_time import ArrivalTime, arrival_time, goal_phi
+from planner.fields.barrier import BarrierField, fmm_static_barrier, moving_term
+from planner.fields.interp import Lookup, bilinear
+from planner.grid import seed_phi
+from planner.planners.base import Decision, Observation, WorldSpec, check_range, register
+from planner.sonar import KnownMap
+from planner.vehicle import rollout
+
+FEAS_TOL = 1e-9
+
+
+@dataclass(frozen=True)
+class MPCParams:
+    """Parameters of the MPC (method page names; paper values as defaults)."""
+
+    gamma: float = 0.035
+    """CBF decay rate per prediction step, in (0, 1]."""
+    alpha_clip: float = 0.2
+    """Clip level of the normalised obstacle distance (paper: 0.2)."""
+    d_clip: float | None = None
+    """Band width in metres; None uses the paper's alpha_clip * max(d)."""
+    horizon: int = 20
+    """Prediction horizon p, steps."""
+    control_horizon: int = 1
+    """Control horizon c (only the paper's c = 1 is implemented)."""
+    dt: float = 0.1
+    """Prediction and replanning step, seconds."""
+    u_max: float = 2.0
+    """Maximum surge speed, m/s."""
+    r_max: float = 0.4
+    """Maximum yaw rate, rad/s."""
+    du_min: float = -0.2
+    """Most negative surge change per step, m/s."""
+    du_max: float = 0.1
+    """Largest surge change per step, m/s."""
+    dr_max: float = 0.15
+    """Largest yaw-rate change per step, rad/s."""
+    Q: float = 10.0
+    """Weight of t_c at the predicted steps."""
+    Qp: float = 10.0
+    """Weight of t_c at the horizon's end."""
+    R: float = 0.1
+    """Weight of r^2."""
+    heading_weight: float = 20.0
+    """Heading cure weight w (departure from the paper); 0 = the paper's formulation."""
+    no_reversing: bool = True
+    """Enforce t_c(end) <= t_c(now)."""
+    solver: Literal["sampled", "casadi"] = "sampled"
+    """Exhaustive sampled search of the (u, r) box, or CasADi (gradient NLP)."""
+    samples: int = 9
+    """Samples per axis of the (u, r) box for the sampled search (and its refinement)."""
+    casadi_method: Literal["sqpmethod", "ipopt"] = "sqpmethod"
+    """CasADi NLP solver: sqpmethod with qrqp, or Ipopt."""
+    max_iter: int = 20
+    """Iteration cap of the CasADi solver."""
+    k_v: float = 1.43
+    """Moving-obstacle propagation gain, s/m (0.7 m/s reaches about 2x further ahead)."""
+    fmm_order: int = 2
+    """Fast-marching order (1 or 2)."""
+    record_candidates: bool = False
+    """Keep every sampled rollout and its feasibility in the step record (teaching view)."""
+
+    def __post_init__(self) -> None:
+        check_range("gamma", self.gamma, 0.0, 1.0, lo_open=True)
+        check_range("alpha_clip", self.alpha_clip, 0.0, 1.0, lo_open=True)
+        if self.d_clip is not None:
+            check_range("d_clip", self.d_clip, 0.0, 1e4, lo_open=True)
+        check_range("horizon", self.horizon, 1, 500)
+        if self.control_horizon != 1:
+            raise ValueError("planner.params.control_horizon: only c = 1 is implemented")
+        check_range("dt", self.dt, 0.0, 2.0, lo_open=True)
+        check_range("u_max", self.u_max, 0.0, 50.0, lo_open=True)
+        check_range("r_max", self.r_max, 0.0, 10.0, lo_open=True)
+        check_range("du_min", self.du_min, None, 0.0)
+        check_range("du_max", self.du_max, 0.0, None, lo_open=True)
+        check_range("dr_max", self.dr_max, 0.0, None, lo_open=True)
+        for k in ("Q", "Qp", "R", "heading_weight", "k_v"):
+            check_range(k, getattr(self, k), 0.0)
+        check_range("samples", self.samples, 3, 101)
+        check_range("max_iter", self.max_iter, 1, 1000)
+        if self.fmm_order not in (1, 2):
+            raise ValueError("planner.params.fmm_order: must be 1 or 2")
+
+
+@dataclass
+class Evaluation:
+    """Every candidate (u, r) rolled out and scored: arrays over candidates."""
+
+    u: np.ndarray
+    r: np.ndarray
+    X: np.ndarray  # (n, p + 1)
+    Y: np.ndarray
+    psi_end: np.ndarray
+    cost: np.ndarray
+    cbf_margin: np.ndarray  # min_i h_{i+1} - (1 - gamma) h_i
+    nr_margin: np.ndarray  # t_c(now) - t_c(end)
+    h0: float
+    tc0: float
+
+    @property
+    def cbf_ok(self) -> np.ndarray:
+        return self.cbf_margin >= -FEAS_TOL
+
+    def concat(self, other: Evaluation) -> Evaluation:
+        def cat(a, b):
+            return np.concatenate([a, b])
+
+        return Evaluation(
+            cat(self.u, other.u), cat(self.r, other.r), cat(self.X, other.X),
+            cat(self.Y, other.Y), cat(self.psi_end, other.psi_end), cat(self.cost, other.cost),
+            cat(self.cbf_margin, other.cbf_margin), cat(self.nr_margin, other.nr_margin),
+            self.h0, self.tc0,
+        )
+
+    def feasible(self, no_reversing: bool) -> np.ndarray:
+        ok = self.cbf_ok
+        return ok & (self.nr_margin >= -FEAS_TOL) if no_reversing else ok
+
+
+class MPCPlanner:
+    """The MPC of eq. 5 over a barrier built by `build_barrier` (FMM here)."""
+
+    name = "mpc-fmcbf"
+    Params = MPCParams
+
+    def __init__(self, params: MPCParams, world: WorldSpec):
+        self.params = params
+        self.world = world
+        self.grid = world.grid
+        self._phi_goal, _ = goal_phi(self.grid, world.goal)
+        self._version: int | None = None
+        self._tracks: tuple[int, ...] = ()
+        self._mover_cache: dict = {}
+        self.arrival: ArrivalTime | None = None
+        self.barrier: BarrierField | None = None
+        self._prev = (0.0, 0.0)
+        self._casadi = None
+        self.fields_version = 0  # bumped whenever a field changes (solver rebuilds key on it)
+
+    # -- fields -------------------------------------------------------------------------
+    def build_barrier(self, known: KnownMap) -> BarrierField:
+        """The static barrier of the known obstacles (FMM, method page section 2)."""
+        phi = seed_phi(known.occ, known.raster.sd, self.grid.res)
+        return fmm_static_barrier(phi, self.grid, self.params.alpha_clip, self.params.d_clip)
+
+    def build_moving_terms(self, tracks: list, d_clip: float) -> list:
+        p = self.params
+        return [moving_term(m, self.grid.res, d_clip, p.k_v, self._mover_cache) for m in tracks]
+
+    def update_fields(self, obs: Observation) -> bool:
+        """Recompute fields if the known map or the tracked obstacles changed."""
+        changed = False
+        if obs.known.version != self._version or self.arrival is None:
+            self.arrival = arrival_time(
+                obs.known.occ, self.grid, self.world.goal, self._phi_goal, self.params.fmm_order
+            )
+            movers = self.barrier.movers if self.barrier is not None else []
+            self.barrier = self.build_barrier(obs.known)
+            self.barrier.movers = movers
+            self._version = obs.known.version
+            self._tracks = ()  # d_clip may have changed: rebuild the moving terms
+            changed = True
+        ids = tuple(m.index for m in obs.tracks)
+        if ids != self._tracks:
+            self.barrier.movers = self.build_moving_terms(obs.tracks, self.barrier.d_clip)
+            self._tracks = ids
+            changed = True
+        if changed:
+            self.fields_version += 1
+        return changed
+
+    def t_c(self, x, y) -> np.ndarray:
+        return bilinear(self.arrival.T, self.grid, x, y)
+
+    # -- the optimisation ---------------------------------------------------------------
+    def box(self) -> tuple[float, float, float, float]:
+        """Bounds of (u, r) this step: speed limits intersected with increment limits."""
+        p = self.params
+        up, rp = self._prev
+        u_lo = min(max(0.0, up + p.du_min), p.u_max)
+        u_hi = max(min(p.u_max, up + p.du_max), u_lo)
+        r_lo = min(max(-p.r_max, rp - p.dr_max), p.r_max)
+        r_hi = max(min(p.r_max, rp + p.dr_max), r_lo)
+        return u_lo, u_hi, r_lo, r_hi
+
+    def evaluate(self, obs: Observation, u: np.ndarray, r: np.ndarray) -> Evaluation:
+        """Roll every candidate out over the horizon and score cost and constraints."""
+        p = self.params
+        X, Y, PSI = rollout(obs.x, obs.y, obs.psi, u, r, p.dt, p.horizon)
+        look = Lookup(self.grid, X, Y)
+        H = look(self.barrier.h)
+        if self.barrier.movers:
+            times = obs.t + p.dt * np.arange(p.horizon + 1)
+            for m in self.barrier.movers:
+                H = np.minimum(H, m.evaluate(X, Y, times[None, :]))
+        tc = look(self.arrival.T)[:, 1:]
+        tc0 = float(self.t_c(obs.x, obs.y))
+        cost = p.Q * tc[:, :-1].sum(axis=1) + p.Qp * tc[:, -1] + p.R * r**2
+        psi_end = PSI[:, -1]
+        if p.heading_weight > 0:
+            end = Lookup(self.grid, X[:, -1], Y[:, -1])
+            dx, dy = end(self.arrival.descent[0]), end(self.arrival.descent[1])
+            norm = np.maximum(np.hypot(dx, dy), 1e-9)
+            cos = (np.cos(psi_end) * dx + np.sin(psi_end) * dy) / norm
+            cost = cost + p.heading_weight * (1.0 - cos)
+        cbf = (H[:, 1:] - (1.0 - p.gamma) * H[:, :-1]).min(axis=1)
+        return Evaluation(u, r, X, Y, psi_end, cost, cbf, tc0 - tc[:, -1], float(H[0, 0]), tc0)
+
+    def _grid_candidates(self, box, n: int) -> tuple[np.ndarray, np.ndarray]:
+        u_lo, u_hi, r_lo, r_hi = box
+        U, R = np.meshgrid(np.linspace(u_lo, u_hi, n), np.linspace(r_lo, r_hi, n))
+        return U.ravel(), R.ravel()
+
+    def choose(self, ev: Evaluation) -> tuple[int, str | None]:
+        """Index of the best candidate and the fallback used (None when feasible)."""
+        feas = ev.feasible(self.params.no_reversing)
+        if feas.any():
+            return int(np.flatnonzero(feas)[np.argmin(ev.cost[feas])]), None
+        if ev.cbf_ok.any():
+            ok = ev.cbf_ok
+            return int(np.flatnonzero(ok)[np.argmin(ev.cost[ok])]), "relax-no-reversing"
+        best = ev.cbf_margin.max()
+        near = np.flatnonzero(ev.cbf_margin >= best - 1e-12)
+        return int(near[np.argmin(ev.cost[near])]), "least-violation"
+
+    def sampled(self, obs: Observation, box) -> tuple[Evaluation, int, str | None, int]:
+        """Exhaustive search of the box, then a finer search around the best."""
+        n = self.params.samples
+        u, r = self._grid_candidates(box, n)
+        ev = self.evaluate(obs, u, r)
+        k, fb = self.choose(ev)
+        u_lo, u_hi, r_lo, r_hi = box
+        du = (u_hi - u_lo) / (n - 1)
+        dr = (r_hi - r_lo) / (n - 1)
+        if du > 0 or dr > 0:
+            fine = (
+                max(u_lo, ev.u[k] - du), min(u_hi, ev.u[k] + du),
+                max(r_lo, ev.r[k] - dr), min(r_hi, ev.r[k] + dr),
+            )
+            u2, r2 = self._grid_candidates(fine, 5)
+            ev = ev.concat(self.evaluate(obs, u2, r2))
+            k, fb = self.choose(ev)
+            return ev, k, fb, 2
+        return ev, k, fb, 1
+
+    def step(self, obs: Observation) -> Decision:
+        t0 = time.perf_counter()
+        updated = self.update_fields(obs)
+        t_field = time.perf_counter()
+        p = self.params
+        box = self.box()
+        status = "ok"
+        iters = 0
+        solver = p.solver
+        if p.solver == "casadi":
+            from planner.planners.casadi_solver import CasadiSolver
+
+            if self._casadi is None:
+                self._casadi = CasadiSolver(self)
+            ev, k, fb, status, iters = self._casadi.solve(obs, box)
+        else:
+            ev, k, fb, iters = self.sampled(obs, box)
+            status = "optimal" if fb is None else "infeasible"
+        u, r = float(ev.u[k]), float(ev.r[k])
+        self._prev = (u, r)
+        pred = np.column_stack(
+            [ev.X[k], ev.Y[k], obs.psi + r * p.dt * np.arange(p.horizon + 1)]
+        )
+        cand = None
+        if p.record_candidates:
+            cand = {
+                "x": ev.X.tolist(), "y": ev.Y.tolist(), "u": ev.u.tolist(), "r": ev.r.tolist(),
+                "cbf_ok": ev.cbf_ok.tolist(),
+                "no_reversing_ok": (ev.nr_margin >= -FEAS_TOL).tolist(),
+                "cbf_margin": ev.cbf_margin.tolist(), "cost": ev.cost.tolist(), "chosen": k,
+            }
+        return Decision(
+            u=u, r=r, predicted=pred, solver=solver, solver_status=status, iterations=iters,
+            cbf_margin=float(ev.cbf_margin[k]), no_reversing_margin=float(ev.nr_margin[k]),
+            h=ev.h0, t_c=ev.tc0, fallback=fb, field_updated=updated,
+            field_ms=(t_field - t0) * 1e3, candidates=cand,
+        )
+
+
+@register
+class FMCBFPlanner(MPCPlanner):
+    """MPC-FMCBF: the paper's method."""
+
+    name = "mpc-fmcbf"

@@ -1,0 +1,316 @@
+"""The scenario file contract (format 1, see docs/scenario-format.md).
+
+Pydantic models that load, validate and save scenario files exactly as the contract
+defines them. Units are metres, seconds and radians; x east, y north, the map's
+lower-left corner at (0, 0), heading counter-clockwise from +x.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
+
+PLANNER_NAMES = ("mpc-fmcbf", "mpc-apfcbf", "mpc-dc", "astar", "fmm", "qlearning")
+BLOCKED_CHARS = frozenset("#@")
+RASTER_CHARS = frozenset("#@.")
+
+# Bounds that keep every run finite; the REST API applies tighter ones of its own.
+MAX_GRID_CELLS = 4_000_000
+MAX_MAX_TIME = 36_000.0
+
+
+class ScenarioError(ValueError):
+    """A scenario that breaks the contract; `errors` are 'field.path: problem' strings."""
+
+    def __init__(self, errors: list[str]):
+        self.errors = errors
+        super().__init__("; ".join(errors))
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+Point = tuple[float, float]
+
+
+class MapSpec(_Model):
+    width: float = Field(gt=0, description="Extent along x in metres.")
+    height: float = Field(gt=0, description="Extent along y in metres.")
+    resolution: float = Field(0.5, gt=0, description="Field grid cell size in metres.")
+
+    @model_validator(mode="after")
+    def _grid_size(self) -> MapSpec:
+        cells = (self.width / self.resolution + 1) * (self.height / self.resolution + 1)
+        if cells > MAX_GRID_CELLS:
+            raise ValueError(
+                f"grid of {cells:.0f} cells exceeds {MAX_GRID_CELLS}; use a coarser resolution"
+            )
+        return self
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """Grid shape (ny, nx) of the node grid."""
+        return (
+            int(round(self.height / self.resolution)) + 1,
+            int(round(self.width / self.resolution)) + 1,
+        )
+
+
+class Start(_Model):
+    x: float
+    y: float
+    heading: float = Field(0.0, description="Radians, counter-clockwise from +x.")
+
+    @field_validator("heading")
+    @classmethod
+    def _finite(cls, v: float) -> float:
+        if not math.isfinite(v):
+            raise ValueError("must be finite")
+        return v
+
+
+class Goal(_Model):
+    x: float
+    y: float
+    tolerance: float = Field(1.0, gt=0, description="Radius in metres that counts as reached.")
+
+
+class _Moving(_Model):
+    velocity: tuple[float, float] | None = Field(
+        None, description="Constant velocity in m/s; absent means static."
+    )
+
+    @property
+    def moving(self) -> bool:
+        return self.velocity is not None and (self.velocity[0] != 0 or self.velocity[1] != 0)
+
+
+class PolygonObstacle(_Moving):
+    kind: Literal["polygon"]
+    points: list[Point] = Field(min_length=3, max_length=10_000)
+
+    @field_validator("points")
+    @classmethod
+    def _simple(cls, pts: list[Point]) -> list[Point]:
+        from shapely.geometry import Polygon
+
+        poly = Polygon(pts)
+        if not poly.is_valid or poly.area <= 0:
+            raise ValueError("must be a simple polygon (vertices in order, no self-crossing)")
+        return pts
+
+
+class CircleObstacle(_Moving):
+    kind: Literal["circle"]
+    center: Point
+    radius: float = Field(gt=0)
+
+
+class RasterObstacle(_Model):
+    kind: Literal["raster"]
+    origin: Point = (0.0, 0.0)
+    cell: float = Field(gt=0, description="Raster cell size in metres.")
+    rows: list[str] = Field(min_length=1, max_length=4000)
+
+    @field_validator("rows")
+    @classmethod
+    def _rows(cls, rows: list[str]) -> list[str]:
+        width = len(rows[0])
+        if width == 0:
+            raise ValueError("rows must not be empty strings")
+        for k, row in enumerate(rows):
+            if len(row) != width:
+                raise ValueError(f"row {k} has {len(row)} characters, row 0 has {width}")
+            bad = set(row) - RASTER_CHARS
+            if bad:
+                raise ValueError(f"row {k} has characters {sorted(bad)}; use '#', '@' or '.'")
+        return rows
+
+
+Obstacle = Annotated[
+    PolygonObstacle | CircleObstacle | RasterObstacle, Field(discriminator="kind")
+]
+
+
+class Sensing(_Model):
+    mode: Literal["global", "local"] = "global"
+    sonar_range: float = Field(30.0, gt=0, description="Sonar range in metres.")
+    sonar_period: float = Field(
+        1.0,
+        gt=0,
+        description="Seconds between sonar scans (extension): the known map changes at most "
+        "this often, which bounds field recomputation.",
+    )
+
+
+class PlannerSpec(_Model):
+    name: Literal["mpc-fmcbf", "mpc-apfcbf", "mpc-dc", "astar", "fmm", "qlearning"] = "mpc-fmcbf"
+    params: dict[str, Any] = Field(default_factory=dict)
+
+
+class Simulation(_Model):
+    dt: float = Field(0.01, gt=0, le=0.1, description="Dynamics and tracking step in seconds.")
+    max_time: float = Field(400.0, gt=0, le=MAX_MAX_TIME, description="Simulated seconds.")
+    seed: int = 0
+
+
+class Scenario(_Model):
+    """One world: map, start, goal, obstacles, sensing, planner and simulation settings."""
+
+    format: Literal[1]
+    name: str = "unnamed"
+    description: str = ""
+    map: MapSpec
+    start: Start
+    goal: Goal
+    obstacles: list[Obstacle] = Field(max_length=10_000)
+    sensing: Sensing = Field(default_factory=Sensing)
+    planner: PlannerSpec = Field(default_factory=PlannerSpec)
+    simulation: Simulation = Field(default_factory=Simulation)
+    metadata: dict[str, Any] = Field(
+        default_factory=dict, description="Free-form data for tools (extension)."
+    )
+
+    @model_validator(mode="after")
+    def _placement(self) -> Scenario:
+        from planner.geometry import static_union
+
+        for label, p in (("start", self.start), ("goal", self.goal)):
+            if not (0 <= p.x <= self.map.width and 0 <= p.y <= self.map.height):
+                raise ValueError(
+                    f"{label}: ({p.x}, {p.y}) lies outside the "
+                    f"{self.map.width} x {self.map.height} m map"
+                )
+        hit = static_union(self).hit_index(self.start.x, self.start.y)
+        if hit is not None:
+            raise ValueError(f"start: lies inside obstacles[{hit}]")
+        hit = static_union(self).hit_index(self.goal.x, self.goal.y)
+        if hit is not None:
+            raise ValueError(f"goal: lies inside obstacles[{hit}]")
+        return self
+
+    def with_changes(self, **changes: Any) -> Scenario:
+        """A validated copy with top-level fields replaced (nested dicts are parsed)."""
+        data = self.model_dump(mode="json")
+        data.update(changes)
+        return parse_scenario(data)
+
+
+def _format_loc(loc: tuple[Any, ...]) -> str:
+    out = ""
+    prev_int = False
+    for part in loc:
+        if isinstance(part, int):
+            out += f"[{part}]"
+            prev_int = True
+            continue
+        if prev_int and part in ("polygon", "circle", "raster"):
+            prev_int = False
+            continue  # pydantic's discriminator tag, not a field of the file
+        prev_int = False
+        out += f".{part}" if out else str(part)
+    return out or "(root)"
+
+
+def format_errors(exc: ValidationError) -> list[str]:
+    """'obstacles[2].radius: Input should be greater than 0'-style messages."""
+    msgs = []
+    for err in exc.errors():
+        msg = err["msg"].removeprefix("Value error, ")
+        loc = _format_loc(tuple(err["loc"]))
+        if err["type"] == "literal_error" and loc == "format":
+            msg = "only format 1 is supported by this version"
+        if ": " in msg and loc == "(root)":
+            msgs.append(msg)  # model-level errors already name their field
+        else:
+            msgs.append(f"{loc}: {msg}")
+    return msgs
+
+
+def parse_scenario(data: Any) -> Scenario:
+    """Validate a decoded JSON object; raises ScenarioError naming each bad field."""
+    if not isinstance(data, dict):
+        raise ScenarioError(["(root): a scenario must be a JSON object"])
+    try:
+        return Scenario.model_validate(data)
+    except ValidationError as exc:
+        raise ScenarioError(format_errors(exc)) from None
+
+
+def loads_scenario(text: str) -> Scenario:
+    """Parse JSON (or YAML with the same structure, when PyYAML is installed)."""
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        try:
+            import yaml  # type: ignore[import-untyped]
+        except ImportError:
+            raise ScenarioError([f"(file): not valid JSON: {exc}"]) from None
+        try:
+            data = yaml.safe_load(text)
+        except yaml.YAMLError as yexc:
+            raise ScenarioError([f"(file): neither JSON nor YAML: {yexc}"]) from None
+    return parse_scenario(data)
+
+
+def scenario_dir() -> Path:
+    """The folder of bundled scenarios (the repo's scenarios/ or the installed copy)."""
+    here = Path(__file__).resolve().parent
+    for cand in (here.parent / "scenarios", here / "_scenarios"):
+        if cand.is_dir():
+            return cand
+    raise FileNotFoundError("bundled scenarios folder not found")
+
+
+def bundled_names() -> list[str]:
+    return sorted(p.stem for p in scenario_dir().glob("*.json"))
+
+
+def load_scenario(name_or_path: str | Path) -> Scenario:
+    """Load a bundled scenario by name, or a file by path."""
+    path = Path(name_or_path)
+    if not path.exists():
+        cand = scenario_dir() / f"{name_or_path}.json"
+        if not cand.exists():
+            raise ScenarioError(
+                [
+                    f"scenario: '{name_or_path}' is neither a file nor a bundled scenario "
+                    f"(bundled: {', '.join(bundled_names())})"
+                ]
+            )
+        path = cand
+    if path.stat().st_size > 64 * 1024 * 1024:
+        raise ScenarioError([f"(file): {path} is larger than 64 MiB"])
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError([f"(file): cannot read {path}: {exc}"]) from None
+    return loads_scenario(text)
+
+
+def dumps_scenario(scenario: Scenario) -> str:
+    return json.dumps(scenario.model_dump(mode="json", exclude_defaults=False), indent=2) + "\n"
+
+
+def save_scenario(scenario: Scenario, path: str | Path) -> None:
+    """Write atomically, so a crash never leaves a half-written file."""
+    path = Path(path)
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(dumps_scenario(scenario), encoding="utf-8")
+    tmp.replace(path)
+
+
+def json_schema() -> dict[str, Any]:
+    return Scenario.model_json_schema()

@@ -1,0 +1,239 @@
+"""The closed loop: sonar, planner, PID tracking and dynamics, yielding step records.
+
+The planner runs every `planner dt` (0.1 s by default); between planner steps the
+dynamics and the velocity tracker step at `simulation.dt` (0.01 s). The loop is
+deterministic for a scenario and seed and stops when the goal is reached, on a
+collision, or at `simulation.max_time`.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import shapely
+
+from planner.geometry import StaticGeometry, moving_obstacles, static_union
+from planner.grid import Grid, Raster, rasterise
+from planner.metrics import Metrics, summarise
+from planner.planners.base import Decision, Observation, WorldSpec, make_planner
+from planner.scenario import Scenario
+from planner.sonar import Sonar
+from planner.vehicle import Dynamics, VehicleState, VelocityTracker, integrate
+
+
+@dataclass
+class StepRecord:
+    """One planner step: the state when the planner was called and its decision."""
+
+    k: int
+    t: float
+    x: float
+    y: float
+    heading: float
+    u: float
+    r: float
+    decision: Decision
+    planner_ms: float
+    clearance: float  # exact distance to the nearest obstacle over this step's motion
+    known_cells: int
+    tracked: list[int]
+
+    def to_dict(self, predicted: bool = True) -> dict[str, Any]:
+        d = self.decision
+        out = {
+            "k": self.k, "t": self.t, "x": self.x, "y": self.y, "heading": self.heading,
+            "u": self.u, "r": self.r, "u_cmd": d.u, "r_cmd": d.r,
+            "solver": d.solver, "solver_status": d.solver_status, "iterations": d.iterations,
+            "cbf_margin": _num(d.cbf_margin), "no_reversing_margin": _num(d.no_reversing_margin),
+            "h": _num(d.h), "t_c": _num(d.t_c), "fallback": d.fallback,
+            "field_updated": d.field_updated, "field_ms": d.field_ms,
+            "planner_ms": self.planner_ms, "clearance": _num(self.clearance),
+            "known_cells": self.known_cells, "tracked": self.tracked,
+        }
+        if predicted:
+            out["predicted"] = d.predicted.tolist()
+        return out
+
+
+def _num(v: float) -> float | None:
+    return float(v) if math.isfinite(v) else None
+
+
+@dataclass
+class World:
+    """A scenario prepared for simulation: grid, raster, exact geometry, movers."""
+
+    scenario: Scenario
+    grid: Grid
+    geometry: StaticGeometry
+    raster: Raster
+    movers: list
+
+    @classmethod
+    def build(cls, scenario: Scenario) -> World:
+        m = scenario.map
+        grid = Grid.for_map(m.width, m.height, m.resolution)
+        geometry = static_union(scenario)
+        return cls(scenario, grid, geometry, rasterise(geometry, grid), moving_obstacles(scenario))
+
+    def clearance(self, xy: np.ndarray, t: np.ndarray) -> float:
+        """Exact distance from a short polyline (n, 2) at times t to every obstacle, or 0
+        if it touches one."""
+        g = self.geometry
+        best = math.inf
+        if not g.empty:
+            if g.contains(xy[:, 0], xy[:, 1]).any():
+                return 0.0
+            if len(xy) > 1:
+                idx, dist = g._tree.query_nearest(
+                    shapely.linestrings(xy), return_distance=True, all_matches=False
+                )
+                best = float(dist[0])
+            else:
+                best = float(g.boundary_distance(xy[:1, 0], xy[:1, 1])[0])
+        for m in self.movers:
+            best = min(best, float(m.signed_distance(xy[:, 0], xy[:, 1], t).min()))
+        return max(best, 0.0)
+
+
+@dataclass
+class Trajectory:
+    t: list[float] = field(default_factory=list)
+    x: list[float] = field(default_factory=list)
+    y: list[float] = field(default_factory=list)
+    heading: list[float] = field(default_factory=list)
+    u: list[float] = field(default_factory=list)
+    r: list[float] = field(default_factory=list)
+
+    def append(self, t: float, s: VehicleState) -> None:
+        self.t.append(t)
+        self.x.append(s.x)
+        self.y.append(s.y)
+        self.heading.append(s.psi)
+        self.u.append(s.u)
+        self.r.append(s.r)
+
+    def to_dict(self) -> dict[str, list[float]]:
+        return {k: list(getattr(self, k)) for k in ("t", "x", "y", "heading", "u", "r")}
+
+
+@dataclass
+class RunResult:
+    metrics: Metrics
+    trajectory: Trajectory
+    records: list[StepRecord]
+
+
+class Simulation:
+    """One run of one planner on one scenario. Iterate `steps()` for live records."""
+
+    def __init__(self, scenario: Scenario, planner: str | None = None,
+                 params: dict[str, Any] | None = None, world: World | None = None):
+        self.scenario = scenario
+        self.world = world or World.build(scenario)
+        self.planner_name = planner or scenario.planner.name
+        overrides = dict(scenario.planner.params) if planner in (None, scenario.planner.name) \
+            else {}
+        overrides.update(params or {})
+        spec = WorldSpec(
+            self.world.grid, (scenario.goal.x, scenario.goal.y), scenario.goal.tolerance,
+            scenario.map.width, scenario.map.height, scenario.simulation.seed,
+        )
+        self.planner = make_planner(self.planner_name, overrides, spec)
+        self.planner_dt = float(getattr(self.planner.params, "dt", 0.1))
+        sim = scenario.simulation
+        self.sim_dt = sim.dt
+        self.n_sub = max(1, int(round(self.planner_dt / self.sim_dt)))
+        sens = scenario.sensing
+        self.sonar = Sonar(self.world.raster, self.world.movers, sens.mode, sens.sonar_range,
+                           sens.sonar_period)
+        self.dyn = Dynamics()
+        self.tracker = VelocityTracker(self.dyn)
+        st = scenario.start
+        self.state = VehicleState(st.x, st.y, st.heading)
+        self.t = 0.0
+        self.k = 0
+        self.trajectory = Trajectory()
+        self.trajectory.append(0.0, self.state)
+        self.records: list[StepRecord] = []
+        self.path_length = 0.0
+        self.status = "running"
+        self.min_clearance = self.world.clearance(np.array([[st.x, st.y]]), np.zeros(1))
+
+    @property
+    def done(self) -> bool:
+        return self.status != "running"
+
+    def _distance_to_goal(self, s: VehicleState) -> float:
+        g = self.scenario.goal
+        return math.hypot(s.x - g.x, s.y - g.y)
+
+    def step(self) -> StepRecord:
+        """One planner step and the dynamics up to the next one."""
+        if self.done:
+            raise RuntimeError("the run has ended")
+        s = self.state
+        self.sonar.scan(s.x, s.y, self.t)
+        obs = Observation(self.t, s.x, s.y, s.psi, s.u, s.r, self.sonar.known,
+                          list(self.sonar.tracked))
+        t0 = time.perf_counter()
+        dec = self.planner.step(obs)
+        planner_ms = (time.perf_counter() - t0) * 1e3
+        pts = [(s.x, s.y)]
+        times = [self.t]
+        g = self.scenario.goal
+        reached = False
+        for _ in range(self.n_sub):
+            fx, tz = self.tracker(dec.u, dec.r, s.u, s.r, self.sim_dt)
+            nxt = integrate(s, fx, tz, self.dyn, self.sim_dt)
+            self.path_length += math.hypot(nxt.x - s.x, nxt.y - s.y)
+            s = nxt
+            self.t += self.sim_dt
+            pts.append((s.x, s.y))
+            times.append(self.t)
+            if math.hypot(s.x - g.x, s.y - g.y) <= g.tolerance:
+                reached = True
+                break
+        self.t = round(self.t, 9)
+        clearance = self.world.clearance(np.asarray(pts), np.asarray(times))
+        self.min_clearance = min(self.min_clearance, clearance)
+        rec = StepRecord(self.k, times[0], obs.x, obs.y, obs.psi, obs.u, obs.r, dec,
+                         planner_ms, clearance, int(obs.known.occ.sum()),
+                         [m.index for m in obs.tracks])
+        self.records.append(rec)
+        self.state = s
+        self.k += 1
+        self.trajectory.append(self.t, s)
+        if clearance <= 0.0:
+            self.status = "collided"
+        elif reached:
+            self.status = "reached"
+        elif self.t >= self.scenario.simulation.max_time - 1e-9:
+            self.status = "timeout"
+        return rec
+
+    def steps(self) -> Iterator[StepRecord]:
+        while not self.done:
+            yield self.step()
+
+    def run(self, progress=None) -> RunResult:
+        t_wall = time.perf_counter()
+        for rec in self.steps():
+            if progress is not None:
+                progress(rec)
+        return self.result(time.perf_counter() - t_wall)
+
+    def result(self, wall_s: float | None = None) -> RunResult:
+        metrics = summarise(self, wall_s)
+        return RunResult(metrics, self.trajectory, self.records)
+
+
+def run(scenario: Scenario, planner: str | None = None, params: dict[str, Any] | None = None,
+        progress=None) -> RunResult:
+    """Run a scenario to the end; `progress(record)` is called after every step."""
+    return Simulation(scenario, planner, params).run(progress)

@@ -1,0 +1,75 @@
+"""What the vehicle knows at time t: the 360-degree sonar (method page, section 4).
+
+`global` knows every obstacle from the start. `local` reveals an obstacle node once it
+is within `sonar_range` of the vehicle at a scan (scans every `sonar_period` seconds;
+no occlusion). A moving obstacle is tracked (shape and velocity, as the paper assumes)
+from the first scan that finds any part of it within range.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from planner.geometry import MovingObstacle
+from planner.grid import Raster
+
+
+@dataclass
+class KnownMap:
+    """The known static obstacles: `occ` (ny, nx) and a `version` bumped on change."""
+
+    raster: Raster
+    occ: np.ndarray
+    version: int = 0
+
+
+@dataclass
+class Sonar:
+    raster: Raster
+    movers: list[MovingObstacle]
+    mode: str = "global"
+    sonar_range: float = 30.0
+    period: float = 1.0
+    known: KnownMap = field(init=False)
+    tracked: list[MovingObstacle] = field(init=False, default_factory=list)
+    _next_scan: float = field(init=False, default=0.0)
+
+    def __post_init__(self) -> None:
+        occ = self.raster.occ
+        if self.mode == "global":
+            self.known = KnownMap(self.raster, occ.copy())
+            self.tracked = list(self.movers)
+            self._hidden = np.zeros(0, np.intp)
+        else:
+            self.known = KnownMap(self.raster, np.zeros_like(occ))
+            self._hidden = np.flatnonzero(occ)  # blocked nodes not yet seen
+        g = self.raster.grid
+        nx = g.shape[1]
+        self._hx = g.x0 + g.res * (self._hidden % nx)
+        self._hy = g.y0 + g.res * (self._hidden // nx)
+
+    def scan(self, x: float, y: float, t: float, force: bool = False) -> bool:
+        """Scan if one is due at time t; True when the known map or tracks changed."""
+        if self.mode == "global" or (t < self._next_scan - 1e-9 and not force):
+            return False
+        self._next_scan = t + self.period
+        changed = False
+        if self._hidden.size:
+            seen = (self._hx - x) ** 2 + (self._hy - y) ** 2 <= self.sonar_range**2
+            if seen.any():
+                occ = self.known.occ.copy()  # a new array: older views stay valid
+                occ.ravel()[self._hidden[seen]] = True
+                keep = ~seen
+                self._hidden, self._hx, self._hy = (
+                    self._hidden[keep], self._hx[keep], self._hy[keep]
+                )
+                self.known = KnownMap(self.raster, occ, self.known.version + 1)
+                changed = True
+        ids = {m.index for m in self.tracked}
+        for m in self.movers:
+            if m.index not in ids and m.signed_distance(x, y, t) <= self.sonar_range:
+                self.tracked.append(m)
+                changed = True
+        return changed
