@@ -15,7 +15,7 @@ if TYPE_CHECKING:
 class Metrics:
     reached: bool
     collided: bool
-    min_clearance: float
+    min_clearance: float | None  # None when the map has no obstacles
     path_length: float
     travel_time: float
     steps: int
@@ -44,6 +44,10 @@ def step_time_summary(ms: list[float]) -> dict[str, float]:
     }
 
 
+def _finite(v: float) -> float | None:
+    return round(float(v), 4) if np.isfinite(v) else None
+
+
 def summarise(sim: Simulation, wall_s: float | None = None) -> Metrics:
     recs = sim.records
     fallbacks: dict[str, int] = {}
@@ -54,7 +58,7 @@ def summarise(sim: Simulation, wall_s: float | None = None) -> Metrics:
     return Metrics(
         reached=sim.status == "reached",
         collided=collided,
-        min_clearance=0.0 if collided else round(float(sim.min_clearance), 4),
+        min_clearance=0.0 if collided else _finite(sim.min_clearance),
         path_length=round(sim.path_length, 4),
         travel_time=round(sim.t, 4),
         steps=len(recs),

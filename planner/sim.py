@@ -123,6 +123,18 @@ class Trajectory:
 
 
 @dataclass
+class FieldSnapshot:
+    """Fields on the node grid (ny, nx): arrival time T (m), barrier h, known cells."""
+
+    grid: Grid
+    arrival_time: np.ndarray
+    barrier: np.ndarray
+    known: np.ndarray
+    d_clip: float
+    t: float
+
+
+@dataclass
 class RunResult:
     metrics: Metrics
     trajectory: Trajectory
@@ -140,22 +152,15 @@ class Simulation:
         overrides = dict(scenario.planner.params) if planner in (None, scenario.planner.name) \
             else {}
         overrides.update(params or {})
-        spec = WorldSpec(
-            self.world.grid, (scenario.goal.x, scenario.goal.y), scenario.goal.tolerance,
-            scenario.map.width, scenario.map.height, scenario.simulation.seed,
-        )
-        self.planner = make_planner(self.planner_name, overrides, spec)
-        self.planner_dt = float(getattr(self.planner.params, "dt", 0.1))
-        sim = scenario.simulation
-        self.sim_dt = sim.dt
-        self.n_sub = max(1, int(round(self.planner_dt / self.sim_dt)))
-        sens = scenario.sensing
-        self.sonar = Sonar(self.world.raster, self.world.movers, sens.mode, sens.sonar_range,
-                           sens.sonar_period)
+        self.params = overrides
+        self.planner = self._make_planner()
+        self.sim_dt = scenario.simulation.dt
+        self.sonar = self._make_sonar()
         self.dyn = Dynamics()
         self.tracker = VelocityTracker(self.dyn)
         st = scenario.start
         self.state = VehicleState(st.x, st.y, st.heading)
+        self.command = (0.0, 0.0)  # the last velocity reference sent to the tracker
         self.t = 0.0
         self.k = 0
         self.trajectory = Trajectory()
@@ -164,6 +169,46 @@ class Simulation:
         self.path_length = 0.0
         self.status = "running"
         self.min_clearance = self.world.clearance(np.array([[st.x, st.y]]), np.zeros(1))
+
+    def _make_planner(self):
+        sc = self.scenario
+        spec = WorldSpec(
+            self.world.grid, (sc.goal.x, sc.goal.y), sc.goal.tolerance,
+            sc.map.width, sc.map.height, sc.simulation.seed,
+        )
+        planner = make_planner(self.planner_name, self.params, spec)
+        self.planner_dt = float(getattr(planner.params, "dt", 0.1))
+        self.n_sub = max(1, int(round(self.planner_dt / self.scenario.simulation.dt)))
+        return planner
+
+    def _make_sonar(self) -> Sonar:
+        sens = self.scenario.sensing
+        return Sonar(self.world.raster, self.world.movers, sens.mode, sens.sonar_range,
+                     sens.sonar_period)
+
+    def set_params(self, params: dict[str, Any], planner: str | None = None) -> None:
+        """New planner parameters (or planner) from the next step on; the vehicle keeps
+        its state. Raises ParamError, leaving the run untouched, on a bad value."""
+        merged = {**self.params, **params} if planner in (None, self.planner_name) else params
+        old = (self.planner_name, self.params, self.planner_dt, self.n_sub)
+        self.planner_name, self.params = planner or self.planner_name, merged
+        try:
+            self.planner = self._make_planner()
+        except Exception:
+            self.planner_name, self.params, self.planner_dt, self.n_sub = old
+            raise
+
+    def set_scenario(self, scenario: Scenario) -> None:
+        """An edited world from the next step on (obstacles, goal, sensing); the vehicle
+        keeps its state and time, obstacle cells it had seen stay known."""
+        known = self.sonar.known.occ
+        self.scenario = scenario
+        self.world = World.build(scenario)
+        self.planner = self._make_planner()
+        self.sonar = self._make_sonar()
+        if known.shape == self.world.raster.occ.shape and scenario.sensing.mode == "local":
+            self.sonar.reveal(known & self.world.raster.occ)
+        self.sonar.scan(self.state.x, self.state.y, self.t, force=True)
 
     @property
     def done(self) -> bool:
@@ -180,10 +225,11 @@ class Simulation:
         s = self.state
         self.sonar.scan(s.x, s.y, self.t)
         obs = Observation(self.t, s.x, s.y, s.psi, s.u, s.r, self.sonar.known,
-                          list(self.sonar.tracked))
+                          list(self.sonar.tracked), *self.command)
         t0 = time.perf_counter()
         dec = self.planner.step(obs)
         planner_ms = (time.perf_counter() - t0) * 1e3
+        self.command = (dec.u, dec.r)
         pts = [(s.x, s.y)]
         times = [self.t]
         g = self.scenario.goal
@@ -216,6 +262,25 @@ class Simulation:
         elif self.t >= self.scenario.simulation.max_time - 1e-9:
             self.status = "timeout"
         return rec
+
+    def field_snapshot(self, t: float | None = None) -> FieldSnapshot:
+        """The planner's arrival time and barrier on the grid at time t (default: now),
+        moving obstacles included; planners without fields get MPC-FMCBF's."""
+        t = self.t if t is None else t
+        pl = self.planner
+        if getattr(pl, "barrier", None) is None or getattr(pl, "arrival", None) is None:
+            if not hasattr(pl, "update_fields"):
+                from planner.planners.mpc import FMCBFPlanner, MPCParams
+
+                pl = FMCBFPlanner(MPCParams(), pl.world)
+            s = self.state
+            self.sonar.scan(s.x, s.y, self.t)
+            pl.update_fields(Observation(self.t, s.x, s.y, s.psi, s.u, s.r, self.sonar.known,
+                                         list(self.sonar.tracked)))
+        g = self.world.grid
+        X, Y = g.mesh()
+        h = pl.barrier.evaluate(X, Y, t) if pl.barrier.movers else pl.barrier.h
+        return FieldSnapshot(g, pl.arrival.T, h, self.sonar.known.occ, pl.barrier.d_clip, t)
 
     def steps(self) -> Iterator[StepRecord]:
         while not self.done:

@@ -50,6 +50,15 @@ class Sonar:
         self._hx = g.x0 + g.res * (self._hidden % nx)
         self._hy = g.y0 + g.res * (self._hidden // nx)
 
+    def reveal(self, occ: np.ndarray) -> None:
+        """Mark the blocked nodes in `occ` known (an edited world keeps what was seen)."""
+        if self.mode == "global" or not occ.any():
+            return
+        new = self.known.occ | (occ & self.raster.occ)
+        keep = ~new.ravel()[self._hidden]
+        self._hidden, self._hx, self._hy = self._hidden[keep], self._hx[keep], self._hy[keep]
+        self.known = KnownMap(self.raster, new, self.known.version + 1)
+
     def scan(self, x: float, y: float, t: float, force: bool = False) -> bool:
         """Scan if one is due at time t; True when the known map or tracks changed."""
         if self.mode == "global" or (t < self._next_scan - 1e-9 and not force):

@@ -6,9 +6,8 @@ State eta = [x, y, psi] (m, m, rad); body velocity v = [u, 0, r] (m/s, rad/s).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import math
+from dataclasses import dataclass
 
 import numpy as np
 

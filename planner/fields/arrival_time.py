@@ -1,8 +1,15 @@
 """Arrival-time map T_C to the goal (paper 4.3): |grad T| = 1 / C by fast marching.
 
 C = 1 in water and known obstacles are impassable (masked), so T_C is metres of travel
-around the known obstacles. Every node gets a finite value: obstacle nodes and pockets
-that cannot reach the goal get `unreachable_value`, larger than any reachable time.
+around the known obstacles. Every node gets a finite value, never NaN:
+
+- known obstacle nodes continue T_C from the nearest reachable node, rising 1 m per
+  metre inside. A constant "large" fill would make the bilinear t_c jump by hundreds of
+  metres within one cell of every wall, a ridge that traps the MPC in channels a few
+  cells wide; safety near walls is the barrier's job, not the objective's.
+- free pockets that cannot reach the goal get `unreachable_value` (above every
+  reachable time) plus their distance to the reachable water, so they still have a
+  slope out.
 """
 
 from __future__ import annotations
@@ -11,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import skfmm
+from scipy import ndimage
 
 from planner.grid import Grid
 
@@ -57,7 +65,17 @@ def arrival_time(
     T = np.where(phi_goal < 0, -T, T) + r0  # travel_time is unsigned: flip inside the disc
     reach = np.isfinite(T)
     unreachable = (np.max(T[reach]) if reach.any() else 0.0) + big
-    T[~reach] = unreachable
+    if reach.all():
+        pass
+    elif reach.any():
+        dist, (iy, ix) = ndimage.distance_transform_edt(
+            ~reach, sampling=grid.res, return_indices=True
+        )
+        ext = T[iy, ix] + dist
+        T = np.where(reach, T, np.where(blocked, ext, unreachable + dist))
+    else:
+        X, Y = grid.mesh()
+        T = unreachable + np.hypot(X - goal[0], Y - goal[1])
     gy, gx = np.gradient(T, grid.res)
     norm = np.hypot(gx, gy)
     norm[norm == 0] = 1.0

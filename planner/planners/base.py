@@ -49,6 +49,8 @@ class Observation:
     r: float
     known: KnownMap
     tracks: list[MovingObstacle]
+    u_prev: float = 0.0  # the previous step's velocity reference (increment limits)
+    r_prev: float = 0.0
 
 
 @dataclass

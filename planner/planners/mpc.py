@@ -161,7 +161,6 @@ class MPCPlanner:
         self._mover_cache: dict = {}
         self.arrival: ArrivalTime | None = None
         self.barrier: BarrierField | None = None
-        self._prev = (0.0, 0.0)
         self._casadi = None
         self.fields_version = 0  # bumped whenever a field changes (solver rebuilds key on it)
 
@@ -201,10 +200,10 @@ class MPCPlanner:
         return bilinear(self.arrival.T, self.grid, x, y)
 
     # -- the optimisation ---------------------------------------------------------------
-    def box(self) -> tuple[float, float, float, float]:
+    def box(self, obs: Observation) -> tuple[float, float, float, float]:
         """Bounds of (u, r) this step: speed limits intersected with increment limits."""
         p = self.params
-        up, rp = self._prev
+        up, rp = obs.u_prev, obs.r_prev
         u_lo = min(max(0.0, up + p.du_min), p.u_max)
         u_hi = max(min(p.u_max, up + p.du_max), u_lo)
         r_lo = min(max(-p.r_max, rp - p.dr_max), p.r_max)
@@ -276,7 +275,7 @@ class MPCPlanner:
         updated = self.update_fields(obs)
         t_field = time.perf_counter()
         p = self.params
-        box = self.box()
+        box = self.box(obs)
         status = "ok"
         iters = 0
         solver = p.solver
@@ -290,7 +289,6 @@ class MPCPlanner:
             ev, k, fb, iters = self.sampled(obs, box)
             status = "optimal" if fb is None else "infeasible"
         u, r = float(ev.u[k]), float(ev.r[k])
-        self._prev = (u, r)
         pred = np.column_stack(
             [ev.X[k], ev.Y[k], obs.psi + r * p.dt * np.arange(p.horizon + 1)]
         )

@@ -1,0 +1,202 @@
+"""The `auv-sandbox` command (also `python -m planner`).
+
+Bad input (an unknown scenario, an invalid file, an unknown parameter) exits 2 with a
+message that names the problem; a run that ends without reaching the goal exits 0 and
+says so in its metrics.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from planner.planners.base import ParamError, available, planner_class
+from planner.scenario import (
+    ScenarioError,
+    bundled_names,
+    json_schema,
+    load_scenario,
+)
+
+EXIT_BAD_INPUT = 2
+
+
+class UsageError(Exception):
+    """Bad input from the user; printed without a traceback, exit code 2."""
+
+
+def parse_param_args(items: list[str] | None) -> dict[str, Any]:
+    """KEY=VALUE strings to a dict; VALUE is read as JSON when it parses, else a string."""
+    out: dict[str, Any] = {}
+    for item in items or []:
+        if "=" not in item:
+            raise UsageError(f"--param {item!r}: expected KEY=VALUE")
+        key, value = item.split("=", 1)
+        key = key.strip()
+        if not key:
+            raise UsageError(f"--param {item!r}: empty parameter name")
+        try:
+            out[key] = json.loads(value)
+        except json.JSONDecodeError:
+            out[key] = value
+    return out
+
+
+def _load(name: str):
+    try:
+        return load_scenario(name)
+    except ScenarioError as exc:
+        raise UsageError("\n".join(exc.errors)) from None
+
+
+def _progress(sim, enabled: bool):
+    if not enabled:
+        return None, None
+    from tqdm import tqdm
+
+    bar = tqdm(total=round(sim.scenario.simulation.max_time, 1), unit="s", desc="simulating",
+               file=sys.stderr, bar_format="{l_bar}{bar}| {n:.1f}/{total:.0f} s sim [{elapsed}]")
+
+    def update(rec) -> None:
+        bar.n = round(min(sim.t, bar.total), 1)
+        bar.set_postfix_str(f"d_goal={sim._distance_to_goal(sim.state):.1f} m", refresh=False)
+        bar.refresh()
+
+    return update, bar
+
+
+def _print_metrics(metrics: dict[str, Any], out=sys.stdout) -> None:
+    width = max(len(k) for k in metrics)
+    for k, v in metrics.items():
+        if isinstance(v, dict):
+            v = ", ".join(f"{a}={b}" for a, b in v.items()) or "-"
+        print(f"{k:<{width}}  {v}", file=out)
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from planner.sim import Simulation
+
+    scenario = _load(args.scenario)
+    params = parse_param_args(args.param)
+    try:
+        sim = Simulation(scenario, args.planner, params)
+    except ParamError as exc:
+        raise UsageError(str(exc)) from None
+    show = sys.stderr.isatty() and not args.no_progress
+    progress, bar = _progress(sim, show)
+    try:
+        result = sim.run(progress)
+    finally:
+        if bar is not None:
+            bar.close()
+    metrics = result.metrics.to_dict()
+    if args.out:
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "trajectory.json").write_text(json.dumps(result.trajectory.to_dict()) + "\n")
+        (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+        from planner.plot import run_figure
+
+        run_figure(sim, out / "run.png")
+    if args.json:
+        print(json.dumps(metrics))
+    else:
+        print(f"{scenario.name}: {metrics['status']}")
+        _print_metrics(metrics)
+        if args.out:
+            print(f"wrote {Path(args.out) / 'trajectory.json'}, metrics.json, run.png")
+    return 0
+
+
+def cmd_validate(args: argparse.Namespace) -> int:
+    scenario = _load(args.file)
+    try:
+        planner_class(scenario.planner.name)
+    except ParamError as exc:
+        raise UsageError(str(exc)) from None
+    print(f"{args.file}: valid scenario '{scenario.name}' "
+          f"({len(scenario.obstacles)} obstacles, {scenario.sensing.mode} sensing, "
+          f"planner {scenario.planner.name})")
+    return 0
+
+
+def cmd_scenarios(args: argparse.Namespace) -> int:
+    rows = []
+    for name in bundled_names():
+        sc = load_scenario(name)
+        rows.append({"name": name, "description": sc.description,
+                     "sensing": sc.sensing.mode, "obstacles": len(sc.obstacles)})
+    if args.json:
+        print(json.dumps(rows))
+        return 0
+    width = max(len(r["name"]) for r in rows)
+    for r in rows:
+        print(f"{r['name']:<{width}}  {r['sensing']:<6}  {r['description']}")
+    return 0
+
+
+def cmd_schema(args: argparse.Namespace) -> int:
+    print(json.dumps(json_schema(), indent=2))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(
+        prog="auv-sandbox",
+        description="AUV motion-planning sandbox: MPC-FMCBF and the planners it is compared with.",
+    )
+    sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("run", help="run one scenario and print its metrics")
+    p.add_argument("scenario", help="a scenario file or a bundled name (see `scenarios`)")
+    p.add_argument("--planner", help=f"planner name (default: the scenario's); "
+                                      f"one of {', '.join(available())}")
+    p.add_argument("--param", action="append", metavar="KEY=VALUE",
+                   help="override a planner parameter (repeatable), e.g. gamma=0.15")
+    p.add_argument("--json", action="store_true", help="print the metrics as one JSON object")
+    p.add_argument("--out", metavar="DIR", help="write trajectory.json, metrics.json, run.png")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("validate", help="check a scenario file against the contract")
+    p.add_argument("file")
+    p.set_defaults(func=cmd_validate)
+
+    p = sub.add_parser("scenarios", help="list the bundled scenarios")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_scenarios)
+
+    p = sub.add_parser("schema", help="print the scenario JSON Schema")
+    p.set_defaults(func=cmd_schema)
+
+    # Further commands plug in through entry points (group "auv_sandbox.commands"): each
+    # is a callable taking this subparsers object. The web server registers `api` and
+    # `serve` this way, so the planner library never imports it.
+    from importlib.metadata import entry_points
+
+    for ep in sorted(entry_points(group="auv_sandbox.commands"), key=lambda e: e.name):
+        ep.load()(sub)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = build_parser()
+    args = ap.parse_args(argv)
+    try:
+        return args.func(args)
+    except UsageError as exc:
+        print(f"auv-sandbox {args.command}: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:  # output piped into `head` and the like
+        sys.stderr.close()
+        return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
