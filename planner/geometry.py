@@ -87,13 +87,20 @@ class StaticGeometry:
         return self._tree is None
 
     def hit_index(self, x: float, y: float) -> int | None:
-        """Scenario index of the obstacle containing (x, y), or None."""
-        if self.empty or not shapely.intersects_xy(self.union, x, y):
+        """Scenario index of the obstacle whose interior holds (x, y), or None."""
+        if self.empty or not shapely.contains_xy(self.union, x, y):
             return None
         for g, i in zip(self.parts, self.indices, strict=True):
-            if shapely.intersects_xy(g, x, y):
+            if shapely.contains_xy(g, x, y):
                 return i
         return None
+
+    def inside(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """True where a point lies strictly inside an obstacle (a collision)."""
+        x, y = np.broadcast_arrays(np.asarray(x, float), np.asarray(y, float))
+        if self.empty:
+            return np.zeros(x.shape, bool)
+        return shapely.contains_xy(self.union, x, y)
 
     def contains(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """True where a point lies inside or on an obstacle."""

@@ -185,7 +185,7 @@ class Scenario(_Model):
 
     @model_validator(mode="after")
     def _placement(self) -> Scenario:
-        from planner.geometry import static_union
+        from planner.geometry import moving_obstacles, static_union
 
         for label, p in (("start", self.start), ("goal", self.goal)):
             if not (0 <= p.x <= self.map.width and 0 <= p.y <= self.map.height):
@@ -193,12 +193,22 @@ class Scenario(_Model):
                     f"{label}: ({p.x}, {p.y}) lies outside the "
                     f"{self.map.width} x {self.map.height} m map"
                 )
-        hit = static_union(self).hit_index(self.start.x, self.start.y)
-        if hit is not None:
-            raise ValueError(f"start: lies inside obstacles[{hit}]")
-        hit = static_union(self).hit_index(self.goal.x, self.goal.y)
-        if hit is not None:
-            raise ValueError(f"goal: lies inside obstacles[{hit}]")
+        static = static_union(self)
+        for label, p in (("start", self.start), ("goal", self.goal)):
+            hit = static.hit_index(p.x, p.y)
+            if hit is None:
+                for m in moving_obstacles(self):
+                    if m.signed_distance(p.x, p.y, 0.0) < 0:
+                        hit = m.index
+            if hit is not None:
+                raise ValueError(f"{label}: lies inside obstacles[{hit}]")
+        from planner.planners.base import ParamError, parse_params, planner_class
+
+        try:
+            cls = planner_class(self.planner.name)
+            parse_params(cls.Params, self.planner.params, self.planner.name)
+        except ParamError as exc:
+            raise ValueError(str(exc)) from None
         return self
 
     def with_changes(self, **changes: Any) -> Scenario:

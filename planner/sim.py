@@ -81,14 +81,14 @@ class World:
         geometry = static_union(scenario)
         return cls(scenario, grid, geometry, rasterise(geometry, grid), moving_obstacles(scenario))
 
-    def clearance(self, xy: np.ndarray, t: np.ndarray) -> float:
-        """Exact distance from a short polyline (n, 2) at times t to every obstacle, or 0
-        if it touches one."""
+    def clearance(self, xy: np.ndarray, t: np.ndarray) -> tuple[float, bool]:
+        """Exact distance from a short polyline (n, 2) at times t to every obstacle, and
+        whether any of its points lies strictly inside one (a collision)."""
         g = self.geometry
         best = math.inf
+        hit = False
         if not g.empty:
-            if g.contains(xy[:, 0], xy[:, 1]).any():
-                return 0.0
+            hit = bool(g.inside(xy[:, 0], xy[:, 1]).any())
             if len(xy) > 1:
                 idx, dist = g._tree.query_nearest(
                     shapely.linestrings(xy), return_distance=True, all_matches=False
@@ -97,8 +97,10 @@ class World:
             else:
                 best = float(g.boundary_distance(xy[:1, 0], xy[:1, 1])[0])
         for m in self.movers:
-            best = min(best, float(m.signed_distance(xy[:, 0], xy[:, 1], t).min()))
-        return max(best, 0.0)
+            sd = m.signed_distance(xy[:, 0], xy[:, 1], t)
+            hit = hit or bool((sd < 0).any())
+            best = min(best, float(sd.min()))
+        return (0.0 if hit else max(best, 0.0)), hit
 
 
 @dataclass
@@ -168,7 +170,7 @@ class Simulation:
         self.records: list[StepRecord] = []
         self.path_length = 0.0
         self.status = "running"
-        self.min_clearance = self.world.clearance(np.array([[st.x, st.y]]), np.zeros(1))
+        self.min_clearance, _ = self.world.clearance(np.array([[st.x, st.y]]), np.zeros(1))
 
     def _make_planner(self):
         sc = self.scenario
@@ -234,7 +236,9 @@ class Simulation:
         times = [self.t]
         g = self.scenario.goal
         reached = False
-        for _ in range(self.n_sub):
+        if dec.path is not None:
+            s, reached = self._follow_path(s, dec, pts, times)
+        for _ in range(self.n_sub if dec.path is None else 0):
             fx, tz = self.tracker(dec.u, dec.r, s.u, s.r, self.sim_dt)
             nxt = integrate(s, fx, tz, self.dyn, self.sim_dt)
             self.path_length += math.hypot(nxt.x - s.x, nxt.y - s.y)
@@ -246,7 +250,7 @@ class Simulation:
                 reached = True
                 break
         self.t = round(self.t, 9)
-        clearance = self.world.clearance(np.asarray(pts), np.asarray(times))
+        clearance, hit = self.world.clearance(np.asarray(pts), np.asarray(times))
         self.min_clearance = min(self.min_clearance, clearance)
         rec = StepRecord(self.k, times[0], obs.x, obs.y, obs.psi, obs.u, obs.r, dec,
                          planner_ms, clearance, int(obs.known.occ.sum()),
@@ -255,13 +259,47 @@ class Simulation:
         self.state = s
         self.k += 1
         self.trajectory.append(self.t, s)
-        if clearance <= 0.0:
+        if hit:
             self.status = "collided"
         elif reached:
             self.status = "reached"
         elif self.t >= self.scenario.simulation.max_time - 1e-9:
             self.status = "timeout"
         return rec
+
+    def _follow_path(self, s: VehicleState, dec: Decision, pts: list, times: list
+                     ) -> tuple[VehicleState, bool]:
+        """Kinematic path following for geometric planners: move along `dec.path` at
+        speed `dec.u` for one planner step (n_sub sim steps), recording every vertex
+        passed so the clearance is that of the path itself. Returns (state, reached)."""
+        path = np.asarray(dec.path, float)
+        seg = np.hypot(*np.diff(path, axis=0).T) if len(path) > 1 else np.zeros(0)
+        cum = np.concatenate([[0.0], np.cumsum(seg)])
+        g = self.scenario.goal
+        t0, done = self.t, 0.0
+        for _ in range(self.n_sub):
+            nxt = min(done + max(dec.u, 0.0) * self.sim_dt, cum[-1])
+            for k in np.flatnonzero((cum > done) & (cum < nxt)):
+                pts.append((path[k, 0], path[k, 1]))
+                times.append(t0 + cum[k] / dec.u)
+            k = min(int(np.searchsorted(cum, nxt, side="right")) - 1, len(seg) - 1)
+            if k >= 0:
+                frac = (nxt - cum[k]) / seg[k] if seg[k] > 0 else 0.0
+                x, y = path[k] + frac * (path[k + 1] - path[k])
+                psi = math.atan2(path[k + 1, 1] - path[k, 1], path[k + 1, 0] - path[k, 0])
+            else:
+                x, y, psi = s.x, s.y, s.psi
+            moving = nxt > done
+            self.path_length += nxt - done
+            done = nxt
+            self.t += self.sim_dt
+            s = VehicleState(float(x), float(y), psi if moving else s.psi,
+                             dec.u if moving else 0.0, 0.0)
+            pts.append((s.x, s.y))
+            times.append(self.t)
+            if math.hypot(s.x - g.x, s.y - g.y) <= g.tolerance:
+                return s, True
+        return s, False
 
     def field_snapshot(self, t: float | None = None) -> FieldSnapshot:
         """The planner's arrival time and barrier on the grid at time t (default: now),

@@ -34,9 +34,10 @@ class ArrivalTime:
 
 
 def goal_phi(grid: Grid, goal: tuple[float, float]) -> tuple[np.ndarray, float]:
-    """Signed distance to a goal disc of one cell radius, and that radius."""
+    """Signed distance to the goal seed disc, and its radius (two cells: a one-cell
+    seed leaves 2.5 % errors along the diagonals near the goal, two cells 0.5 %)."""
     X, Y = grid.mesh()
-    r0 = grid.res
+    r0 = 2 * grid.res
     return np.hypot(X - goal[0], Y - goal[1]) - r0, r0
 
 
@@ -48,10 +49,9 @@ def arrival_time(
     order: int = 2,
 ) -> ArrivalTime:
     """Fast-marching arrival time from the goal around the `blocked` nodes (ny, nx)."""
+    r0 = 2 * grid.res
     if phi_goal is None:
         phi_goal, r0 = goal_phi(grid, goal)
-    else:
-        r0 = grid.res
     ny, nx = grid.shape
     big = 2.0 * (ny + nx) * grid.res
     try:
@@ -62,7 +62,9 @@ def arrival_time(
         T = np.ma.filled(tt.astype(float), np.nan)
     except ValueError:  # the goal disc is entirely inside known obstacles
         T = np.full(grid.shape, np.nan)
-    T = np.where(phi_goal < 0, -T, T) + r0  # travel_time is unsigned: flip inside the disc
+    # Inside the seed disc the distance to the goal is known exactly (travel_time is
+    # unsigned there, which would make the goal a local maximum).
+    T = np.where((phi_goal < 0) & ~blocked, phi_goal + r0, T + r0)
     reach = np.isfinite(T)
     unreachable = (np.max(T[reach]) if reach.any() else 0.0) + big
     if reach.all():

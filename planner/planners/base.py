@@ -72,6 +72,8 @@ class Decision:
     field_ms: float = 0.0
     candidates: dict[str, Any] | None = None
     extra: dict[str, Any] = field(default_factory=dict)
+    path: np.ndarray | None = None  # (m, 2) waypoints from the pose: follow them kinematically
+    # at speed u (geometric planners); None: track (u, r) through the dynamics (MPC)
 
 
 class Planner(Protocol):
@@ -107,7 +109,7 @@ def _load_builtin() -> None:
     import planner.planners as pkg
 
     for mod in pkgutil.iter_modules(pkg.__path__):
-        if mod.name != "base":
+        if mod.name != "base" and not mod.name.startswith("_"):  # _x: helpers, not planners
             importlib.import_module(f"planner.planners.{mod.name}")
 
 

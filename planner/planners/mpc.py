@@ -280,7 +280,7 @@ class MPCPlanner:
         iters = 0
         solver = p.solver
         if p.solver == "casadi":
-            from planner.planners.casadi_solver import CasadiSolver
+            from planner.planners._casadi_solver import CasadiSolver
 
             if self._casadi is None:
                 self._casadi = CasadiSolver(self)

@@ -1,0 +1,78 @@
+"""The auv-sandbox command: output, files written, exit codes."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from planner.cli import main
+from planner.scenario import load_scenario
+from tests.core.conftest import open_map
+
+
+def test_run_json_prints_one_metrics_object(capsys):
+    assert main(["run", "convergence", "--json"]) == 0
+    out = capsys.readouterr().out.strip().splitlines()
+    assert len(out) == 1
+    m = json.loads(out[0])
+    assert m["reached"] is True and m["planner"] == "mpc-fmcbf"
+
+
+def test_run_out_writes_trajectory_and_figure(tmp_path, capsys):
+    scen = tmp_path / "w.json"
+    scen.write_text(json.dumps(open_map()))
+    assert main(["run", str(scen), "--out", str(tmp_path / "o"), "--param", "gamma=0.1"]) == 0
+    tr = json.loads((tmp_path / "o" / "trajectory.json").read_text())
+    assert set(tr) == {"t", "x", "y", "heading", "u", "r"}
+    png = (tmp_path / "o" / "run.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10_000
+    assert "reached" in capsys.readouterr().out
+
+
+def test_a_run_that_does_not_reach_exits_zero_and_says_so(tmp_path, capsys):
+    scen = tmp_path / "w.json"
+    scen.write_text(json.dumps(open_map(simulation={"max_time": 3.0})))
+    assert main(["run", str(scen), "--json"]) == 0
+    m = json.loads(capsys.readouterr().out)
+    assert m["reached"] is False and m["status"] == "timeout"
+
+
+@pytest.mark.parametrize(
+    "argv, needle",
+    [
+        (["run", "no-such-scenario"], "no-such-scenario"),
+        (["run", "convergence", "--param", "wobble=3"], "planner.params.wobble"),
+        (["run", "convergence", "--param", "gamma"], "KEY=VALUE"),
+        (["run", "convergence", "--param", "horizon=2.5"], "planner.params.horizon"),
+        (["run", "convergence", "--planner", "dijkstra"], "dijkstra"),
+    ],
+)
+def test_bad_input_exits_2_naming_the_problem(argv, needle, capsys):
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert needle in err and "Traceback" not in err
+
+
+def test_validate_reports_the_field(tmp_path, capsys):
+    bad = open_map(obstacles=[{"kind": "circle", "center": [20, 20], "radius": -1}])
+    f = tmp_path / "bad.json"
+    f.write_text(json.dumps(bad))
+    assert main(["validate", str(f)]) == 2
+    assert "obstacles[0].radius" in capsys.readouterr().err
+    good = tmp_path / "good.json"
+    good.write_text(json.dumps(open_map()))
+    assert main(["validate", str(good)]) == 0
+
+
+def test_scenarios_lists_the_bundled_ones(capsys):
+    assert main(["scenarios", "--json"]) == 0
+    names = {r["name"] for r in json.loads(capsys.readouterr().out)}
+    assert {"convergence", "narrow-waterway", "moving-obstacles", "coastal"} <= names
+
+
+def test_python_dash_m_planner_works():
+    out = subprocess.run([sys.executable, "-m", "planner", "validate", "coastal"],
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0 and "coastal" in out.stdout
+    assert load_scenario("coastal").name == "coastal"

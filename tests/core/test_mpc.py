@@ -1,0 +1,140 @@
+"""The MPC-FMCBF step: constraints of every returned solution, solver agreement,
+the paper's Lyapunov claim, the deadlock cure and the fallback."""
+
+import numpy as np
+import pytest
+
+from planner.planners._casadi_solver import CasadiSolver
+from planner.planners.base import Observation
+from planner.planners.mpc import FEAS_TOL
+from planner.scenario import load_scenario, parse_scenario
+from planner.sim import Simulation
+from tests.core.conftest import open_map
+
+
+def _independent_check(sim, rec, prev):
+    """Recompute the constraints of a returned solution from its predicted poses."""
+    pl = sim.planner
+    p = pl.params
+    pred = rec.decision.predicted
+    t = rec.t + p.dt * np.arange(p.horizon + 1)
+    h = pl.barrier.evaluate(pred[:, 0], pred[:, 1], t)
+    cbf = h[1:] - (1 - p.gamma) * h[:-1]
+    tc = pl.t_c(pred[:, 0], pred[:, 1])
+    u, r = rec.decision.u, rec.decision.r
+    assert 0 <= u <= p.u_max + 1e-12 and abs(r) <= p.r_max + 1e-12
+    assert p.du_min - 1e-9 <= u - prev[0] <= p.du_max + 1e-9
+    assert abs(r - prev[1]) <= p.dr_max + 1e-9
+    return cbf.min(), tc[0] - tc[-1]
+
+
+@pytest.mark.parametrize("name", ["narrow-waterway", "moving-obstacles"])
+def test_every_returned_solution_meets_the_cbf_and_no_reversing(name):
+    sim = Simulation(load_scenario(name))
+    prev = (0.0, 0.0)
+    checked = 0
+    while not sim.done and sim.t < 60:
+        rec = sim.step()
+        cbf, nr = _independent_check(sim, rec, prev)
+        prev = (rec.decision.u, rec.decision.r)
+        if rec.decision.fallback is None:
+            assert cbf >= -FEAS_TOL, (rec.k, cbf)
+            assert nr >= -FEAS_TOL, (rec.k, nr)
+            checked += 1
+        else:
+            assert rec.decision.solver_status == "infeasible"
+    assert checked > 400
+
+
+def test_t_c_strictly_decreases_every_step_on_convergence(bundled_runs):
+    res = bundled_runs["convergence"]
+    assert res.metrics.reached
+    tc = np.array([r.decision.t_c for r in res.records])
+    assert (np.diff(tc) < 0).all()
+    # near-straight: within 2 % of the straight line start -> goal (minus tolerance)
+    assert res.metrics.path_length <= 1.02 * (np.hypot(46, 41) - 1.0)
+
+
+def _states(name, every=40):
+    sim = Simulation(load_scenario(name))
+    recs = []
+    while not sim.done:
+        recs.append(sim.step())
+    out = []
+    for r in recs[::every]:
+        prev = (recs[r.k - 1].decision.u, recs[r.k - 1].decision.r) if r.k else (0.0, 0.0)
+        out.append(Observation(r.t, r.x, r.y, r.heading, r.u, r.r, sim.sonar.known, [], *prev))
+    return sim.planner, out
+
+
+@pytest.mark.parametrize("name", ["coastal", "convergence"])
+def test_casadi_and_sampled_solvers_agree(name):
+    planner, states = _states(name)
+    nlp = CasadiSolver(planner)
+    compared = 0
+    for obs in states:
+        box = planner.box(obs)
+        ev, k, fb, _ = planner.sampled(obs, box)
+        evc, kc, fbc, status, _ = nlp.solve(obs, box)
+        assert fb is None and fbc is None
+        assert evc.feasible(True)[kc]
+        if ev.tc0 > 10:  # near the goal both costs are tiny and relative errors meaningless
+            assert evc.cost[kc] == pytest.approx(ev.cost[k], rel=2e-3)
+            compared += 1
+    assert compared >= 5
+    assert nlp.builds == 1  # the NLP is built once per field, not per step
+
+
+def test_casadi_solver_runs_a_whole_scenario():
+    sim = Simulation(load_scenario("coastal"), params={"solver": "casadi"})
+    res = sim.run()
+    assert res.metrics.reached and not res.metrics.collided
+    assert all(r.decision.solver == "casadi" for r in res.records)
+
+
+def _longest_stop(res, below=0.05):
+    u = np.array(res.trajectory.u)
+    best = cur = 0
+    for slow in u < below:
+        cur = cur + 1 if slow else 0
+        best = max(best, cur)
+    return best * 0.1
+
+
+def test_paper_formulation_deadlocks_and_the_heading_cure_removes_it():
+    sc = load_scenario("narrow-waterway")
+    paper = Simulation(sc, params={"heading_weight": 0.0})
+    while not paper.done and paper.t < 150:
+        paper.step()
+    cured = Simulation(sc).run()
+    assert cured.metrics.reached
+    # the paper's setting stops in front of the third wall once the sonar reveals its
+    # far end (method page, section 7) and is still stopped there 60 s later
+    assert _longest_stop(paper.result()) > 60
+    assert _longest_stop(cured) < 5
+
+
+def test_no_feasible_action_gives_a_safe_fallback_and_says_so():
+    # heading straight at a wall at full speed: it cannot stop within the band
+    sc = parse_scenario(open_map(
+        obstacles=[{"kind": "polygon", "points": [[20, 0], [22, 0], [22, 40], [20, 40]]}],
+        start={"x": 18.6, "y": 20.0, "heading": 0.0}, goal={"x": 35, "y": 20},
+        planner={"name": "mpc-fmcbf", "params": {"d_clip": 3.0}}))
+    sim = Simulation(sc)
+    sim.state.u = 2.0
+    sim.command = (2.0, 0.0)
+    rec = sim.step()
+    d = rec.decision
+    assert d.fallback == "least-violation" and d.solver_status == "infeasible"
+    assert d.u == pytest.approx(1.8)  # brakes as hard as the increment limit allows
+    assert abs(d.r) > 0  # and turns toward larger h
+    assert sim.result().metrics.infeasible_steps == 1
+
+
+def test_record_candidates_exposes_the_rollouts():
+    sim = Simulation(load_scenario("narrow-waterway"), params={"record_candidates": True})
+    rec = sim.step()
+    cand = rec.decision.candidates
+    n = len(cand["u"])
+    assert n >= 81 and len(cand["x"]) == n and len(cand["x"][0]) == 21
+    assert cand["cbf_ok"][cand["chosen"]]
