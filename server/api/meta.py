@@ -1,0 +1,45 @@
+"""Health, the planners available now, and the limits in force."""
+
+from __future__ import annotations
+
+import dataclasses
+
+from fastapi import APIRouter
+
+from planner.planners.base import available, planner_class
+from server.deps import RunnerDep, SettingsDep
+from server.models import Health, LimitsPublic, PlannerList, PlannerPublic
+from server.worker import clean
+
+router = APIRouter(prefix="/api", tags=["meta"])
+
+
+@router.get("/health", response_model=Health, summary="Is the server up, and on what")
+def health(settings: SettingsDep, runner: RunnerDep) -> Health:
+    from planner import __version__
+
+    return Health(status="ok", version=__version__, executor=runner.executor.describe(),
+                  runs_in_flight=runner.in_flight, data_dir=str(settings.data_dir))
+
+
+@router.get("/planners", response_model=PlannerList,
+            summary="The planners this server has, with their parameter defaults")
+def planners() -> PlannerList:
+    items = []
+    for name in available():
+        cls = planner_class(name)
+        params = {}
+        for f in dataclasses.fields(cls.Params):
+            if f.default is not dataclasses.MISSING:
+                params[f.name] = f.default
+            elif f.default_factory is not dataclasses.MISSING:
+                params[f.name] = f.default_factory()
+        items.append(PlannerPublic(name=name, params=clean(params)))
+    return PlannerList(items=items)
+
+
+@router.get("/limits", response_model=LimitsPublic, summary="The size limits in force")
+def limits(settings: SettingsDep) -> LimitsPublic:
+    keep = {k: v for k, v in settings.model_dump().items()
+            if k.startswith(("max_", "plan_", "fields_", "run_", "page_"))}
+    return LimitsPublic(**keep)

@@ -1,0 +1,95 @@
+"""The FastAPI app and its lifespan: store, recovery, executor, job runner.
+
+`create_app(settings, lifespan_hooks=[...])` is the one way to build the app; other
+faces of the server (the live view) pass their own lifespan hooks, which are entered
+after the API's startup and left before its shutdown, and add their own routers.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import logging
+import os
+from collections.abc import AsyncIterator, Callable, Sequence
+from contextlib import AbstractAsyncContextManager, AsyncExitStack, asynccontextmanager
+from pathlib import Path
+
+import anyio
+from fastapi import FastAPI
+
+from server.api import fields, jobs, meta, plan, scenarios
+from server.execution import make_executor
+from server.middleware import BodyLimit
+from server.problems import install_handlers
+from server.runner import JobRunner
+from server.settings import Settings
+from server.store import Store
+
+log = logging.getLogger("server")
+
+LifespanHook = Callable[[FastAPI], AbstractAsyncContextManager]
+
+
+class DataDirInUse(RuntimeError):
+    pass
+
+
+def _lock_data_dir(data_dir: Path) -> int:
+    """One server per data folder: recovery would otherwise requeue a live server's runs."""
+    data_dir.mkdir(parents=True, exist_ok=True)
+    fd = os.open(data_dir / "server.lock", os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        os.close(fd)
+        raise DataDirInUse(f"another server is using AUV_DATA_DIR={data_dir}") from None
+    os.ftruncate(fd, 0)
+    os.write(fd, f"{os.getpid()}\n".encode())
+    return fd
+
+
+def create_app(settings: Settings | None = None, *,
+               lifespan_hooks: Sequence[LifespanHook] = ()) -> FastAPI:
+    settings = settings or Settings()
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        lock = _lock_data_dir(settings.data_dir)
+        executor = runner = None
+        try:
+            store = Store(settings.db_path)
+            summary = store.recover(settings.max_run_attempts)
+            if summary["interrupted_runs"]:
+                log.warning("recovered %d runs interrupted by the last shutdown",
+                            summary["interrupted_runs"])
+            executor = await anyio.to_thread.run_sync(make_executor, settings)
+            runner = JobRunner(store, executor, settings)
+            runner.start()
+            app.state.store, app.state.executor, app.state.runner = store, executor, runner
+            async with AsyncExitStack() as stack:
+                for hook in lifespan_hooks:
+                    await stack.enter_async_context(hook(app))
+                yield
+        finally:
+            if runner is not None:
+                await anyio.to_thread.run_sync(runner.stop)
+            if executor is not None:
+                await anyio.to_thread.run_sync(executor.close)
+            os.close(lock)  # releases the flock
+
+    from planner import __version__
+
+    app = FastAPI(
+        title="AUV sandbox API",
+        version=__version__,
+        summary="Plan AUV runs with MPC-FMCBF and the planners it is compared with.",
+        description="Scenarios follow the file contract (docs/scenario-format.md); errors "
+                    "are RFC 9457 problem details naming the field. See docs/api.md.",
+        lifespan=lifespan,
+    )
+    app.state.settings = settings
+    install_handlers(app)
+    app.add_middleware(BodyLimit, max_bytes=settings.max_request_bytes)
+    for module in (plan, scenarios, fields, jobs, meta):
+        app.include_router(module.router)
+    return app

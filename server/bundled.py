@@ -1,0 +1,26 @@
+"""The bundled scenarios, looked up by name only (never by path: a request must not be
+able to make the server read its own files)."""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+from planner.scenario import Scenario, bundled_names, load_scenario
+
+
+class UnknownScenario(LookupError):
+    def __init__(self, name: str):
+        self.name = name
+        super().__init__(f"'{name}' is not a bundled scenario "
+                         f"(bundled: {', '.join(bundled_names())})")
+
+
+@lru_cache(maxsize=64)
+def _load(name: str) -> Scenario:
+    return load_scenario(name)
+
+
+def bundled(name: str) -> Scenario:
+    if name not in bundled_names():
+        raise UnknownScenario(name)
+    return _load(name)

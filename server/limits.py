@@ -1,0 +1,92 @@
+"""The API's size limits (from Settings) and the planner checks done before a run starts.
+
+The library caps what is computable at all; these caps keep one request from taking the
+server: grid nodes, obstacles, vertices (polygon points plus raster cells), simulated
+time, and for jobs the number of planners and runs.
+"""
+
+from __future__ import annotations
+
+import re
+from typing import Any
+
+from planner.planners.base import ParamError, parse_params, planner_class
+from planner.scenario import PolygonObstacle, RasterObstacle, Scenario
+from server.problems import FieldError, join_field, split_error
+from server.settings import Settings
+
+_PARAM_MSG = re.compile(r"^planner\.params\.([A-Za-z_]\w*): (.*)$", re.S)
+
+
+def grid_cells(sc: Scenario) -> int:
+    ny, nx = sc.map.shape
+    return ny * nx
+
+
+def vertices(sc: Scenario) -> int:
+    n = 0
+    for ob in sc.obstacles:
+        if isinstance(ob, PolygonObstacle):
+            n += len(ob.points)
+        elif isinstance(ob, RasterObstacle):
+            n += len(ob.rows) * len(ob.rows[0])
+    return n
+
+
+def size_errors(sc: Scenario, settings: Settings, prefix: str = "", *,
+                max_cells: int | None = None, max_time: float | None = None) -> list[FieldError]:
+    """Limits broken by one scenario, each naming its field."""
+    errs = []
+    cells_cap = max_cells or settings.max_grid_cells
+    cells = grid_cells(sc)
+    if cells > cells_cap:
+        errs.append(FieldError(
+            field=join_field(prefix, "map.resolution"),
+            message=f"the grid has {cells} nodes, more than the limit {cells_cap} "
+                    "(AUV_MAX_GRID_CELLS); use a coarser resolution or a smaller map"))
+    if len(sc.obstacles) > settings.max_obstacles:
+        errs.append(FieldError(
+            field=join_field(prefix, "obstacles"),
+            message=f"{len(sc.obstacles)} obstacles, more than the limit "
+                    f"{settings.max_obstacles} (AUV_MAX_OBSTACLES)"))
+    nv = vertices(sc)
+    if nv > settings.max_vertices:
+        errs.append(FieldError(
+            field=join_field(prefix, "obstacles"),
+            message=f"{nv} polygon vertices and raster cells, more than the limit "
+                    f"{settings.max_vertices} (AUV_MAX_VERTICES)"))
+    time_cap = max_time or settings.max_sim_time
+    if sc.simulation.max_time > time_cap:
+        errs.append(FieldError(
+            field=join_field(prefix, "simulation.max_time"),
+            message=f"{sc.simulation.max_time:g} s of simulated time, more than the limit "
+                    f"{time_cap:g} s (AUV_MAX_SIM_TIME)"))
+    return errs
+
+
+def param_error(exc: ParamError, prefix: str = "", sweep: dict[str, Any] | None = None,
+                planner: str = "") -> FieldError:
+    """A ParamError's message with its field placed in the request."""
+    msg = str(exc)
+    m = _PARAM_MSG.match(msg)
+    if m and sweep is not None:
+        name, text = m.groups()
+        where = f"sweep.{name}" if name in sweep else join_field(prefix, f"planner.params.{name}")
+        return FieldError(field=where, message=f"{text} (planner {planner})" if planner else text)
+    if m:
+        return FieldError(field=join_field(prefix, f"planner.params.{m.group(1)}"),
+                          message=m.group(2))
+    return split_error(msg, prefix)
+
+
+def check_planner(name: str, params: dict[str, Any]) -> Any:
+    """Resolve a planner and its parameters now, so a bad one fails the request, not the
+    run. Raises ParamError."""
+    cls = planner_class(name)
+    return parse_params(cls.Params, params, name)
+
+
+def planner_param_names(name: str) -> set[str]:
+    import dataclasses
+
+    return {f.name for f in dataclasses.fields(planner_class(name).Params)}

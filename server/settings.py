@@ -1,0 +1,62 @@
+"""Server settings, read from `AUV_*` environment variables (pydantic-settings).
+
+Every limit the API enforces lives here, so an operator can raise or lower it without
+touching code: `AUV_MAX_GRID_CELLS=1000000 auv-sandbox api`.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from pydantic import Field
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+
+def default_data_dir() -> Path:
+    """The user's data directory for this program (e.g. ~/.local/share/auv-sandbox)."""
+    import platformdirs
+
+    return Path(platformdirs.user_data_dir("auv-sandbox", appauthor=False))
+
+
+class Settings(BaseSettings):
+    """Settings of the REST API; each field is the env var `AUV_<NAME>`."""
+
+    model_config = SettingsConfigDict(env_prefix="AUV_", frozen=True, extra="ignore")
+
+    data_dir: Path = Field(default_factory=default_data_dir,
+                           description="Folder of the SQLite job store (jobs.sqlite3).")
+    workers: int = Field(default_factory=lambda: min(2, os.cpu_count() or 1), ge=1, le=64,
+                         description="Worker processes of the local pool.")
+    dask_scheduler: str | None = Field(
+        None, description="Address of a Dask scheduler (tcp://host:8786); when set, runs go "
+        "to that cluster instead of the local pool.")
+
+    max_request_bytes: int = Field(2 * 1024 * 1024, ge=1024,
+                                   description="Largest accepted request body in bytes.")
+    max_grid_cells: int = Field(250_000, ge=1, description="Field grid nodes per scenario.")
+    max_obstacles: int = Field(500, ge=0, description="Obstacles per scenario.")
+    max_vertices: int = Field(20_000, ge=0,
+                              description="Polygon vertices plus raster cells per scenario.")
+    max_planners: int = Field(8, ge=1, description="Distinct planners in one job.")
+    max_runs_per_job: int = Field(1000, ge=1, description="Runs in one job.")
+    max_sim_time: float = Field(3600.0, gt=0, description="simulation.max_time of a job run, s.")
+
+    plan_max_sim_time: float = Field(600.0, gt=0,
+                                     description="simulation.max_time of POST /api/plan, s.")
+    plan_max_grid_cells: int = Field(100_000, ge=1,
+                                     description="Field grid nodes of POST /api/plan.")
+    plan_timeout_s: float = Field(120.0, gt=0, description="Wall time of POST /api/plan, s.")
+    fields_max_grid_cells: int = Field(250_000, ge=1,
+                                       description="Grid nodes of GET/POST /api/fields.")
+
+    run_timeout_s: float = Field(900.0, gt=0,
+                                 description="Wall time after which a job run is failed, s.")
+    max_run_attempts: int = Field(2, ge=1, description="Tries of a run interrupted by a "
+                                  "server restart or a lost worker before it is failed.")
+    page_size_max: int = Field(100, ge=1, description="Largest `limit` of GET /api/jobs.")
+
+    @property
+    def db_path(self) -> Path:
+        return self.data_dir / "jobs.sqlite3"
