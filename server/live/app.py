@@ -1,0 +1,189 @@
+"""The live view inside the FastAPI app: its lifespan hook and its routers.
+
+`live_hook(...)` is passed to `server.app.create_app(lifespan_hooks=[...])`: it starts
+the session manager and the viser server when the app starts and stops them when it
+stops. `live_router(...)` serves the landing page (`GET /`, from `static/`), the static
+files and a few read-only session endpoints (`/live/...`).
+"""
+
+from __future__ import annotations
+
+import html
+import logging
+from collections.abc import AsyncIterator, Callable
+from contextlib import asynccontextmanager
+from pathlib import Path
+from typing import Any
+
+from fastapi import APIRouter, FastAPI, HTTPException, Request
+from fastapi.responses import HTMLResponse, PlainTextResponse
+from fastapi.staticfiles import StaticFiles
+
+from planner.scenario import Scenario, bundled_names
+from server.live.view import LiveServer
+from server.session import SessionLimits, SessionManager
+
+log = logging.getLogger("server.live")
+
+
+def static_dir() -> Path:
+    """The repo's static/ folder, or the copy installed inside the package."""
+    here = Path(__file__).resolve().parent.parent
+    for cand in (here.parent / "static", here / "_static"):
+        if cand.is_dir():
+            return cand
+    raise FileNotFoundError("static/ folder not found")
+
+
+class Live:
+    """What the hook starts: the manager and the viser server (filled in at startup)."""
+
+    def __init__(self, scenario: Scenario | None, host: str, viser_port: int,
+                 rest_url: str | None, max_sessions: int = 16,
+                 idle_timeout_s: float = 30 * 60, fps: float = 25.0,
+                 limits: SessionLimits | None = None,
+                 on_ready: Callable[[Live], None] | None = None):
+        self.scenario = scenario
+        self.host, self.viser_port, self.rest_url = host, viser_port, rest_url
+        self.max_sessions, self.idle_timeout_s, self.fps = max_sessions, idle_timeout_s, fps
+        self.limits = limits
+        self.on_ready = on_ready
+        self.manager: SessionManager | None = None
+        self.server: LiveServer | None = None
+
+    def hook(self, app: FastAPI):
+        @asynccontextmanager
+        async def lifespan() -> AsyncIterator[None]:
+            self.manager = SessionManager(self.scenario, max_sessions=self.max_sessions,
+                                          idle_timeout_s=self.idle_timeout_s,
+                                          limits=self.limits)
+            self.manager.start()
+            self.server = LiveServer(self.manager, self.host, self.viser_port, self.fps,
+                                     self.rest_url)
+            self.server.start()
+            app.state.live = self
+            if self.server.port != self.viser_port:
+                log.warning("viser port %d was busy; using %d", self.viser_port,
+                            self.server.port)
+            if self.on_ready is not None:
+                self.on_ready(self)
+            try:
+                yield
+            finally:
+                self.server.stop()
+                self.manager.stop()
+        return lifespan()
+
+
+def live_router(live: Live) -> APIRouter:
+    router = APIRouter(tags=["live"])
+
+    @router.get("/", response_class=HTMLResponse, include_in_schema=False)
+    def landing(request: Request) -> HTMLResponse:
+        page = (static_dir() / "index.html").read_text(encoding="utf-8")
+        port = live.server.port if live.server else live.viser_port
+        items = "\n".join(
+            f'<li><a href="/api/scenarios/{html.escape(n)}">{html.escape(n)}</a></li>'
+            for n in bundled_names())
+        return HTMLResponse(page.replace("{{VISER_PORT}}", str(port))
+                            .replace("{{SCENARIOS}}", items))
+
+    @router.get("/live/config")
+    def config() -> dict[str, Any]:
+        """Where the live view listens."""
+        return {"viser_port": live.server.port if live.server else live.viser_port}
+
+    def _manager() -> SessionManager:
+        if live.manager is None:
+            raise HTTPException(503, "the live view is not running")
+        return live.manager
+
+    @router.get("/live/sessions")
+    def sessions() -> list[dict[str, Any]]:
+        """The open live sessions (one per browser tab)."""
+        out = []
+        for s in _manager().list():
+            r = s.readouts()
+            out.append({"id": s.id, "scenario": s.scenario.name, "planner": s.planner,
+                        "runs": [run.planner for run in s.runs], "playing": s.playing,
+                        "t": r["t"], "status": r["status"], "steps": s.steps_taken,
+                        "obstacles": len(s.scenario.obstacles), "params": s.params})
+        return out
+
+    @router.get("/live/sessions/{session_id}/scenario", response_class=PlainTextResponse)
+    def session_scenario(session_id: str) -> PlainTextResponse:
+        """The session's current world in the scenario file format (send it to
+        POST /api/jobs or save it)."""
+        try:
+            s = _manager().get(session_id)
+        except KeyError:
+            raise HTTPException(404, f"no live session '{session_id}'") from None
+        return PlainTextResponse(s.dumps(), media_type="application/json")
+
+    @router.get("/live/sessions/{session_id}/state")
+    def session_state(session_id: str) -> dict[str, Any]:
+        """The session's live readouts, planner parameters and frame counter."""
+        try:
+            s = _manager().get(session_id)
+        except KeyError:
+            raise HTTPException(404, f"no live session '{session_id}'") from None
+        pl = s.main.sim.planner
+        p = getattr(pl, "params", None)
+        params = {k: getattr(p, k) for k in ("gamma", "alpha_clip", "horizon", "u_max",
+                                             "r_max", "dt")
+                  if p is not None and hasattr(p, k)}
+        r = s.readouts()
+        st = s.main.sim.state
+        return {"readouts": {k: (v if v == v else None) if isinstance(v, float) else v
+                             for k, v in r.items()},
+                "planner_params": params, "x": st.x, "y": st.y,
+                "trail_len": len(s.main.sim.trajectory.x), "playing": s.playing}
+
+    return router
+
+
+def mount_static(app: FastAPI) -> None:
+    app.mount("/static", StaticFiles(directory=static_dir()), name="static")
+
+
+def standin_app(*, lifespan_hooks=()) -> FastAPI:
+    """A minimal app with the REST app's create_app contract, used only when
+    server.app cannot be imported (the live view then runs without the REST API's jobs)."""
+    from contextlib import AsyncExitStack
+
+    from planner.scenario import load_scenario
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        async with AsyncExitStack() as stack:
+            for hook in lifespan_hooks:
+                await stack.enter_async_context(hook(app))
+            yield
+
+    app = FastAPI(title="AUV sandbox (live view only)", lifespan=lifespan)
+
+    @app.get("/api/scenarios")
+    def scenarios() -> list[dict[str, Any]]:
+        return [{"name": n} for n in bundled_names()]
+
+    @app.get("/api/scenarios/{name}")
+    def scenario(name: str) -> dict[str, Any]:
+        if name not in bundled_names():
+            raise HTTPException(404, f"no bundled scenario '{name}'")
+        return load_scenario(name).model_dump(mode="json")
+
+    return app
+
+
+def build_app(live: Live, settings: Any = None) -> FastAPI:
+    """The REST app (server.app.create_app) with the live view's hook and routers."""
+    try:
+        from server.app import create_app
+    except ImportError as exc:  # the REST app is not there (yet): serve the live view alone
+        log.warning("server.app.create_app unavailable (%s); using a stand-in", exc)
+        app = standin_app(lifespan_hooks=[live.hook])
+    else:
+        app = create_app(settings, lifespan_hooks=[live.hook])
+    app.include_router(live_router(live))
+    mount_static(app)
+    return app

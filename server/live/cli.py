@@ -1,0 +1,49 @@
+"""`auv-sandbox serve`: the REST API and the live view in one process."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+def add_commands(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("serve", help="start the live sandbox in the browser (and the REST API)")
+    p.add_argument("--scenario", metavar="NAME|FILE", default="narrow-waterway",
+                   help="the world every new browser tab opens with (default: %(default)s)")
+    p.add_argument("--host", default="127.0.0.1", help="address to bind (default: %(default)s)")
+    p.add_argument("--port", type=int, default=8000, help="HTTP port (default: %(default)s)")
+    p.add_argument("--viser-port", type=int, default=8080,
+                   help="live view websocket port (default: %(default)s; the next free one "
+                        "if busy)")
+    p.add_argument("--max-sessions", type=int, default=16,
+                   help="browser tabs served at once (default: %(default)s)")
+    p.add_argument("--idle-minutes", type=float, default=30.0,
+                   help="close a tab's session after this long without use (default: "
+                        "%(default)s)")
+    p.set_defaults(func=cmd_serve)
+
+
+def cmd_serve(args: argparse.Namespace) -> int:
+    import uvicorn
+
+    from planner.scenario import ScenarioError, load_scenario
+    from server.live.app import Live, build_app
+
+    try:
+        scenario = load_scenario(args.scenario)
+    except ScenarioError as exc:
+        print("auv-sandbox serve: error: " + "; ".join(exc.errors), file=sys.stderr)
+        return 2
+    shown = "127.0.0.1" if args.host in ("0.0.0.0", "::") else args.host
+    url = f"http://{shown}:{args.port}"
+
+    def ready(live: Live) -> None:
+        print(f"AUV sandbox: open {url}/  (live view on port {live.server.port}, "
+              f"API docs at {url}/docs)", flush=True)
+
+    live = Live(scenario, args.host, args.viser_port, rest_url=url,
+                max_sessions=args.max_sessions, idle_timeout_s=60 * args.idle_minutes,
+                on_ready=ready)
+    app = build_app(live)
+    uvicorn.run(app, host=args.host, port=args.port, log_level="warning")
+    return 0

@@ -1,0 +1,188 @@
+"""Pure numpy/shapely drawing helpers for the live view (no viser here).
+
+Arrays follow the library's grid convention: `a[iy, ix]` is the node at
+(ix * res, iy * res), row 0 at the bottom, which is also how viser places an image
+(`image[0, 0]` at world (0, 0)).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import shapely
+from shapely.geometry import Polygon
+
+WATER = np.array([205, 228, 244], np.uint8)
+OBSTACLE = np.array([62, 66, 78], np.uint8)  # true obstacle cells (not yet known)
+KNOWN = np.array([235, 120, 35], np.uint8)  # obstacle cells the sonar has revealed
+RUN_COLOURS = [(230, 50, 50), (40, 90, 230), (250, 170, 0), (150, 60, 200)]
+
+
+def _viridis_lut() -> np.ndarray:
+    from matplotlib import colormaps
+
+    return (colormaps["viridis"](np.linspace(0.0, 1.0, 256))[:, :3] * 255).astype(np.uint8)
+
+
+VIRIDIS = _viridis_lut()
+
+
+def colourise(values: np.ndarray, vmin: float, vmax: float) -> np.ndarray:
+    """Map a scalar array to RGB with the viridis lookup table (NaN -> dark grey)."""
+    span = max(vmax - vmin, 1e-12)
+    v = np.nan_to_num((values - vmin) / span, nan=0.0)
+    idx = np.clip(v * 255.0, 0, 255).astype(np.uint8)
+    return VIRIDIS[idx]
+
+
+def field_range(kind: str, values: np.ndarray) -> tuple[float, float]:
+    """Colour range of a field: h from 0 (on obstacles) to its maximum; t_c over the
+    reachable water (the unreachable fill value is left out)."""
+    finite = values[np.isfinite(values)]
+    if finite.size == 0:
+        return 0.0, 1.0
+    if kind == "h":
+        return 0.0, float(max(finite.max(), 1e-6))
+    hi = float(finite.max())
+    reach = finite[finite < hi * 0.999] if (finite >= hi * 0.999).mean() < 0.5 else finite
+    return 0.0, float(reach.max() if reach.size else hi)
+
+
+def ground_image(occ: np.ndarray, known: np.ndarray | None = None,
+                 seen: np.ndarray | None = None, field: np.ndarray | None = None,
+                 vrange: tuple[float, float] | None = None) -> np.ndarray:
+    """The map as an RGB image (ny, nx, 3): water or a colour-mapped field, obstacle
+    cells, the cells the sonar has revealed, and unseen water dimmed."""
+    if field is not None:
+        lo, hi = vrange if vrange is not None else (float(np.nanmin(field)),
+                                                    float(np.nanmax(field)))
+        rgb = colourise(field, lo, hi)
+    else:
+        rgb = np.empty(occ.shape + (3,), np.uint8)
+        rgb[:] = WATER
+    if seen is not None:
+        dim = ~seen
+        rgb[dim] = (rgb[dim].astype(np.uint16) * 5 // 9 + 40).astype(np.uint8)
+    rgb[occ] = OBSTACLE
+    if known is not None:
+        rgb[known & occ] = KNOWN
+    return rgb
+
+
+def colour_bar(width: int = 256, height: int = 14) -> np.ndarray:
+    """A horizontal viridis colour bar for the legend."""
+    idx = np.linspace(0, 255, width).astype(np.uint8)
+    return np.repeat(VIRIDIS[idx][None, :, :], height, axis=0)
+
+
+def disk_mask(shape: tuple[int, int], res: float, x: float, y: float, radius: float,
+              out: np.ndarray | None = None) -> np.ndarray:
+    """Set the nodes within `radius` of (x, y) in a boolean (ny, nx) mask (in place)."""
+    ny, nx = shape
+    out = np.zeros(shape, bool) if out is None else out
+    i0, i1 = max(0, int((x - radius) / res)), min(nx, int((x + radius) / res) + 2)
+    j0, j1 = max(0, int((y - radius) / res)), min(ny, int((y + radius) / res) + 2)
+    if i0 >= i1 or j0 >= j1:
+        return out
+    X = np.arange(i0, i1) * res - x
+    Y = np.arange(j0, j1) * res - y
+    out[j0:j1, i0:i1] |= X[None, :] ** 2 + Y[:, None] ** 2 <= radius**2
+    return out
+
+
+def triangulate(geom) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices (n, 3) at z = 0 and faces (m, 3) of a (multi)polygon, concave parts and
+    holes included (constrained Delaunay triangulation, so no triangle leaves the shape).
+    """
+    tris = shapely.get_parts(shapely.constrained_delaunay_triangles(geom))
+    verts, faces = [], []
+    for k, tri in enumerate(tris):
+        xy = np.asarray(tri.exterior.coords)[:3]
+        # counter-clockwise so the faces point up (+z) at the top-down camera
+        if (xy[1, 0] - xy[0, 0]) * (xy[2, 1] - xy[0, 1]) - \
+                (xy[1, 1] - xy[0, 1]) * (xy[2, 0] - xy[0, 0]) < 0:
+            xy = xy[::-1]
+        verts.append(xy)
+        faces.append([3 * k, 3 * k + 1, 3 * k + 2])
+    if not verts:
+        return np.zeros((0, 3), np.float32), np.zeros((0, 3), np.uint32)
+    v = np.concatenate(verts)
+    v3 = np.column_stack([v, np.zeros(len(v))]).astype(np.float32)
+    return v3, np.asarray(faces, np.uint32)
+
+
+def outline_segments(geom, z: float = 0.0) -> np.ndarray:
+    """Boundary edges of a (multi)polygon as line segments (n, 2, 3)."""
+    segs = []
+    for ring in shapely.get_rings(shapely.get_parts(geom)):
+        xy = np.asarray(ring.coords)
+        segs.append(np.stack([xy[:-1], xy[1:]], axis=1))
+    if not segs:
+        return np.zeros((0, 2, 3), np.float32)
+    s = np.concatenate(segs)
+    return np.concatenate([s, np.full(s.shape[:2] + (1,), z)], axis=2).astype(np.float32)
+
+
+def polyline_segments(xy: np.ndarray, z: float = 0.0) -> np.ndarray:
+    """Consecutive points (n, 2) as line segments (n - 1, 2, 3)."""
+    xy = np.asarray(xy, float).reshape(-1, 2)
+    if len(xy) < 2:
+        xy = np.concatenate([xy, xy]) if len(xy) else np.zeros((2, 2))
+    s = np.stack([xy[:-1], xy[1:]], axis=1)
+    return np.concatenate([s, np.full(s.shape[:2] + (1,), z)], axis=2).astype(np.float32)
+
+
+def ring_segments(radius: float, n: int = 72, z: float = 0.0) -> np.ndarray:
+    a = np.linspace(0, 2 * math.pi, n + 1)
+    return polyline_segments(np.column_stack([radius * np.cos(a), radius * np.sin(a)]), z)
+
+
+def disc_mesh(radius: float, n: int = 32, z: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """A filled disc centred at the origin."""
+    a = np.linspace(0, 2 * math.pi, n, endpoint=False)
+    v = np.column_stack([np.r_[0.0, radius * np.cos(a)], np.r_[0.0, radius * np.sin(a)],
+                         np.full(n + 1, z)]).astype(np.float32)
+    f = np.array([[0, 1 + i, 1 + (i + 1) % n] for i in range(n)], np.uint32)
+    return v, f
+
+
+def vehicle_mesh(length: float, z: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """An arrowhead pointing along +x, centred at the origin."""
+    v = np.array([[length * 0.6, 0, z], [-length * 0.4, length * 0.35, z],
+                  [-length * 0.2, 0, z], [-length * 0.4, -length * 0.35, z]], np.float32)
+    return v, np.array([[0, 1, 2], [0, 2, 3]], np.uint32)
+
+
+def arrow_segments(x: float, y: float, dx: float, dy: float, z: float = 0.0) -> np.ndarray:
+    """An arrow from (x, y) along (dx, dy) with a head (3 segments)."""
+    n = math.hypot(dx, dy)
+    if n == 0:
+        return np.zeros((0, 2, 3), np.float32)
+    ux, uy = dx / n, dy / n
+    hx, hy = x + dx, y + dy
+    head = 0.3 * n
+    pts = [[(x, y), (hx, hy)]]
+    for s in (1, -1):
+        ax = hx - head * (ux * math.cos(0.5) - s * uy * math.sin(0.5))
+        ay = hy - head * (uy * math.cos(0.5) + s * ux * math.sin(0.5))
+        pts.append([(hx, hy), (ax, ay)])
+    a = np.asarray(pts, float)
+    return np.concatenate([a, np.full(a.shape[:2] + (1,), z)], axis=2).astype(np.float32)
+
+
+def yaw_wxyz(psi: float) -> tuple[float, float, float, float]:
+    """Quaternion (w, x, y, z) of a rotation by psi about +z."""
+    return (math.cos(psi / 2), 0.0, 0.0, math.sin(psi / 2))
+
+
+def simple_polygon(points: list[tuple[float, float]]) -> str | None:
+    """None if the points form a simple polygon, else the reason in words."""
+    if len(points) < 3:
+        return "a polygon needs at least 3 vertices"
+    poly = Polygon(points)
+    if not poly.is_valid:
+        return "the edges cross each other: click the vertices in order around the shape"
+    if poly.area <= 0:
+        return "the polygon has no area"
+    return None

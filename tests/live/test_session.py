@@ -1,0 +1,236 @@
+"""The session logic (one world + its runs) without a browser."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import pytest
+
+from planner.planners.base import ParamError
+from planner.scenario import ScenarioError, load_scenario, loads_scenario
+from server.session import Session, SessionLimitError, SessionLimits, SessionManager
+
+
+@pytest.fixture
+def session():
+    s = Session(load_scenario("moving-obstacles"))
+    yield s
+    s.close()
+
+
+def test_step_advances_the_vehicle_and_records_history(session):
+    x0 = session.main.sim.state.x
+    for _ in range(5):
+        session.step_once()
+    assert session.main.sim.k == 5
+    assert session.main.sim.state.x != x0
+    t, speed, h, clearance = session.history()
+    assert len(t) == 5 and len(speed) == 5 and len(clearance) == 5
+    assert session.readouts()["solver_status"] in ("optimal", "infeasible")
+
+
+def test_play_runs_in_its_own_thread_and_pause_stops_it(session):
+    session.set_speed(20.0)
+    session.play()
+    time.sleep(0.6)
+    session.pause()
+    k = session.main.sim.k
+    assert k > 10
+    time.sleep(0.3)
+    assert session.main.sim.k == k
+
+
+def test_real_time_pacing_follows_the_speed_factor(session):
+    session.set_speed(1.0)
+    session.play()
+    time.sleep(1.0)
+    session.pause()
+    assert 0.6 <= session.main.sim.t <= 1.4
+
+
+def test_polygon_edit_reaches_the_scenario_and_the_running_simulation(session):
+    session.step_once()
+    n = len(session.scenario.obstacles)
+    concave = [[50, 5], [60, 5], [60, 15], [55, 8], [50, 15]]
+    idx = session.add_obstacle({"kind": "polygon", "points": concave})
+    assert idx == n and session.scenario.obstacles[idx].kind == "polygon"
+    # the running simulation sees the new world at its next step
+    assert session.main.sim.world.geometry.contains([52.0], [6.0])[0]
+    k = session.main.sim.k
+    session.step_once()
+    assert session.main.sim.k == k + 1
+
+
+def test_invalid_edit_is_refused_and_the_world_kept(session):
+    before = session.dumps()
+    st = session.scenario.start
+    with pytest.raises(ScenarioError) as exc:
+        session.add_obstacle({"kind": "circle", "center": [st.x, st.y], "radius": 2.0})
+    assert "start" in str(exc.value)
+    assert session.dumps() == before
+    assert not session.can_undo
+
+
+def test_invalid_upload_names_the_field_and_keeps_the_world(session):
+    before = session.dumps()
+    bad = before.replace('"radius": 5.0', '"radius": -1.0', 1)
+    with pytest.raises(ScenarioError) as exc:
+        session.load_text(bad)
+    assert any("radius" in e for e in exc.value.errors)
+    with pytest.raises(ScenarioError):
+        session.load_text(b"\xff\xfe not json")
+    assert session.dumps() == before
+
+
+def test_undo_restores_the_previous_world(session):
+    before = session.dumps()
+    session.add_obstacle({"kind": "circle", "center": [60, 30], "radius": 2.0})
+    session.move_obstacle(0, 1.0, 0.0)
+    assert session.undo() and session.undo()
+    assert session.dumps() == before
+    assert not session.undo()
+
+
+def test_move_velocity_delete_start_goal(session):
+    c0 = session.scenario.obstacles[0].center
+    session.move_obstacle(0, 2.0, -1.0)
+    assert session.scenario.obstacles[0].center == (c0[0] + 2.0, c0[1] - 1.0)
+    session.set_velocity(0, 0.3, 0.1)
+    assert session.scenario.obstacles[0].velocity == (0.3, 0.1)
+    assert any(m.index == 0 for m in session.main.sim.world.movers)
+    session.set_velocity(0, 0.0, 0.0)
+    assert session.scenario.obstacles[0].velocity is None
+    n = len(session.scenario.obstacles)
+    session.remove_obstacle(n - 1)
+    assert len(session.scenario.obstacles) == n - 1
+    session.set_start(5.0, 5.0, 1.0)
+    session.set_goal(90.0, 90.0)
+    assert session.main.sim.state.x == 5.0  # not started: the run restarts at the new start
+    assert (session.scenario.goal.x, session.scenario.goal.y) == (90.0, 90.0)
+
+
+def test_brush_paints_and_eraser_clears_raster_cells(session):
+    assert session.paint([(80.0, 20.0), (82.0, 20.0)], 1.5)
+    layer = session.scenario.obstacles[-1]
+    assert layer.kind == "raster"
+    assert session.main.sim.world.geometry.contains([81.0], [20.0])[0]
+    assert session.paint([(81.0, 20.0)], 5.0, erase=True)
+    assert not session.main.sim.world.geometry.contains([81.0], [20.0])[0]
+    assert not session.paint([(10.0, 90.0)], 1.0, erase=True)  # nothing there
+
+
+def test_parameter_change_reaches_the_planner_next_step(session):
+    session.step_once()
+    session.set_params({"gamma": 0.2, "horizon": 10})
+    assert session.main.sim.planner.params.gamma == 0.2
+    session.step_once()
+    assert session.main.last.decision.predicted.shape[0] == 11
+    with pytest.raises(ParamError):
+        session.set_params({"gamma": 5.0})
+    assert session.main.sim.planner.params.gamma == 0.2
+    assert loads_scenario(session.dumps()).planner.params["gamma"] == 0.2
+
+
+def test_goal_reached_is_said_plainly():
+    sc = load_scenario("convergence")
+    s = Session(sc.with_changes(obstacles=[], goal={"x": sc.start.x + 3, "y": sc.start.y,
+                                                     "tolerance": 1.0},
+                                start={"x": sc.start.x, "y": sc.start.y, "heading": 0.0}))
+    events = []
+    s.subscribe(events.append)
+    for _ in range(200):
+        if s.main.sim.done:
+            break
+        s.step_once()
+    assert s.main.status == "reached"
+    assert "reached" in events
+    assert s.message.startswith("Goal reached")
+    s.close()
+
+
+def test_reset_returns_to_the_start(session):
+    for _ in range(3):
+        session.step_once()
+    session.reset()
+    st = session.scenario.start
+    assert session.main.sim.k == 0
+    assert (session.main.sim.state.x, session.main.sim.state.y) == (st.x, st.y)
+
+
+def test_compare_runs_every_planner_on_the_same_world(session):
+    from planner.planners.base import available
+
+    others = [p for p in available() if p != session.planner][:1] or [session.planner]
+    session.set_compare(others)
+    for _ in range(3):
+        session.step_once()
+    rows = session.metrics_table()
+    assert [r["planner"] for r in rows][0] == session.planner
+    assert all(run.sim.k == 3 for run in session.runs)
+    with pytest.raises(ParamError):
+        session.set_compare(["no-such-planner"])
+
+
+def test_inside_one_step_candidates_are_marked_by_the_barrier(session):
+    for _ in range(3):
+        session.step_once()
+    k = session.main.sim.k
+    c = session.peek_candidates()
+    assert c["x"].shape[0] == len(c["cbf_ok"]) > 10
+    assert c["x"].shape[1] == session.main.sim.planner.params.horizon + 1
+    assert 0 <= c["chosen"] < len(c["cbf_ok"])
+    assert session.main.sim.k == k  # peeking does not advance the run
+
+
+def test_field_snapshot_has_the_grid_shape(session):
+    f = session.field()
+    assert f.barrier.shape == session.scenario.map.shape
+    assert f.arrival_time.shape == session.scenario.map.shape
+
+
+def test_session_cost_is_bounded():
+    sc = load_scenario("convergence")
+    big = sc.with_changes(map={"width": 400.0, "height": 400.0, "resolution": 0.5})
+    with pytest.raises(ScenarioError) as exc:
+        Session(big)
+    assert "map" in exc.value.errors[0]
+    s = Session(sc, SessionLimits(max_runs=2))
+    with pytest.raises(ParamError):
+        s.set_compare(["mpc-fmcbf", "a", "b"])
+    s.close()
+
+
+def test_sessions_are_independent_and_bounded():
+    mgr = SessionManager(load_scenario("convergence"), max_sessions=2)
+    a, b = mgr.create(), mgr.create()
+    assert a.id != b.id
+    a.add_obstacle({"kind": "circle", "center": [50, 50], "radius": 3.0})
+    assert len(a.scenario.obstacles) == len(b.scenario.obstacles) + 1
+    a.step_once()
+    assert b.main.sim.k == 0
+    with pytest.raises(SessionLimitError):
+        mgr.create()
+    mgr.close(a.id)
+    mgr.create()
+    mgr.stop()
+    assert mgr.list() == []
+
+
+def test_idle_sessions_are_closed():
+    mgr = SessionManager(load_scenario("convergence"), idle_timeout_s=10.0)
+    a, b = mgr.create(), mgr.create()
+    b.touch()
+    closed = mgr.close_idle(now=a.last_active + 10.5)
+    assert a.id in closed and a.closed
+    assert mgr.list() == [b] or b.id in closed  # b was touched later, at most as stale
+    mgr.stop()
+
+
+def test_new_world_and_bundled_load(session):
+    session.new_world(50.0, 40.0, 0.5)
+    assert session.scenario.obstacles == [] and session.scenario.map.width == 50.0
+    session.load_bundled("narrow-waterway")
+    assert session.scenario.name == "narrow-waterway"
+    assert session.undo() and session.scenario.name == "new-world"
+    assert math.isfinite(session.readouts()["distance_to_goal"])
