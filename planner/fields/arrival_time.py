@@ -15,22 +15,41 @@ around the known obstacles. Every node gets a finite value, never NaN:
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import skfmm
 from scipy import ndimage
 
+from planner.fields.interp import bilinear
 from planner.grid import Grid
 
 
 @dataclass
 class ArrivalTime:
-    """T_C on `grid` (metres, finite) and the unit direction of steepest descent."""
+    """T_C on `grid` (metres, finite everywhere)."""
 
     grid: Grid
     T: np.ndarray
-    descent: tuple[np.ndarray, np.ndarray]  # (dx, dy) unit vectors of -grad T
     unreachable_value: float
+
+    @cached_property
+    def descent(self) -> tuple[np.ndarray, np.ndarray]:
+        """(dx, dy) unit vectors of -grad T at the nodes (computed on first use)."""
+        gy, gx = np.gradient(self.T, self.grid.res)
+        norm = np.hypot(gx, gy)
+        norm[norm == 0] = 1.0
+        return -gx / norm, -gy / norm
+
+    def descent_at(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Unit vectors of -grad t_c at points (central differences of the bilinear
+        look-up, one cell wide); (0, 0) where the field is flat."""
+        e = self.grid.res
+        gx = bilinear(self.T, self.grid, x + e, y) - bilinear(self.T, self.grid, x - e, y)
+        gy = bilinear(self.T, self.grid, x, y + e) - bilinear(self.T, self.grid, x, y - e)
+        norm = np.hypot(gx, gy)
+        norm = np.where(norm > 0, norm, 1.0)
+        return -gx / norm, -gy / norm
 
 
 def goal_phi(grid: Grid, goal: tuple[float, float]) -> tuple[np.ndarray, float]:
@@ -78,7 +97,4 @@ def arrival_time(
     else:
         X, Y = grid.mesh()
         T = unreachable + np.hypot(X - goal[0], Y - goal[1])
-    gy, gx = np.gradient(T, grid.res)
-    norm = np.hypot(gx, gy)
-    norm[norm == 0] = 1.0
-    return ArrivalTime(grid, T, (-gx / norm, -gy / norm), unreachable)
+    return ArrivalTime(grid, T, float(unreachable))

@@ -38,8 +38,6 @@ class CasadiSolver:
         g = mpc.grid
         tc_f = _interp("tc", g, mpc.arrival.T)
         h_f = _interp("h", g, mpc.barrier.h)
-        dx_f = _interp("dx", g, mpc.arrival.descent[0])
-        dy_f = _interp("dy", g, mpc.arrival.descent[1])
         movers = [(_interp(f"m{m.index}", m.grid, m.h0), m) for m in mpc.barrier.movers]
 
         w = ca.MX.sym("w", 2)
@@ -72,9 +70,10 @@ class CasadiSolver:
             cost += (p.Q if i < n else p.Qp) * tci
             hs.append(barrier(x, y, par[4] + i * p.dt))
         cost += p.R * r**2
-        if p.heading_weight > 0:
-            end = point(g, x, y)
-            dx, dy = dx_f(end), dy_f(end)
+        if p.heading_weight > 0:  # the same central differences as ArrivalTime.descent_at
+            e = g.res
+            dx = tc_f(point(g, x - e, y)) - tc_f(point(g, x + e, y))
+            dy = tc_f(point(g, x, y - e)) - tc_f(point(g, x, y + e))
             cos = (ca.cos(psi) * dx + ca.sin(psi) * dy) / ca.sqrt(dx**2 + dy**2 + 1e-18)
             cost += p.heading_weight * (1 - cos)
         gs = [hs[i + 1] - (1 - p.gamma) * hs[i] for i in range(n)]

@@ -225,10 +225,8 @@ class MPCPlanner:
         cost = p.Q * tc[:, :-1].sum(axis=1) + p.Qp * tc[:, -1] + p.R * r**2
         psi_end = PSI[:, -1]
         if p.heading_weight > 0:
-            end = Lookup(self.grid, X[:, -1], Y[:, -1])
-            dx, dy = end(self.arrival.descent[0]), end(self.arrival.descent[1])
-            norm = np.maximum(np.hypot(dx, dy), 1e-9)
-            cos = (np.cos(psi_end) * dx + np.sin(psi_end) * dy) / norm
+            dx, dy = self.arrival.descent_at(X[:, -1], Y[:, -1])
+            cos = np.cos(psi_end) * dx + np.sin(psi_end) * dy
             cost = cost + p.heading_weight * (1.0 - cos)
         cbf = (H[:, 1:] - (1.0 - p.gamma) * H[:, :-1]).min(axis=1)
         return Evaluation(u, r, X, Y, psi_end, cost, cbf, tc0 - tc[:, -1], float(H[0, 0]), tc0)

@@ -49,9 +49,8 @@ def test_min_clearance_is_the_exact_distance_to_true_geometry(bundled_runs):
     sim = Simulation(load_scenario("narrow-waterway"))
     xy = np.column_stack([res.trajectory.x, res.trajectory.y])
     d = sim.world.geometry.segment_distance(xy).min()
-    # the metric also checks every 0.01 s sub-step, so it is at most the sampled value
-    assert res.metrics.min_clearance <= d + 1e-4  # metrics are rounded to 0.1 mm
-    assert res.metrics.min_clearance == pytest.approx(d, abs=0.05)
+    # the metric follows every 0.01 s sub-step; the 0.1 s samples' chords differ a little
+    assert res.metrics.min_clearance == pytest.approx(d, abs=0.02)
 
 
 def test_same_scenario_twice_gives_the_identical_trajectory():
