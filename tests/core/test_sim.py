@@ -143,3 +143,19 @@ def test_live_edits_take_effect_at_the_next_step():
 
 def test_metrics_type():
     assert {f for f in Metrics.__dataclass_fields__} >= CONTRACT_METRICS
+
+
+def test_bundled_movers_would_hit_a_vehicle_that_ignored_them(bundled_runs):
+    sc = load_scenario("moving-obstacles")
+    static = [o.model_dump(mode="json") for o in sc.obstacles if not getattr(o, "velocity", None)]
+    blind = run(sc.with_changes(obstacles=static)).trajectory
+    seen = bundled_runs["moving-obstacles"].trajectory
+    for o in sc.obstacles:
+        if getattr(o, "velocity", None):
+            def gap(tr, o=o):
+                t = np.array(tr.t)
+                return (np.hypot(np.array(tr.x) - (o.center[0] + o.velocity[0] * t),
+                                 np.array(tr.y) - (o.center[1] + o.velocity[1] * t))
+                        - o.radius).min()
+            assert gap(blind) < 0  # the route it takes without them runs into each one
+            assert gap(seen) > 0.5  # avoided with room to spare
