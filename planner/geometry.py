@@ -125,6 +125,17 @@ class StaticGeometry:
         d = self.boundary_distance(x, y)
         return np.where(self.contains(x, y), -d, d)
 
+    def polyline_distance(self, xy: np.ndarray) -> float:
+        """Exact distance from a polyline (n, 2) to the nearest obstacle boundary (m)."""
+        if self.empty:
+            return float("inf")
+        if len(xy) == 1:
+            return float(self.boundary_distance(xy[:1, 0], xy[:1, 1])[0])
+        _, dist = self._tree.query_nearest(
+            shapely.linestrings(xy), return_distance=True, all_matches=False
+        )
+        return float(dist[0])
+
     def segment_distance(self, xy: np.ndarray) -> np.ndarray:
         """Exact distance from each segment of a polyline (n, 2) to the obstacles (n-1,)."""
         if self.empty or len(xy) < 2:

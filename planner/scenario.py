@@ -128,8 +128,8 @@ class RasterObstacle(_Model):
     @classmethod
     def _rows(cls, rows: list[str]) -> list[str]:
         width = len(rows[0])
-        if width == 0:
-            raise ValueError("rows must not be empty strings")
+        if width == 0 or width > 4000:
+            raise ValueError(f"rows must have 1 to 4000 characters, row 0 has {width}")
         for k, row in enumerate(rows):
             if len(row) != width:
                 raise ValueError(f"row {k} has {len(row)} characters, row 0 has {width}")

@@ -15,7 +15,6 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-import shapely
 
 from planner.geometry import StaticGeometry, moving_obstacles, static_union
 from planner.grid import Grid, Raster, rasterise
@@ -89,13 +88,7 @@ class World:
         hit = False
         if not g.empty:
             hit = bool(g.inside(xy[:, 0], xy[:, 1]).any())
-            if len(xy) > 1:
-                idx, dist = g._tree.query_nearest(
-                    shapely.linestrings(xy), return_distance=True, all_matches=False
-                )
-                best = float(dist[0])
-            else:
-                best = float(g.boundary_distance(xy[:1, 0], xy[:1, 1])[0])
+            best = g.polyline_distance(xy)
         for m in self.movers:
             sd = m.signed_distance(xy[:, 0], xy[:, 1], t)
             hit = hit or bool((sd < 0).any())
