@@ -172,6 +172,11 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("schema", help="print the scenario JSON Schema")
     p.set_defaults(func=cmd_schema)
 
+    # The comparison commands (compare, sweep, generate, import-map, reproduce).
+    from planner.comparison_cli import add_commands
+
+    add_commands(sub)
+
     # Further commands plug in through entry points (group "auv_sandbox.commands"): each
     # is a callable taking this subparsers object. The web server registers `api` and
     # `serve` this way, so the planner library never imports it.

@@ -1,0 +1,353 @@
+"""The comparison commands of `auv-sandbox`: compare, sweep, generate, import-map and
+reproduce (docs/comparison.md). `planner.cli` adds them to its subparsers; bad input
+raises `UsageError` (exit code 2, a message that names the problem)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from planner import compare as C
+from planner.planners.base import ParamError, available, make_planner
+
+
+def _usage_error():
+    from planner.cli import UsageError
+
+    return UsageError
+
+
+def _bar(total: int, enabled: bool, desc: str):
+    if not enabled:
+        return None, None
+    from tqdm import tqdm
+
+    bar = tqdm(total=total, unit="run", desc=desc, file=sys.stderr)
+
+    def update(done: int, _total: int) -> None:
+        bar.n = done
+        bar.refresh()
+
+    return update, bar
+
+
+def _workers(n: int | None) -> int:
+    if n is None:
+        return C.default_workers()
+    if not 1 <= n <= C.MAX_WORKERS:
+        raise _usage_error()(f"--workers: must be in 1..{C.MAX_WORKERS}, got {n}")
+    return n
+
+
+def _planners(spec: str | None) -> list[str]:
+    names = [p.strip() for p in (spec or ",".join(C.COMPARISON_PLANNERS)).split(",")]
+    known = available()
+    bad = [p for p in names if p not in known]
+    if bad or not names or "" in names:
+        raise _usage_error()(f"--planners: unknown planner(s) {bad or names} "
+                             f"(available: {', '.join(known)})")
+    return names
+
+
+def _check_params(planner: str, params: dict[str, Any], scenario) -> None:
+    """Refuse unknown or invalid parameters before any worker starts."""
+    from planner.sim import World
+
+    try:
+        w = World.build(scenario)
+        from planner.planners.base import WorldSpec
+
+        spec = WorldSpec(w.grid, (scenario.goal.x, scenario.goal.y), scenario.goal.tolerance,
+                         scenario.map.width, scenario.map.height)
+        make_planner(planner, params, spec)
+    except ParamError as exc:
+        raise _usage_error()(str(exc)) from None
+
+
+def _run(tasks, args, desc: str) -> list[dict[str, Any]]:
+    show = sys.stderr.isatty() and not getattr(args, "no_progress", False)
+    progress, bar = _bar(len(tasks), show, desc)
+    try:
+        return C.run_tasks(tasks, _workers(getattr(args, "workers", None)), progress)
+    except ValueError as exc:
+        raise _usage_error()(str(exc)) from None
+    finally:
+        if bar is not None:
+            bar.close()
+
+
+# -- compare -----------------------------------------------------------------------------
+def cmd_compare(args: argparse.Namespace) -> int:
+    from planner.cli import _load
+
+    scenario = _load(args.scenario)
+    planners = _planners(args.planners)
+    rows = _run(C.compare_tasks(scenario, planners, keep_trajectory=bool(args.out)), args,
+                "compare")
+    if args.out:
+        out = Path(args.out)
+        csv_path, json_path = C.write_rows(rows, out, "compare")
+        from planner.compare_plot import overlay_figure
+
+        overlay_figure(scenario, rows, out / "paths.png")
+    if args.json:
+        print(json.dumps([{k: v for k, v in r.items() if k != "trajectory"} for r in rows]))
+    else:
+        print(f"{scenario.name}: {len(rows)} planners")
+        C.print_table(rows, ["planner"], sys.stdout)
+        if args.out:
+            print(f"wrote {csv_path}, {json_path.name}, paths.png")
+    return 0
+
+
+# -- sweep -------------------------------------------------------------------------------
+def _grid(specs: list[str] | None) -> dict[str, list[Any]]:
+    grid: dict[str, list[Any]] = {}
+    for spec in specs or []:
+        try:
+            name, values = C.parse_values(spec)
+        except ValueError as exc:
+            raise _usage_error()(str(exc)) from None
+        if name in grid:
+            raise _usage_error()(f"--param {name}: given twice")
+        grid[name] = values
+    return grid
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from planner.cli import _load
+
+    UsageError = _usage_error()
+    grid = _grid(args.param)
+    if args.seeds is not None:
+        return _seed_sweep(args, grid)
+    if args.scenario is None:
+        raise UsageError("SCENARIO: give a scenario, or --seeds with --generator")
+    if not grid:
+        raise UsageError("--param: give at least one NAME=V1,V2,... to sweep")
+    scenario = _load(args.scenario)
+    planner = args.planner or scenario.planner.name
+    _planners(planner)
+    tasks = C.sweep_tasks(scenario, planner, grid)
+    if len(tasks) > C.MAX_RUNS:
+        raise UsageError(f"--param: {len(tasks)} runs exceed the cap of {C.MAX_RUNS}")
+    for t in tasks[:1] + tasks[-1:]:
+        _check_params(planner, t.params, scenario)
+    rows = _run(tasks, args, "sweep")
+    names = list(grid)
+    if args.out:
+        out = Path(args.out)
+        C.write_rows(rows, out, "sweep")
+        from planner.compare_plot import sweep_figure
+
+        sweep_figure(rows, names, out / "sweep.png", f"{scenario.name}: {planner}")
+    if args.json:
+        print(json.dumps(rows))
+    else:
+        print(f"{scenario.name}: {planner}, {len(rows)} runs")
+        C.print_table(rows, names, sys.stdout)
+        if args.out:
+            print(f"wrote {Path(args.out) / 'sweep.csv'}, sweep.json, sweep.png")
+    return 0
+
+
+def _seed_sweep(args: argparse.Namespace, grid: dict[str, list[Any]]) -> int:
+    from planner.generate import GenerateError, generate
+
+    UsageError = _usage_error()
+    if args.generator is None:
+        raise UsageError("--seeds: needs --generator KIND (islands, channels or maze)")
+    if args.scenario is not None:
+        raise UsageError("SCENARIO: not allowed with --seeds (the generator makes the worlds)")
+    try:
+        seeds = C.parse_seeds(args.seeds)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    planners = _planners(args.planners or "mpc-fmcbf,mpc-apfcbf,mpc-dc")
+    combos = [dict(zip(grid, v, strict=True)) for v in _product(grid)]
+    n = len(seeds) * len(planners) * len(combos)
+    if n > C.MAX_RUNS:
+        raise UsageError(f"--seeds: {n} runs exceed the cap of {C.MAX_RUNS}")
+    tasks = []
+    from planner.scenario import dumps_scenario
+
+    for seed in seeds:
+        try:
+            sc = generate(args.generator, seed, gap=args.gap, size=args.size,
+                          resolution=args.resolution)
+        except GenerateError as exc:
+            raise UsageError(str(exc)) from None
+        text = dumps_scenario(sc)
+        for p in planners:
+            for params in combos:
+                if seed == seeds[0]:
+                    _check_params(p, params, sc)
+                tasks.append(C.Task(text, p, params, {"seed": seed, **params}))
+    rows = _run(tasks, args, f"sweep {args.generator}")
+    by = "group"
+    for r in rows:
+        r[by] = r["planner"] + "".join(f" {k}={r[k]}" for k in grid)
+    summary = C.summarise_rows(rows, by)
+    if args.out:
+        out = Path(args.out)
+        C.write_rows(rows, out, "runs")
+        (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    if args.json:
+        print(json.dumps(summary))
+        return 0
+    print(f"{args.generator}: seeds {seeds[0]}..{seeds[-1]} ({len(seeds)} worlds), "
+          f"{len(rows)} runs; mean [95 % interval]")
+    print(summary_markdown(summary, by))
+    return 0
+
+
+def _product(grid: dict[str, list[Any]]):
+    import itertools
+
+    return itertools.product(*grid.values()) if grid else [()]
+
+
+def summary_markdown(summary: list[dict[str, Any]], by: str = "planner") -> str:
+    head = f"| {by} | runs | success | collisions | min clearance (m) | path length (m) |" \
+           " travel time (s) |"
+    lines = [head, "|" + " --- |" * 7]
+    for s in summary:
+        lines.append(
+            f"| {s[by]} | {s['runs']} | {C.fmt_ci(s['success'], 0, pct=True)} | "
+            f"{C.fmt_ci(s['collisions'], 0, pct=True)} | {C.fmt_ci(s['min_clearance'])} | "
+            f"{C.fmt_ci(s['path_length'], 1)} | {C.fmt_ci(s['travel_time'], 1)} |")
+    return "\n".join(lines)
+
+
+# -- generate / import-map ---------------------------------------------------------------
+def _write_scenario(sc, out: str | None) -> None:
+    from planner.scenario import dumps_scenario, save_scenario
+
+    if out:
+        save_scenario(sc, out)
+        print(f"wrote {out}: '{sc.name}', {len(sc.obstacles)} obstacles, "
+              f"{sc.map.width:g} x {sc.map.height:g} m")
+    else:
+        sys.stdout.write(dumps_scenario(sc))
+
+
+def cmd_generate(args: argparse.Namespace) -> int:
+    from planner.generate import GenerateError, generate
+
+    try:
+        sc = generate(args.kind, args.seed, gap=args.gap, size=args.size,
+                      resolution=args.resolution, sensing=args.sensing, rooms=args.rooms)
+    except GenerateError as exc:
+        raise _usage_error()(str(exc)) from None
+    _write_scenario(sc, args.out)
+    return 0
+
+
+def _xy(spec: str | None, flag: str) -> tuple[float, float] | None:
+    if spec is None:
+        return None
+    try:
+        x, y = (float(v) for v in spec.split(","))
+        return x, y
+    except ValueError:
+        raise _usage_error()(f"{flag} {spec!r}: expected X,Y in metres") from None
+
+
+def cmd_import_map(args: argparse.Namespace) -> int:
+    from planner.movingai import MapFormatError, import_map
+    from planner.scenario import ScenarioError
+
+    if not args.cell > 0:
+        raise _usage_error()(f"--cell: must be > 0, got {args.cell}")
+    try:
+        sc = import_map(args.file, args.cell, start=_xy(args.start, "--start"),
+                        goal=_xy(args.goal, "--goal"), resolution=args.resolution,
+                        sensing=args.sensing)
+    except MapFormatError as exc:
+        raise _usage_error()(f"{args.file}: {exc}") from None
+    except ScenarioError as exc:
+        raise _usage_error()("\n".join(exc.errors)) from None
+    _write_scenario(sc, args.out)
+    return 0
+
+
+# -- reproduce ---------------------------------------------------------------------------
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    from planner.reproduce import reproduce
+
+    try:
+        seeds = C.parse_seeds(args.seeds)
+    except ValueError as exc:
+        raise _usage_error()(str(exc)) from None
+    path = reproduce(Path(args.out), _workers(args.workers), seeds,
+                     show_progress=sys.stderr.isatty() and not args.no_progress)
+    print(f"wrote {path}")
+    return 0
+
+
+def add_commands(sub) -> None:
+    """Add the comparison commands to `auv-sandbox`'s subparsers."""
+    from planner.generate import KINDS
+
+    def common(p, workers: bool = True) -> None:
+        if workers:
+            p.add_argument("--workers", type=int, help=f"worker processes (default: "
+                           f"{C.default_workers()}, at most {C.MAX_WORKERS})")
+        p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+    p = sub.add_parser("compare", help="run several planners on one scenario, one row each")
+    p.add_argument("scenario", help="a scenario file or a bundled name")
+    p.add_argument("--planners", metavar="A,B,...",
+                   help=f"default: {','.join(C.COMPARISON_PLANNERS)}")
+    p.add_argument("--json", action="store_true", help="print the rows as JSON")
+    p.add_argument("--out", metavar="DIR", help="write compare.csv, compare.json, paths.png")
+    common(p)
+    p.set_defaults(func=cmd_compare)
+
+    p = sub.add_parser("sweep", help="a parameter sweep, or seeded generated worlds")
+    p.add_argument("scenario", nargs="?", help="a scenario file or a bundled name")
+    p.add_argument("--param", action="append", metavar="NAME=V1,V2,...",
+                   help="values of one parameter (repeatable: the cartesian product)")
+    p.add_argument("--planner", help="planner of a scenario sweep (default: the scenario's)")
+    p.add_argument("--seeds", metavar="A..B", help="generated worlds, e.g. 0..49")
+    p.add_argument("--generator", choices=KINDS, help="the world generator for --seeds")
+    p.add_argument("--planners", metavar="A,B,...",
+                   help="planners of a --seeds sweep (default: mpc-fmcbf,mpc-apfcbf,mpc-dc)")
+    p.add_argument("--gap", type=float, help="channels: gap width, m (default 3)")
+    p.add_argument("--size", type=float, help="generated map side, m (default 60)")
+    p.add_argument("--resolution", type=float, help="generated grid, m (default 0.5)")
+    p.add_argument("--json", action="store_true")
+    p.add_argument("--out", metavar="DIR", help="write the rows (CSV, JSON) and a plot")
+    common(p)
+    p.set_defaults(func=cmd_sweep)
+
+    p = sub.add_parser("generate", help="write a seeded random scenario")
+    p.add_argument("kind", metavar="KIND", help=f"one of {', '.join(KINDS)}")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", metavar="FILE", help="write here (default: print)")
+    p.add_argument("--gap", type=float, help="channels: gap width, m (default 3)")
+    p.add_argument("--rooms", type=int, help="maze: rooms per side (default 7)")
+    p.add_argument("--size", type=float, help="map side, m (default 60)")
+    p.add_argument("--resolution", type=float, help="field grid, m (default 0.5)")
+    p.add_argument("--sensing", choices=("global", "local"), default="global")
+    p.set_defaults(func=cmd_generate)
+
+    p = sub.add_parser("import-map", help="a MovingAI .map grid map as a scenario")
+    p.add_argument("file", metavar="FILE.map")
+    p.add_argument("--cell", type=float, required=True, help="metres per map character")
+    p.add_argument("--start", metavar="X,Y", help="start in metres (default: lower left)")
+    p.add_argument("--goal", metavar="X,Y", help="goal in metres (default: upper right)")
+    p.add_argument("--resolution", type=float, help="field grid, m (default: --cell)")
+    p.add_argument("--sensing", choices=("global", "local"), default="global")
+    p.add_argument("--out", metavar="FILE", help="write here (default: print)")
+    p.set_defaults(func=cmd_import_map)
+
+    p = sub.add_parser("reproduce", help="regenerate the paper's comparisons and report.md")
+    p.add_argument("--out", default="docs/reproduction", metavar="DIR")
+    p.add_argument("--seeds", default="0..49", metavar="A..B",
+                   help="generated worlds per kind for the statistics (default 0..49)")
+    common(p)
+    p.set_defaults(func=cmd_reproduce)

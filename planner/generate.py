@@ -1,0 +1,167 @@
+"""Seeded random worlds beyond the paper's four, so comparisons are statistics, not
+anecdotes: cluttered islands, walls with gaps of a given width, and a maze.
+
+Each generator is a pure function of its seed and options and returns a validated
+`Scenario` with a start-to-goal path on the scenario's own field grid (checked with
+A* on the rasterised true obstacles; islands and channels are redrawn, at most
+`MAX_ATTEMPTS` times, until one exists; a maze is connected by construction).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from planner.scenario import Scenario, parse_scenario
+
+KINDS = ("islands", "channels", "maze")
+MAX_ATTEMPTS = 50
+
+
+class GenerateError(ValueError):
+    """Bad generator options, or no solvable world within MAX_ATTEMPTS."""
+
+
+def _base(kind: str, seed: int, size: float, resolution: float, sensing: str,
+          start: tuple[float, float], goal: tuple[float, float], obstacles: list,
+          extra: dict[str, Any]) -> Scenario:
+    heading = math.atan2(goal[1] - start[1], goal[0] - start[0])
+    return parse_scenario({
+        "format": 1, "name": f"{kind}-{seed}",
+        "description": f"Generated '{kind}' world, seed {seed} ({extra}).",
+        "map": {"width": size, "height": size, "resolution": resolution},
+        "start": {"x": start[0], "y": start[1], "heading": round(heading, 4)},
+        "goal": {"x": goal[0], "y": goal[1], "tolerance": 1.0},
+        "obstacles": obstacles,
+        "sensing": {"mode": sensing, "sonar_range": 30.0},
+        "planner": {"name": "mpc-fmcbf", "params": {}},
+        "simulation": {"dt": 0.01, "max_time": round(8.0 * size, 1), "seed": seed},
+        "metadata": {"generator": kind, "seed": seed, **extra},
+    })
+
+
+def has_path(scenario: Scenario) -> bool:
+    """True if A* finds a path between start and goal on the rasterised true map."""
+    from planner.planners.astar import astar
+    from planner.planners.geometric import nearest_free
+    from planner.sim import World
+
+    w = World.build(scenario)
+    occ = w.raster.occ
+    a = nearest_free(occ, w.grid, scenario.start.x, scenario.start.y)
+    b = nearest_free(occ, w.grid, scenario.goal.x, scenario.goal.y)
+    return a is not None and b is not None and astar(occ, a, b) is not None
+
+
+def islands(seed: int, size: float = 60.0, resolution: float = 0.5, sensing: str = "global",
+            count: int | None = None, **_: Any) -> Scenario:
+    """Cluttered islands: random circles and convex polygons of 1.5-5 m radius, kept
+    4 m clear of the start (lower left) and goal (upper right)."""
+    rng = np.random.default_rng([seed, 1])
+    start, goal = (0.08 * size, 0.08 * size), (0.92 * size, 0.92 * size)
+    n = count if count is not None else int(round(0.006 * size * size))
+    for attempt in range(MAX_ATTEMPTS):
+        obstacles = []
+        while len(obstacles) < n:
+            c = rng.uniform(0.05 * size, 0.95 * size, 2)
+            r = float(rng.uniform(1.5, 5.0))
+            if min(math.dist(c, start), math.dist(c, goal)) < r + 4.0:
+                continue
+            if rng.random() < 0.5:
+                obstacles.append({"kind": "circle", "center": [round(c[0], 3), round(c[1], 3)],
+                                  "radius": round(r, 3)})
+            else:
+                k = int(rng.integers(5, 9))
+                ang = np.sort(rng.uniform(0, 2 * math.pi, k))
+                rad = r * rng.uniform(0.6, 1.0, k)
+                pts = [[round(c[0] + a * math.cos(t), 3), round(c[1] + a * math.sin(t), 3)]
+                       for t, a in zip(ang, rad, strict=True)]
+                obstacles.append({"kind": "polygon", "points": pts})
+        sc = _base("islands", seed, size, resolution, sensing, start, goal, obstacles,
+                   {"count": n, "attempt": attempt})
+        if has_path(sc):
+            return sc
+    raise GenerateError(f"islands: no solvable world in {MAX_ATTEMPTS} attempts")
+
+
+def channels(seed: int, size: float = 60.0, resolution: float = 0.5, sensing: str = "global",
+             gap: float = 3.0, walls: int | None = None, thickness: float = 1.5,
+             **_: Any) -> Scenario:
+    """Walls across the map, each with one gap `gap` metres wide at a random place."""
+    if not 0 < gap < size / 2:
+        raise GenerateError(f"--gap: must be in (0, {size / 2}) m, got {gap}")
+    rng = np.random.default_rng([seed, 2])
+    n = walls if walls is not None else max(1, int(size // 20))
+    start, goal = (0.5 * size, 0.05 * size), (0.5 * size, 0.95 * size)
+    for attempt in range(MAX_ATTEMPTS):
+        obstacles = []
+        for k in range(n):
+            y = (k + 1) * size / (n + 1)
+            x0 = float(rng.uniform(0.1 * size, 0.9 * size - gap))
+            for a, b in ((0.0, x0), (x0 + gap, size)):
+                if b - a > 0.1:
+                    obstacles.append({"kind": "polygon", "points": [
+                        [round(a, 3), round(y, 3)], [round(b, 3), round(y, 3)],
+                        [round(b, 3), round(y + thickness, 3)],
+                        [round(a, 3), round(y + thickness, 3)]]})
+        sc = _base("channels", seed, size, resolution, sensing, start, goal, obstacles,
+                   {"gap": gap, "walls": n, "attempt": attempt})
+        if has_path(sc):
+            return sc
+    raise GenerateError(f"channels: no path through {gap} m gaps at resolution {resolution}")
+
+
+def maze(seed: int, size: float = 60.0, resolution: float = 0.5, sensing: str = "global",
+         rooms: int = 7, **_: Any) -> Scenario:
+    """A perfect maze (depth-first backtracker) of rooms x rooms, walls as a raster of
+    (2 rooms + 1) blocks: corridors and walls are both size / (2 rooms + 1) wide."""
+    if not 2 <= rooms <= 60:
+        raise GenerateError(f"--rooms: must be in [2, 60], got {rooms}")
+    rng = np.random.default_rng([seed, 3])
+    n = 2 * rooms + 1
+    cell = size / n
+    grid = np.ones((n, n), bool)  # True = wall, [row from the bottom, column]
+    grid[1, 1] = False
+    stack, seen = [(0, 0)], {(0, 0)}
+    while stack:
+        i, j = stack[-1]
+        nb = [(i + di, j + dj) for di, dj in ((0, 1), (1, 0), (0, -1), (-1, 0))
+              if 0 <= i + di < rooms and 0 <= j + dj < rooms and (i + di, j + dj) not in seen]
+        if not nb:
+            stack.pop()
+            continue
+        a, b = nb[int(rng.integers(len(nb)))]
+        grid[2 * a + 1, 2 * b + 1] = False
+        grid[i + a + 1, j + b + 1] = False
+        seen.add((a, b))
+        stack.append((a, b))
+    rows = ["".join("#" if v else "." for v in row) for row in grid[::-1]]
+    start = (1.5 * cell, 1.5 * cell)
+    goal = (size - 1.5 * cell, size - 1.5 * cell)
+    sc = _base("maze", seed, size, resolution, sensing, start, goal,
+               [{"kind": "raster", "origin": [0.0, 0.0], "cell": round(cell, 9), "rows": rows}],
+               {"rooms": rooms})
+    if not has_path(sc):  # a corridor narrower than the grid can resolve
+        raise GenerateError(f"maze: corridors of {cell:.2f} m do not resolve at "
+                            f"resolution {resolution}")
+    return sc
+
+
+GENERATORS: dict[str, Callable[..., Scenario]] = {
+    "islands": islands, "channels": channels, "maze": maze,
+}
+
+
+def generate(kind: str, seed: int, **options: Any) -> Scenario:
+    if kind not in GENERATORS:
+        raise GenerateError(f"KIND: unknown generator '{kind}' (available: {', '.join(KINDS)})")
+    options = {k: v for k, v in options.items() if v is not None}
+    for k in ("size", "resolution", "gap"):
+        if k in options and not options[k] > 0:
+            raise GenerateError(f"--{k}: must be > 0, got {options[k]}")
+    if options.get("resolution", 0.5) > options.get("size", 60.0) / 8:
+        raise GenerateError("--resolution: must be at most size / 8")
+    return GENERATORS[kind](seed, **options)
