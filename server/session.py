@@ -140,6 +140,7 @@ class Session:
         self.last_active = time.monotonic()
         self.closed = False
         self._pace: tuple[float, float] | None = None  # (wall, sim t) anchor while playing
+        self.last_step_wall = time.perf_counter()  # when the last planner step ended
         self._listeners: list[Callable[[str], None]] = []
         self._thread: threading.Thread | None = None
         self._rebuild_runs()
@@ -498,6 +499,7 @@ class Session:
                 continue
             any_ran = True
             self.steps_taken += 1
+            self.last_step_wall = time.perf_counter()
             run.record(rec)
             if i == 0 and run.sim.done:
                 self._finish(run)
@@ -568,6 +570,8 @@ class Session:
                     "trail_len": len(run.sim.trajectory.x),
                 })
             return {"runs": runs, "t": self.main.sim.t, "playing": self.playing,
+                    "speed": self.speed, "since_step": time.perf_counter() - self.last_step_wall,
+                    "planner_dt": float(getattr(self.main.sim, "planner_dt", 0.1)),
                     "world_version": self.world_version, "run_version": self.run_version,
                     "steps": self.steps_taken, "message": self.message}
 

@@ -93,6 +93,22 @@ def live_router(live: Live) -> APIRouter:
         """Where the live view listens."""
         return {"viser_port": live.server.port if live.server else live.viser_port}
 
+    @router.get("/live/stats")
+    def stats() -> dict[str, Any]:
+        """Frames sent to the browsers so far and this process's memory (benchmarks)."""
+        rss = 0.0
+        try:
+            with open("/proc/self/status") as f:
+                for line in f:
+                    if line.startswith("VmRSS:"):
+                        rss = int(line.split()[1]) / 1024.0
+        except OSError:
+            pass
+        views = live.server.views if live.server else {}
+        return {"views": len(views), "sessions": len(live.manager.list()) if live.manager
+                else 0, "frames_sent": live.server.frames_sent() if live.server else 0,
+                "rss_mb": rss}
+
     def _manager() -> SessionManager:
         if live.manager is None:
             raise HTTPException(503, "the live view is not running")

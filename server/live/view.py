@@ -424,6 +424,7 @@ class ClientView:
             self._cand_key = None
             if self.show_candidates:
                 sub(s.pause)
+            sub(self._set_camera)
 
         for cb in (self.pred_cb, self.sonar_cb, self.trail_cb):
             cb.on_update(self._visibility_changed)
@@ -545,6 +546,11 @@ class ClientView:
         cx, cy = m.width / 2, m.height / 2
         fov = math.radians(16)
         span = max(m.height, m.width / 1.25) * 1.06
+        if self.show_candidates:  # the inside-one-step view zooms onto the vehicle
+            st = self.session.main.sim.state
+            p = getattr(self.session.main.sim.planner, "params", None)
+            reach = getattr(p, "horizon", 20) * getattr(p, "dt", 0.1) * getattr(p, "u_max", 2)
+            cx, cy, span = st.x, st.y, max(3.0 * reach, 8.0)
         dist = span / (2 * math.tan(fov / 2))
         return np.array([cx, cy - 0.1, dist]), np.array([cx, cy, 0.0])
 
@@ -862,7 +868,10 @@ class ClientView:
                         last_trail = [-1] * len(fr["runs"])
                         last_steps = -1
                         sent = True
-                    if fr["steps"] != last_steps:
+                    # while playing, poses between planner steps are extrapolated along
+                    # the heading (display only), so motion is smooth at real time
+                    if fr["steps"] != last_steps or (fr["playing"] and
+                                                     math.isfinite(fr["speed"])):
                         self._update_runs(fr)
                         sent = True
                     if tick % 5 == 0 and self.trail_cb.value:
@@ -919,17 +928,24 @@ class ClientView:
         self._seen = None
 
     def _update_runs(self, fr: dict[str, Any]) -> None:
+        ahead = 0.0
+        if fr["playing"] and math.isfinite(fr["speed"]):
+            ahead = min(fr["since_step"] * fr["speed"], fr["planner_dt"])
         for j, r in enumerate(fr["runs"]):
             if j >= len(self._runs):
                 break
             h = self._runs[j]
-            h["veh"].position = (r["x"], r["y"], 0.0)
+            d = ahead * r["u"] if r["status"] == "running" else 0.0
+            h["veh"].position = (r["x"] + d * math.cos(r["heading"]),
+                                 r["y"] + d * math.sin(r["heading"]), 0.0)
             h["veh"].wxyz = render.yaw_wxyz(r["heading"])
             if r["predicted"] is not None:
                 h["pred"].points = render.polyline_segments(r["predicted"], Z_MARK)
         main = fr["runs"][0]
-        self.sonar.position = (main["x"], main["y"], 0.0)
-        t = fr["t"]
+        d = ahead * main["u"] if main["status"] == "running" else 0.0
+        self.sonar.position = (main["x"] + d * math.cos(main["heading"]),
+                               main["y"] + d * math.sin(main["heading"]), 0.0)
+        t = fr["t"] + (ahead if main["status"] == "running" else 0.0)
         for handle, (vx, vy) in self._movers.values():
             handle.position = (vx * t, vy * t, 0.0)
 

@@ -154,7 +154,7 @@ class Live:
 
     def select(self, label, option):
         self.page.get_by_role("combobox", name=label).click()
-        self.page.get_by_role("option", name=option).click()
+        self.page.get_by_role("option", name=option, exact=True).click()
 
     def poll(self, fn, timeout=20.0, what="condition"):
         deadline = time.time() + timeout

@@ -1,0 +1,105 @@
+"""Screenshots of the main states: editing, running with the field, compare mode and the
+inside-one-step view, each checked in pixels. With AUV_DOCS_SCREENSHOTS=1 they are also
+written to docs/screenshots/ (the user guide's pictures)."""
+
+from __future__ import annotations
+
+import os
+import shutil
+
+import numpy as np
+
+from tests.browser.conftest import ROOT, SHOTS
+
+
+def _dismiss(live):
+    for btn in live.page.locator(".mantine-Notification-closeButton").all():
+        try:
+            btn.click(timeout=1000)
+        except Exception:
+            pass
+
+
+def _keep(live, name):
+    _dismiss(live)
+    live.page.wait_for_timeout(300)
+    live.shot(name)
+    if os.environ.get("AUV_DOCS_SCREENSHOTS") == "1":
+        dest = ROOT / "docs" / "screenshots"
+        dest.mkdir(parents=True, exist_ok=True)
+        shutil.copy(SHOTS / f"{name}.png", dest / f"{name}.png")
+
+
+def _count(img, rgb, tol=40):
+    return int((np.abs(img.astype(int) - np.array(rgb)).sum(axis=2) < tol).sum())
+
+
+def test_editing_state(live):
+    live.open()
+    live.select("Tool", "Polygon")
+    for x, y in [(60, 20), (75, 22), (72, 35), (66, 27), (58, 33)]:
+        live.page.mouse.click(*live.to_px(x, y))
+        live.page.wait_for_timeout(120)
+    live.page.get_by_role("button", name="Close polygon").click()
+    live.poll(lambda: live.scenario()["obstacles"][-1]["kind"] == "polygon", what="polygon")
+    live.select("Tool", "Polygon")
+    for x, y in [(20, 60), (30, 62), (28, 70)]:  # a polygon in progress
+        live.page.mouse.click(*live.to_px(x, y))
+        live.page.wait_for_timeout(120)
+    live.page.wait_for_timeout(600)
+    _keep(live, "editing")
+
+
+def test_running_with_the_field(live):
+    live.open()
+    live.tab("Run")
+    live.select("Speed", "5x")
+    live.page.get_by_role("button", name="Play").click()
+    live.poll(lambda: live.state()["readouts"]["t"] > 25.0, timeout=40, what="25 s of run")
+    live.page.get_by_role("button", name="Pause").click()
+    live.page.wait_for_timeout(800)
+    img = live.pixels()
+    assert _count(img, (253, 231, 37), 60) > 500  # viridis yellow: the barrier field layer
+    _keep(live, "running-field")
+
+
+def test_compare_mode(live):
+    live.open()
+    live.tab("Compare")
+    from planner.planners.base import available
+
+    names = available()
+    extra = [n for n in ("mpc-apfcbf", "mpc-dc") if n in names] or \
+        [n for n in names if n != "mpc-fmcbf"][:1]
+    for name in extra:
+        live.page.get_by_label(name, exact=True).check()
+    live.page.get_by_role("button", name="Apply (restarts the runs)").click()
+    live.tab("View")
+    live.select("Field layer", "none")
+    live.tab("Run")
+    live.select("Speed", "10x")
+    live.page.get_by_role("button", name="Play").click()
+    live.poll(lambda: live.state()["readouts"]["t"] > 30.0, timeout=40, what="30 s of run")
+    live.page.get_by_role("button", name="Pause").click()
+    live.tab("Compare")
+    live.page.wait_for_timeout(1500)
+    assert "planner" in live.page.inner_text("body")
+    _keep(live, "compare")
+
+
+def test_inside_one_step(live):
+    live.open()
+    live.tab("Run")
+    live.select("Speed", "5x")
+    live.page.get_by_role("button", name="Play").click()
+    live.poll(lambda: live.state()["readouts"]["t"] > 12.0, timeout=40, what="12 s of run")
+    live.page.get_by_role("button", name="Pause").click()
+    live.page.get_by_label("Show candidate rollouts").check()
+    live.poll(lambda: "candidate (u, r) rollouts" in live.page.inner_text("body"),
+              what="the candidates' summary")
+    live.page.wait_for_timeout(1000)
+    img = live.pixels()
+    box = live.canvas_box()
+    map_area = img[:, : int(box["x"] + box["width"])]  # the camera is zoomed on the vehicle
+    assert _count(map_area, (40, 200, 60), 50) + _count(map_area, (230, 30, 30), 50) > 200
+    _keep(live, "inside-one-step")
