@@ -149,6 +149,7 @@ class Simulation:
         overrides.update(params or {})
         self.params = overrides
         self.planner = self._make_planner()
+        self._field_planner = None  # fields shown for planners that have none
         self.sim_dt = scenario.simulation.dt
         self.sonar = self._make_sonar()
         self.dyn = Dynamics()
@@ -200,6 +201,7 @@ class Simulation:
         self.scenario = scenario
         self.world = World.build(scenario)
         self.planner = self._make_planner()
+        self._field_planner = None
         self.sonar = self._make_sonar()
         if known.shape == self.world.raster.occ.shape and scenario.sensing.mode == "local":
             self.sonar.reveal(known & self.world.raster.occ)
@@ -300,12 +302,13 @@ class Simulation:
         t = self.t if t is None else t
         pl = self.planner
         if getattr(pl, "barrier", None) is None or getattr(pl, "arrival", None) is None:
-            if not hasattr(pl, "update_fields"):
+            if not hasattr(pl, "update_fields"):  # a geometric planner: show MPC-FMCBF's
                 from planner.planners.mpc import FMCBFPlanner, MPCParams
 
-                pl = FMCBFPlanner(MPCParams(), pl.world)
+                if self._field_planner is None:
+                    self._field_planner = FMCBFPlanner(MPCParams(), pl.world)
+                pl = self._field_planner
             s = self.state
-            self.sonar.scan(s.x, s.y, self.t)
             pl.update_fields(Observation(self.t, s.x, s.y, s.psi, s.u, s.r, self.sonar.known,
                                          list(self.sonar.tracked)))
         g = self.world.grid

@@ -159,3 +159,17 @@ def test_bundled_movers_would_hit_a_vehicle_that_ignored_them(bundled_runs):
                         - o.radius).min()
             assert gap(blind) < 0  # the route it takes without them runs into each one
             assert gap(seen) > 0.5  # avoided with room to spare
+
+
+def test_field_snapshot_has_no_side_effect_on_the_run():
+    sc = load_scenario("moving-obstacles")
+    a, b = Simulation(sc), Simulation(sc)
+    for _ in range(12):
+        a.step()
+        b.step()
+        snap = b.field_snapshot()  # the live view asks for fields between steps
+    assert snap.barrier.shape == snap.arrival_time.shape == b.world.grid.shape
+    assert snap.barrier.min() < 0 < snap.barrier.max() <= 1
+    a.run()
+    b.run()
+    assert a.trajectory.to_dict() == b.trajectory.to_dict()
