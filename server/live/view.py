@@ -502,7 +502,14 @@ class ClientView:
 
     def _status_text(self) -> str:
         s = self.session
-        msg = s.message or ("Running." if s.playing else "Paused. Draw, then press Play.")
+        if s.message:
+            msg = s.message
+        elif s.playing:
+            msg = "Running."
+        elif s.main.sim.k > 0:
+            msg = f"Paused at t = {s.main.sim.t:.1f} s: Play or Step to go on, Reset to restart."
+        else:
+            msg = "Paused. Draw, then press Play."
         return f"**{s.scenario.name}** · session `{s.id}` · {msg}"
 
     def _readout_text(self) -> str:
