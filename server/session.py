@@ -609,6 +609,12 @@ class Session:
             return (list(r.hist_t), list(r.hist_speed), list(r.hist_h),
                     list(r.hist_clearance))
 
+    def job_request(self) -> dict[str, Any]:
+        """The body of `POST /api/jobs` that runs this world with this session's planners."""
+        with self._lock:
+            planners = list(dict.fromkeys(r.planner for r in self.runs))
+            return {"scenario": self.scenario.model_dump(mode="json"), "planners": planners}
+
     def metrics_table(self) -> list[dict[str, Any]]:
         """One row of metrics per run (the compare table)."""
         rows = []

@@ -483,9 +483,7 @@ class ClientView:
     def _send_to_rest(self) -> None:
         import httpx
 
-        s = self.session
-        body = {"scenario": s.scenario.model_dump(mode="json"),
-                "planners": [r.planner for r in s.runs]}
+        body = self.session.job_request()
         try:
             resp = httpx.post(f"{self.live.rest_url}/api/jobs", json=body, timeout=10.0)
         except httpx.HTTPError as exc:

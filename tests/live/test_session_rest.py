@@ -1,0 +1,30 @@
+"""The live view's "send to the REST API as a batch job": the body a session builds is
+accepted by the job API and runs the same world with the session's planners."""
+
+from __future__ import annotations
+
+from fastapi.testclient import TestClient
+
+from planner.scenario import parse_scenario
+from server.app import create_app
+from server.session import Session
+from tests.api.conftest import test_settings, tiny, wait_job
+
+
+def test_a_session_world_runs_as_a_rest_job(tmp_path):
+    session = Session(parse_scenario(tiny()))
+    try:
+        session.set_compare(["mpc-dc"])
+        body = session.job_request()
+        assert body["planners"] == ["mpc-fmcbf", "mpc-dc"]
+        with TestClient(create_app(test_settings(tmp_path))) as client:
+            resp = client.post("/api/jobs", json=body)
+            assert resp.status_code == 202, resp.text
+            job = wait_job(client, resp.json()["id"])
+            assert job["status"] == "succeeded", job
+            results = client.get(f"/api/jobs/{job['id']}/results").json()
+            rows = results["runs"]
+            assert sorted(r["planner"] for r in rows) == ["mpc-dc", "mpc-fmcbf"]
+            assert all(r["metrics"]["reached"] for r in rows)
+    finally:
+        session.close()
