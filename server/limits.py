@@ -61,6 +61,12 @@ def size_errors(sc: Scenario, settings: Settings, prefix: str = "", *,
             field=join_field(prefix, "simulation.max_time"),
             message=f"{sc.simulation.max_time:g} s of simulated time, more than the limit "
                     f"{time_cap:g} s (AUV_MAX_SIM_TIME)"))
+    steps = sc.simulation.max_time / sc.simulation.dt
+    if steps > settings.max_sim_steps:
+        errs.append(FieldError(
+            field=join_field(prefix, "simulation.dt"),
+            message=f"max_time / dt = {steps:.3g} dynamics steps, more than the limit "
+                    f"{settings.max_sim_steps} (AUV_MAX_SIM_STEPS); use a larger dt"))
     return errs
 
 

@@ -159,6 +159,21 @@ def install_handlers(app: FastAPI) -> None:
         return problem_response(request, exc.status_code, detail, errors,
                                 headers=getattr(exc, "headers", None))
 
+    try:
+        from shapely.errors import GEOSException
+    except ImportError:  # pragma: no cover
+        GEOSException = None  # noqa: N806
+
+    if GEOSException is not None:
+        # The library lets GEOS errors on absurd coordinates escape its validation (see
+        # docs/api.md, "Known library issues"); they are bad input, not a server fault.
+        @app.exception_handler(GEOSException)
+        async def _geometry(request: Request, exc: Exception):
+            msg = (f"the obstacle geometry cannot be built ({exc}); coordinates and radii must "
+                   "be finite and of a sensible size")
+            return problem_response(request, 422, f"obstacles: {msg}",
+                                    [FieldError(field="obstacles", message=msg)])
+
     @app.exception_handler(Exception)
     async def _crash(request: Request, exc: Exception):
         log.exception("unhandled error on %s %s", request.method, request.url.path)

@@ -41,6 +41,8 @@ class Settings(BaseSettings):
                               description="Polygon vertices plus raster cells per scenario.")
     max_planners: int = Field(8, ge=1, description="Distinct planners in one job.")
     max_runs_per_job: int = Field(1000, ge=1, description="Runs in one job.")
+    max_sim_steps: int = Field(2_000_000, ge=1, description="simulation.max_time / "
+                               "simulation.dt of any run (dynamics steps).")
     max_sim_time: float = Field(3600.0, gt=0, description="simulation.max_time of a job run, s.")
 
     plan_max_sim_time: float = Field(600.0, gt=0,

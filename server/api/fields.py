@@ -16,12 +16,12 @@ from planner.planners.base import ParamError
 from planner.scenario import Scenario
 from server.bundled import UnknownScenario, bundled
 from server.deps import SettingsDep
-from server.limits import check_planner, grid_cells, param_error
+from server.limits import check_planner, grid_cells, param_error, size_errors
 from server.models import ArrayPublic, FieldsPublic, FieldsRequest, GridPublic
 from server.problems import FieldError, ProblemError, responses
 from server.worker import field_arrays
 
-router = APIRouter(prefix="/api/fields", tags=["fields"])
+router = APIRouter(prefix="/api/fields", tags=["fields"], responses=responses(422))
 
 Format = Literal["json", "png"]
 FieldName = Literal["arrival_time", "barrier", "known"]
@@ -70,6 +70,11 @@ async def _answer(request: Request, sc: Scenario, settings, t: float | None, fmt
                "(AUV_FIELDS_MAX_GRID_CELLS); use a coarser resolution")
         raise ProblemError(413, f"map.resolution: {msg}",
                            [FieldError(field="map.resolution", message=msg)])
+    # no run here: simulated time does not matter, only the size of the world
+    errors = [e for e in size_errors(sc, settings, max_cells=settings.fields_max_grid_cells)
+              if not e.field.startswith("simulation.")]
+    if errors:
+        raise ProblemError(422, f"{errors[0].field}: {errors[0].message}", errors)
     try:
         check_planner(sc.planner.name, dict(sc.planner.params))
     except ParamError as exc:
@@ -77,7 +82,11 @@ async def _answer(request: Request, sc: Scenario, settings, t: float | None, fmt
         raise ProblemError(422, f"{fe.field}: {fe.message}", [fe]) from None
     payload = {"scenario": sc.model_dump(mode="json"), "t": t}
     # FMM is C code: a worker thread keeps the event loop free while it runs.
-    f = await anyio.to_thread.run_sync(field_arrays, payload)
+    try:
+        f = await anyio.to_thread.run_sync(field_arrays, payload)
+    except (ValueError, ArithmeticError) as exc:  # e.g. a degenerate map (see docs/api.md)
+        msg = f"the fields cannot be computed for this scenario: {type(exc).__name__}: {exc}"
+        raise ProblemError(422, msg, [FieldError(field="(scenario)", message=msg)]) from None
     if fmt == "png" or "image/png" in request.headers.get("accept", "").split(",")[0]:
         png = await anyio.to_thread.run_sync(_png, sc.name, sc, f, which)
         return Response(png, media_type="image/png")
@@ -107,7 +116,7 @@ async def get_fields(
     return await _answer(request, sc, settings, t, format, field)
 
 
-@router.post("", response_model=FieldsPublic, responses={**_PNG, **responses(413, 422)},
+@router.post("", response_model=FieldsPublic, responses={**_PNG, **responses(400, 413, 422)},
              summary="Fields of a scenario sent in the body")
 async def post_fields(
     request: Request, settings: SettingsDep, body: Annotated[FieldsRequest, Body()],

@@ -26,7 +26,7 @@ from server.models import (
 from server.problems import FieldError, ProblemError, responses
 from server.store import TERMINAL, JobConflict, JobNotFound, Store
 
-router = APIRouter(prefix="/api/jobs", tags=["jobs"])
+router = APIRouter(prefix="/api/jobs", tags=["jobs"], responses=responses(422))
 
 JobId = Annotated[str, Path(max_length=64, description="The id POST /api/jobs answered.")]
 _CSV = {200: {"content": {"text/csv": {}},
@@ -63,7 +63,7 @@ def job_public(job: dict[str, Any], store: Store | None = None) -> JobPublic:
 
 
 @router.post("", status_code=202, response_model=JobPublic,
-             responses=responses(409, 413, 422),
+             responses=responses(400, 409, 413, 422),
              summary="Submit a job: a sweep or a list of runs; answers 202 at once")
 def create_job(
     body: Annotated[JobCreate, Body()], response: Response, store: StoreDep,

@@ -16,7 +16,7 @@ from server.models import PlanPublic
 from server.problems import FieldError, ProblemError, responses
 from server.worker import execute_run
 
-router = APIRouter(prefix="/api", tags=["plan"])
+router = APIRouter(prefix="/api", tags=["plan"], responses=responses(422))
 
 EXAMPLE = {
     "format": 1, "name": "tiny",
@@ -43,7 +43,7 @@ def sync_errors(sc: Scenario, settings) -> list[FieldError]:
     return errs
 
 
-@router.post("/plan", response_model=PlanPublic, responses=responses(413, 422, 500, 503, 504),
+@router.post("/plan", response_model=PlanPublic, responses=responses(400, 413, 422, 500, 503, 504),
              summary="Run one scenario now and return its metrics and trajectory")
 async def plan(scenario: Annotated[Scenario, Body(examples=[EXAMPLE])],
                settings: SettingsDep, runner: RunnerDep) -> PlanPublic:

@@ -15,7 +15,7 @@ from server.limits import check_planner, grid_cells, param_error, size_errors
 from server.models import MapPublic, ScenarioList, ScenarioSummary, ValidationPublic
 from server.problems import FieldError, ProblemError, responses, split_error
 
-router = APIRouter(prefix="/api/scenarios", tags=["scenarios"])
+router = APIRouter(prefix="/api/scenarios", tags=["scenarios"], responses=responses(422))
 
 
 def summary(name: str, sc: Scenario) -> ScenarioSummary:
@@ -42,7 +42,7 @@ def get_scenario(name: Annotated[str, Path(max_length=200)]) -> Scenario:
             from None
 
 
-@router.post("/validate", response_model=ValidationPublic, responses=responses(413, 422),
+@router.post("/validate", response_model=ValidationPublic, responses=responses(400, 413, 422),
              summary="Check a scenario against the file contract and the server's limits")
 def validate(settings: SettingsDep,
              scenario: Annotated[Any, Body(description="Any JSON value; a scenario object "
@@ -54,6 +54,9 @@ def validate(settings: SettingsDep,
         sc = parse_scenario(scenario)
     except ScenarioError as exc:
         return ValidationPublic(valid=False, errors=[split_error(e) for e in exc.errors])
+    except Exception as exc:  # the library's geometry can fail on absurd numbers
+        return ValidationPublic(valid=False, errors=[FieldError(
+            field="obstacles", message=f"the obstacle geometry cannot be built: {exc}")])
     errors = size_errors(sc, settings)
     try:
         check_planner(sc.planner.name, dict(sc.planner.params))
