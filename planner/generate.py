@@ -14,6 +14,7 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+from shapely.geometry import Polygon
 
 from planner.scenario import Scenario, parse_scenario
 
@@ -58,8 +59,8 @@ def has_path(scenario: Scenario) -> bool:
 
 def islands(seed: int, size: float = 60.0, resolution: float = 0.5, sensing: str = "global",
             count: int | None = None, **_: Any) -> Scenario:
-    """Cluttered islands: random circles and convex polygons of 1.5-5 m radius, kept
-    4 m clear of the start (lower left) and goal (upper right)."""
+    """Cluttered islands: random circles and convex polygons (hulls of 5-8 points) of
+    1.5-5 m radius, kept 4 m clear of the start (lower left) and goal (upper right)."""
     rng = np.random.default_rng([seed, 1])
     start, goal = (0.08 * size, 0.08 * size), (0.92 * size, 0.92 * size)
     n = count if count is not None else int(round(0.006 * size * size))
@@ -77,8 +78,12 @@ def islands(seed: int, size: float = 60.0, resolution: float = 0.5, sensing: str
                 k = int(rng.integers(5, 9))
                 ang = np.sort(rng.uniform(0, 2 * math.pi, k))
                 rad = r * rng.uniform(0.6, 1.0, k)
-                pts = [[round(c[0] + a * math.cos(t), 3), round(c[1] + a * math.sin(t), 3)]
+                raw = [(c[0] + a * math.cos(t), c[1] + a * math.sin(t))
                        for t, a in zip(ang, rad, strict=True)]
+                hull = Polygon(raw).convex_hull  # convex, so always a simple polygon
+                pts = [[round(x, 3), round(y, 3)] for x, y in hull.exterior.coords[:-1]]
+                if len(pts) < 3 or not Polygon(pts).is_valid or Polygon(pts).area < 0.5:
+                    continue
                 obstacles.append({"kind": "polygon", "points": pts})
         sc = _base("islands", seed, size, resolution, sensing, start, goal, obstacles,
                    {"count": n, "attempt": attempt})

@@ -90,12 +90,22 @@ def _convergence() -> dict[str, Any]:
             "tc_increases": int((np.diff(tc) >= 0).sum()), "steps": len(tc), "sim": sim}
 
 
+def _d_clip(scenario) -> float:
+    """The FMM barrier's band (m) with the whole map known."""
+    from planner.fields.barrier import fmm_static_barrier
+    from planner.grid import seed_phi
+    from planner.sim import World
+
+    w = World.build(scenario)
+    phi = seed_phi(w.raster.occ, w.raster.sd, w.grid.res)
+    return fmm_static_barrier(phi, w.grid).d_clip
+
+
 def reproduce(out: Path, workers: int = 2, seeds: list[int] | None = None,
               show_progress: bool = False) -> Path:
     """Run everything and write out/report.md (+ PNGs, results.json)."""
     from planner.compare_plot import overlay_figure, sweep_figure
     from planner.generate import generate
-    from planner.plot import run_figure
 
     out.mkdir(parents=True, exist_ok=True)
     seeds = list(range(50)) if seeds is None else seeds
@@ -131,6 +141,9 @@ def reproduce(out: Path, workers: int = 2, seeds: list[int] | None = None,
                            {"scenario_key": k}) for k, s in
                     (("narrow-waterway", narrow), ("moving-obstacles", moving))])
     conv = _convergence()
+    bands = {k: _d_clip(sc) for k, sc in (("coastal", coastal), ("narrow-waterway", narrow),
+                                         ("moving-obstacles", moving))}
+    gen_bands = {k: _d_clip(generate(k, 0)) for k in ("islands", "channels", "maze")}
     overlay_figure(coastal, rows_coast, out / "coastal.png", "coastal (global): all six "
                    "planners", DPI)
     overlay_figure(narrow, rows_narrow, out / "narrow-waterway.png",
@@ -139,7 +152,10 @@ def reproduce(out: Path, workers: int = 2, seeds: list[int] | None = None,
                    "moving obstacles (local sonar)", DPI)
     sweep_figure(rows_gamma, ["gamma"], out / "gamma-sweep.png",
                  "narrow waterway: MPC-FMCBF, gamma sweep", DPI)
-    run_figure(conv["sim"], out / "convergence.png")
+    tr = conv["sim"].trajectory
+    overlay_figure(load_scenario("convergence"),
+                   [{**conv["metrics"], "trajectory": {"x": tr.x, "y": tr.y, "t": tr.t}}],
+                   out / "convergence.png", "convergence (no obstacles): MPC-FMCBF", DPI)
 
     # -- statistics over generated worlds ------------------------------------------------
     stat_planners = ("mpc-fmcbf", "mpc-apfcbf", "mpc-dc")
@@ -251,41 +267,56 @@ def reproduce(out: Path, workers: int = 2, seeds: list[int] | None = None,
     failed = {tag for _, ok, tag in checks if not ok}
     ab = {r["scenario_key"]: r for r in ablation}
     if "apf" in failed:
-        L += ["**MPC-APFCBF keeps at least as much clearance as MPC-FMCBF.** With a "
-              "discrete CBF, `h(x+) >= (1 - gamma) h(x)`, a barrier linear in the "
-              "distance d inside its band (the FMM barrier, `h = d / d_clip`) constrains "
-              "`d+ >= (1 - gamma) d` whatever `d_clip` is: the band's width only decides "
-              "*where* the constraint starts, not how close it lets the vehicle come. The "
-              "FMM band here is wide (d_clip 7.7 m on the coastal map, 10-22 m in the "
-              "sonar scenarios), yet near a wall both barriers allow the same geometric "
-              "approach rate, and Khatib's repulsion, `h ~ (d / rho0)^2` near the "
-              "boundary, allows only `d+ >= sqrt(1 - gamma) d`, half the rate: it is the "
-              "*more* conservative barrier close to walls. The ablation "
-              "(MPC-APFCBF with `profile=linear`, i.e. the FMM barrier's shape with a "
-              "2.5 m band) supports this: min clearance "
-              + ", ".join(f"{k} {_f(v['min_clearance'])} m" for k, v in ab.items())
-              + " against MPC-FMCBF's "
-              + ", ".join(f"{k} {_f(_by(rows)['mpc-fmcbf']['min_clearance'])} m"
-                          for k, rows in (("narrow-waterway", rows_narrow),
-                                          ("moving-obstacles", rows_moving)))
-              + ". The paper's figures (0.20 m for APF) point to a different APF barrier "
-              "or solver; the paper does not define its APF barrier, so this project keeps "
-              "the textbook repulsion and reports the result.", ""]
+        ab_n, ab_m = _clr(ab["narrow-waterway"]), _clr(ab["moving-obstacles"])
+        f_n, f_m = _clr(n["mpc-fmcbf"]), _clr(m["mpc-fmcbf"])
+        L += ["**MPC-APFCBF keeps at least as much clearance as MPC-FMCBF** (wherever the "
+              "table above says no). With a discrete CBF, `h(x+) >= (1 - gamma) h(x)`, a "
+              "barrier linear in the distance d inside its band (the FMM barrier, "
+              "`h = d / d_clip`) constrains `d+ >= (1 - gamma) d` whatever `d_clip` is: the "
+              "band's width decides *where* the constraint starts, not how close it lets "
+              "the vehicle come. Khatib's repulsion, `h ~ (d / rho0)^2` near the boundary, "
+              "allows only `d+ >= sqrt(1 - gamma) d`, about half the approach rate: close "
+              "to walls it is the *more* conservative barrier, and the minimum clearance "
+              "is made close to walls. The bands themselves: d_clip = alpha_clip max(d) = "
+              + ", ".join(f"{v:.1f} m on {k}" for k, v in bands.items())
+              + " with the whole map known (larger while the sonar has seen little), "
+              + ", ".join(f"{v:.1f} m on generated {k} seed 0" for k, v in gen_bands.items())
+              + ", against the APF's rho0 = 2.5 m. The ablation MPC-APFCBF with "
+              "`profile=linear` (the FMM barrier's shape with a 2.5 m band) gives "
+              f"{ab_n:.2f} m on the narrow waterway and {ab_m:.2f} m with moving obstacles, "
+              f"against MPC-FMCBF's {f_n:.2f} m and {f_m:.2f} m"
+              + ("; on the narrow waterway the profile, not the band, makes the difference"
+                 if abs(ab_n - f_n) <= 0.05 else "")
+              + (". With moving obstacles the FMM barrier's velocity-adjusted band does pay"
+                 if f_m > max(ab_m, _clr(m["mpc-apfcbf"])) else "")
+              + ". The paper's 0.20 m for APF points to a different APF barrier or solver; it "
+              "does not define its APF barrier, so this project keeps the textbook "
+              "repulsion and reports what it measures.", ""]
     if "dc" in failed:
+        dc_runs = [("coastal", c["mpc-dc"]), ("narrow-waterway", n["mpc-dc"])]
+        dc_stats = {k: {x["planner"]: x for x in v}["mpc-dc"]["success"][0]
+                    for k, v in stats.items()}
         L += ["**MPC-DC against MPC-FMCBF.** Circles about clusters of detected cells "
-              "overhang the true walls (a piece of wall 4 m long becomes a circle of about "
-              "2.7 m radius), so MPC-DC sees gaps narrower than they are and, where a "
-              "circle closes a 3 m gap, stalls in front of it (timeouts); where it passes, "
-              "the overhang itself keeps it away from the true walls, which is why its "
-              "clearance can exceed MPC-FMCBF's. Its success rate is the price.", ""]
+              "overhang the true walls (a 4 m tile of a 2 m thick wall becomes a circle of "
+              "about 2.7 m radius), so MPC-DC sees passages narrower than they are. Where a "
+              "circle closes a passage it stalls in front of it: "
+              + ", ".join(f"{k} {r['status']} after {r['path_length']:.1f} m"
+                          for k, r in dc_runs)
+              + "; success over the generated worlds "
+              + ", ".join(f"{k} {100 * v:.0f} %" for k, v in dc_stats.items())
+              + ". Where it passes, the overhang itself keeps it away from the true walls, "
+              "so its clearance (which is measured only on the distance it covered) can "
+              "exceed MPC-FMCBF's; the price is success.", ""]
     if "grid" in failed:
-        L += ["**A* and FMM do not touch the coast here.** Their paths run through free "
-              "grid nodes, and on the coastal map the coast is a raster of 1 m cells on a "
-              "0.5 m grid, so a free node is at least 0.5 m from land and the paths keep "
-              "about that much (the paper's A*/FMM report 0 m). MPC-FMCBF's clearance is "
-              "set by the CBF's allowed approach rate (see above), not by the wide band, "
-              "and in the narrow passages between islands it comes closer than half a "
-              "cell.", ""]
+        L += ["**A* or FMM keeps more clearance than MPC-FMCBF on the coastal map** "
+              f"(A* {_f(c['astar']['min_clearance'])} m, FMM {_f(c['fmm']['min_clearance'])} "
+              f"m, MPC-FMCBF {_f(c['mpc-fmcbf']['min_clearance'])} m). The geometric paths "
+              "run through free grid nodes; the coast is a raster of 1 m cells on a 0.5 m "
+              "grid, so a free node is at least 0.5 m from land and a node path keeps about "
+              "that much (the paper's A*/FMM report 0 m: their paths touch the coast). "
+              "MPC-FMCBF's clearance is set by the CBF's allowed approach rate (see the "
+              "APF note), not by the band, and between the islands it comes closer than "
+              "half a cell.", ""]
     if "gamma" in failed:
         L += ["**Clearance against gamma.** The minimum clearance over a whole run is set "
               "at one or two tight spots; with local sensing a change of gamma also "

@@ -33,6 +33,7 @@ SQRT2 = math.sqrt(2.0)
 # 8-neighbourhood as (diy, dix, step length in cells)
 MOVES = ((0, 1, 1.0), (1, 0, 1.0), (0, -1, 1.0), (-1, 0, 1.0),
          (1, 1, SQRT2), (1, -1, SQRT2), (-1, 1, SQRT2), (-1, -1, SQRT2))
+PREDICTED_POINTS = 21  # path vertices reported as the decision's "predicted" poses
 
 
 @dataclass(frozen=True)
@@ -205,8 +206,9 @@ class GeometricPlanner:
         rest = self._remaining(obs.x, obs.y)
         psi = np.arctan2(np.diff(rest[:, 1]), np.diff(rest[:, 0]))
         psi = np.concatenate([psi, psi[-1:]]) if len(psi) else np.array([obs.psi])
+        ahead = np.column_stack([rest, psi])[:PREDICTED_POINTS]  # the view's horizon
         return Decision(
-            u=self.params.u_max, r=0.0, predicted=np.column_stack([rest, psi]),
+            u=self.params.u_max, r=0.0, predicted=ahead,
             solver=self.name, solver_status="ok", field_updated=updated, field_ms=field_ms,
             path=rest, extra={"replans": self.plans},
         )
