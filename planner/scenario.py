@@ -39,19 +39,27 @@ class ScenarioError(ValueError):
 
 
 class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
-Point = tuple[float, float]
+MAX_COORD = 1e6  # metres: keeps every geometry operation finite
+Coord = Annotated[float, Field(ge=-MAX_COORD, le=MAX_COORD)]
+Length = Annotated[float, Field(gt=0, le=MAX_COORD)]
+Point = tuple[Coord, Coord]
+MAX_SUBSTEPS = 10_000_000
 
 
 class MapSpec(_Model):
-    width: float = Field(gt=0, description="Extent along x in metres.")
-    height: float = Field(gt=0, description="Extent along y in metres.")
+    width: float = Field(gt=0, le=MAX_COORD, description="Extent along x in metres.")
+    height: float = Field(gt=0, le=MAX_COORD, description="Extent along y in metres.")
     resolution: float = Field(0.5, gt=0, description="Field grid cell size in metres.")
 
     @model_validator(mode="after")
     def _grid_size(self) -> MapSpec:
+        if min(self.width, self.height) < self.resolution:
+            raise ValueError(
+                f"width and height must be at least one resolution cell ({self.resolution} m)"
+            )
         cells = (self.width / self.resolution + 1) * (self.height / self.resolution + 1)
         if cells > MAX_GRID_CELLS:
             raise ValueError(
@@ -69,8 +77,8 @@ class MapSpec(_Model):
 
 
 class Start(_Model):
-    x: float
-    y: float
+    x: Coord
+    y: Coord
     heading: float = Field(0.0, description="Radians, counter-clockwise from +x.")
 
     @field_validator("heading")
@@ -82,13 +90,15 @@ class Start(_Model):
 
 
 class Goal(_Model):
-    x: float
-    y: float
-    tolerance: float = Field(1.0, gt=0, description="Radius in metres that counts as reached.")
+    x: Coord
+    y: Coord
+    tolerance: float = Field(1.0, gt=0, le=MAX_COORD,
+                             description="Radius in metres that counts as reached.")
 
 
 class _Moving(_Model):
-    velocity: tuple[float, float] | None = Field(
+    velocity: tuple[Annotated[float, Field(ge=-1e3, le=1e3)],
+                    Annotated[float, Field(ge=-1e3, le=1e3)]] | None = Field(
         None, description="Constant velocity in m/s; absent means static."
     )
 
@@ -115,13 +125,13 @@ class PolygonObstacle(_Moving):
 class CircleObstacle(_Moving):
     kind: Literal["circle"]
     center: Point
-    radius: float = Field(gt=0)
+    radius: Length
 
 
 class RasterObstacle(_Model):
     kind: Literal["raster"]
     origin: Point = (0.0, 0.0)
-    cell: float = Field(gt=0, description="Raster cell size in metres.")
+    cell: float = Field(gt=0, le=MAX_COORD, description="Raster cell size in metres.")
     rows: list[str] = Field(min_length=1, max_length=4000)
 
     @field_validator("rows")
@@ -146,10 +156,11 @@ Obstacle = Annotated[
 
 class Sensing(_Model):
     mode: Literal["global", "local"] = "global"
-    sonar_range: float = Field(30.0, gt=0, description="Sonar range in metres.")
+    sonar_range: float = Field(30.0, gt=0, le=MAX_COORD, description="Sonar range in metres.")
     sonar_period: float = Field(
         1.0,
         gt=0,
+        le=3600,
         description="Seconds between sonar scans (extension): the known map changes at most "
         "this often, which bounds field recomputation.",
     )
@@ -163,7 +174,17 @@ class PlannerSpec(_Model):
 class Simulation(_Model):
     dt: float = Field(0.01, gt=0, le=0.1, description="Dynamics and tracking step in seconds.")
     max_time: float = Field(400.0, gt=0, le=MAX_MAX_TIME, description="Simulated seconds.")
-    seed: int = 0
+    seed: int = Field(0, ge=0, le=2**32 - 1)
+
+    @model_validator(mode="after")
+    def _bounded(self) -> Simulation:
+        n = self.max_time / self.dt
+        if n > MAX_SUBSTEPS:
+            raise ValueError(
+                f"max_time / dt = {n:.3g} sub-steps exceeds {MAX_SUBSTEPS:,}; "
+                "raise dt or lower max_time"
+            )
+        return self
 
 
 class Scenario(_Model):

@@ -132,3 +132,22 @@ def test_coastal_raster_is_the_real_land_mask():
 
 def test_open_map_helper_is_valid():
     assert parse_scenario(open_map()).map.width == 40.0
+
+
+@pytest.mark.parametrize(
+    "mutate, field",
+    [
+        (lambda d: d["obstacles"][1].update(center=[float("inf"), 0]), "obstacles[1].center[0]"),
+        (lambda d: d["obstacles"][1].update(center=[1e308, 1e308], radius=1e308),
+         "obstacles[1].radius"),
+        (lambda d: d["simulation"].update(dt=5e-324), "simulation"),
+        (lambda d: d["map"].update(width=1e-9), "map"),
+        (lambda d: d["start"].update(heading=float("nan")), "start.heading"),
+    ],
+)
+def test_extreme_numbers_are_refused_not_crashed_on(mutate, field):
+    data = json.loads(json.dumps(CONTRACT_EXAMPLE))
+    mutate(data)
+    with pytest.raises(ScenarioError) as exc:
+        parse_scenario(data)
+    assert any(e.startswith(field) for e in exc.value.errors), exc.value.errors
