@@ -18,6 +18,26 @@ import time
 from planner.compare import deterministic, run_tasks, sweep_tasks
 from planner.generate import generate
 
+
+def _burn(n: int = 5_000_000) -> float:
+    t0 = time.perf_counter()
+    s = 0
+    for i in range(n):
+        s += i
+    return time.perf_counter() - t0
+
+
+def machine_parallelism() -> float:
+    """Throughput of two pure-Python CPU burners in parallel relative to one (2.0 on
+    two idle cores; less when other work shares the machine)."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    one = _burn()
+    with ProcessPoolExecutor(2) as pool:
+        two = max(pool.map(_burn, [5_000_000] * 2))
+    return 2 * one / two
+
+
 GAMMAS = [0.02, 0.035, 0.05, 0.075, 0.1, 0.125, 0.15, 0.2, 0.25, 0.3, 0.35, 0.5]
 
 
@@ -43,6 +63,8 @@ def main() -> None:
     print(f"  1 worker : {m1:6.2f} s   (runs: {', '.join(f'{t:.2f}' for t in times[1])})")
     print(f"  2 workers: {m2:6.2f} s   (runs: {', '.join(f'{t:.2f}' for t in times[2])})")
     print(f"  ratio 1/2: {m1 / m2:6.2f}x")
+    print(f"  machine check: 2 CPU burners in parallel give {machine_parallelism():.2f}x the "
+          f"throughput of 1 (load average {os.getloadavg()[0]:.2f})")
 
 
 if __name__ == "__main__":
