@@ -340,7 +340,7 @@ def add_commands(sub) -> None:
     p.add_argument("--cell", type=float, required=True, help="metres per map character")
     p.add_argument("--start", metavar="X,Y", help="start in metres (default: lower left)")
     p.add_argument("--goal", metavar="X,Y", help="goal in metres (default: upper right)")
-    p.add_argument("--resolution", type=float, help="field grid, m (default: --cell)")
+    p.add_argument("--resolution", type=float, help="field grid, m (default: --cell / 2)")
     p.add_argument("--sensing", choices=("global", "local"), default="global")
     p.add_argument("--out", metavar="FILE", help="write here (default: print)")
     p.set_defaults(func=cmd_import_map)

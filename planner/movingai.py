@@ -9,7 +9,8 @@
 Passable: `.` `G` `S`; blocked: `@` `O` `T` `W` (water is "not passable from terrain"
 in the benchmark; here it is a wall like the rest). The map becomes one `raster`
 obstacle with `cell` metres per character. Start and goal default to the free cells
-of the largest connected free region nearest the lower-left and upper-right corners.
+of the largest connected free region (4-connected, as the grid's nodes connect them)
+nearest the lower-left and upper-right corners. The field grid defaults to half a cell.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from pathlib import Path
 import numpy as np
 from scipy import ndimage
 
-from planner.scenario import Scenario, parse_scenario
+from planner.scenario import MAX_GRID_CELLS, Scenario, parse_scenario
 
 PASSABLE = frozenset(".GS")
 BLOCKED = frozenset("@OTW")
@@ -66,6 +67,14 @@ def read_map(text: str) -> np.ndarray:
     return out
 
 
+def default_resolution(shape: tuple[int, int], cell: float) -> float:
+    """Half a map cell, so that grid nodes sit at cell centres and a corridor one cell
+    wide stays open (with nodes on the cell corners only, a node touching any blocked
+    cell is blocked); a whole cell when the finer grid would exceed the size cap."""
+    h, w = shape
+    return cell / 2 if (2 * h + 1) * (2 * w + 1) <= MAX_GRID_CELLS else cell
+
+
 def _pick(free: np.ndarray, corner: tuple[float, float]) -> tuple[int, int]:
     iy, ix = np.nonzero(free)
     d = np.hypot(iy - corner[0], ix - corner[1])
@@ -95,7 +104,8 @@ def map_scenario(blocked: np.ndarray, cell: float, name: str,
     return parse_scenario({
         "format": 1, "name": name,
         "description": f"MovingAI map {name} ({w} x {h} cells of {cell} m).",
-        "map": {"width": w * cell, "height": h * cell, "resolution": resolution or cell},
+        "map": {"width": w * cell, "height": h * cell,
+                "resolution": resolution or default_resolution(blocked.shape, cell)},
         "start": {"x": s[0], "y": s[1], "heading": round(math.atan2(g[1] - s[1], g[0] - s[0]), 4)},
         "goal": {"x": g[0], "y": g[1], "tolerance": max(1.0, cell)},
         "obstacles": [{"kind": "raster", "origin": [0.0, 0.0], "cell": cell, "rows": rows}],
