@@ -63,9 +63,14 @@ def load_settings(args: argparse.Namespace):
 def cmd_api(args: argparse.Namespace) -> int:
     import uvicorn
 
+    from planner.cli import UsageError
     from server.app import create_app
+    from server.preflight import problems
 
     settings = load_settings(args)
+    bad = problems(settings, args.host, args.port)
+    if bad:
+        raise UsageError("; ".join(bad))
     app = create_app(settings)
     print(f"auv-sandbox API on http://{args.host}:{args.port} (docs at /docs), data in "
           f"{settings.data_dir}", flush=True)

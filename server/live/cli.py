@@ -34,6 +34,18 @@ def cmd_serve(args: argparse.Namespace) -> int:
     except ScenarioError as exc:
         print("auv-sandbox serve: error: " + "; ".join(exc.errors), file=sys.stderr)
         return 2
+    from planner.cli import UsageError
+    from server.cli import load_settings
+    from server.preflight import problems
+
+    args.workers = args.data_dir = args.dask_scheduler = None  # from AUV_* only
+    try:
+        bad = problems(load_settings(args), args.host, args.port)
+    except UsageError as exc:
+        bad = [str(exc)]
+    if bad:
+        print("auv-sandbox serve: error: " + "; ".join(bad), file=sys.stderr)
+        return 2
     shown = "127.0.0.1" if args.host in ("0.0.0.0", "::") else args.host
     url = f"http://{shown}:{args.port}"
 
