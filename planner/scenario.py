@@ -312,7 +312,7 @@ def bundled_names() -> list[str]:
 def load_scenario(name_or_path: str | Path) -> Scenario:
     """Load a bundled scenario by name, or a file by path."""
     path = Path(name_or_path)
-    if not path.exists():
+    if not path.is_file():  # a folder of the same name must not hide a bundled scenario
         cand = scenario_dir() / f"{name_or_path}.json"
         if not cand.exists():
             raise ScenarioError(

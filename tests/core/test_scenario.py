@@ -151,3 +151,12 @@ def test_extreme_numbers_are_refused_not_crashed_on(mutate, field):
     with pytest.raises(ScenarioError) as exc:
         parse_scenario(data)
     assert any(e.startswith(field) for e in exc.value.errors), exc.value.errors
+
+
+def test_a_folder_named_like_a_bundled_scenario_does_not_hide_it(tmp_path, monkeypatch):
+    (tmp_path / "coastal").mkdir()
+    monkeypatch.chdir(tmp_path)
+    assert load_scenario("coastal").name == "coastal"
+    with pytest.raises(ScenarioError) as exc:
+        load_scenario(tmp_path)
+    assert "neither a file nor a bundled scenario" in exc.value.errors[0]
