@@ -3,13 +3,13 @@
 C = 1 in water and known obstacles are impassable (masked), so T_C is metres of travel
 around the known obstacles. Every node gets a finite value, never NaN:
 
-- known obstacle nodes continue T_C from the nearest reachable node, rising 1 m per
-  metre inside. A constant "large" fill would make the bilinear t_c jump by hundreds of
-  metres within one cell of every wall, a ridge that traps the MPC in channels a few
-  cells wide; safety near walls is the barrier's job, not the objective's.
-- free pockets that cannot reach the goal get `unreachable_value` (above every
-  reachable time) plus their distance to the reachable water, so they still have a
-  slope out.
+- known obstacle nodes within `EXTEND_CELLS` of the water continue T_C from it, rising
+  1 m per metre inside (8-neighbour chamfer steps). A constant "large" fill there would
+  make the bilinear t_c jump by hundreds of metres within one cell of every wall, a
+  ridge that traps the MPC in channels a few cells wide; safety near walls is the
+  barrier's job, not the objective's.
+- deeper obstacle nodes and free pockets sealed off from the goal get
+  `unreachable_value`, larger than every reachable time.
 """
 
 from __future__ import annotations
@@ -23,6 +23,9 @@ from scipy import ndimage
 
 from planner.fields.interp import bilinear
 from planner.grid import Grid
+
+EXTEND_CELLS = 3
+_CHAMFER = np.array([[np.sqrt(2), 1.0, np.sqrt(2)], [1.0, 0.0, 1.0], [np.sqrt(2), 1.0, np.sqrt(2)]])
 
 
 @dataclass
@@ -86,15 +89,16 @@ def arrival_time(
     T = np.where((phi_goal < 0) & ~blocked, phi_goal + r0, T + r0)
     reach = np.isfinite(T)
     unreachable = (np.max(T[reach]) if reach.any() else 0.0) + big
-    if reach.all():
-        pass
-    elif reach.any():
-        dist, (iy, ix) = ndimage.distance_transform_edt(
-            ~reach, sampling=grid.res, return_indices=True
-        )
-        ext = T[iy, ix] + dist
-        T = np.where(reach, T, np.where(blocked, ext, unreachable + dist))
-    else:
+    if reach.any() and not reach.all():
+        # Continue T_C into the obstacles from the water (min over neighbours of T + the
+        # step, a few cells deep: as far as a look-up from the water reaches).
+        ext = np.where(reach, T, np.inf)
+        step = -grid.res * _CHAMFER
+        for _ in range(EXTEND_CELLS):
+            ext = ndimage.grey_erosion(ext, structure=step, mode="nearest")
+        ext[~np.isfinite(ext)] = unreachable
+        T = np.where(reach, T, np.where(blocked, ext, unreachable))
+    elif not reach.any():
         X, Y = grid.mesh()
         T = unreachable + np.hypot(X - goal[0], Y - goal[1])
     return ArrivalTime(grid, T, float(unreachable))
