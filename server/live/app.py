@@ -162,44 +162,11 @@ def mount_static(app: FastAPI) -> None:
     app.mount("/static", StaticFiles(directory=static_dir()), name="static")
 
 
-def standin_app(*, lifespan_hooks=()) -> FastAPI:
-    """A minimal app with the REST app's create_app contract, used only when
-    server.app cannot be imported (the live view then runs without the REST API's jobs)."""
-    from contextlib import AsyncExitStack
-
-    from planner.scenario import load_scenario
-
-    @asynccontextmanager
-    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
-        async with AsyncExitStack() as stack:
-            for hook in lifespan_hooks:
-                await stack.enter_async_context(hook(app))
-            yield
-
-    app = FastAPI(title="AUV sandbox (live view only)", lifespan=lifespan)
-
-    @app.get("/api/scenarios")
-    def scenarios() -> list[dict[str, Any]]:
-        return [{"name": n} for n in bundled_names()]
-
-    @app.get("/api/scenarios/{name}")
-    def scenario(name: str) -> dict[str, Any]:
-        if name not in bundled_names():
-            raise HTTPException(404, f"no bundled scenario '{name}'")
-        return load_scenario(name).model_dump(mode="json")
-
-    return app
-
-
 def build_app(live: Live, settings: Any = None) -> FastAPI:
     """The REST app (server.app.create_app) with the live view's hook and routers."""
-    try:
-        from server.app import create_app
-    except ImportError as exc:  # the REST app is not there (yet): serve the live view alone
-        log.warning("server.app.create_app unavailable (%s); using a stand-in", exc)
-        app = standin_app(lifespan_hooks=[live.hook])
-    else:
-        app = create_app(settings, lifespan_hooks=[live.hook])
+    from server.app import create_app
+
+    app = create_app(settings, lifespan_hooks=[live.hook])
     app.include_router(live_router(live))
     mount_static(app)
     return app
