@@ -92,7 +92,7 @@ def test_inside_one_step(live):
     live.tab("Run")
     live.select("Speed", "5x")
     live.page.get_by_role("button", name="Play").click()
-    live.poll(lambda: live.state()["readouts"]["t"] > 12.0, timeout=40, what="12 s of run")
+    live.poll(lambda: live.state()["readouts"]["t"] > 16.5, timeout=40, what="16.5 s of run")
     live.page.get_by_role("button", name="Pause").click()
     live.page.get_by_label("Show candidate rollouts").check()
     live.poll(lambda: "candidate (u, r) rollouts" in live.page.inner_text("body"),
