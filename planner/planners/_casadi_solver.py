@@ -91,7 +91,7 @@ class CasadiSolver:
                 "hessian_approximation": "limited-memory",
                 "print_iteration": False, "print_time": False, "print_status": False,
                 "error_on_fail": False,
-                "qpsol_options": {"print_iter": False, "print_header": False,
+                "qpsol_options": {"print_iter": False, "print_header": False, "max_iter": 50,
                                   "print_info": False, "error_on_fail": False},
             }
         self._solver = ca.nlpsol("mpc", p.casadi_method, nlp, opts)
