@@ -15,6 +15,11 @@ from scipy import ndimage
 from planner.geometry import StaticGeometry
 
 
+def node_shape(width: float, height: float, res: float) -> tuple[int, int]:
+    """(ny, nx) of the node grid over a width x height map, both borders included."""
+    return int(round(height / res)) + 1, int(round(width / res)) + 1
+
+
 @dataclass(frozen=True)
 class Grid:
     """A node grid: `shape` (ny, nx), spacing `res` metres, lower-left node at (x0, y0)."""
@@ -26,7 +31,7 @@ class Grid:
 
     @classmethod
     def for_map(cls, width: float, height: float, res: float) -> Grid:
-        return cls((int(round(height / res)) + 1, int(round(width / res)) + 1), res)
+        return cls(node_shape(width, height, res), res)
 
     @property
     def xs(self) -> np.ndarray:

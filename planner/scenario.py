@@ -70,10 +70,9 @@ class MapSpec(_Model):
     @property
     def shape(self) -> tuple[int, int]:
         """Grid shape (ny, nx) of the node grid."""
-        return (
-            int(round(self.height / self.resolution)) + 1,
-            int(round(self.width / self.resolution)) + 1,
-        )
+        from planner.grid import node_shape
+
+        return node_shape(self.width, self.height, self.resolution)
 
 
 class Start(_Model):

@@ -5,12 +5,14 @@ file contract of docs/scenario-format.md."""
 from __future__ import annotations
 
 from datetime import UTC, datetime
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from planner.scenario import Scenario
 from server.problems import FieldError
+
+Seed = Annotated[int, Field(ge=0, le=2**32 - 1)]  # as simulation.seed in the contract
 
 JobStatus = Literal["queued", "running", "succeeded", "failed", "cancelled"]
 RunStatus = JobStatus
@@ -39,7 +41,7 @@ class JobCreate(BaseModel):
     sweep: dict[str, list[Any]] | None = Field(
         None, description="Planner parameter -> values; each planner sweeps the "
         "parameters it has.")
-    seeds: list[int] | None = Field(None, min_length=1,
+    seeds: list[Seed] | None = Field(None, min_length=1,
                                     description="simulation.seed values (default: the "
                                     "scenario's).")
     runs: list[Scenario] | None = Field(None, min_length=1,

@@ -41,6 +41,7 @@ class JobRunner:
         self._wake = threading.Event()
         self._stop = threading.Event()
         self._collateral: set[Key] = set()  # stopped because another run had to be killed
+        self._aborts: queue.SimpleQueue[cf.Future] = queue.SimpleQueue()  # from other threads
         self._thread = threading.Thread(target=self._loop, name="job-runner", daemon=True)
 
     def start(self) -> None:
@@ -48,6 +49,22 @@ class JobRunner:
 
     def wake(self) -> None:
         self._wake.set()
+
+    def abort(self, future: cf.Future) -> None:
+        """Stop a run submitted outside the job queue (a timed-out POST /api/plan): done on
+        the runner's thread, so job runs stopped with it are requeued as collateral."""
+        self._aborts.put(future)
+        self._wake.set()
+
+    def _abort_foreign(self) -> None:
+        futures = []
+        while True:
+            try:
+                futures.append(self._aborts.get_nowait())
+            except queue.Empty:
+                break
+        if futures and self.executor.abort(futures):
+            self._collateral.update(self._inflight)
 
     @property
     def in_flight(self) -> int:
@@ -68,6 +85,7 @@ class JobRunner:
         while not self._stop.is_set():
             try:
                 self._collect()
+                self._abort_foreign()
                 self._check_timeouts()
                 self._dispatch()
             except Exception:  # keep serving: a store hiccup must not end the runner

@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from planner.planners.base import Observation, ParamError, WorldSpec, available, make_planner
+from planner.planners.base import Observation, ParamError, available
 from planner.scenario import (
     Scenario,
     ScenarioError,
@@ -309,7 +309,14 @@ class Session:
             self._apply_world(scenario, restart=True)
 
     def load_bundled(self, name: str) -> None:
-        self.load(load_scenario(name) if "/" not in name else _refuse(name))
+        """Replace the world by a bundled scenario, by name only (never a path)."""
+        from server.bundled import UnknownScenario, bundled
+
+        try:
+            scenario = bundled(name)
+        except UnknownScenario as exc:
+            raise ScenarioError([f"scenario: {exc}"]) from None
+        self.load(scenario)
 
     def load_text(self, text: str | bytes) -> Scenario:
         """Load an uploaded file; raises ScenarioError (world kept) when it is invalid."""
@@ -536,7 +543,10 @@ class Session:
                 if self.closed:
                     return
                 now = time.perf_counter()
-                t_sim = self.main.sim.t
+                # pace on the runs still going: a finished main run must not let the
+                # compare runs race ahead of the chosen speed
+                going = [r.sim.t for r in self.runs if not (r.sim.done or r.error)]
+                t_sim = max(going) if going else self.main.sim.t
                 if self._pace is None:
                     self._pace = (now, t_sim)
                 wall0, t0 = self._pace
@@ -655,20 +665,14 @@ class Session:
             run = self.runs[index]
             sim = run.sim
             s = sim.state
-            sc = sim.scenario
-            spec = WorldSpec(sim.world.grid, (sc.goal.x, sc.goal.y), sc.goal.tolerance,
-                             sc.map.width, sc.map.height, sc.simulation.seed)
-            try:
-                pl = make_planner(sim.planner_name,
-                                  {**sim.params, "record_candidates": True, "solver": "sampled"},
-                                  spec)
-            except ParamError:
+            pl = sim.planner
+            if not hasattr(pl, "inspect"):
                 raise ParamError(
                     f"{sim.planner_name} does not sample candidate rollouts; "
-                    "choose an MPC planner for this view") from None
+                    "choose an MPC planner for this view")
             obs = Observation(sim.t, s.x, s.y, s.psi, s.u, s.r, sim.sonar.known,
                               list(sim.sonar.tracked), *sim.command)
-        dec = pl.step(obs)
+            dec = pl.inspect(obs)  # the run's own planner and fields: no new fast march
         c = dec.candidates or {}
         return {"x": np.asarray(c.get("x", [])), "y": np.asarray(c.get("y", [])),
                 "cbf_ok": np.asarray(c.get("cbf_ok", []), bool),
@@ -676,10 +680,6 @@ class Session:
                 "chosen": c.get("chosen"), "u": c.get("u", []), "r": c.get("r", []),
                 "cbf_margin": c.get("cbf_margin", []), "cost": c.get("cost", []),
                 "t": sim.t, "u_cmd": dec.u, "r_cmd": dec.r}
-
-
-def _refuse(name: str) -> Scenario:
-    raise ScenarioError([f"scenario: '{name}' is not a bundled scenario name"])
 
 
 class SessionLimitError(RuntimeError):

@@ -23,7 +23,6 @@ from typing import Any
 
 SCHEMA_VERSION = 1
 TERMINAL = ("succeeded", "failed", "cancelled")
-RUN_DONE = ("succeeded", "failed", "cancelled")
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS jobs (
@@ -266,9 +265,14 @@ class Store:
             self._close_if_done(db, job_id, now)
 
     def _requeue(self, db, job_id, idx, note, count_attempt, max_attempts, now) -> None:
-        row = db.execute("SELECT attempts FROM runs WHERE job_id=? AND idx=? "
-                         "AND status='running'", (job_id, idx)).fetchone()
+        row = db.execute("SELECT r.attempts, j.status AS job_status FROM runs r JOIN jobs j "
+                         "ON j.id=r.job_id WHERE r.job_id=? AND r.idx=? AND r.status='running'",
+                         (job_id, idx)).fetchone()
         if row is None:
+            return
+        if row["job_status"] == "cancelled":  # nothing would ever claim it again
+            db.execute("UPDATE runs SET status='cancelled', finished_at=?, note=? "
+                       "WHERE job_id=? AND idx=?", (now, note, job_id, idx))
             return
         attempts = row["attempts"] if count_attempt else row["attempts"] - 1
         if attempts >= max_attempts:
@@ -305,14 +309,10 @@ class Store:
         now = time.time()
         note = "interrupted: the server stopped while this run was running"
         with self.transaction() as db:
-            stale = db.execute("SELECT r.job_id, r.idx, j.status FROM runs r JOIN jobs j "
-                               "ON j.id=r.job_id WHERE r.status='running'").fetchall()
+            stale = db.execute("SELECT job_id, idx FROM runs WHERE status='running'"
+                               ).fetchall()
             for r in stale:
-                if r["status"] == "cancelled":
-                    db.execute("UPDATE runs SET status='cancelled', finished_at=?, note=? "
-                               "WHERE job_id=? AND idx=?", (now, note, r["job_id"], r["idx"]))
-                else:
-                    self._requeue(db, r["job_id"], r["idx"], note, True, max_attempts, now)
+                self._requeue(db, r["job_id"], r["idx"], note, True, max_attempts, now)
             open_jobs = db.execute("SELECT id FROM jobs WHERE status IN ('queued', 'running')"
                                    ).fetchall()
             for j in open_jobs:

@@ -53,6 +53,8 @@ def field_arrays(payload: dict[str, Any]) -> dict[str, Any]:
 
     scenario = parse_scenario(payload["scenario"])
     sim = Simulation(scenario, payload.get("planner"), payload.get("params") or {})
+    # what the vehicle knows at its first step (in local sensing: the first sonar scan)
+    sim.sonar.scan(sim.state.x, sim.state.y, 0.0, force=True)
     snap = sim.field_snapshot(payload.get("t"))
     return {"grid": snap.grid, "arrival_time": snap.arrival_time, "barrier": snap.barrier,
             "known": snap.known, "d_clip": snap.d_clip, "t": snap.t}

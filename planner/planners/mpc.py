@@ -286,12 +286,28 @@ class MPCPlanner:
         else:
             ev, k, fb, iters = self.sampled(obs, box)
             status = "optimal" if fb is None else "infeasible"
+        return self._decision(obs, ev, k, fb, solver, status, iters, p.record_candidates,
+                              updated, (t_field - t0) * 1e3)
+
+    def inspect(self, obs: Observation) -> Decision:
+        """The sampled search at `obs` with every candidate recorded, on this planner's own
+        fields (for teaching views: what the MPC weighed at a paused step). Nothing else
+        of the planner changes."""
+        updated = self.update_fields(obs)
+        ev, k, fb, iters = self.sampled(obs, self.box(obs))
+        return self._decision(obs, ev, k, fb, "sampled",
+                              "optimal" if fb is None else "infeasible", iters, True, updated)
+
+    def _decision(self, obs: Observation, ev: Evaluation, k: int, fb: str | None,
+                  solver: str, status: str, iters: int, record: bool, updated: bool,
+                  field_ms: float = 0.0) -> Decision:
+        p = self.params
         u, r = float(ev.u[k]), float(ev.r[k])
         pred = np.column_stack(
             [ev.X[k], ev.Y[k], obs.psi + r * p.dt * np.arange(p.horizon + 1)]
         )
         cand = None
-        if p.record_candidates:
+        if record:
             cand = {
                 "x": ev.X.tolist(), "y": ev.Y.tolist(), "u": ev.u.tolist(), "r": ev.r.tolist(),
                 "cbf_ok": ev.cbf_ok.tolist(),
@@ -301,8 +317,8 @@ class MPCPlanner:
         return Decision(
             u=u, r=r, predicted=pred, solver=solver, solver_status=status, iterations=iters,
             cbf_margin=float(ev.cbf_margin[k]), no_reversing_margin=float(ev.nr_margin[k]),
-            h=ev.h0, t_c=ev.tc0, fallback=fb, field_updated=updated,
-            field_ms=(t_field - t0) * 1e3, candidates=cand,
+            h=ev.h0, t_c=ev.tc0, fallback=fb, field_updated=updated, field_ms=field_ms,
+            candidates=cand,
         )
 
 

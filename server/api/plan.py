@@ -71,7 +71,8 @@ async def plan(scenario: Annotated[Scenario, Body(examples=[EXAMPLE])],
         raise ProblemError(503, f"the worker running this plan was lost ({type(exc).__name__}); "
                            "retry the request", ["(run): worker lost"]) from None
     except TimeoutError:
-        future.cancel()
+        if not future.cancel():  # already on a worker: a process cannot be told to stop
+            runner.abort(future)
         raise ProblemError(504, f"the run took longer than {settings.plan_timeout_s:g} s "
                            "(AUV_PLAN_TIMEOUT_S); submit it as a job: POST /api/jobs",
                            ["(run): timed out"], type_="use-a-job") from None

@@ -59,3 +59,12 @@ def test_fields_too_many_cells_413(client):
         map={"width": 300, "height": 300, "resolution": 1.0})})
     assert r.status_code == 413
     assert r.json()["errors"][0]["field"] == "map.resolution"
+
+
+def test_local_sensing_fields_show_the_first_sonar_scan(client):
+    body = client.get("/api/fields", params={"scenario": "narrow-waterway"}).json()
+    known = body["known"]["values"]
+    assert any(any(row) for row in known)  # the walls within 30 m of the start
+    assert min(min(v for v in row if v is not None) for row in body["barrier"]["values"]) < 0
+    # (90, 90) is far beyond the first scan: nothing known there
+    assert not known[180][180]

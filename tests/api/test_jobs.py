@@ -173,3 +173,10 @@ def test_job_body_over_the_size_limit_is_413(client, settings):
     n = settings.max_request_bytes // 200
     r = client.post("/api/jobs", json={"runs": [tiny()] * n})
     assert r.status_code == 413
+
+
+@pytest.mark.parametrize("seeds", [[-1], [2**40], [2**64]])
+def test_out_of_range_seeds_are_refused_with_the_seed_named(client, seeds):
+    resp = client.post("/api/jobs", json={"scenario": tiny(), "seeds": seeds})
+    assert resp.status_code == 422
+    assert resp.json()["errors"][0]["field"] == "seeds[0]"

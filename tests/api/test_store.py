@@ -48,3 +48,13 @@ def test_run_errors_fail_the_job_naming_the_run(tmp_path):
     job = store.get_job(job_id)
     assert job["status"] == "failed" and job["error"].startswith("1 of 2 runs failed")
     assert "runs[1]: boom" in job["error"]
+
+
+def test_a_run_handed_back_after_its_job_was_cancelled_is_cancelled_not_queued(tmp_path):
+    store = Store(tmp_path / "jobs.sqlite3")
+    job_id = _job(store, 2)
+    (jid, idx, _), = store.claim_runs(1)
+    store.cancel_job(job_id)
+    store.requeue_run(jid, idx, "worker pool restarted", count_attempt=False, max_attempts=2)
+    assert [r["status"] for r in store.runs(job_id)] == ["cancelled", "cancelled"]
+    assert store.claim_runs(5) == []

@@ -234,3 +234,13 @@ def test_new_world_and_bundled_load(session):
     assert session.scenario.name == "narrow-waterway"
     assert session.undo() and session.scenario.name == "new-world"
     assert math.isfinite(session.readouts()["distance_to_goal"])
+
+
+def test_load_bundled_takes_names_only_never_paths(session):
+    for name in ("pyproject.toml", "../README.md", "/etc/hostname"):
+        with pytest.raises(ScenarioError) as exc:
+            session.load_bundled(name)
+        assert "not a bundled scenario" in exc.value.errors[0]
+    assert session.scenario.name == "moving-obstacles"
+    session.load_bundled("coastal")
+    assert session.scenario.name == "coastal"
