@@ -9,23 +9,17 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 from typing import Any
 
-from planner.planners.base import ParamError, available, planner_class
-from planner.scenario import (
-    ScenarioError,
-    bundled_names,
-    json_schema,
-    load_scenario,
-)
+from planner.cli_common import EXIT_BAD_INPUT, UsageError, load
+from planner.planners.base import ParamError, available
+from planner.run import WALL_LIMIT_S, RunTask, finish, open_run
+from planner.scenario import bundled_names, dumps_scenario, json_schema, load_scenario
 
-EXIT_BAD_INPUT = 2
-
-
-class UsageError(Exception):
-    """Bad input from the user; printed without a traceback, exit code 2."""
+__all__ = ["EXIT_BAD_INPUT", "UsageError", "build_parser", "main", "parse_param_args"]
 
 
 def parse_param_args(items: list[str] | None) -> dict[str, Any]:
@@ -45,13 +39,6 @@ def parse_param_args(items: list[str] | None) -> dict[str, Any]:
     return out
 
 
-def _load(name: str):
-    try:
-        return load_scenario(name)
-    except ScenarioError as exc:
-        raise UsageError("\n".join(exc.errors)) from None
-
-
 def _progress(sim, enabled: bool):
     if not enabled:
         return None, None
@@ -60,7 +47,7 @@ def _progress(sim, enabled: bool):
     bar = tqdm(total=round(sim.scenario.simulation.max_time, 1), unit="s", desc="simulating",
                file=sys.stderr, bar_format="{l_bar}{bar}| {n:.1f}/{total:.0f} s sim [{elapsed}]")
 
-    def update(rec) -> None:
+    def update(sim, rec) -> None:
         bar.n = round(min(sim.t, bar.total), 1)
         bar.set_postfix_str(f"d_goal={sim._distance_to_goal(sim.state):.1f} m", refresh=False)
         bar.refresh()
@@ -77,46 +64,51 @@ def _print_metrics(metrics: dict[str, Any], out=sys.stdout) -> None:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from planner.sim import Simulation
-
-    scenario = _load(args.scenario)
-    params = parse_param_args(args.param)
+    scenario = load(args.scenario)
+    task = RunTask(dumps_scenario(scenario), args.planner, parse_param_args(args.param),
+                   keep_trajectory=True, wall_limit_s=args.wall_limit)
     try:
-        sim = Simulation(scenario, args.planner, params)
+        sim = open_run(task)
     except ParamError as exc:
         raise UsageError(str(exc)) from None
     show = sys.stderr.isatty() and not args.no_progress
     progress, bar = _progress(sim, show)
     try:
-        result = sim.run(progress)
+        row = finish(sim, task, progress)
     finally:
         if bar is not None:
             bar.close()
-    metrics = result.metrics.to_dict()
+    trajectory = row.pop("trajectory")
     if args.out:
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
-        (out / "trajectory.json").write_text(json.dumps(result.trajectory.to_dict()) + "\n")
-        (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+        (out / "trajectory.json").write_text(json.dumps(trajectory) + "\n")
+        (out / "metrics.json").write_text(json.dumps(row, indent=2) + "\n")
         from planner.plot import run_figure
 
         run_figure(sim, out / "run.png")
     if args.json:
-        print(json.dumps(metrics))
+        print(json.dumps(row))
     else:
-        print(f"{scenario.name}: {metrics['status']}")
-        _print_metrics(metrics)
+        print(f"{scenario.name}: {row['status']}")
+        _print_metrics(row)
         if args.out:
             print(f"wrote {Path(args.out) / 'trajectory.json'}, metrics.json, run.png")
     return 0
 
 
-def cmd_validate(args: argparse.Namespace) -> int:
-    scenario = _load(args.file)
+def _wall_limit(text: str) -> float:
     try:
-        planner_class(scenario.planner.name)
-    except ParamError as exc:
-        raise UsageError(str(exc)) from None
+        v = float(text)
+    except ValueError:
+        v = math.nan
+    if not v > 0 or not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"must be a number of seconds > 0, got {text!r}")
+    return v
+
+
+def cmd_validate(args: argparse.Namespace) -> int:
+    scenario = load(args.file)  # the model checks the planner and its parameters
     print(f"{args.file}: valid scenario '{scenario.name}' "
           f"({len(scenario.obstacles)} obstacles, {scenario.sensing.mode} sensing, "
           f"planner {scenario.planner.name})")
@@ -159,6 +151,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print the metrics as one JSON object")
     p.add_argument("--out", metavar="DIR", help="write trajectory.json, metrics.json, run.png")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--wall-limit", type=_wall_limit, default=WALL_LIMIT_S, metavar="S",
+                   help=f"stop the run (status wall-timeout) after S seconds of wall clock "
+                        f"(default {WALL_LIMIT_S:g})")
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("validate", help="check a scenario file against the contract")

@@ -1,112 +1,45 @@
 """Comparison runs: several planners on one scenario, parameter sweeps and seeded
 batches over generated worlds, run in a process pool (method page, section 5).
 
+Runs go through planner/run.py (`run_to_end`, the sweep expander and the pool); this
+module builds the comparison's tasks and turns rows into statistics, tables and files.
 Every run is independent and seeded by its scenario, so a batch gives the same numbers
-in any order and on any number of workers: results are keyed by the task's index and
-returned in task order. Only the wall-clock fields (`step_time_ms`, `wall_time_s`,
-`realtime_factor`, planning times) differ between repeats.
+in any order and on any number of workers. Only the wall-clock fields (`TIMING_KEYS`)
+differ between repeats.
 """
 
 from __future__ import annotations
 
 import csv
-import itertools
 import json
 import math
-import os
-import time
-from collections.abc import Callable, Iterable
-from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import dataclass, field
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from planner.scenario import Scenario, dumps_scenario, loads_scenario
+from planner.run import (  # noqa: F401  (the names code written against compare uses)
+    MAX_RUNS,
+    MAX_WORKERS,
+    TIMING_KEYS,
+    WALL_LIMIT_S,
+    RunTask,
+    default_workers,
+    deterministic,
+    run_tasks,
+    run_to_end,
+    sweep,
+)
+from planner.scenario import Scenario, dumps_scenario
 
 COMPARISON_PLANNERS = ("astar", "fmm", "qlearning", "mpc-apfcbf", "mpc-dc", "mpc-fmcbf")
-MAX_RUNS = 2000  # a sweep larger than this is refused
-MAX_WORKERS = 8
-WALL_LIMIT_S = 600.0  # a single run stops (status "wall-timeout") after this long
-TIMING_KEYS = ("step_time_ms", "wall_time_s", "realtime_factor", "plan_ms_total", "train_s")
 METRIC_COLUMNS = ("planner", "status", "reached", "collided", "min_clearance", "path_length",
                   "travel_time", "steps", "infeasible_steps", "step_time_ms", "field_updates",
                   "wall_time_s")
 
-
-@dataclass(frozen=True)
-class Task:
-    """One run: a scenario (as its JSON text, so it pickles cheaply), a planner and
-    parameter overrides, plus labels that end up in the result row."""
-
-    scenario_json: str
-    planner: str
-    params: dict[str, Any] = field(default_factory=dict)
-    labels: dict[str, Any] = field(default_factory=dict)
-    keep_trajectory: bool = False
-    wall_limit_s: float = WALL_LIMIT_S
-
-
-def run_task(task: Task) -> dict[str, Any]:
-    """Run one task to the end (or to its wall limit) and return its result row."""
-    from planner.sim import Simulation
-
-    scenario = loads_scenario(task.scenario_json)
-    t0 = time.perf_counter()
-    sim = Simulation(scenario, task.planner, dict(task.params))
-    for _ in sim.steps():
-        if time.perf_counter() - t0 > task.wall_limit_s:
-            break
-    res = sim.result(time.perf_counter() - t0)
-    row: dict[str, Any] = {**task.labels, "scenario": scenario.name, **res.metrics.to_dict()}
-    if sim.status == "running":
-        row["status"] = "wall-timeout"
-    stats = getattr(sim.planner, "stats", None)
-    if callable(stats):
-        row["planner_stats"] = stats()
-    if task.keep_trajectory:
-        tr = res.trajectory
-        row["trajectory"] = {"x": tr.x, "y": tr.y, "t": tr.t}
-    return row
-
-
-def run_tasks(tasks: list[Task], workers: int = 1,
-              progress: Callable[[int, int], None] | None = None) -> list[dict[str, Any]]:
-    """Run tasks on `workers` processes (1: in this process); rows in task order."""
-    if len(tasks) > MAX_RUNS:
-        raise ValueError(f"{len(tasks)} runs exceed the cap of {MAX_RUNS}")
-    workers = max(1, min(int(workers), MAX_WORKERS, len(tasks) or 1))
-    out: list[dict[str, Any] | None] = [None] * len(tasks)
-    done = 0
-    if workers == 1:
-        for i, t in enumerate(tasks):
-            out[i] = run_task(t)
-            done += 1
-            if progress:
-                progress(done, len(tasks))
-    else:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            futs = {pool.submit(run_task, t): i for i, t in enumerate(tasks)}
-            for f in as_completed(futs):
-                out[futs[f]] = f.result()
-                done += 1
-                if progress:
-                    progress(done, len(tasks))
-    return [r for r in out if r is not None]
-
-
-def default_workers() -> int:
-    return max(1, min(os.cpu_count() or 1, 2))
-
-
-def deterministic(row: dict[str, Any]) -> dict[str, Any]:
-    """A result row without its wall-clock fields (what must match between repeats)."""
-    out = {k: v for k, v in row.items() if k not in TIMING_KEYS}
-    if isinstance(out.get("planner_stats"), dict):
-        out["planner_stats"] = {k: v for k, v in out["planner_stats"].items()
-                                if k not in TIMING_KEYS}
-    return out
+Task = RunTask  # one run (planner/run.py); the old name stays importable
+run_task = run_to_end
 
 
 # -- tasks -------------------------------------------------------------------------------
@@ -137,14 +70,9 @@ def parse_values(spec: str) -> tuple[str, list[Any]]:
 
 
 def sweep_tasks(scenario: Scenario, planner: str, grid: dict[str, list[Any]]) -> list[Task]:
-    """The cartesian product of the parameter values, in a fixed order."""
-    text = dumps_scenario(scenario)
-    names = list(grid)
-    tasks = []
-    for combo in itertools.product(*(grid[n] for n in names)):
-        params = dict(zip(names, combo, strict=True))
-        tasks.append(Task(text, planner, params, dict(params)))
-    return tasks
+    """The cartesian product of the parameter values, in a fixed order (`run.sweep`:
+    raises SweepError, a ValueError naming the field, on a value the planner refuses)."""
+    return sweep([scenario], [planner], grid)
 
 
 def parse_seeds(spec: str) -> list[int]:
@@ -215,6 +143,18 @@ def fmt_ci(v: tuple[float, float, float] | None, digits: int = 2, pct: bool = Fa
     k = 100.0 if pct else 1.0
     unit = " %" if pct else ""
     return f"{v[0] * k:.{digits}f} [{v[1] * k:.{digits}f}, {v[2] * k:.{digits}f}]{unit}"
+
+
+def summary_markdown(summary: list[dict[str, Any]], by: str = "planner") -> str:
+    head = f"| {by} | runs | success | collisions | min clearance (m) | path length (m) |" \
+           " travel time (s) |"
+    lines = [head, "|" + " --- |" * 7]
+    for s in summary:
+        lines.append(
+            f"| {s[by]} | {s['runs']} | {fmt_ci(s['success'], 0, pct=True)} | "
+            f"{fmt_ci(s['collisions'], 0, pct=True)} | {fmt_ci(s['min_clearance'])} | "
+            f"{fmt_ci(s['path_length'], 1)} | {fmt_ci(s['travel_time'], 1)} |")
+    return "\n".join(lines)
 
 
 # -- tables and files --------------------------------------------------------------------

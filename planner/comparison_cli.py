@@ -6,18 +6,16 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 from typing import Any
 
 from planner import compare as C
-from planner.planners.base import ParamError, available, make_planner
-
-
-def _usage_error():
-    from planner.cli import UsageError
-
-    return UsageError
+from planner.cli_common import UsageError, load
+from planner.compare import summary_markdown
+from planner.planners.base import available
+from planner.run import SweepError, sweep
 
 
 def _bar(total: int, enabled: bool, desc: str):
@@ -38,7 +36,7 @@ def _workers(n: int | None) -> int:
     if n is None:
         return C.default_workers()
     if not 1 <= n <= C.MAX_WORKERS:
-        raise _usage_error()(f"--workers: must be in 1..{C.MAX_WORKERS}, got {n}")
+        raise UsageError(f"--workers: must be in 1..{C.MAX_WORKERS}, got {n}")
     return n
 
 
@@ -47,24 +45,25 @@ def _planners(spec: str | None) -> list[str]:
     known = available()
     bad = [p for p in names if p not in known]
     if bad or not names or "" in names:
-        raise _usage_error()(f"--planners: unknown planner(s) {bad or names} "
+        raise UsageError(f"--planners: unknown planner(s) {bad or names} "
                              f"(available: {', '.join(known)})")
     return names
 
 
-def _check_params(planner: str, params: dict[str, Any], scenario) -> None:
-    """Refuse unknown or invalid parameters before any worker starts."""
-    from planner.sim import World
-
+def _tasks(worlds, planners, grid, keep_trajectory: bool = False) -> list:
+    """The sweep's runs (planner/run.py's one expander); a bad one exits 2 naming it."""
     try:
-        w = World.build(scenario)
-        from planner.planners.base import WorldSpec
+        return sweep(worlds, planners, grid, keep_trajectory=keep_trajectory)
+    except SweepError as exc:
+        raise UsageError("; ".join(f"{_flag(f)}: {m}" for f, m in exc.errors)) from None
 
-        spec = WorldSpec(w.grid, (scenario.goal.x, scenario.goal.y), scenario.goal.tolerance,
-                         scenario.map.width, scenario.map.height)
-        make_planner(planner, params, spec)
-    except ParamError as exc:
-        raise _usage_error()(str(exc)) from None
+
+def _flag(field: str) -> str:
+    """The request field a SweepError names, as the command-line flag that set it."""
+    if field.startswith("sweep."):
+        return f"--param {field.removeprefix('sweep.')}"
+    return {"sweep": "--param"}.get(field, "--planners" if field.startswith("planners")
+                                    else field)
 
 
 def _run(tasks, args, desc: str) -> list[dict[str, Any]]:
@@ -73,7 +72,7 @@ def _run(tasks, args, desc: str) -> list[dict[str, Any]]:
     try:
         return C.run_tasks(tasks, _workers(getattr(args, "workers", None)), progress)
     except ValueError as exc:
-        raise _usage_error()(str(exc)) from None
+        raise UsageError(str(exc)) from None
     finally:
         if bar is not None:
             bar.close()
@@ -81,9 +80,7 @@ def _run(tasks, args, desc: str) -> list[dict[str, Any]]:
 
 # -- compare -----------------------------------------------------------------------------
 def cmd_compare(args: argparse.Namespace) -> int:
-    from planner.cli import _load
-
-    scenario = _load(args.scenario)
+    scenario = load(args.scenario)
     planners = _planners(args.planners)
     rows = _run(C.compare_tasks(scenario, planners, keep_trajectory=bool(args.out)), args,
                 "compare")
@@ -110,17 +107,14 @@ def _grid(specs: list[str] | None) -> dict[str, list[Any]]:
         try:
             name, values = C.parse_values(spec)
         except ValueError as exc:
-            raise _usage_error()(str(exc)) from None
+            raise UsageError(str(exc)) from None
         if name in grid:
-            raise _usage_error()(f"--param {name}: given twice")
+            raise UsageError(f"--param {name}: given twice")
         grid[name] = values
     return grid
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    from planner.cli import _load
-
-    UsageError = _usage_error()
     grid = _grid(args.param)
     if args.seeds is not None:
         return _seed_sweep(args, grid)
@@ -128,14 +122,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         raise UsageError("SCENARIO: give a scenario, or --seeds with --generator")
     if not grid:
         raise UsageError("--param: give at least one NAME=V1,V2,... to sweep")
-    scenario = _load(args.scenario)
+    scenario = load(args.scenario)
     planner = args.planner or scenario.planner.name
     _planners(planner)
-    tasks = C.sweep_tasks(scenario, planner, grid)
-    if len(tasks) > C.MAX_RUNS:
-        raise UsageError(f"--param: {len(tasks)} runs exceed the cap of {C.MAX_RUNS}")
-    for t in tasks[:1] + tasks[-1:]:
-        _check_params(planner, t.params, scenario)
+    tasks = _tasks([scenario], [planner], grid)
     rows = _run(tasks, args, "sweep")
     names = list(grid)
     if args.out:
@@ -157,7 +147,6 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 def _seed_sweep(args: argparse.Namespace, grid: dict[str, list[Any]]) -> int:
     from planner.generate import GenerateError, generate
 
-    UsageError = _usage_error()
     if args.generator is None:
         raise UsageError("--seeds: needs --generator KIND (islands, channels or maze)")
     if args.scenario is not None:
@@ -167,25 +156,17 @@ def _seed_sweep(args: argparse.Namespace, grid: dict[str, list[Any]]) -> int:
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     planners = _planners(args.planners or "mpc-fmcbf,mpc-apfcbf,mpc-dc")
-    combos = [dict(zip(grid, v, strict=True)) for v in _product(grid)]
-    n = len(seeds) * len(planners) * len(combos)
-    if n > C.MAX_RUNS:
+    n = len(seeds) * len(planners) * math.prod(len(v) for v in grid.values())
+    if n > C.MAX_RUNS:  # before generating any world
         raise UsageError(f"--seeds: {n} runs exceed the cap of {C.MAX_RUNS}")
-    tasks = []
-    from planner.scenario import dumps_scenario
-
+    worlds = []
     for seed in seeds:
         try:
-            sc = generate(args.generator, seed, gap=args.gap, size=args.size,
-                          resolution=args.resolution)
+            worlds.append(generate(args.generator, seed, gap=args.gap, size=args.size,
+                                   resolution=args.resolution))
         except GenerateError as exc:
             raise UsageError(str(exc)) from None
-        text = dumps_scenario(sc)
-        for p in planners:
-            for params in combos:
-                if seed == seeds[0]:
-                    _check_params(p, params, sc)
-                tasks.append(C.Task(text, p, params, {"seed": seed, **params}))
+    tasks = _tasks(worlds, planners, grid)
     rows = _run(tasks, args, f"sweep {args.generator}")
     by = "group"
     for r in rows:
@@ -202,24 +183,6 @@ def _seed_sweep(args: argparse.Namespace, grid: dict[str, list[Any]]) -> int:
           f"{len(rows)} runs; mean [95 % interval]")
     print(summary_markdown(summary, by))
     return 0
-
-
-def _product(grid: dict[str, list[Any]]):
-    import itertools
-
-    return itertools.product(*grid.values()) if grid else [()]
-
-
-def summary_markdown(summary: list[dict[str, Any]], by: str = "planner") -> str:
-    head = f"| {by} | runs | success | collisions | min clearance (m) | path length (m) |" \
-           " travel time (s) |"
-    lines = [head, "|" + " --- |" * 7]
-    for s in summary:
-        lines.append(
-            f"| {s[by]} | {s['runs']} | {C.fmt_ci(s['success'], 0, pct=True)} | "
-            f"{C.fmt_ci(s['collisions'], 0, pct=True)} | {C.fmt_ci(s['min_clearance'])} | "
-            f"{C.fmt_ci(s['path_length'], 1)} | {C.fmt_ci(s['travel_time'], 1)} |")
-    return "\n".join(lines)
 
 
 # -- generate / import-map ---------------------------------------------------------------
@@ -241,7 +204,7 @@ def cmd_generate(args: argparse.Namespace) -> int:
         sc = generate(args.kind, args.seed, gap=args.gap, size=args.size,
                       resolution=args.resolution, sensing=args.sensing, rooms=args.rooms)
     except GenerateError as exc:
-        raise _usage_error()(str(exc)) from None
+        raise UsageError(str(exc)) from None
     _write_scenario(sc, args.out)
     return 0
 
@@ -253,7 +216,7 @@ def _xy(spec: str | None, flag: str) -> tuple[float, float] | None:
         x, y = (float(v) for v in spec.split(","))
         return x, y
     except ValueError:
-        raise _usage_error()(f"{flag} {spec!r}: expected X,Y in metres") from None
+        raise UsageError(f"{flag} {spec!r}: expected X,Y in metres") from None
 
 
 def cmd_import_map(args: argparse.Namespace) -> int:
@@ -261,15 +224,15 @@ def cmd_import_map(args: argparse.Namespace) -> int:
     from planner.scenario import ScenarioError
 
     if not args.cell > 0:
-        raise _usage_error()(f"--cell: must be > 0, got {args.cell}")
+        raise UsageError(f"--cell: must be > 0, got {args.cell}")
     try:
         sc = import_map(args.file, args.cell, start=_xy(args.start, "--start"),
                         goal=_xy(args.goal, "--goal"), resolution=args.resolution,
                         sensing=args.sensing)
     except MapFormatError as exc:
-        raise _usage_error()(f"{args.file}: {exc}") from None
+        raise UsageError(f"{args.file}: {exc}") from None
     except ScenarioError as exc:
-        raise _usage_error()("\n".join(exc.errors)) from None
+        raise UsageError("\n".join(exc.errors)) from None
     _write_scenario(sc, args.out)
     return 0
 
@@ -281,7 +244,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     try:
         seeds = C.parse_seeds(args.seeds)
     except ValueError as exc:
-        raise _usage_error()(str(exc)) from None
+        raise UsageError(str(exc)) from None
     path = reproduce(Path(args.out), _workers(args.workers), seeds,
                      show_progress=sys.stderr.isatty() and not args.no_progress)
     print(f"wrote {path}")

@@ -7,16 +7,22 @@ by velocity * t.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import Any, Protocol
 
 import numpy as np
 import shapely
 from shapely.geometry import Point, Polygon, box
 from shapely.strtree import STRtree
 
-if TYPE_CHECKING:
-    from planner.scenario import Scenario
+
+class Scenario(Protocol):
+    """What geometry reads of a scenario (planner.scenario.Scenario, which imports this
+    module to check its start and goal: geometry stays below the file model)."""
+
+    @property
+    def obstacles(self) -> Sequence[Any]: ...
 
 CIRCLE_SEGMENTS = 64  # quad_segs=16: polygon error below 0.2 % of the radius
 

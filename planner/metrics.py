@@ -2,13 +2,23 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 import numpy as np
 
-if TYPE_CHECKING:
-    from planner.sim import Simulation
+
+class Simulation(Protocol):
+    """What the metrics read of a run (planner.sim.Simulation, which imports this
+    module: the metrics stay below the loop)."""
+
+    records: Sequence[Any]  # planner.sim.StepRecord, one per planner step
+    status: str
+    min_clearance: float
+    path_length: float
+    t: float
+    planner_name: str
 
 
 @dataclass

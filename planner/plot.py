@@ -16,6 +16,7 @@ import shapely  # noqa: E402
 from planner.fields.arrival_time import arrival_time  # noqa: E402
 from planner.fields.barrier import fmm_static_barrier  # noqa: E402
 from planner.grid import seed_phi  # noqa: E402
+from planner.planners.base import HasFields  # noqa: E402
 
 if TYPE_CHECKING:
     from planner.sim import Simulation
@@ -35,8 +36,7 @@ def run_figure(sim: Simulation, path: str | Path, title: str | None = None) -> N
     g = w.grid
     known = sim.sonar.known
     pl = sim.planner
-    barrier = getattr(pl, "barrier", None)
-    arrival = getattr(pl, "arrival", None)
+    barrier, arrival = (pl.barrier, pl.arrival) if isinstance(pl, HasFields) else (None, None)
     if barrier is None or arrival is None:
         phi = seed_phi(known.occ, w.raster.sd, g.res)
         barrier = fmm_static_barrier(phi, g)

@@ -259,7 +259,7 @@ def reproduce(out: Path, workers: int = 2, seeds: list[int] | None = None,
           "Mean and 95 % interval: Wilson for rates, Student t for means. Clearance is "
           "over all runs (0 for a collision, as the contract defines it); length and time "
           "over successful runs.", ""]
-    from planner.comparison_cli import summary_markdown
+    from planner.compare import summary_markdown
 
     for kind, s in stats.items():
         L += [f"### {kind}", "", summary_markdown(s), ""]

@@ -21,7 +21,8 @@ from pydantic import (
     model_validator,
 )
 
-PLANNER_NAMES = ("mpc-fmcbf", "mpc-apfcbf", "mpc-dc", "astar", "fmm", "qlearning")
+PLANNER_NAMES = ("mpc-fmcbf", "mpc-apfcbf", "mpc-dc", "astar", "fmm", "qlearning")  # built in;
+# a file may name any registered planner (planner.planners.base.available())
 BLOCKED_CHARS = frozenset("#@")
 RASTER_CHARS = frozenset("#@.")
 
@@ -165,9 +166,27 @@ class Sensing(_Model):
     )
 
 
+def _registered_names(schema: dict[str, Any]) -> None:
+    from planner.planners.base import available
+
+    schema["enum"] = available()  # the registry at schema time, entry-point planners too
+
+
 class PlannerSpec(_Model):
-    name: Literal["mpc-fmcbf", "mpc-apfcbf", "mpc-dc", "astar", "fmm", "qlearning"] = "mpc-fmcbf"
+    name: str = Field("mpc-fmcbf", max_length=100, json_schema_extra=_registered_names,
+                      description="A registered planner (`auv-sandbox run --help` lists them).")
     params: dict[str, Any] = Field(default_factory=dict)
+
+    @field_validator("name")
+    @classmethod
+    def _registered(cls, name: str) -> str:
+        from planner.planners.base import ParamError, planner_class
+
+        try:
+            planner_class(name)
+        except ParamError as exc:
+            raise ValueError(str(exc).removeprefix("planner.name: ")) from None
+        return name
 
 
 class Simulation(_Model):

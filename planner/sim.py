@@ -19,7 +19,7 @@ import numpy as np
 from planner.geometry import StaticGeometry, moving_obstacles, static_union
 from planner.grid import Grid, Raster, rasterise
 from planner.metrics import Metrics, summarise
-from planner.planners.base import Decision, Observation, WorldSpec, make_planner
+from planner.planners.base import Decision, HasFields, Observation, WorldSpec, make_planner
 from planner.scenario import Scenario
 from planner.sonar import Sonar
 from planner.vehicle import Dynamics, VehicleState, VelocityTracker, integrate
@@ -173,7 +173,7 @@ class Simulation:
             sc.map.width, sc.map.height, sc.simulation.seed,
         )
         planner = make_planner(self.planner_name, self.params, spec)
-        self.planner_dt = float(getattr(planner.params, "dt", 0.1))
+        self.planner_dt = float(planner.params.dt)
         self.n_sub = max(1, int(round(self.planner_dt / self.scenario.simulation.dt)))
         return planner
 
@@ -206,6 +206,11 @@ class Simulation:
         if known.shape == self.world.raster.occ.shape and scenario.sensing.mode == "local":
             self.sonar.reveal(known & self.world.raster.occ)
         self.sonar.scan(self.state.x, self.state.y, self.t, force=True)
+
+    def stop(self, status: str) -> None:
+        """End the run early with this status (e.g. "wall-timeout", "cancelled")."""
+        if not self.done:
+            self.status = status
 
     @property
     def done(self) -> bool:
@@ -301,13 +306,14 @@ class Simulation:
         moving obstacles included; planners without fields get MPC-FMCBF's."""
         t = self.t if t is None else t
         pl = self.planner
-        if getattr(pl, "barrier", None) is None or getattr(pl, "arrival", None) is None:
-            if not hasattr(pl, "update_fields"):  # a geometric planner: show MPC-FMCBF's
-                from planner.planners.mpc import FMCBFPlanner, MPCParams
+        refresh = not isinstance(pl, HasFields) or pl.barrier is None or pl.arrival is None
+        if not isinstance(pl, HasFields):  # a geometric planner: show MPC-FMCBF's
+            from planner.planners.mpc import FMCBFPlanner, MPCParams
 
-                if self._field_planner is None:
-                    self._field_planner = FMCBFPlanner(MPCParams(), pl.world)
-                pl = self._field_planner
+            if self._field_planner is None:
+                self._field_planner = FMCBFPlanner(MPCParams(), pl.world)
+            pl = self._field_planner
+        if refresh:
             s = self.state
             pl.update_fields(Observation(self.t, s.x, s.y, s.psi, s.u, s.r, self.sonar.known,
                                          list(self.sonar.tracked)))

@@ -9,17 +9,13 @@ the API from answering.
 from __future__ import annotations
 
 import concurrent.futures as cf
-import logging
-import multiprocessing as mp
-import threading
 import time
 from collections.abc import Callable
 from typing import Any, Protocol
 
+from planner.run import WorkerPool
 from server.settings import Settings
 from server.worker import init_worker
-
-log = logging.getLogger("server")
 
 
 class Executor(Protocol):
@@ -39,59 +35,34 @@ class Executor(Protocol):
 
 
 class LocalPool:
-    """`workers` processes (spawned, so no state leaks in from the server)."""
+    """`workers` spawned processes: the library's pool (planner/run.py `WorkerPool`, the
+    one `compare` and `sweep` use) behind the executor interface."""
 
     kind = "local"
 
     def __init__(self, workers: int):
         self.workers = workers
-        self._lock = threading.Lock()
-        self._pool = self._new_pool()
-
-    def _new_pool(self) -> cf.ProcessPoolExecutor:
-        return cf.ProcessPoolExecutor(max_workers=self.workers,
-                                      mp_context=mp.get_context("spawn"),
-                                      initializer=init_worker)
+        self._pool = WorkerPool(workers, initializer=init_worker)
 
     def capacity(self) -> int:
         return self.workers
 
     def submit(self, fn, payload) -> cf.Future:
-        with self._lock:
-            try:
-                return self._pool.submit(fn, payload)
-            except cf.process.BrokenProcessPool:
-                log.warning("worker pool was broken (a worker died); starting a new one")
-                self._pool.shutdown(wait=False, cancel_futures=True)
-                self._pool = self._new_pool()
-                return self._pool.submit(fn, payload)
+        return self._pool.submit(fn, payload)
 
     def abort(self, futures) -> bool:
         """A process cannot be told to stop one call: kill the pool and start a new one."""
-        with self._lock:
-            old = self._pool
-            procs = list(getattr(old, "_processes", {}).values())
-            for p in procs:
-                p.kill()
-            old.shutdown(wait=False, cancel_futures=True)
-            self._pool = self._new_pool()
+        self._pool.abort()
         return True
 
     def describe(self) -> dict[str, Any]:
         return {"kind": self.kind, "workers": self.workers}
 
     def pids(self) -> list[int]:
-        return [p.pid for p in getattr(self._pool, "_processes", {}).values()]
+        return self._pool.pids()
 
     def close(self) -> None:
-        with self._lock:
-            procs = list(getattr(self._pool, "_processes", {}).values())
-            self._pool.shutdown(wait=False, cancel_futures=True)
-            for p in procs:
-                if p.is_alive():
-                    p.kill()
-            for p in procs:
-                p.join(timeout=5)
+        self._pool.close()
 
 
 class DaskCluster:

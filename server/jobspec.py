@@ -1,20 +1,18 @@
-"""Turn a job request into its runs (the cartesian product of a sweep), checking every
-run's planner, parameters and size before anything is queued."""
+"""Turn a job request into its runs (the cartesian product of a sweep, expanded by the
+library's one expander, planner/run.py `sweep`), checking every run's planner,
+parameters and size before anything is queued."""
 
 from __future__ import annotations
 
 import hashlib
-import itertools
 import json
-import math
-from typing import Any
 
-from planner.planners.base import ParamError
+from planner.run import SweepError, sweep, with_seeds
 from planner.scenario import Scenario
 from server.bundled import UnknownScenario, bundled
-from server.limits import check_planner, param_error, planner_param_names, size_errors
+from server.limits import size_errors
 from server.models import JobCreate
-from server.problems import FieldError, ProblemError, split_error
+from server.problems import FieldError, ProblemError, join_field
 from server.settings import Settings
 from server.store import RunSpec
 
@@ -34,12 +32,6 @@ def _resolve(scenario: Scenario | str) -> Scenario:
                            [FieldError(field="scenario", message=str(exc))]) from None
 
 
-def _with_seed(sc: Scenario, seed: int) -> dict[str, Any]:
-    data = sc.model_dump(mode="json")
-    data["simulation"]["seed"] = seed
-    return data
-
-
 def expand(body: JobCreate, settings: Settings) -> list[RunSpec]:
     """The runs of a job, in order. Raises ProblemError (413 or 422) naming the field."""
     if body.runs is not None:
@@ -56,6 +48,7 @@ def _too_many(n: int, settings: Settings, field: str) -> ProblemError:
 
 
 def _explicit(runs: list[Scenario], settings: Settings) -> list[RunSpec]:
+    """Each scenario as it is (the model has checked its planner and parameters)."""
     if len(runs) > settings.max_runs_per_job:
         raise _too_many(len(runs), settings, "runs")
     errors: list[FieldError] = []
@@ -63,22 +56,16 @@ def _explicit(runs: list[Scenario], settings: Settings) -> list[RunSpec]:
     if len(names) > settings.max_planners:
         errors.append(FieldError(field="runs", message=f"{len(names)} planners, more than "
                                  f"the limit {settings.max_planners} (AUV_MAX_PLANNERS)"))
-    out = []
     for i, sc in enumerate(runs):
-        prefix = f"runs[{i}]"
-        errors += size_errors(sc, settings, prefix)
-        try:
-            check_planner(sc.planner.name, dict(sc.planner.params))
-        except ParamError as exc:
-            errors.append(param_error(exc, prefix))
-        out.append(RunSpec(sc.model_dump(mode="json"), sc.planner.name, {},
-                           sc.simulation.seed))
+        errors += size_errors(sc, settings, f"runs[{i}]")
     if errors:
         raise ProblemError(422, _summary(errors), errors)
-    return out
+    return [RunSpec(sc.model_dump(mode="json"), sc.planner.name, {}, sc.simulation.seed)
+            for sc in runs]
 
 
 def _sweep(body: JobCreate, settings: Settings) -> list[RunSpec]:
+    """The library's sweep expander (planner/run.py `sweep`) on the request's world."""
     sc = _resolve(body.scenario)  # type: ignore[arg-type]
     errors = size_errors(sc, settings, "scenario")
     planners = body.planners or [sc.planner.name]
@@ -92,48 +79,17 @@ def _sweep(body: JobCreate, settings: Settings) -> list[RunSpec]:
         errors.append(FieldError(field="seeds", message="a seed is listed twice"))
     if errors:
         raise ProblemError(422, _summary(errors), errors)
-    sweep = body.sweep or {}
-    seeds = body.seeds or [sc.simulation.seed]
-
-    # Each planner sweeps the parameters it has, so one sweep can compare planners.
-    axes: dict[str, list[str]] = {}
-    for i, name in enumerate(planners):
-        try:
-            known = planner_param_names(name)
-        except ParamError as exc:
-            errors.append(split_error(str(exc).replace("planner.name: ", ""), f"planners[{i}]"))
-            continue
-        axes[name] = [k for k in sweep if k in known]
-    if errors:
-        raise ProblemError(422, _summary(errors), errors)
-    for key in sweep:
-        if not any(key in keys for keys in axes.values()):
-            errors.append(FieldError(field=f"sweep.{key}", message=f"no planner in {planners} "
-                                     f"has a parameter '{key}'"))
-    if errors:
-        raise ProblemError(422, _summary(errors), errors)
-    total = sum(math.prod(len(sweep[k]) for k in keys) for keys in axes.values()) * len(seeds)
-    if total > settings.max_runs_per_job:
-        raise _too_many(total, settings, "sweep")
-
-    out = []
-    for name in planners:
-        keys = axes[name]
-        base = dict(sc.planner.params) if name == sc.planner.name else {}
-        for combo in itertools.product(*(sweep[k] for k in keys)):
-            params = dict(zip(keys, combo, strict=True))
-            try:
-                check_planner(name, {**base, **params})
-            except ParamError as exc:
-                fe = param_error(exc, "scenario", sweep, name)
-                if fe not in errors:
-                    errors.append(fe)
-                continue
-            for seed in seeds:
-                out.append(RunSpec(_with_seed(sc, seed), name, params, seed))
-    if errors:
-        raise ProblemError(422, _summary(errors), errors)
-    return out
+    worlds = with_seeds(sc, body.seeds) if body.seeds else [sc]
+    try:
+        tasks = sweep(worlds, planners, body.sweep or {}, max_runs=settings.max_runs_per_job)
+    except SweepError as exc:
+        if exc.runs is not None:
+            raise _too_many(exc.runs, settings, "sweep") from None
+        fes = [FieldError(field=f if f.startswith(("sweep", "planners")) else
+                          join_field("scenario", f), message=m) for f, m in exc.errors]
+        raise ProblemError(422, _summary(fes), fes) from None
+    return [RunSpec(json.loads(t.scenario_json), t.planner, dict(t.params),
+                    json.loads(t.scenario_json)["simulation"]["seed"]) for t in tasks]
 
 
 def _summary(errors: list[FieldError]) -> str:

@@ -1,45 +1,44 @@
 """What a worker process (or a Dask worker) runs: one scenario, one planner, to the end.
 
 Plain dicts in and out, so the same function runs in the local process pool and on a
-Dask cluster and gives the same numbers.
+Dask cluster and gives the same numbers; the run itself is planner/run.py's
+`run_to_end`, as for the command line.
 """
 
 from __future__ import annotations
 
-import math
+import json
 import os
-import threading
-import time
 import traceback
 from typing import Any
 
+from planner.run import RunTask, clean, run_to_end, watch_parent
 
-def clean(value: Any) -> Any:
-    """JSON-safe copy: NaN and infinities become None."""
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {k: clean(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [clean(v) for v in value]
-    return value
+__all__ = ["clean", "execute_run", "field_arrays", "init_worker", "run_payload_task"]
+
+init_worker = watch_parent  # the pool's initializer (planner/run.py's one pool)
+
+
+def run_payload_task(payload: dict[str, Any]) -> RunTask:
+    """The library task of a REST run `{"scenario": {...}, "planner": str | None,
+    "params": {...}}`. A job run is labelled by its parameter overrides, as a sweep's
+    runs are (planner/run.py `sweep`), so its row equals the CLI's."""
+    params = dict(payload.get("params") or {})
+    return RunTask(json.dumps(payload["scenario"]), payload.get("planner"), params,
+                   labels=dict(params), keep_trajectory=True)
 
 
 def execute_run(payload: dict[str, Any]) -> dict[str, Any]:
-    """Run `payload = {"scenario": {...}, "planner": str, "params": {...}}`.
+    """Run one REST run to the end with planner/run.py's `run_to_end`.
 
-    Returns {"metrics": {...}, "trajectory": {...}} or {"error": "..."}; never raises, so
-    a bad run cannot break the pool.
+    Returns {"metrics": <the row without its trajectory>, "trajectory": {...},
+    "worker": "host:pid"} or {"error": "..."}; never raises, so a bad run cannot break
+    the pool.
     """
     try:
-        from planner.scenario import parse_scenario
-        from planner.sim import Simulation
-
-        scenario = parse_scenario(payload["scenario"])
-        sim = Simulation(scenario, payload.get("planner"), payload.get("params") or {})
-        result = sim.run()
-        return {"metrics": clean(result.metrics.to_dict()),
-                "trajectory": clean(result.trajectory.to_dict()),
+        row = run_to_end(run_payload_task(payload))
+        trajectory = row.pop("trajectory")
+        return {"metrics": row, "trajectory": trajectory,
                 "worker": f"{os.uname().nodename}:{os.getpid()}"}
     except Exception as exc:  # a failed run is a result, recorded with its reason
         tb = traceback.format_exception_only(type(exc), exc)[-1].strip()
@@ -58,19 +57,3 @@ def field_arrays(payload: dict[str, Any]) -> dict[str, Any]:
     snap = sim.field_snapshot(payload.get("t"))
     return {"grid": snap.grid, "arrival_time": snap.arrival_time, "barrier": snap.barrier,
             "known": snap.known, "d_clip": snap.d_clip, "t": snap.t}
-
-
-def init_worker() -> None:
-    """Pool initializer: import the library once and exit if the server dies (SIGKILL
-    leaves no one to stop the pool)."""
-    import planner.sim  # noqa: F401  (warm import: the first run is not slower)
-
-    parent = os.getppid()
-
-    def watch() -> None:
-        while True:
-            time.sleep(1.0)
-            if os.getppid() != parent:
-                os._exit(1)
-
-    threading.Thread(target=watch, daemon=True, name="parent-watch").start()

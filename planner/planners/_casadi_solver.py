@@ -10,14 +10,32 @@ replaced by the sampled search's answer and the step record says so.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import Any, Protocol
 
 import casadi as ca
 import numpy as np
 
-if TYPE_CHECKING:
-    from planner.planners.base import Observation
-    from planner.planners.mpc import Evaluation, MPCPlanner
+from planner.planners.base import Observation
+
+
+class MPCPlanner(Protocol):
+    """What the solver uses of the MPC (planner.planners.mpc.MPCPlanner, which imports
+    this module when `solver="casadi"`): its parameters and fields, the numpy evaluator
+    that re-checks every answer, and the sampled search that backs it up."""
+
+    params: Any
+    grid: Any
+    arrival: Any
+    barrier: Any
+    fields_version: int
+
+    def grid_candidates(self, box, n: int) -> tuple[np.ndarray, np.ndarray]: ...
+
+    def evaluate(self, obs: Observation, u: np.ndarray, r: np.ndarray) -> Any: ...
+
+    def choose(self, ev: Any) -> tuple[int, str | None]: ...
+
+    def sampled(self, obs: Observation, box) -> tuple[Any, int, str | None, int]: ...
 
 
 def _interp(name: str, grid, values: np.ndarray) -> ca.Function:
@@ -99,14 +117,14 @@ class CasadiSolver:
         self._version = mpc.fields_version
         self.builds += 1
 
-    def solve(self, obs: Observation, box) -> tuple[Evaluation, int, str | None, str, int]:
+    def solve(self, obs: Observation, box) -> tuple[Any, int, str | None, str, int]:
         """(evaluation, chosen index, fallback, solver status, iterations)."""
         mpc = self.mpc
         if self._version != mpc.fields_version:
             self._build()
         u_lo, u_hi, r_lo, r_hi = box
         # A coarse sampled guess both warm-starts the NLP and backs it up.
-        guess_ev = mpc.evaluate(obs, *mpc._grid_candidates(box, 5))
+        guess_ev = mpc.evaluate(obs, *mpc.grid_candidates(box, 5))
         kg, _ = mpc.choose(guess_ev)
         tc0 = guess_ev.tc0
         sol = self._solver(

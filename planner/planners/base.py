@@ -9,10 +9,11 @@ map's version changes, inside `step`, so the cost is part of the step's timing.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import types
 import typing
 from dataclasses import dataclass, field
-from typing import Any, ClassVar, Protocol
+from typing import Any, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -77,18 +78,59 @@ class Decision:
 
 
 class Planner(Protocol):
+    """What every planner has. `Params` is a frozen dataclass with at least `dt`, the
+    planner step in seconds; optional capabilities are the protocols below."""
+
     name: ClassVar[str]
     Params: ClassVar[type]
+    params: Any  # an instance of Params
 
     def __init__(self, params: Any, world: WorldSpec) -> None: ...
 
     def step(self, obs: Observation) -> Decision: ...
 
 
+# -- optional capabilities: what some planners can do beyond `step` --------------------
+@runtime_checkable
+class HasFields(Protocol):
+    """A planner that plans on the arrival time `arrival` (T_C) and the barrier
+    `barrier` (h), recomputed by `update_fields(obs)` (True when a field changed)."""
+
+    arrival: Any  # planner.fields.arrival_time.ArrivalTime | None before the first step
+    barrier: Any  # planner.fields.barrier.BarrierField | None before the first step
+
+    def update_fields(self, obs: Observation) -> bool: ...
+
+
+@runtime_checkable
+class Inspectable(Protocol):
+    """A planner that can show, without changing its state, every candidate it weighs
+    at an observation (`Decision.candidates` set)."""
+
+    def inspect(self, obs: Observation) -> Decision: ...
+
+
+@runtime_checkable
+class HasStats(Protocol):
+    """A planner that reports run-level figures (planning time, replans, training)."""
+
+    def stats(self) -> dict[str, Any]: ...
+
+
 REGISTRY: dict[str, type] = {}
 
 
+ENTRY_POINTS = "auv_sandbox.planners"  # a package's planners: a module or a class each
+
+
 def register(cls: type) -> type:
+    """Class decorator: make a planner available by its `name` (in files, the CLI, the
+    API and the live view). Refuses a class that breaks the protocol."""
+    params = getattr(cls, "Params", None)
+    if not isinstance(getattr(cls, "name", None), str) or not dataclasses.is_dataclass(params):
+        raise TypeError(f"{cls.__name__}: a planner needs a str `name` and a dataclass `Params`")
+    if "dt" not in {f.name for f in dataclasses.fields(params)}:
+        raise TypeError(f"{cls.__name__}.Params: needs `dt`, the planner step in seconds")
     REGISTRY[cls.name] = cls
     return cls
 
@@ -102,15 +144,29 @@ def planner_class(name: str) -> type:
         raise ParamError(f"planner.name: unknown planner '{name}' (available: {known})") from None
 
 
+def param_names(name: str) -> set[str]:
+    """The parameter names of a registered planner. Raises ParamError if unknown."""
+    return {f.name for f in dataclasses.fields(planner_class(name).Params)}
+
+
+@functools.cache
 def _load_builtin() -> None:
+    """Import the planners of planner/planners/ and those of installed packages (entry
+    point group `auv_sandbox.planners`: a module that registers its planners, or a
+    planner class); once per process."""
     import importlib
     import pkgutil
+    from importlib.metadata import entry_points
 
     import planner.planners as pkg
 
     for mod in pkgutil.iter_modules(pkg.__path__):
         if mod.name != "base" and not mod.name.startswith("_"):  # _x: helpers, not planners
             importlib.import_module(f"planner.planners.{mod.name}")
+    for ep in entry_points(group=ENTRY_POINTS):
+        obj = ep.load()
+        if isinstance(obj, type) and obj.__dict__.get("name") not in REGISTRY:
+            register(obj)
 
 
 def available() -> list[str]:

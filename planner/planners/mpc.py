@@ -231,7 +231,8 @@ class MPCPlanner:
         cbf = (H[:, 1:] - (1.0 - p.gamma) * H[:, :-1]).min(axis=1)
         return Evaluation(u, r, X, Y, psi_end, cost, cbf, tc0 - tc[:, -1], float(H[0, 0]), tc0)
 
-    def _grid_candidates(self, box, n: int) -> tuple[np.ndarray, np.ndarray]:
+    def grid_candidates(self, box, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """n x n (u, r) candidates spread evenly over the box (u_lo, u_hi, r_lo, r_hi)."""
         u_lo, u_hi, r_lo, r_hi = box
         U, R = np.meshgrid(np.linspace(u_lo, u_hi, n), np.linspace(r_lo, r_hi, n))
         return U.ravel(), R.ravel()
@@ -251,7 +252,7 @@ class MPCPlanner:
     def sampled(self, obs: Observation, box) -> tuple[Evaluation, int, str | None, int]:
         """Exhaustive search of the box, then a finer search around the best."""
         n = self.params.samples
-        u, r = self._grid_candidates(box, n)
+        u, r = self.grid_candidates(box, n)
         ev = self.evaluate(obs, u, r)
         k, fb = self.choose(ev)
         u_lo, u_hi, r_lo, r_hi = box
@@ -262,7 +263,7 @@ class MPCPlanner:
                 max(u_lo, ev.u[k] - du), min(u_hi, ev.u[k] + du),
                 max(r_lo, ev.r[k] - dr), min(r_hi, ev.r[k] + dr),
             )
-            u2, r2 = self._grid_candidates(fine, 5)
+            u2, r2 = self.grid_candidates(fine, 5)
             ev = ev.concat(self.evaluate(obs, u2, r2))
             k, fb = self.choose(ev)
             return ev, k, fb, 2
