@@ -31,7 +31,7 @@ from planner.run import (  # noqa: F401  (the names code written against compare
     run_to_end,
     sweep,
 )
-from planner.scenario import Scenario, dumps_scenario
+from planner.scenario import Scenario
 
 COMPARISON_PLANNERS = ("astar", "fmm", "qlearning", "mpc-apfcbf", "mpc-dc", "mpc-fmcbf")
 METRIC_COLUMNS = ("planner", "status", "reached", "collided", "min_clearance", "path_length",
@@ -45,8 +45,9 @@ run_task = run_to_end
 # -- tasks -------------------------------------------------------------------------------
 def compare_tasks(scenario: Scenario, planners: Iterable[str], keep_trajectory: bool = False
                   ) -> list[Task]:
-    text = dumps_scenario(scenario)
-    return [Task(text, p, {}, {}, keep_trajectory) for p in planners]
+    """One run per planner on the scenario, each with its default parameters (the
+    scenario's own for its planner): a sweep over no parameter."""
+    return sweep([scenario], list(planners), {}, keep_trajectory=keep_trajectory)
 
 
 def parse_values(spec: str) -> tuple[str, list[Any]]:

@@ -67,15 +67,11 @@ def open_run(task: RunTask) -> Simulation:
     return Simulation(loads_scenario(task.scenario_json), task.planner, dict(task.params))
 
 
-def step_bound(sim: Simulation) -> int:
-    """The most planner steps a run can take: `max_time` at one planner step each."""
-    return math.ceil(sim.scenario.simulation.max_time / (sim.n_sub * sim.sim_dt)) + 1
-
-
 def run_to_end(task: RunTask, progress: Progress | None = None,
                should_stop: Callable[[], bool] | None = None) -> dict[str, Any]:
     """Run a task until it ends, at its wall limit, its step bound, or when
-    `should_stop()` is true (polled every planner step); returns the row."""
+    `should_stop()` is true (polled every planner step): `Simulation.run`, the one run
+    loop. `progress(sim, record)` is called after every step. Returns the row."""
     return finish(open_run(task), task, progress, should_stop)
 
 
@@ -83,20 +79,8 @@ def finish(sim: Simulation, task: RunTask, progress: Progress | None = None,
            should_stop: Callable[[], bool] | None = None) -> dict[str, Any]:
     """`run_to_end` on a simulation already opened with `open_run(task)` (for callers
     that also want the simulation itself, e.g. to draw it)."""
-    t0 = time.perf_counter()
-    limit = step_bound(sim)
-    while not sim.done:
-        if should_stop is not None and should_stop():
-            sim.stop("cancelled")
-        elif time.perf_counter() - t0 > task.wall_limit_s:
-            sim.stop("wall-timeout")
-        elif sim.k >= limit:
-            sim.stop("step-limit")
-        else:
-            rec = sim.step()
-            if progress is not None:
-                progress(sim, rec)
-    res = sim.result(time.perf_counter() - t0)
+    res = sim.run(None if progress is None else (lambda rec: progress(sim, rec)),
+                  should_stop, task.wall_limit_s)
     sc = sim.scenario
     row: dict[str, Any] = {**task.labels, "scenario": sc.name, "seed": sc.simulation.seed,
                            "planner": sim.planner_name, "params": dict(task.params),

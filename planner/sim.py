@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -326,11 +326,31 @@ class Simulation:
         while not self.done:
             yield self.step()
 
-    def run(self, progress=None) -> RunResult:
+    def step_bound(self) -> int:
+        """The most planner steps a run can take: `max_time` at one planner step each."""
+        return math.ceil(self.scenario.simulation.max_time / (self.n_sub * self.sim_dt)) + 1
+
+    def run(self, progress: Callable[[StepRecord], None] | None = None,
+            should_stop: Callable[[], bool] | None = None,
+            wall_limit_s: float | None = None) -> RunResult:
+        """Step to the end (the library's one run loop; planner/run.py `run_to_end` builds
+        a result row on it): the goal, a collision or `max_time` (status "timeout"), or
+        earlier: after `wall_limit_s` of wall clock ("wall-timeout"), at the step bound
+        ("step-limit", a guard), or when `should_stop()`, polled every step, is true
+        ("cancelled"). `progress(record)` is called after every step."""
         t_wall = time.perf_counter()
-        for rec in self.steps():
-            if progress is not None:
-                progress(rec)
+        limit = self.step_bound()
+        while not self.done:
+            if should_stop is not None and should_stop():
+                self.stop("cancelled")
+            elif wall_limit_s is not None and time.perf_counter() - t_wall > wall_limit_s:
+                self.stop("wall-timeout")
+            elif self.k >= limit:
+                self.stop("step-limit")
+            else:
+                rec = self.step()
+                if progress is not None:
+                    progress(rec)
         return self.result(time.perf_counter() - t_wall)
 
     def result(self, wall_s: float | None = None) -> RunResult:

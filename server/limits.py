@@ -90,9 +90,3 @@ def check_planner(name: str, params: dict[str, Any]) -> Any:
     run. Raises ParamError."""
     cls = planner_class(name)
     return parse_params(cls.Params, params, name)
-
-
-def planner_param_names(name: str) -> set[str]:
-    import dataclasses
-
-    return {f.name for f in dataclasses.fields(planner_class(name).Params)}

@@ -27,7 +27,19 @@ def test_run_out_writes_trajectory_and_figure(tmp_path, capsys):
     assert set(tr) == {"t", "x", "y", "heading", "u", "r"}
     png = (tmp_path / "o" / "run.png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10_000
-    assert "reached" in capsys.readouterr().out
+    # the status line (every metric's name, "reached" too, is printed whatever happened)
+    assert capsys.readouterr().out.splitlines()[0] == "test: reached"
+    row = json.loads((tmp_path / "o" / "metrics.json").read_text())
+    assert row["params"] == {"gamma": 0.1} and row["status"] == "reached"
+
+
+def test_run_stops_at_its_wall_limit_and_says_so(tmp_path, capsys):
+    scen = tmp_path / "w.json"
+    scen.write_text(json.dumps(open_map()))
+    assert main(["run", str(scen), "--json", "--wall-limit", "0.05"]) == 0
+    m = json.loads(capsys.readouterr().out)
+    assert m["status"] == "wall-timeout" and m["reached"] is False
+    assert 0 < m["travel_time"] < 30
 
 
 def test_a_run_that_does_not_reach_exits_zero_and_says_so(tmp_path, capsys):
@@ -46,10 +58,16 @@ def test_a_run_that_does_not_reach_exits_zero_and_says_so(tmp_path, capsys):
         (["run", "convergence", "--param", "gamma"], "KEY=VALUE"),
         (["run", "convergence", "--param", "horizon=2.5"], "planner.params.horizon"),
         (["run", "convergence", "--planner", "dijkstra"], "dijkstra"),
+        (["run", "convergence", "--wall-limit", "-1"], "--wall-limit"),
+        (["run", "convergence", "--wall-limit", "soon"], "--wall-limit"),
     ],
 )
 def test_bad_input_exits_2_naming_the_problem(argv, needle, capsys):
-    assert main(argv) == 2
+    try:
+        code = main(argv)
+    except SystemExit as exc:  # argparse's own refusals exit 2 as well
+        code = exc.code
+    assert code == 2
     err = capsys.readouterr().err
     assert needle in err and "Traceback" not in err
 

@@ -54,14 +54,16 @@ def test_should_stop_cancels_a_run_between_steps():
 
 
 def test_the_step_bound_stops_a_run_that_does_not_end(monkeypatch):
-    monkeypatch.setattr(R, "step_bound", lambda sim: 3)
+    from planner.sim import Simulation
+
+    monkeypatch.setattr(Simulation, "step_bound", lambda sim: 3)
     row = R.run_to_end(_task())
     assert row["status"] == "step-limit" and row["steps"] == 3
 
 
 def test_the_step_bound_is_what_max_time_allows():
     sim = R.open_run(_task())
-    assert R.step_bound(sim) == round(120.0 / 0.1) + 1
+    assert sim.step_bound() == round(120.0 / 0.1) + 1
 
 
 def test_a_sweep_expands_each_planner_over_the_values_it_has():
