@@ -2,7 +2,7 @@
 
 Every face runs a task through `run_to_end`: `auv-sandbox run`, `compare` and `sweep`,
 the REST job worker (`server/worker.py`, on the local pool or on Dask) and the reproduction
-study. So a run gives the same row everywhere (docs/scenario-format.md, "Results"):
+study. So a run gives the same row everywhere (docs/scenario-format.md, "Result rows"):
 
     {**labels, "scenario", "seed", "planner", "params", **Metrics.to_dict(),
      "planner_stats"?, "trajectory"?}
@@ -144,9 +144,9 @@ def sweep(worlds: Sequence[Scenario], planners: Sequence[str] | None,
             errors.append((f"planners[{i}]", str(exc).removeprefix("planner.name: ")))
             continue
         axes[name] = [k for k in grid if k in known]
-    for key in grid if not errors else ():
-        if not any(key in keys for keys in axes.values()):
-            errors.append((f"sweep.{key}", f"no planner in {planners} has a parameter '{key}'"))
+    if not errors:  # only with every planner known can a name be said to fit none
+        errors += [(f"sweep.{key}", f"no planner in {planners} has a parameter '{key}'")
+                   for key in grid if not any(key in keys for keys in axes.values())]
     if errors:
         raise SweepError(errors)
     n = sum(math.prod(len(grid[k]) for k in keys) for keys in axes.values()) * len(worlds)
