@@ -5,13 +5,13 @@ from __future__ import annotations
 import pytest
 from fastapi.testclient import TestClient
 
+from planner.run import deterministic
 from server.app import create_app
 from tests.api.conftest import test_settings, tiny, wait_job
 
 distributed = pytest.importorskip("distributed")
 
-# Timings differ from run to run; everything else must be equal.
-TIMING = {"step_time_ms", "wall_time_s", "realtime_factor"}
+# Timings differ from run to run (planner.run.TIMING_KEYS); everything else must be equal.
 BODY = {"scenario": tiny(), "sweep": {"gamma": [0.035, 0.15]}, "seeds": [0, 1]}
 
 
@@ -19,8 +19,7 @@ def _results(settings) -> tuple[list[dict], list[dict], dict]:
     with TestClient(create_app(settings)) as c:
         job = wait_job(c, c.post("/api/jobs", json=BODY).json()["id"], timeout=120)
         assert job["status"] == "succeeded", job
-        metrics = [{k: v for k, v in r["metrics"].items() if k not in TIMING}
-                   for r in job["results"]]
+        metrics = [deterministic(r["metrics"]) for r in job["results"]]
         trajs = [c.get(f"/api/jobs/{job['id']}/runs/{r['index']}").json()["trajectory"]
                  for r in job["results"]]
         return metrics, trajs, c.get("/api/health").json()["executor"]
