@@ -21,6 +21,8 @@ from planner.scenario import bundled_names, dumps_scenario, json_schema, load_sc
 
 __all__ = ["EXIT_BAD_INPUT", "UsageError", "build_parser", "main", "parse_param_args"]
 
+_load = load  # its old name here, for commands written against it
+
 
 def parse_param_args(items: list[str] | None) -> dict[str, Any]:
     """KEY=VALUE strings to a dict; VALUE is read as JSON when it parses, else a string."""

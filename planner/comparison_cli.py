@@ -18,6 +18,11 @@ from planner.planners.base import available
 from planner.run import SweepError, sweep
 
 
+def _usage_error() -> type[UsageError]:
+    """UsageError (its old indirection, for commands written against it)."""
+    return UsageError
+
+
 def _bar(total: int, enabled: bool, desc: str):
     if not enabled:
         return None, None
