@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import json
 import math
+import re
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -42,17 +44,21 @@ class _Model(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
+# Numbers are strict (pydantic strict mode on the field): "20" and true are refused where
+# a number is expected, never coerced to 20.0 or 1.0 m. JSON arrays still give tuples.
 MAX_COORD = 1e6  # metres: keeps every geometry operation finite
-Coord = Annotated[float, Field(ge=-MAX_COORD, le=MAX_COORD)]
-Length = Annotated[float, Field(gt=0, le=MAX_COORD)]
-Point = tuple[Coord, Coord]
+Coord = Annotated[float, Field(ge=-MAX_COORD, le=MAX_COORD, strict=True)]
+Length = Annotated[float, Field(gt=0, le=MAX_COORD, strict=True)]
+Point = Annotated[tuple[Coord, Coord], Field(strict=False)]
 MAX_SUBSTEPS = 10_000_000
 
 
 class MapSpec(_Model):
-    width: float = Field(gt=0, le=MAX_COORD, description="Extent along x in metres.")
-    height: float = Field(gt=0, le=MAX_COORD, description="Extent along y in metres.")
-    resolution: float = Field(0.5, gt=0, description="Field grid cell size in metres.")
+    width: float = Field(gt=0, le=MAX_COORD, strict=True, description="Extent along x in metres.")
+    height: float = Field(gt=0, le=MAX_COORD, strict=True,
+                          description="Extent along y in metres.")
+    resolution: float = Field(0.5, gt=0, strict=True,
+                              description="Field grid cell size in metres.")
 
     @model_validator(mode="after")
     def _grid_size(self) -> MapSpec:
@@ -78,7 +84,7 @@ class MapSpec(_Model):
 class Start(_Model):
     x: Coord
     y: Coord
-    heading: float = Field(0.0, description="Radians, counter-clockwise from +x.")
+    heading: float = Field(0.0, strict=True, description="Radians, counter-clockwise from +x.")
 
     @field_validator("heading")
     @classmethod
@@ -91,14 +97,14 @@ class Start(_Model):
 class Goal(_Model):
     x: Coord
     y: Coord
-    tolerance: float = Field(1.0, gt=0, le=MAX_COORD,
+    tolerance: float = Field(1.0, gt=0, le=MAX_COORD, strict=True,
                              description="Radius in metres that counts as reached.")
 
 
 class _Moving(_Model):
-    velocity: tuple[Annotated[float, Field(ge=-1e3, le=1e3)],
-                    Annotated[float, Field(ge=-1e3, le=1e3)]] | None = Field(
-        None, description="Constant velocity in m/s; absent means static."
+    velocity: tuple[Annotated[float, Field(ge=-1e3, le=1e3, strict=True)],
+                    Annotated[float, Field(ge=-1e3, le=1e3, strict=True)]] | None = Field(
+        None, strict=False, description="Constant velocity in m/s; absent means static."
     )
 
     @property
@@ -130,7 +136,8 @@ class CircleObstacle(_Moving):
 class RasterObstacle(_Model):
     kind: Literal["raster"]
     origin: Point = (0.0, 0.0)
-    cell: float = Field(gt=0, le=MAX_COORD, description="Raster cell size in metres.")
+    cell: float = Field(gt=0, le=MAX_COORD, strict=True,
+                        description="Raster cell size in metres.")
     rows: list[str] = Field(min_length=1, max_length=4000)
 
     @field_validator("rows")
@@ -155,11 +162,13 @@ Obstacle = Annotated[
 
 class Sensing(_Model):
     mode: Literal["global", "local"] = "global"
-    sonar_range: float = Field(30.0, gt=0, le=MAX_COORD, description="Sonar range in metres.")
+    sonar_range: float = Field(30.0, gt=0, le=MAX_COORD, strict=True,
+                               description="Sonar range in metres.")
     sonar_period: float = Field(
         1.0,
         gt=0,
         le=3600,
+        strict=True,
         description="Seconds between sonar scans (extension): the known map changes at most "
         "this often, which bounds field recomputation.",
     )
@@ -171,9 +180,11 @@ class PlannerSpec(_Model):
 
 
 class Simulation(_Model):
-    dt: float = Field(0.01, gt=0, le=0.1, description="Dynamics and tracking step in seconds.")
-    max_time: float = Field(400.0, gt=0, le=MAX_MAX_TIME, description="Simulated seconds.")
-    seed: int = Field(0, ge=0, le=2**32 - 1)
+    dt: float = Field(0.01, gt=0, le=0.1, strict=True,
+                      description="Dynamics and tracking step in seconds.")
+    max_time: float = Field(400.0, gt=0, le=MAX_MAX_TIME, strict=True,
+                            description="Simulated seconds.")
+    seed: int = Field(0, ge=0, le=2**32 - 1, strict=True)
 
     @model_validator(mode="after")
     def _bounded(self) -> Simulation:
@@ -202,6 +213,14 @@ class Scenario(_Model):
     metadata: dict[str, Any] = Field(
         default_factory=dict, description="Free-form data for tools (extension)."
     )
+
+    @model_validator(mode="before")
+    @classmethod
+    def _plain_json(cls, data: Any) -> Any:
+        problems = json_value_errors(data)
+        if problems:
+            raise ValueError(problems[0])
+        return data
 
     @model_validator(mode="after")
     def _placement(self) -> Scenario:
@@ -238,35 +257,104 @@ class Scenario(_Model):
         return parse_scenario(data)
 
 
+MAX_JSON_DEPTH = 64  # nesting of free-form values (metadata, planner.params)
+
+
+def _show_key(key: str) -> str:
+    return key.encode("utf-8", "backslashreplace").decode("utf-8")
+
+
+def _join(path: str, part: str | int) -> str:
+    if isinstance(part, int):
+        return f"{path}[{part}]"
+    part = _show_key(part)
+    return f"{path}.{part}" if path else part
+
+
+def _lone_surrogate(text: str) -> bool:
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError:
+        return True
+    return False
+
+
+def json_value_errors(value: Any, where: str = "", max_depth: int = MAX_JSON_DEPTH,
+                      limit: int = 5) -> list[str]:
+    """Parts of a decoded JSON value no scenario file can hold, as 'field: problem':
+    nesting deeper than `max_depth`, strings or keys with a lone surrogate ("\\ud800",
+    not UTF-8), and non-finite numbers (NaN, Infinity). Iterative: any depth is safe."""
+    out: list[str] = []
+    stack: list[tuple[Any, str, int]] = [(value, where, 0)]
+    while stack and len(out) < limit:
+        v, path, depth = stack.pop()
+        if isinstance(v, dict | list | tuple):
+            if depth >= max_depth:
+                out.append(f"{path or '(root)'}: nested more than {max_depth} levels deep")
+                continue
+            items = v.items() if isinstance(v, dict) else enumerate(v)
+            for k, sub in reversed(list(items)):
+                if isinstance(k, str) and _lone_surrogate(k):
+                    out.append(f"{_join(path, k)}: the key is not valid UTF-8 text "
+                               "(a lone surrogate such as \\ud800)")
+                    continue
+                stack.append((sub, _join(path, k), depth + 1))
+        elif isinstance(v, str):
+            if _lone_surrogate(v):
+                out.append(f"{path or '(root)'}: not valid UTF-8 text (a lone surrogate such "
+                           "as \\ud800)")
+        elif isinstance(v, float) and not math.isfinite(v):
+            out.append(f"{path or '(root)'}: {v} is not a finite number")
+    return out
+
+
+# pydantic's tags for union members and wrapped validators; not fields of the file.
+_TAGS = frozenset({"polygon", "circle", "raster", "str", "int", "float", "bool", "dict",
+                   "list", "none"})
+_FIELD = re.compile(r"^[A-Za-z_][\w]*(\[\d+\]|\.[A-Za-z_][\w]*)*$")
+
+
 def _format_loc(loc: tuple[Any, ...]) -> str:
     out = ""
-    prev_int = False
     for part in loc:
         if isinstance(part, int):
             out += f"[{part}]"
-            prev_int = True
             continue
-        if prev_int and part in ("polygon", "circle", "raster"):
-            prev_int = False
-            continue  # pydantic's discriminator tag, not a field of the file
-        prev_int = False
-        out += f".{part}" if out else str(part)
+        text = str(part)
+        if text in _TAGS or text[:1].isupper() or "[" in text or "-" in text:
+            continue  # a union member or validator tag ('Scenario', 'function-after[...]')
+        out = _join(out, text)
     return out or "(root)"
 
 
-def format_errors(exc: ValidationError) -> list[str]:
-    """'obstacles[2].radius: Input should be greater than 0'-style messages."""
+def error_messages(errors: Iterable[dict[str, Any]], prefix: str = "") -> list[str]:
+    """pydantic errors as 'runs[0].obstacles[2].radius: problem' strings: the full path,
+    with the field a model-level validator names ('start: lies inside ...') appended to
+    the container it was raised in."""
     msgs = []
-    for err in exc.errors():
-        msg = err["msg"].removeprefix("Value error, ")
-        loc = _format_loc(tuple(err["loc"]))
-        if err["type"] == "literal_error" and loc == "format":
+    for err in errors:
+        msg = str(err.get("msg", "invalid")).removeprefix("Value error, ")
+        loc = _format_loc(tuple(err.get("loc", ())))
+        if prefix:
+            loc = prefix if loc == "(root)" else (prefix + loc if loc.startswith("[")
+                                                  else f"{prefix}.{loc}")
+        ctx = err.get("ctx") or {}
+        if (err.get("type") == "literal_error" and loc.rsplit(".", 1)[-1] == "format"
+                and str(ctx.get("expected")) == "1"):
             msg = "only format 1 is supported by this version"
-        if ": " in msg and loc == "(root)":
-            msgs.append(msg)  # model-level errors already name their field
+        field, sep, rest = msg.partition(": ")
+        if sep and err.get("type") == "value_error" and _FIELD.match(field.split("(")[0]):
+            inner = field if loc == "(root)" else (loc + field if field.startswith("[")
+                                                   else f"{loc}.{field}")
+            msgs.append(f"{inner}: {rest}")  # model-level errors name their field
         else:
             msgs.append(f"{loc}: {msg}")
     return msgs
+
+
+def format_errors(exc: ValidationError, prefix: str = "") -> list[str]:
+    """'obstacles[2].radius: Input should be greater than 0'-style messages."""
+    return error_messages(exc.errors(), prefix)
 
 
 def parse_scenario(data: Any) -> Scenario:

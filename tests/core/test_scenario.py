@@ -160,3 +160,51 @@ def test_a_folder_named_like_a_bundled_scenario_does_not_hide_it(tmp_path, monke
     with pytest.raises(ScenarioError) as exc:
         load_scenario(tmp_path)
     assert "neither a file nor a bundled scenario" in exc.value.errors[0]
+
+
+# -- strict numbers, plain JSON values, full error paths (issue 10) ----------------------
+
+
+def _tiny(**changes):
+    sc = {"format": 1, "name": "tiny", "map": {"width": 20.0, "height": 20.0, "resolution": 1.0},
+          "start": {"x": 2.0, "y": 2.0}, "goal": {"x": 17.0, "y": 17.0},
+          "obstacles": [{"kind": "circle", "center": [10.0, 10.0], "radius": 2.0}]}
+    return {**sc, **changes}
+
+
+@pytest.mark.parametrize("width", ["20", True])
+def test_a_number_given_as_text_or_boolean_is_refused_not_coerced(width):
+    with pytest.raises(ScenarioError) as exc:
+        parse_scenario(_tiny(map={"width": width, "height": 20.0}))
+    assert exc.value.errors[0].startswith("map.width: ")
+
+
+def test_integers_still_count_as_numbers_and_arrays_as_points():
+    sc = parse_scenario(_tiny(map={"width": 20, "height": 20, "resolution": 1},
+                              obstacles=[{"kind": "circle", "center": [10, 10], "radius": 2}]))
+    assert sc.map.width == 20.0 and sc.obstacles[0].center == (10.0, 10.0)
+
+
+@pytest.mark.parametrize("metadata, field", [
+    ({"x": float("nan")}, "metadata.x"),
+    ({"x": [1.0, float("inf")]}, "metadata.x[1]"),
+])
+def test_non_finite_values_are_refused_anywhere(metadata, field):
+    with pytest.raises(ScenarioError) as exc:
+        parse_scenario(_tiny(metadata=metadata))
+    assert exc.value.errors[0].startswith(f"{field}: ")
+    assert "finite" in exc.value.errors[0]
+
+
+def test_deep_nesting_and_lone_surrogates_name_their_field():
+    deep: list = []
+    for _ in range(900):
+        deep = [deep]
+    with pytest.raises(ScenarioError) as exc:
+        parse_scenario(_tiny(metadata={"x": deep}))
+    assert exc.value.errors[0].startswith("metadata.x[0][0]")
+    assert "nested more than 64 levels" in exc.value.errors[0]
+    with pytest.raises(ScenarioError) as exc:
+        parse_scenario(_tiny(name="\ud800"))
+    assert exc.value.errors[0].startswith("name: ") and "surrogate" in exc.value.errors[0]
+    exc.value.errors[0].encode("utf-8")  # the message itself is valid text
