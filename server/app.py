@@ -16,10 +16,11 @@ from pathlib import Path
 
 import anyio
 from fastapi import FastAPI
+from fastapi_offline import FastAPIOffline
 
 from server.api import fields, jobs, meta, plan, scenarios
 from server.execution import make_executor
-from server.middleware import BodyLimit
+from server.middleware import BodyLimit, CrashGuard
 from server.problems import install_handlers
 from server.runner import JobRunner
 from server.settings import Settings
@@ -79,7 +80,9 @@ def create_app(settings: Settings | None = None, *,
 
     from planner import __version__
 
-    app = FastAPI(
+    # The docs pages' JavaScript and CSS come from the fastapi-offline package, served at
+    # /static-offline-docs on this server: /docs works in an offline classroom.
+    app = FastAPIOffline(
         title="AUV sandbox API",
         version=__version__,
         summary="Plan AUV runs with MPC-FMCBF and the planners it is compared with.",
@@ -89,6 +92,7 @@ def create_app(settings: Settings | None = None, *,
     )
     app.state.settings = settings
     install_handlers(app)
+    app.add_middleware(CrashGuard)  # innermost: sees every unexpected error first
     app.add_middleware(BodyLimit, max_bytes=settings.max_request_bytes)
     for module in (plan, scenarios, fields, jobs, meta):
         app.include_router(module.router)

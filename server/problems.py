@@ -17,23 +17,22 @@ from fastapi.responses import JSONResponse
 from pydantic import BaseModel, Field
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
+from planner.scenario import error_messages
+
 PROBLEM_MEDIA = "application/problem+json"
 TYPE_BASE = "https://auv-sandbox.invalid/problems/"  # stable identifiers, not fetchable pages
 log = logging.getLogger("server")
 
 _TITLES = {
-    400: "Bad request", 404: "Not found", 405: "Method not allowed", 406: "Not acceptable",
-    409: "Conflict", 413: "Content too large", 415: "Unsupported media type",
-    422: "Invalid input", 500: "Internal server error", 503: "Service unavailable",
-    504: "Timed out",
+    400: "Bad request", 401: "Unauthorized", 404: "Not found", 405: "Method not allowed",
+    406: "Not acceptable", 409: "Conflict", 413: "Content too large",
+    415: "Unsupported media type", 421: "Misdirected request", 422: "Invalid input",
+    500: "Internal server error", 503: "Service unavailable", 504: "Timed out",
 }
-_TYPES = {400: "bad-request", 404: "not-found", 405: "method-not-allowed",
+_TYPES = {400: "bad-request", 401: "unauthorized", 404: "not-found", 405: "method-not-allowed",
           406: "not-acceptable", 409: "conflict", 413: "too-large", 415: "unsupported-media",
-          422: "invalid-input", 500: "internal", 503: "unavailable", 504: "timeout"}
-
-# pydantic's tags for the members of a union; they are not fields of the request.
-_UNION_TAGS = {"polygon", "circle", "raster", "Scenario", "str", "function-after",
-               "function-plain", "json-or-python"}
+          421: "misdirected", 422: "invalid-input", 500: "internal", 503: "unavailable",
+          504: "timeout"}
 
 
 class FieldError(BaseModel):
@@ -52,16 +51,17 @@ class Problem(BaseModel):
     errors: list[FieldError] = Field(default_factory=list)
 
 
-class ProblemError(Exception):
-    """Raise to answer a problem; `errors` are 'field: message' strings or FieldErrors."""
+class ProblemError(StarletteHTTPException):
+    """Raise to answer a problem; `errors` are 'field: message' strings or FieldErrors.
+    An HTTPException, so it also passes through FastAPI's own body reading."""
 
     def __init__(self, status: int, detail: str,
-                 errors: Iterable[str | FieldError] = (), type_: str | None = None):
+                 errors: Iterable[str | FieldError] = (), type_: str | None = None,
+                 headers: dict[str, str] | None = None):
+        super().__init__(status, detail, headers)
         self.status = status
-        self.detail = detail
         self.errors = [e if isinstance(e, FieldError) else split_error(e) for e in errors]
         self.type = type_ or _TYPES.get(status, "error")
-        super().__init__(detail)
 
 
 def split_error(text: str, prefix: str = "") -> FieldError:
@@ -80,39 +80,30 @@ def join_field(prefix: str, field: str) -> str:
     return prefix + field if field.startswith("[") else f"{prefix}.{field}"
 
 
-def format_loc(loc: Sequence[Any]) -> str:
-    """pydantic's error location to 'runs[1].obstacles[0].radius'."""
-    out = ""
-    parts = list(loc)
-    if parts and parts[0] in ("body", "query", "path", "header"):
-        kind = parts.pop(0)
-        if kind != "body" and parts:
-            parts[0] = f"{kind}.{parts[0]}" if kind != "query" else parts[0]
-    for part in parts:
-        if isinstance(part, int):
-            out += f"[{part}]"
-            continue
-        if part in _UNION_TAGS or str(part).startswith("function-"):
-            continue
-        out += f".{part}" if out else str(part)
-    return out or "(root)"
-
-
 def validation_errors(errors: Iterable[dict[str, Any]], prefix: str = "") -> list[FieldError]:
+    """FastAPI's request errors, formatted by the scenario library's one formatter
+    (`planner.scenario.error_messages`): body fields by their full path, query
+    parameters by name, path and header parameters as 'path.x' and 'header.x'."""
     out = []
     for err in errors:
-        msg = str(err.get("msg", "invalid")).removeprefix("Value error, ")
-        loc = format_loc(err.get("loc", ()))
-        if err.get("type") == "literal_error" and loc.endswith("format"):
-            msg = "only format 1 is supported by this version"
+        loc = list(err.get("loc", ()))
+        kind = loc.pop(0) if loc and loc[0] in ("body", "query", "path", "header") else "body"
         if err.get("type") == "json_invalid":
-            loc, msg = "(body)", f"not valid JSON: {err.get('ctx', {}).get('error', msg)}"
-        if loc in ("(root)", "body") and ": " in msg:
-            fe = split_error(msg)  # model-level errors already name their field
-            out.append(FieldError(field=join_field(prefix, fe.field), message=fe.message))
-        else:
-            out.append(FieldError(field=join_field(prefix, loc), message=msg))
+            ctx = err.get("ctx") or {}
+            out.append(FieldError(field="(body)",
+                                  message=f"not valid JSON: {ctx.get('error', err.get('msg'))}"))
+            continue
+        where = prefix if kind == "body" else (f"{kind}." if kind in ("path", "header") else "")
+        if kind != "body" and loc:
+            where += str(loc.pop(0))
+        for text in error_messages([{**err, "loc": tuple(loc)}], where):
+            out.append(split_error(text))
     return out
+
+
+def clean_text(text: str) -> str:
+    """Text that can be sent: lone surrogates (not UTF-8) shown as \\udXXX escapes."""
+    return text.encode("utf-8", "backslashreplace").decode("utf-8")
 
 
 def problem_response(request: Request | None, status: int, detail: str,
@@ -122,9 +113,10 @@ def problem_response(request: Request | None, status: int, detail: str,
         type=TYPE_BASE + (type_ or _TYPES.get(status, "error")),
         title=_TITLES.get(status, "Error"),
         status=status,
-        detail=detail,
-        instance=str(request.url.path) if request is not None else None,
-        errors=list(errors),
+        detail=clean_text(detail),
+        instance=clean_text(str(request.url.path)) if request is not None else None,
+        errors=[FieldError(field=clean_text(e.field), message=clean_text(e.message))
+                for e in errors],
     )
     return JSONResponse(body.model_dump(), status_code=status, media_type=PROBLEM_MEDIA,
                         headers=headers)
@@ -133,7 +125,8 @@ def problem_response(request: Request | None, status: int, detail: str,
 def install_handlers(app: FastAPI) -> None:
     @app.exception_handler(ProblemError)
     async def _problem(request: Request, exc: ProblemError):
-        return problem_response(request, exc.status, exc.detail, exc.errors, exc.type)
+        return problem_response(request, exc.status, exc.detail, exc.errors, exc.type,
+                                headers=exc.headers)
 
     @app.exception_handler(RequestValidationError)
     async def _invalid(request: Request, exc: RequestValidationError):
@@ -174,11 +167,9 @@ def install_handlers(app: FastAPI) -> None:
             return problem_response(request, 422, f"obstacles: {msg}",
                                     [FieldError(field="obstacles", message=msg)])
 
-    @app.exception_handler(Exception)
-    async def _crash(request: Request, exc: Exception):
-        log.exception("unhandled error on %s %s", request.method, request.url.path)
-        return problem_response(request, 500, f"internal error: {type(exc).__name__}",
-                                [FieldError(field="(server)", message=str(exc)[:500])])
+    # Unexpected errors are answered by server.middleware.CrashGuard, not here: a handler
+    # for Exception runs in Starlette's outermost middleware, which re-raises after
+    # answering, and uvicorn then drops the keep-alive connection.
 
 
 def responses(*codes: int) -> dict[int | str, dict[str, Any]]:

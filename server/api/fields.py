@@ -17,11 +17,13 @@ from planner.scenario import Scenario
 from server.bundled import UnknownScenario, bundled
 from server.deps import SettingsDep
 from server.limits import check_planner, grid_cells, param_error, size_errors
+from server.middleware import CheckedRoute
 from server.models import ArrayPublic, FieldsPublic, FieldsRequest, GridPublic
 from server.problems import FieldError, ProblemError, responses
 from server.worker import field_arrays
 
-router = APIRouter(prefix="/api/fields", tags=["fields"], responses=responses(422))
+router = APIRouter(prefix="/api/fields", tags=["fields"], responses=responses(422),
+                   route_class=CheckedRoute)
 
 Format = Literal["json", "png"]
 FieldName = Literal["arrival_time", "barrier", "known"]

@@ -11,6 +11,7 @@ from fastapi.responses import JSONResponse
 
 from server.deps import RunnerDep, SettingsDep, StoreDep
 from server.jobspec import body_hash, expand
+from server.middleware import CheckedRoute
 from server.models import (
     JobCreate,
     JobLinks,
@@ -26,7 +27,8 @@ from server.models import (
 from server.problems import FieldError, ProblemError, responses
 from server.store import TERMINAL, JobConflict, JobNotFound, Store
 
-router = APIRouter(prefix="/api/jobs", tags=["jobs"], responses=responses(422))
+router = APIRouter(prefix="/api/jobs", tags=["jobs"], responses=responses(422),
+                   route_class=CheckedRoute)
 
 JobId = Annotated[str, Path(max_length=64, description="The id POST /api/jobs answered.")]
 _CSV = {200: {"content": {"text/csv": {}},

@@ -8,11 +8,13 @@ from fastapi import APIRouter
 
 from planner.planners.base import available, planner_class
 from server.deps import RunnerDep, SettingsDep
+from server.middleware import CheckedRoute
 from server.models import Health, LimitsPublic, PlannerList, PlannerPublic
 from server.problems import responses
 from server.worker import clean
 
-router = APIRouter(prefix="/api", tags=["meta"], responses=responses(422))
+router = APIRouter(prefix="/api", tags=["meta"], responses=responses(422),
+                   route_class=CheckedRoute)
 
 
 @router.get("/health", response_model=Health, summary="Is the server up, and on what")

@@ -12,11 +12,13 @@ from planner.planners.base import ParamError
 from planner.scenario import Scenario
 from server.deps import RunnerDep, SettingsDep
 from server.limits import check_planner, grid_cells, param_error, size_errors
+from server.middleware import CheckedRoute
 from server.models import PlanPublic
 from server.problems import FieldError, ProblemError, responses
 from server.worker import execute_run
 
-router = APIRouter(prefix="/api", tags=["plan"], responses=responses(422))
+router = APIRouter(prefix="/api", tags=["plan"], responses=responses(422),
+                   route_class=CheckedRoute)
 
 EXAMPLE = {
     "format": 1, "name": "tiny",

@@ -12,10 +12,12 @@ from server.api.plan import EXAMPLE, sync_errors
 from server.bundled import UnknownScenario, bundled
 from server.deps import SettingsDep
 from server.limits import check_planner, grid_cells, param_error, size_errors
+from server.middleware import CheckedRoute
 from server.models import MapPublic, ScenarioList, ScenarioSummary, ValidationPublic
 from server.problems import FieldError, ProblemError, responses, split_error
 
-router = APIRouter(prefix="/api/scenarios", tags=["scenarios"], responses=responses(422))
+router = APIRouter(prefix="/api/scenarios", tags=["scenarios"], responses=responses(422),
+                   route_class=CheckedRoute)
 
 
 def summary(name: str, sc: Scenario) -> ScenarioSummary:
