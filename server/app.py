@@ -20,7 +20,8 @@ from fastapi_offline import FastAPIOffline
 
 from server.api import fields, jobs, meta, plan, scenarios
 from server.execution import make_executor
-from server.middleware import BodyLimit, CrashGuard
+from server.fieldwork import FieldsPool
+from server.middleware import BodyLimit, CrashGuard, HostCheck, accepted_hosts, is_loopback
 from server.problems import install_handlers
 from server.runner import JobRunner
 from server.settings import Settings
@@ -56,7 +57,11 @@ def create_app(settings: Settings | None = None, *,
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         lock = _lock_data_dir(settings.data_dir)
-        executor = runner = None
+        executor = runner = store = fields_pool = None
+        if not is_loopback(settings.host) and settings.api_token is None:
+            log.warning("AUV_API_TOKEN is not set: anyone who can reach %s may create and "
+                        "cancel jobs; set it to require 'Authorization: Bearer <token>'",
+                        settings.host)
         try:
             store = Store(settings.db_path)
             summary = store.recover(settings.max_run_attempts)
@@ -66,16 +71,22 @@ def create_app(settings: Settings | None = None, *,
             executor = await anyio.to_thread.run_sync(make_executor, settings)
             runner = JobRunner(store, executor, settings)
             runner.start()
+            app.state.fields_pool = fields_pool = FieldsPool(settings.fields_workers,
+                                                             settings.fields_concurrency)
             app.state.store, app.state.executor, app.state.runner = store, executor, runner
             async with AsyncExitStack() as stack:
                 for hook in lifespan_hooks:
                     await stack.enter_async_context(hook(app))
                 yield
         finally:
+            if fields_pool is not None:
+                await anyio.to_thread.run_sync(fields_pool.close)
             if runner is not None:
                 await anyio.to_thread.run_sync(runner.stop)
             if executor is not None:
                 await anyio.to_thread.run_sync(executor.close)
+            if store is not None:
+                await anyio.to_thread.run_sync(store.close)
             os.close(lock)  # releases the flock
 
     from planner import __version__
@@ -94,6 +105,7 @@ def create_app(settings: Settings | None = None, *,
     install_handlers(app)
     app.add_middleware(CrashGuard)  # innermost: sees every unexpected error first
     app.add_middleware(BodyLimit, max_bytes=settings.max_request_bytes)
+    app.add_middleware(HostCheck, hosts=accepted_hosts(settings.host, settings.allowed_hosts))
     for module in (plan, scenarios, fields, jobs, meta):
         app.include_router(module.router)
     return app

@@ -1,11 +1,12 @@
 """The bundled scenarios, looked up by name only (never by path: a request must not be
-able to make the server read its own files)."""
+able to make the server read its own files, and a file of the same name in the server's
+working directory must not stand in for a bundled scenario)."""
 
 from __future__ import annotations
 
 from functools import lru_cache
 
-from planner.scenario import Scenario, bundled_names, load_scenario
+from planner.scenario import Scenario, bundled_names, load_scenario, scenario_dir
 
 
 class UnknownScenario(LookupError):
@@ -17,7 +18,7 @@ class UnknownScenario(LookupError):
 
 @lru_cache(maxsize=64)
 def _load(name: str) -> Scenario:
-    return load_scenario(name)
+    return load_scenario(scenario_dir() / f"{name}.json")  # the bundled file, by path
 
 
 def bundled(name: str) -> Scenario:

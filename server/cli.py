@@ -51,7 +51,8 @@ def load_settings(args: argparse.Namespace):
     from server.settings import Settings
 
     overrides = {k: v for k, v in (("workers", args.workers), ("data_dir", args.data_dir),
-                                   ("dask_scheduler", args.dask_scheduler)) if v is not None}
+                                   ("dask_scheduler", args.dask_scheduler),
+                                   ("host", getattr(args, "host", None))) if v is not None}
     try:
         return Settings(**overrides)
     except ValidationError as exc:
@@ -74,5 +75,11 @@ def cmd_api(args: argparse.Namespace) -> int:
     app = create_app(settings)
     print(f"auv-sandbox API on http://{args.host}:{args.port} (docs at /docs), data in "
           f"{settings.data_dir}", flush=True)
+    from server.middleware import is_loopback
+
+    if not is_loopback(args.host):
+        print("job creation and cancellation: " + (
+            "token required (AUV_API_TOKEN)" if settings.api_token else
+            "open to anyone who can reach this address: AUV_API_TOKEN is not set"), flush=True)
     uvicorn.run(app, host=args.host, port=args.port, log_level=args.log_level)
     return 0

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import hmac
 from typing import Annotated
 
-from fastapi import Depends, Request
+from fastapi import Depends, Header, Request
 
+from server.problems import FieldError, ProblemError
 from server.runner import JobRunner
 from server.settings import Settings
 from server.store import Store
@@ -26,3 +28,22 @@ def get_runner(request: Request) -> JobRunner:
 SettingsDep = Annotated[Settings, Depends(get_settings)]
 StoreDep = Annotated[Store, Depends(get_store)]
 RunnerDep = Annotated[JobRunner, Depends(get_runner)]
+
+
+def require_token(
+    settings: SettingsDep,
+    authorization: Annotated[str | None, Header(
+        max_length=1000, description="`Bearer <AUV_API_TOKEN>`, when the server has a "
+        "token (creating and cancelling jobs).")] = None,
+) -> None:
+    """With AUV_API_TOKEN set, job creation and cancellation need `Authorization: Bearer
+    <token>`; without it (the loopback default) anyone who reaches the server may."""
+    if settings.api_token is None:
+        return
+    expected = settings.api_token.get_secret_value().encode()
+    scheme, _, given = (authorization or "").partition(" ")
+    if scheme.lower() != "bearer" or not hmac.compare_digest(given.strip().encode(), expected):
+        msg = ("this server needs its token to create or cancel jobs: send "
+               "'Authorization: Bearer <AUV_API_TOKEN>'")
+        raise ProblemError(401, msg, [FieldError(field="header.authorization", message=msg)],
+                           headers={"WWW-Authenticate": "Bearer"})

@@ -7,16 +7,16 @@ import hashlib
 import itertools
 import json
 import math
-from typing import Any
 
 from planner.planners.base import ParamError
 from planner.scenario import Scenario
 from server.bundled import UnknownScenario, bundled
-from server.limits import check_planner, param_error, planner_param_names, size_errors
+from server.limits import check_planner, param_error, planner_param_names
 from server.models import JobCreate
 from server.problems import FieldError, ProblemError, split_error
 from server.settings import Settings
 from server.store import RunSpec
+from server.validation import ScenarioChecks
 
 
 def body_hash(body: JobCreate) -> str:
@@ -32,12 +32,6 @@ def _resolve(scenario: Scenario | str) -> Scenario:
     except UnknownScenario as exc:
         raise ProblemError(422, f"scenario: {exc}",
                            [FieldError(field="scenario", message=str(exc))]) from None
-
-
-def _with_seed(sc: Scenario, seed: int) -> dict[str, Any]:
-    data = sc.model_dump(mode="json")
-    data["simulation"]["seed"] = seed
-    return data
 
 
 def expand(body: JobCreate, settings: Settings) -> list[RunSpec]:
@@ -59,18 +53,14 @@ def _explicit(runs: list[Scenario], settings: Settings) -> list[RunSpec]:
     if len(runs) > settings.max_runs_per_job:
         raise _too_many(len(runs), settings, "runs")
     errors: list[FieldError] = []
+    checks = ScenarioChecks(settings)
     names = {sc.planner.name for sc in runs}
     if len(names) > settings.max_planners:
         errors.append(FieldError(field="runs", message=f"{len(names)} planners, more than "
                                  f"the limit {settings.max_planners} (AUV_MAX_PLANNERS)"))
     out = []
     for i, sc in enumerate(runs):
-        prefix = f"runs[{i}]"
-        errors += size_errors(sc, settings, prefix)
-        try:
-            check_planner(sc.planner.name, dict(sc.planner.params))
-        except ParamError as exc:
-            errors.append(param_error(exc, prefix))
+        errors += checks.errors(sc, f"runs[{i}]")[0]  # planner params: checked by the model
         out.append(RunSpec(sc.model_dump(mode="json"), sc.planner.name, {},
                            sc.simulation.seed))
     if errors:
@@ -80,7 +70,7 @@ def _explicit(runs: list[Scenario], settings: Settings) -> list[RunSpec]:
 
 def _sweep(body: JobCreate, settings: Settings) -> list[RunSpec]:
     sc = _resolve(body.scenario)  # type: ignore[arg-type]
-    errors = size_errors(sc, settings, "scenario")
+    errors = ScenarioChecks(settings).errors(sc, "scenario")[0]
     planners = body.planners or [sc.planner.name]
     if len(set(planners)) > settings.max_planners:
         errors.append(FieldError(field="planners", message=f"{len(set(planners))} planners, "
@@ -117,6 +107,7 @@ def _sweep(body: JobCreate, settings: Settings) -> list[RunSpec]:
         raise _too_many(total, settings, "sweep")
 
     out = []
+    data = sc.model_dump(mode="json")  # one dict for every run: the store keeps it once
     for name in planners:
         keys = axes[name]
         base = dict(sc.planner.params) if name == sc.planner.name else {}
@@ -130,7 +121,7 @@ def _sweep(body: JobCreate, settings: Settings) -> list[RunSpec]:
                     errors.append(fe)
                 continue
             for seed in seeds:
-                out.append(RunSpec(_with_seed(sc, seed), name, params, seed))
+                out.append(RunSpec(data, name, params, seed))
     if errors:
         raise ProblemError(422, _summary(errors), errors)
     return out

@@ -7,13 +7,16 @@ time, and for jobs the number of planners and runs.
 
 from __future__ import annotations
 
+import json
 import re
+from collections.abc import Sequence
 from typing import Any
 
 from planner.planners.base import ParamError, parse_params, planner_class
 from planner.scenario import PolygonObstacle, RasterObstacle, Scenario
 from server.problems import FieldError, join_field, split_error
 from server.settings import Settings
+from server.store import RunSpec
 
 _PARAM_MSG = re.compile(r"^planner\.params\.([A-Za-z_]\w*): (.*)$", re.S)
 
@@ -67,6 +70,44 @@ def size_errors(sc: Scenario, settings: Settings, prefix: str = "", *,
             field=join_field(prefix, "simulation.dt"),
             message=f"max_time / dt = {steps:.3g} dynamics steps, more than the limit "
                     f"{settings.max_sim_steps} (AUV_MAX_SIM_STEPS); use a larger dt"))
+    return errs
+
+
+def job_work(specs: Sequence[RunSpec]) -> tuple[int, int]:
+    """(scenario bytes, grid nodes) summed over a job's runs; runs sharing one scenario
+    object cost one encoding."""
+    from planner.grid import node_shape
+
+    seen: dict[int, tuple[int, int]] = {}
+    total_bytes = total_cells = 0
+    for spec in specs:
+        key = id(spec.scenario)
+        if key not in seen:
+            m = spec.scenario["map"]
+            ny, nx = node_shape(m["width"], m["height"], m["resolution"])
+            size = len(json.dumps(spec.scenario, separators=(",", ":")).encode())
+            seen[key] = (size, ny * nx)
+        size, cells = seen[key]
+        total_bytes += size
+        total_cells += cells
+    return total_bytes, total_cells
+
+
+def work_errors(specs: Sequence[RunSpec], settings: Settings, field: str) -> list[FieldError]:
+    """The job's total work (runs x scenario size) against AUV_MAX_JOB_BYTES and
+    AUV_MAX_JOB_CELLS."""
+    nbytes, cells = job_work(specs)
+    errs = []
+    if nbytes > settings.max_job_bytes:
+        errs.append(FieldError(field=field, message=(
+            f"{len(specs)} runs x their scenarios = {nbytes / 1e6:.1f} MB of scenario data, "
+            f"more than the limit {settings.max_job_bytes / 1e6:.1f} MB (AUV_MAX_JOB_BYTES); "
+            "use fewer runs or seeds per job, or a smaller scenario (metadata, obstacles)")))
+    if cells > settings.max_job_cells:
+        errs.append(FieldError(field=field, message=(
+            f"{len(specs)} runs x their grids = {cells} grid nodes, more than the limit "
+            f"{settings.max_job_cells} (AUV_MAX_JOB_CELLS); use fewer runs or seeds per job, "
+            "or a coarser resolution")))
     return errs
 
 

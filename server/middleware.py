@@ -1,11 +1,13 @@
-"""The API's ASGI layers: a cap on request bodies (checked on Content-Length and while
-the body streams in), a guard that answers unexpected errors as 500 problems, and the
-route class that checks JSON bodies."""
+"""The API's ASGI layers: the Host header check, a cap on request bodies (checked on
+Content-Length and while the body streams in), a guard that answers unexpected errors
+as 500 problems, and the route class that checks JSON bodies."""
 
 from __future__ import annotations
 
+import ipaddress
 import json
 import logging
+import socket
 from collections.abc import Callable
 from typing import Any
 
@@ -155,3 +157,72 @@ class CheckedRoute(APIRoute):
             return await handler(CheckedRequest(request.scope, request.receive))
 
         return checked
+
+
+def is_loopback(host: str) -> bool:
+    if host.lower() == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host.strip("[]")).is_loopback
+    except ValueError:
+        return False
+
+
+def accepted_hosts(bound: str, extra: str = "") -> frozenset[str] | None:
+    """Host header names a server bound to `bound` answers (None: any). Loopback names
+    always (a loopback client reaches every bind); the bound address, and for a bind
+    beyond loopback the machine's names and addresses; then AUV_ALLOWED_HOSTS."""
+    names = {"localhost", "127.0.0.1", "::1", bound.strip("[]").lower()}
+    if not is_loopback(bound):
+        host = socket.gethostname()
+        names |= {host.lower(), socket.getfqdn().lower()}
+        if bound in ("0.0.0.0", "::", ""):
+            try:
+                names |= {str(info[4][0]).lower() for info in socket.getaddrinfo(host, None)}
+            except OSError:
+                pass
+    for item in extra.split(","):
+        item = item.strip().lower()
+        if item == "*":
+            return None
+        if item:
+            names.add(item.strip("[]"))
+    names.discard("")
+    return frozenset(names)
+
+
+def host_name(header: str) -> str:
+    """'Example.org:8000' -> 'example.org'; '[::1]:8000' -> '::1'."""
+    header = header.strip().lower()
+    if header.startswith("["):
+        return header[1:].partition("]")[0]
+    if header.count(":") == 1:
+        return header.partition(":")[0]
+    return header
+
+
+class HostCheck:
+    """Answer only requests addressed to this server: a Host header naming another site
+    (a DNS-rebinding page in the user's browser) gets 421, before any route runs."""
+
+    def __init__(self, app: ASGIApp, hosts: frozenset[str] | None):
+        self.app = app
+        self.hosts = hosts
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if self.hosts is None or scope["type"] not in ("http", "websocket"):
+            await self.app(scope, receive, send)
+            return
+        headers = dict(scope.get("headers") or [])
+        raw = headers.get(b"host", b"").decode("latin-1")
+        if host_name(raw) in self.hosts:
+            await self.app(scope, receive, send)
+            return
+        if scope["type"] == "websocket":
+            await send({"type": "websocket.close", "code": 1008})
+            return
+        msg = (f"this server does not answer for host '{raw[:200]}' (accepted: "
+               f"{', '.join(sorted(self.hosts))}; add names with AUV_ALLOWED_HOSTS)")
+        response = problem_response(Request(scope), 421, msg,
+                                    [FieldError(field="header.host", message=msg)])
+        await response(scope, receive, send)

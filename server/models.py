@@ -234,12 +234,19 @@ class JobResults(BaseModel):
     runs: list[RunPublic]
 
 
+class StoreHealth(BaseModel):
+    state: Literal["ok", "damaged"]
+    detail: str | None = Field(None, description="What is wrong and what to do.")
+    schema_version: int
+
+
 class Health(BaseModel):
-    status: Literal["ok"]
+    status: Literal["ok", "degraded"] = Field(description="'degraded' when the job store "
+                                              "is damaged (jobs cannot be read or written).")
     version: str
     executor: dict[str, Any]
     runs_in_flight: int
-    data_dir: str
+    store: StoreHealth
 
 
 class PlannerPublic(BaseModel):

@@ -9,6 +9,7 @@ import socket
 from urllib.parse import urlparse
 
 from server.settings import Settings
+from server.store import StoreDamaged, check_file
 
 
 def problems(settings: Settings, host: str, port: int) -> list[str]:
@@ -30,6 +31,10 @@ def problems(settings: Settings, host: str, port: int) -> list[str]:
             os.close(fd)
     except OSError as exc:
         out.append(f"AUV_DATA_DIR={settings.data_dir}: {exc.strerror}")
+    try:
+        check_file(settings.db_path)
+    except StoreDamaged as exc:
+        out.append(str(exc))
     if settings.dask_scheduler:
         url = urlparse(settings.dask_scheduler)
         try:

@@ -8,6 +8,7 @@ the scenario library writes it (dotted names, `[i]` for list items).
 from __future__ import annotations
 
 import logging
+import sqlite3
 from collections.abc import Iterable, Sequence
 from typing import Any
 
@@ -166,6 +167,19 @@ def install_handlers(app: FastAPI) -> None:
                    "be finite and of a sensible size")
             return problem_response(request, 422, f"obstacles: {msg}",
                                     [FieldError(field="obstacles", message=msg)])
+
+    @app.exception_handler(sqlite3.DatabaseError)
+    async def _store(request: Request, exc: sqlite3.DatabaseError):
+        store = getattr(request.app.state, "store", None)
+        if store is not None:
+            store.note_error(exc)
+        if store is not None and store.state == "ok":  # busy: locked from outside
+            msg = f"the job store is busy ({exc}); retry in a few seconds"
+            return problem_response(request, 503, msg, [FieldError(field="(store)",
+                                    message=msg)], headers={"Retry-After": "5"})
+        msg = (f"the job store is damaged ({exc}); the operator must stop the server, move "
+               "the store file aside and start again, or restore a backup")
+        return problem_response(request, 503, msg, [FieldError(field="(store)", message=msg)])
 
     # Unexpected errors are answered by server.middleware.CrashGuard, not here: a handler
     # for Exception runs in Starlette's outermost middleware, which re-raises after

@@ -3,7 +3,9 @@
 It keeps at most `executor.capacity()` runs in flight (so `POST /api/plan` waits for
 one run at most, and a cancelled job has little left to finish), writes each result as
 soon as it arrives, fails runs that exceed `run_timeout_s`, and puts back the runs of a
-worker that died.
+worker that died. A result the store cannot take now (its file locked from outside for
+longer than the store's retries) is kept and written again on the next turn, never
+dropped.
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ import logging
 import queue
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from server.execution import Executor
@@ -42,6 +45,7 @@ class JobRunner:
         self._stop = threading.Event()
         self._collateral: set[Key] = set()  # stopped because another run had to be killed
         self._aborts: queue.SimpleQueue[cf.Future] = queue.SimpleQueue()  # from other threads
+        self._unsaved: list[tuple[Key, Callable[[], None]]] = []  # writes to do again
         self._thread = threading.Thread(target=self._loop, name="job-runner", daemon=True)
 
     def start(self) -> None:
@@ -68,13 +72,29 @@ class JobRunner:
 
     @property
     def in_flight(self) -> int:
-        return len(self._inflight)
+        return len(self._inflight) + len(self._unsaved)
+
+    def _save(self, key: Key, result: dict) -> None:
+        self._write(key, lambda: self.store.finish_run(key[0], key[1], result))
+
+    def _write(self, key: Key, fn: Callable[[], None]) -> None:
+        try:
+            fn()
+        except Exception:
+            log.exception("cannot record run %s yet; keeping it to write again", key)
+            self._unsaved.append((key, fn))
+
+    def _flush_unsaved(self) -> None:
+        pending, self._unsaved = self._unsaved, []
+        for key, fn in pending:
+            self._write(key, fn)
 
     def stop(self) -> None:
         """Stop dispatching; runs in flight go back to the queue for the next start."""
         self._stop.set()
         self._wake.set()
         self._thread.join(timeout=30)
+        self._flush_unsaved()
         for (job_id, idx) in list(self._inflight):
             self.store.requeue_run(job_id, idx, "the server was stopped while this run was "
                                    "running", count_attempt=False,
@@ -84,6 +104,7 @@ class JobRunner:
     def _loop(self) -> None:
         while not self._stop.is_set():
             try:
+                self._flush_unsaved()
                 self._collect()
                 self._abort_foreign()
                 self._check_timeouts()
@@ -126,15 +147,16 @@ class JobRunner:
             except (cf.process.BrokenProcessPool, cf.CancelledError) as exc:
                 note = ("stopped because the worker pool was restarted" if collateral else
                         f"its worker died ({type(exc).__name__})")
-                self.store.requeue_run(job_id, idx, note, count_attempt=not collateral,
-                                       max_attempts=self.settings.max_run_attempts)
+                self._write(key, lambda k=key, n=note, c=not collateral: self.store.requeue_run(
+                    k[0], k[1], n, count_attempt=c, max_attempts=self.settings.max_run_attempts))
                 continue
             except Exception as exc:  # e.g. a Dask worker lost: a failed attempt
-                self.store.requeue_run(job_id, idx, f"{type(exc).__name__}: {exc}"[:500],
-                                       count_attempt=True,
-                                       max_attempts=self.settings.max_run_attempts)
+                note = f"{type(exc).__name__}: {exc}"[:500]
+                self._write(key, lambda k=key, n=note: self.store.requeue_run(
+                    k[0], k[1], n, count_attempt=True,
+                    max_attempts=self.settings.max_run_attempts))
                 continue
-            self.store.finish_run(job_id, idx, result)
+            self._save(key, result)
 
     def _check_timeouts(self) -> None:
         limit = self.settings.run_timeout_s
@@ -145,7 +167,7 @@ class JobRunner:
         futures = []
         for job_id, idx in late:
             futures.append(self._inflight.pop((job_id, idx)).future)
-            self.store.finish_run(job_id, idx, {"error": f"timed out: the run took longer "
-                                                f"than run_timeout_s={limit:g} s"})
+            self._save((job_id, idx), {"error": f"timed out: the run took longer than "
+                                       f"run_timeout_s={limit:g} s"})
         if self.executor.abort(futures):
             self._collateral.update(self._inflight)

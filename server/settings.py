@@ -9,7 +9,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from pydantic import Field
+from pydantic import Field, SecretStr
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 
@@ -33,6 +33,15 @@ class Settings(BaseSettings):
         None, description="Address of a Dask scheduler (tcp://host:8786); when set, runs go "
         "to that cluster instead of the local pool.")
 
+    host: str = Field("127.0.0.1", description="Address the server is bound to (set by "
+                      "`auv-sandbox api --host`); its names are the accepted Host headers.")
+    allowed_hosts: str = Field(
+        "", description="More accepted Host header names, comma-separated (a reverse proxy's "
+        "public name); '*' accepts any (turns the DNS-rebinding guard off).")
+    api_token: SecretStr | None = Field(
+        None, description="When set, creating and cancelling jobs need 'Authorization: "
+        "Bearer <token>'. Meant for a server bound beyond loopback.")
+
     max_request_bytes: int = Field(2 * 1024 * 1024, ge=1024,
                                    description="Largest accepted request body in bytes.")
     max_grid_cells: int = Field(250_000, ge=1, description="Field grid nodes per scenario.")
@@ -41,6 +50,12 @@ class Settings(BaseSettings):
                               description="Polygon vertices plus raster cells per scenario.")
     max_planners: int = Field(8, ge=1, description="Distinct planners in one job.")
     max_runs_per_job: int = Field(1000, ge=1, description="Runs in one job.")
+    max_job_bytes: int = Field(
+        100 * 1024 * 1024, ge=1024, description="Work of one job in scenario bytes: the sum "
+        "over its runs of the run's scenario size as JSON (runs x scenario size).")
+    max_job_cells: int = Field(
+        100_000_000, ge=1, description="Work of one job in grid nodes: the sum over its runs "
+        "of the run's field grid nodes.")
     max_sim_steps: int = Field(2_000_000, ge=1, description="simulation.max_time / "
                                "simulation.dt of any run (dynamics steps).")
     max_sim_time: float = Field(3600.0, gt=0, description="simulation.max_time of a job run, s.")
@@ -52,6 +67,12 @@ class Settings(BaseSettings):
     plan_timeout_s: float = Field(120.0, gt=0, description="Wall time of POST /api/plan, s.")
     fields_max_grid_cells: int = Field(250_000, ge=1,
                                        description="Grid nodes of GET/POST /api/fields.")
+    fields_workers: int = Field(1, ge=1, le=16, description="Processes that compute "
+                                "/api/fields (apart from the job workers).")
+    fields_concurrency: int = Field(2, ge=1, le=64, description="Field requests computed or "
+                                    "waiting at once; more get 503 with Retry-After.")
+    fields_timeout_s: float = Field(120.0, gt=0, description="Wall time of one /api/fields "
+                                    "request, s.")
 
     run_timeout_s: float = Field(900.0, gt=0,
                                  description="Wall time after which a job run is failed, s.")

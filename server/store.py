@@ -5,23 +5,34 @@ its own, so killing the server (even with SIGKILL) loses at most the runs that w
 flight. `recover()` at startup puts those back in the queue (or fails them after
 `max_run_attempts` tries), so no job stays "running" without a worker behind it.
 
-Every call opens its own short connection: the API's request threads and the job
-runner's thread never share one.
+One writer: every write goes through a single thread with its own connection, in short
+transactions, so the API's request threads and the job runner never contend for the
+write lock; a lock held from outside (another process on the file) is waited for
+(`busy_timeout`) and retried, never dropped. Reads open their own short connections
+(WAL readers never wait for the writer).
+
+A job's scenario is stored once (`scenarios`), not once per run: a run names its
+scenario and its seed, and the seed is set in the scenario when the run is claimed.
 """
 
 from __future__ import annotations
 
+import concurrent.futures as cf
+import hashlib
 import json
+import logging
+import queue
 import sqlite3
+import threading
 import time
 import uuid
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 TERMINAL = ("succeeded", "failed", "cancelled")
 
 _SCHEMA = """
@@ -45,8 +56,8 @@ CREATE TABLE IF NOT EXISTS runs (
     status TEXT NOT NULL,              -- queued | running | succeeded | failed | cancelled
     planner TEXT NOT NULL,
     params TEXT NOT NULL,              -- overrides on top of the scenario's (JSON)
-    seed INTEGER NOT NULL,
-    scenario TEXT NOT NULL,            -- the full scenario of this run (JSON)
+    seed INTEGER NOT NULL,             -- set as simulation.seed of its scenario
+    scenario_id INTEGER NOT NULL REFERENCES scenarios(id),
     attempts INTEGER NOT NULL DEFAULT 0,
     error TEXT,
     note TEXT,
@@ -58,7 +69,27 @@ CREATE TABLE IF NOT EXISTS runs (
     PRIMARY KEY (job_id, idx)
 );
 CREATE INDEX IF NOT EXISTS runs_status ON runs(status);
+CREATE TABLE IF NOT EXISTS scenarios (
+    id INTEGER PRIMARY KEY,
+    job_id TEXT NOT NULL REFERENCES jobs(id),
+    body TEXT NOT NULL                 -- the scenario (JSON), shared by the job's runs
+);
+CREATE INDEX IF NOT EXISTS scenarios_job ON scenarios(job_id);
 """
+
+# Version 1 kept the whole scenario in every run; moved to `scenarios`, one row per run.
+_MIGRATE_1 = """
+CREATE TABLE IF NOT EXISTS scenarios (id INTEGER PRIMARY KEY, job_id TEXT NOT NULL
+    REFERENCES jobs(id), body TEXT NOT NULL);
+CREATE INDEX IF NOT EXISTS scenarios_job ON scenarios(job_id);
+ALTER TABLE runs ADD COLUMN scenario_id INTEGER REFERENCES scenarios(id);
+INSERT INTO scenarios (id, job_id, body) SELECT rowid, job_id, scenario FROM runs;
+UPDATE runs SET scenario_id = rowid;
+ALTER TABLE runs DROP COLUMN scenario;
+"""
+
+log = logging.getLogger("server")
+_RETRIES = 8  # attempts of a write whose lock is held from outside, each busy_timeout long
 
 
 class JobNotFound(LookupError):
@@ -69,14 +100,50 @@ class JobConflict(RuntimeError):
     pass
 
 
+class StoreDamaged(RuntimeError):
+    """The SQLite file is not a database, or fails its integrity check."""
+
+    def __init__(self, path: Path, reason: str):
+        self.path, self.reason = path, reason
+        super().__init__(
+            f"the job store {path} is damaged ({reason}); stop the server, move the file "
+            f"aside (mv {path} {path}.damaged) and start again for an empty store, or "
+            "restore a backup of it")
+
+
+def _damage(exc: sqlite3.DatabaseError) -> bool:
+    """A DatabaseError that means a bad file, not a busy one."""
+    text = str(exc).lower()
+    return not ("locked" in text or "busy" in text) and (
+        "malformed" in text or "not a database" in text or "corrupt" in text
+        or "disk image" in text or not isinstance(exc, sqlite3.OperationalError))
+
+
+def check_file(path: Path) -> None:
+    """`PRAGMA quick_check` on an existing store; StoreDamaged if it fails."""
+    path = Path(path)
+    if not path.exists():
+        return
+    try:
+        db = sqlite3.connect(f"file:{path}?mode=ro", uri=True, timeout=5.0)
+        try:
+            rows = [r[0] for r in db.execute("PRAGMA quick_check").fetchall()]
+        finally:
+            db.close()
+    except sqlite3.DatabaseError as exc:
+        raise StoreDamaged(path, str(exc)) from None
+    if rows != ["ok"]:
+        raise StoreDamaged(path, "; ".join(str(r) for r in rows[:3]))
+
+
 @dataclass
 class RunSpec:
     """One run to do: the scenario (with seed), the planner and parameter overrides."""
 
-    scenario: dict[str, Any]
+    scenario: dict[str, Any]  # shared by runs of one job: stored once per distinct object
     planner: str
     params: dict[str, Any] = field(default_factory=dict)
-    seed: int = 0
+    seed: int = 0  # the run's simulation.seed (overrides the scenario's)
 
 
 def _dumps(v: Any) -> str:
@@ -87,37 +154,121 @@ def _loads(v: str | None) -> Any:
     return None if v is None else json.loads(v)
 
 
-class Store:
-    def __init__(self, path: Path):
-        self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        with self.connect() as db:
-            db.execute("PRAGMA journal_mode=WAL")
-            db.executescript(_SCHEMA)
-            db.execute(f"PRAGMA user_version={SCHEMA_VERSION}")
+def _seeded(scenario: dict[str, Any], seed: int) -> dict[str, Any]:
+    scenario.setdefault("simulation", {})["seed"] = seed
+    return scenario
 
-    @contextmanager
-    def connect(self) -> Iterator[sqlite3.Connection]:
-        db = sqlite3.connect(self.path, timeout=30.0, isolation_level=None)
-        db.row_factory = sqlite3.Row
-        # WAL + NORMAL: a committed run survives a killed process (not a power cut).
-        db.execute("PRAGMA synchronous=NORMAL")
-        db.execute("PRAGMA busy_timeout=30000")
+
+class _Writer:
+    """The one thread that writes: a queue of transactions on one connection."""
+
+    def __init__(self, connect: Callable[[], sqlite3.Connection]):
+        self._connect = connect
+        self._queue: queue.SimpleQueue = queue.SimpleQueue()
+        self._thread = threading.Thread(target=self._loop, name="store-writer", daemon=True)
+        self._thread.start()
+
+    def call(self, fn: Callable[[sqlite3.Connection], Any]) -> Any:
+        fut: cf.Future = cf.Future()
+        self._queue.put((fn, fut))
+        return fut.result()
+
+    def close(self) -> None:
+        self._queue.put(None)
+        self._thread.join(timeout=30)
+
+    def _loop(self) -> None:
+        db = self._connect()
         try:
-            yield db
+            while (item := self._queue.get()) is not None:
+                fn, fut = item
+                try:
+                    fut.set_result(self._run(db, fn))
+                except BaseException as exc:  # noqa: BLE001 (handed to the caller)
+                    fut.set_exception(exc)
         finally:
             db.close()
 
-    @contextmanager
-    def transaction(self) -> Iterator[sqlite3.Connection]:
-        with self.connect() as db:
-            db.execute("BEGIN IMMEDIATE")
+    @staticmethod
+    def _run(db: sqlite3.Connection, fn: Callable[[sqlite3.Connection], Any]) -> Any:
+        for attempt in range(_RETRIES):
             try:
-                yield db
+                db.execute("BEGIN IMMEDIATE")
+            except sqlite3.OperationalError as exc:
+                if _damage(exc) or attempt == _RETRIES - 1:
+                    raise
+                log.warning("job store busy (%s); retrying the write", exc)
+                time.sleep(min(2.0, 0.05 * 2 ** attempt))
+                continue
+            try:
+                out = fn(db)
             except BaseException:
                 db.execute("ROLLBACK")
                 raise
             db.execute("COMMIT")
+            return out
+        raise AssertionError("unreachable")
+
+
+class Store:
+    def __init__(self, path: Path, busy_timeout_s: float = 5.0):
+        self.path = Path(path)
+        self.busy_timeout_s = busy_timeout_s
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        check_file(self.path)
+        self.state = "ok"  # or "damaged: <reason>" once a read or write finds it so
+        try:
+            with self.connect() as db:
+                db.execute("PRAGMA journal_mode=WAL")
+                version = db.execute("PRAGMA user_version").fetchone()[0]
+                has_runs = db.execute("SELECT 1 FROM sqlite_master WHERE name='runs'"
+                                      ).fetchone()
+                if has_runs and version == 1:
+                    db.executescript("BEGIN IMMEDIATE;" + _MIGRATE_1 + "COMMIT;")
+                db.executescript(_SCHEMA)
+                db.execute(f"PRAGMA user_version={SCHEMA_VERSION}")
+        except sqlite3.DatabaseError as exc:
+            if _damage(exc):
+                raise StoreDamaged(self.path, str(exc)) from None
+            raise
+        self._writer = _Writer(self._open)
+
+    def _open(self) -> sqlite3.Connection:
+        db = sqlite3.connect(self.path, timeout=self.busy_timeout_s, isolation_level=None,
+                             check_same_thread=False)
+        db.row_factory = sqlite3.Row
+        # WAL + NORMAL: a committed run survives a killed process (not a power cut).
+        db.execute("PRAGMA synchronous=NORMAL")
+        db.execute(f"PRAGMA busy_timeout={int(self.busy_timeout_s * 1000)}")
+        return db
+
+    def close(self) -> None:
+        self._writer.close()
+
+    def note_error(self, exc: sqlite3.DatabaseError) -> None:
+        """Remember a damaged file, so /api/health reports it."""
+        if _damage(exc):
+            self.state = f"damaged: {exc}"
+
+    @contextmanager
+    def connect(self) -> Iterator[sqlite3.Connection]:
+        """A short reading connection (writes go through `write`)."""
+        db = self._open()
+        try:
+            yield db
+        except sqlite3.DatabaseError as exc:
+            self.note_error(exc)
+            raise
+        finally:
+            db.close()
+
+    def write(self, fn: Callable[[sqlite3.Connection], Any]) -> Any:
+        """Run `fn(db)` as one transaction on the writer thread; its result or error."""
+        try:
+            return self._writer.call(fn)
+        except sqlite3.DatabaseError as exc:
+            self.note_error(exc)
+            raise
 
     # -- jobs ---------------------------------------------------------------------------
 
@@ -125,9 +276,20 @@ class Store:
                    label: str | None = None, idempotency_key: str | None = None,
                    body_hash: str | None = None) -> tuple[str, bool]:
         """Insert a job and its runs; returns (job id, created). With an idempotency key
-        already used for the same body, returns that job; for another body, JobConflict."""
+        already used for the same body, returns that job; for another body, JobConflict.
+        Each distinct scenario is encoded and stored once, however many runs share it."""
         now = time.time()
-        with self.transaction() as db:
+        texts: dict[int, str] = {}
+        for r in runs:  # encoded before the transaction: the write lock is held briefly
+            if id(r.scenario) not in texts:
+                texts[id(r.scenario)] = _dumps(r.scenario)
+        by_digest: dict[str, str] = {}
+        for key, text in texts.items():  # equal scenarios from different objects: one row
+            texts[key] = by_digest.setdefault(hashlib.sha256(text.encode()).hexdigest(), text)
+        bodies = list(dict.fromkeys(by_digest.values()))
+        slot = {text: k for k, text in enumerate(bodies)}
+
+        def insert(db: sqlite3.Connection) -> tuple[str, bool]:
             if idempotency_key is not None:
                 row = db.execute("SELECT id, body_hash FROM jobs WHERE idempotency_key=?",
                                  (idempotency_key,)).fetchone()
@@ -140,12 +302,19 @@ class Store:
                 "INSERT INTO jobs (id, label, status, total, request, idempotency_key, "
                 "body_hash, created_at) VALUES (?, ?, 'queued', ?, ?, ?, ?, ?)",
                 (job_id, label, len(runs), _dumps(request), idempotency_key, body_hash, now))
+            ids = []
+            for body in bodies:
+                cur = db.execute("INSERT INTO scenarios (job_id, body) VALUES (?, ?)",
+                                 (job_id, body))
+                ids.append(cur.lastrowid)
             db.executemany(
-                "INSERT INTO runs (job_id, idx, status, planner, params, seed, scenario) "
+                "INSERT INTO runs (job_id, idx, status, planner, params, seed, scenario_id) "
                 "VALUES (?, ?, 'queued', ?, ?, ?, ?)",
-                [(job_id, i, r.planner, _dumps(r.params), r.seed, _dumps(r.scenario))
-                 for i, r in enumerate(runs)])
-        return job_id, True
+                [(job_id, i, r.planner, _dumps(r.params), r.seed,
+                  ids[slot[texts[id(r.scenario)]]]) for i, r in enumerate(runs)])
+            return job_id, True
+
+        return self.write(insert)
 
     def _counts(self, db: sqlite3.Connection, job_id: str) -> dict[str, int]:
         counts = dict.fromkeys(("queued", "running", "succeeded", "failed", "cancelled"), 0)
@@ -182,7 +351,8 @@ class Store:
         """Cancel a queued or running job: its queued runs become cancelled; runs already
         running finish and are kept. JobConflict if the job had already ended."""
         now = time.time()
-        with self.transaction() as db:
+
+        def cancel(db: sqlite3.Connection) -> None:
             row = db.execute("SELECT status FROM jobs WHERE id=?", (job_id,)).fetchone()
             if row is None:
                 raise JobNotFound(job_id)
@@ -192,6 +362,8 @@ class Store:
                        "WHERE job_id=? AND status='queued'", (now, job_id))
             db.execute("UPDATE jobs SET status='cancelled', finished_at=?, "
                        "error='cancelled by request' WHERE id=?", (now, job_id))
+
+        self.write(cancel)
         return self.get_job(job_id)
 
     # -- runs ---------------------------------------------------------------------------
@@ -205,10 +377,16 @@ class Store:
         return [self._run_dict(r) for r in rows]
 
     def run(self, job_id: str, idx: int) -> dict[str, Any] | None:
+        """One run with its trajectory and its scenario (its seed set)."""
         with self.connect() as db:
-            row = db.execute("SELECT * FROM runs WHERE job_id=? AND idx=?",
+            row = db.execute("SELECT r.*, s.body AS scenario FROM runs r JOIN scenarios s "
+                             "ON s.id = r.scenario_id WHERE r.job_id=? AND r.idx=?",
                              (job_id, idx)).fetchone()
-        return None if row is None else self._run_dict(row)
+        if row is None:
+            return None
+        d = self._run_dict(row)
+        d["scenario"] = _seeded(d["scenario"], d["seed"])
+        return d
 
     @staticmethod
     def _run_dict(row: sqlite3.Row) -> dict[str, Any]:
@@ -223,9 +401,10 @@ class Store:
         if n <= 0:
             return []
         now = time.time()
-        with self.transaction() as db:
+
+        def claim(db: sqlite3.Connection) -> list[sqlite3.Row]:
             rows = db.execute(
-                "SELECT r.job_id, r.idx, r.planner, r.params, r.scenario FROM runs r "
+                "SELECT r.job_id, r.idx, r.planner, r.params, r.seed, r.scenario_id FROM runs r "
                 "JOIN jobs j ON j.id = r.job_id WHERE r.status='queued' "
                 "AND j.status IN ('queued', 'running') ORDER BY j.created_at, r.idx LIMIT ?",
                 (n,)).fetchall()
@@ -234,7 +413,17 @@ class Store:
                            "started_at=? WHERE job_id=? AND idx=?", (now, r["job_id"], r["idx"]))
                 db.execute("UPDATE jobs SET status='running', started_at=coalesce(started_at, ?)"
                            " WHERE id=? AND status='queued'", (now, r["job_id"]))
-        return [(r["job_id"], r["idx"], {"scenario": _loads(r["scenario"]),
+            return rows
+
+        rows = self.write(claim)
+        bodies: dict[int, str] = {}
+        if rows:
+            with self.connect() as db:
+                for sid in {r["scenario_id"] for r in rows}:
+                    bodies[sid] = db.execute("SELECT body FROM scenarios WHERE id=?",
+                                             (sid,)).fetchone()[0]
+        return [(r["job_id"], r["idx"], {"scenario": _seeded(_loads(bodies[r["scenario_id"]]),
+                                                             r["seed"]),
                                          "planner": r["planner"],
                                          "params": _loads(r["params"])}) for r in rows]
 
@@ -242,8 +431,12 @@ class Store:
         """Record a run's result ({"metrics", "trajectory"} or {"error"}) in one commit,
         and close the job when it was its last run."""
         now = time.time()
-        with self.transaction() as db:
-            if "error" in result:
+        metrics = trajectory = None
+        if "error" not in result:
+            metrics, trajectory = _dumps(result["metrics"]), _dumps(result["trajectory"])
+
+        def finish(db: sqlite3.Connection) -> None:
+            if metrics is None:
                 db.execute("UPDATE runs SET status='failed', error=?, finished_at=?, worker=? "
                            "WHERE job_id=? AND idx=? AND status='running'",
                            (result["error"], now, result.get("worker"), job_id, idx))
@@ -251,18 +444,22 @@ class Store:
                 db.execute("UPDATE runs SET status='succeeded', error=NULL, metrics=?, "
                            "trajectory=?, finished_at=?, worker=? "
                            "WHERE job_id=? AND idx=? AND status='running'",
-                           (_dumps(result["metrics"]), _dumps(result["trajectory"]), now,
-                            result.get("worker"), job_id, idx))
+                           (metrics, trajectory, now, result.get("worker"), job_id, idx))
             self._close_if_done(db, job_id, now)
+
+        self.write(finish)
 
     def requeue_run(self, job_id: str, idx: int, note: str, count_attempt: bool,
                     max_attempts: int) -> None:
         """Put a running run back in the queue (its worker was lost), or fail it when it
         has used its attempts."""
         now = time.time()
-        with self.transaction() as db:
+
+        def requeue(db: sqlite3.Connection) -> None:
             self._requeue(db, job_id, idx, note, count_attempt, max_attempts, now)
             self._close_if_done(db, job_id, now)
+
+        self.write(requeue)
 
     def _requeue(self, db, job_id, idx, note, count_attempt, max_attempts, now) -> None:
         row = db.execute("SELECT r.attempts, j.status AS job_status FROM runs r JOIN jobs j "
@@ -308,7 +505,8 @@ class Store:
         after max_attempts); jobs with nothing left to do are closed."""
         now = time.time()
         note = "interrupted: the server stopped while this run was running"
-        with self.transaction() as db:
+
+        def recover(db: sqlite3.Connection) -> dict[str, int]:
             stale = db.execute("SELECT job_id, idx FROM runs WHERE status='running'"
                                ).fetchall()
             for r in stale:
@@ -317,4 +515,6 @@ class Store:
                                    ).fetchall()
             for j in open_jobs:
                 self._close_if_done(db, j["id"], now)
-        return {"interrupted_runs": len(stale), "open_jobs": len(open_jobs)}
+            return {"interrupted_runs": len(stale), "open_jobs": len(open_jobs)}
+
+        return self.write(recover)

@@ -6,11 +6,12 @@ import csv
 import io
 from typing import Annotated, Any, Literal
 
-from fastapi import APIRouter, Body, Header, Path, Query, Request, Response
+from fastapi import APIRouter, Body, Depends, Header, Path, Query, Request, Response
 from fastapi.responses import JSONResponse
 
-from server.deps import RunnerDep, SettingsDep, StoreDep
+from server.deps import RunnerDep, SettingsDep, StoreDep, require_token
 from server.jobspec import body_hash, expand
+from server.limits import work_errors
 from server.middleware import CheckedRoute
 from server.models import (
     JobCreate,
@@ -25,6 +26,8 @@ from server.models import (
     when,
 )
 from server.problems import FieldError, ProblemError, responses
+from server.runner import JobRunner
+from server.settings import Settings
 from server.store import TERMINAL, JobConflict, JobNotFound, Store
 
 router = APIRouter(prefix="/api/jobs", tags=["jobs"], responses=responses(422),
@@ -64,20 +67,16 @@ def job_public(job: dict[str, Any], store: Store | None = None) -> JobPublic:
         results=results)
 
 
-@router.post("", status_code=202, response_model=JobPublic,
-             responses=responses(400, 409, 413, 422),
-             summary="Submit a job: a sweep or a list of runs; answers 202 at once")
-def create_job(
-    body: Annotated[JobCreate, Body()], response: Response, store: StoreDep,
-    runner: RunnerDep, settings: SettingsDep,
-    idempotency_key: Annotated[str | None, Header(
-        max_length=200, description="Retrying with the same key and body returns the same "
-        "job; the same key with another body is a 409.")] = None,
-) -> JobPublic:
-    """Sweep: `{"scenario": {...} or "bundled-name", "planners": [...], "sweep": {"gamma":
-    [...]}, "seeds": [...]}` (all but scenario optional). List: `{"runs": [scenario, ...]}`.
-    """
+def submit_job(body: JobCreate, store: Store, runner: JobRunner, settings: Settings,
+               idempotency_key: str | None = None) -> tuple[str, bool]:
+    """Create a job from a parsed body (the job service, also called in-process by the
+    live view): checks every run and the job's total work, stores it, wakes the runner.
+    Returns (job id, created); raises ProblemError (409, 413, 422) naming the field."""
     specs = expand(body, settings)
+    work = work_errors(specs, settings, "runs" if body.runs is not None else "scenario")
+    if work:
+        raise ProblemError(413, f"{work[0].field}: {work[0].message}", work,
+                           type_="job-too-large")
     request = {"form": "runs" if body.runs is not None else "sweep",
                "planners": body.planners, "sweep": body.sweep, "seeds": body.seeds,
                "scenario": (body.scenario if isinstance(body.scenario, str) else
@@ -92,7 +91,26 @@ def create_job(
                                                  message=msg)]) from None
     if created:
         runner.wake()
-    else:
+    return job_id, created
+
+
+@router.post("", status_code=202, response_model=JobPublic,
+             responses=responses(400, 401, 409, 413, 422),
+             dependencies=[Depends(require_token)],
+             summary="Submit a job: a sweep or a list of runs; answers 202 at once")
+def create_job(
+    body: Annotated[JobCreate, Body()], response: Response, store: StoreDep,
+    runner: RunnerDep, settings: SettingsDep,
+    idempotency_key: Annotated[str | None, Header(
+        max_length=200, description="Retrying with the same key and body returns the same "
+        "job; the same key with another body is a 409.")] = None,
+) -> JobPublic:
+    """Sweep: `{"scenario": {...} or "bundled-name", "planners": [...], "sweep": {"gamma":
+    [...]}, "seeds": [...]}` (all but scenario optional). List: `{"runs": [scenario, ...]}`.
+    With AUV_API_TOKEN set, send `Authorization: Bearer <token>`.
+    """
+    job_id, created = submit_job(body, store, runner, settings, idempotency_key)
+    if not created:
         response.headers["Idempotent-Replayed"] = "true"
     response.headers["Location"] = f"/api/jobs/{job_id}"
     return job_public(store.get_job(job_id))
@@ -128,7 +146,8 @@ def get_job(job_id: JobId, store: StoreDep) -> JobPublic:
         raise _not_found(job_id) from None
 
 
-@router.delete("/{job_id}", response_model=JobPublic, responses=responses(404, 409),
+@router.delete("/{job_id}", response_model=JobPublic, responses=responses(401, 404, 409),
+               dependencies=[Depends(require_token)],
                summary="Cancel a job: queued runs are dropped, running ones finish")
 def cancel_job(job_id: JobId, store: StoreDep) -> JobPublic:
     try:

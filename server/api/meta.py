@@ -7,10 +7,11 @@ import dataclasses
 from fastapi import APIRouter
 
 from planner.planners.base import available, planner_class
-from server.deps import RunnerDep, SettingsDep
+from server.deps import RunnerDep, SettingsDep, StoreDep
 from server.middleware import CheckedRoute
-from server.models import Health, LimitsPublic, PlannerList, PlannerPublic
+from server.models import Health, LimitsPublic, PlannerList, PlannerPublic, StoreHealth
 from server.problems import responses
+from server.store import SCHEMA_VERSION
 from server.worker import clean
 
 router = APIRouter(prefix="/api", tags=["meta"], responses=responses(422),
@@ -18,11 +19,18 @@ router = APIRouter(prefix="/api", tags=["meta"], responses=responses(422),
 
 
 @router.get("/health", response_model=Health, summary="Is the server up, and on what")
-def health(settings: SettingsDep, runner: RunnerDep) -> Health:
+def health(runner: RunnerDep, store: StoreDep) -> Health:
+    """No file paths here: the data folder is the operator's business, not a client's."""
     from planner import __version__
 
-    return Health(status="ok", version=__version__, executor=runner.executor.describe(),
-                  runs_in_flight=runner.in_flight, data_dir=str(settings.data_dir))
+    damaged = store.state != "ok"
+    detail = (f"{store.state.removeprefix('damaged: ')}; stop the server, move "
+              f"{store.path.name} aside and start again, or restore a backup"
+              if damaged else None)
+    return Health(status="degraded" if damaged else "ok", version=__version__,
+                  executor=runner.executor.describe(), runs_in_flight=runner.in_flight,
+                  store=StoreHealth(state="damaged" if damaged else "ok", detail=detail,
+                                    schema_version=SCHEMA_VERSION))
 
 
 @router.get("/planners", response_model=PlannerList,

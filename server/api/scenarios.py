@@ -6,15 +6,13 @@ from typing import Annotated, Any
 
 from fastapi import APIRouter, Body, Path
 
-from planner.planners.base import ParamError
 from planner.scenario import Scenario, ScenarioError, bundled_names, parse_scenario
-from server.api.plan import EXAMPLE, sync_errors
 from server.bundled import UnknownScenario, bundled
-from server.deps import SettingsDep
-from server.limits import check_planner, grid_cells, param_error, size_errors
+from server.limits import grid_cells
 from server.middleware import CheckedRoute
 from server.models import MapPublic, ScenarioList, ScenarioSummary, ValidationPublic
 from server.problems import FieldError, ProblemError, responses, split_error
+from server.validation import EXAMPLE, Checks
 
 router = APIRouter(prefix="/api/scenarios", tags=["scenarios"], responses=responses(422),
                    route_class=CheckedRoute)
@@ -46,7 +44,7 @@ def get_scenario(name: Annotated[str, Path(max_length=200)]) -> Scenario:
 
 @router.post("/validate", response_model=ValidationPublic, responses=responses(400, 413, 422),
              summary="Check a scenario against the file contract and the server's limits")
-def validate(settings: SettingsDep,
+def validate(checks: Checks,
              scenario: Annotated[Any, Body(description="Any JSON value; a scenario object "
                                            "is expected.", examples=[EXAMPLE])]
              ) -> ValidationPublic:
@@ -59,12 +57,8 @@ def validate(settings: SettingsDep,
     except Exception as exc:  # the library's geometry can fail on absurd numbers
         return ValidationPublic(valid=False, errors=[FieldError(
             field="obstacles", message=f"the obstacle geometry cannot be built: {exc}")])
-    errors = size_errors(sc, settings)
-    try:
-        check_planner(sc.planner.name, dict(sc.planner.params))
-    except ParamError as exc:
-        errors.append(param_error(exc))
-    notes = [f"{e.field}: {e.message}" for e in sync_errors(sc, settings)] if not errors else []
+    errors, over = checks.errors(sc, purpose="validate")
+    notes = [f"{e.field}: {e.message}" for e in over] if not errors else []
     return ValidationPublic(valid=not errors, errors=errors, notes=notes,
                             scenario=sc.model_dump(mode="json"), grid_cells=grid_cells(sc),
                             sync_ok=not errors and not notes)

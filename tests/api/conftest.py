@@ -42,7 +42,8 @@ def tiny(**changes: Any) -> dict[str, Any]:
 
 
 def test_settings(data_dir: Path, **overrides: Any) -> Settings:
-    base = dict(data_dir=data_dir, workers=1, max_runs_per_job=50, plan_max_sim_time=60.0,
+    base = dict(data_dir=data_dir, allowed_hosts="testserver", workers=1, max_runs_per_job=50,
+                plan_max_sim_time=60.0,
                 plan_max_grid_cells=2000, max_grid_cells=20_000, fields_max_grid_cells=50_000,
                 max_sim_time=120.0, max_request_bytes=256 * 1024)
     base.update(overrides)

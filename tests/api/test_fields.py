@@ -58,7 +58,7 @@ def test_fields_too_many_cells_413(client):
     r = client.post("/api/fields", json={"scenario": tiny(
         map={"width": 300, "height": 300, "resolution": 1.0})})
     assert r.status_code == 413
-    assert r.json()["errors"][0]["field"] == "map.resolution"
+    assert r.json()["errors"][0]["field"] == "scenario.map.resolution"  # the full path in the body
 
 
 def test_local_sensing_fields_show_the_first_sonar_scan(client):
