@@ -1,17 +1,28 @@
-"""REST API benchmark: worker scaling, polling throughput, memory.
+"""REST API benchmark: worker scaling, polling throughput, memory, and hardening.
 
     python bench/bench_api.py [--scenario narrow-waterway] [--big-runs 100]
+                              [--only scaling|hardening]
 
-Prints (1) the wall time of a job of 8 runs with 1 and with 2 local workers and their
-ratio (target >= 1.7x), (2) requests per second for GET /api/jobs/{id} while a job
+Scaling prints (1) the wall time of a job of 8 runs with 1 and with 2 local workers and
+their ratio (target >= 1.7x), (2) requests per second for GET /api/jobs/{id} while a job
 runs, (3) the server's peak RSS, all its processes together, during a 100-run job
-(target < 1.5 GB). Each server is `auv-sandbox api` on 127.0.0.1 with a fresh data
-folder, stopped at the end (also on error or Ctrl-C).
+(target < 1.5 GB).
+
+Hardening prints (4) /api/health latency (p50, p95, max; target p95 < 100 ms) while ten
+POST /api/fields on a 249,001-node grid and a job run at once, with how the ten were
+answered (200, or 503 beyond AUV_FIELDS_CONCURRENCY) and the server's RSS before and
+after; (5) for a job of 1,000 runs of one ~90 kB scenario: the submission time, the
+store's growth on disk, the server's peak RSS while it is stored, and the time to cancel
+it; and the answer to the same job with a 1.9 MB scenario (over AUV_MAX_JOB_BYTES).
+
+Each server is `auv-sandbox api` on 127.0.0.1 with a fresh data folder, stopped at the
+end (also on error or Ctrl-C).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import signal
 import socket
@@ -35,10 +46,12 @@ def free_port() -> int:
 
 
 class Server:
-    def __init__(self, workers: int, data_dir: Path):
+    def __init__(self, workers: int, data_dir: Path, **env_extra: str):
         self.port = free_port()
         self.url = f"http://127.0.0.1:{self.port}"
-        env = {**os.environ, "AUV_DATA_DIR": str(data_dir), "AUV_WORKERS": str(workers)}
+        self.data_dir = data_dir
+        env = {**os.environ, "AUV_DATA_DIR": str(data_dir), "AUV_WORKERS": str(workers),
+               **env_extra}
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "planner", "api", "--port", str(self.port),
              "--log-level", "warning"], env=env, start_new_session=True,
@@ -104,12 +117,7 @@ def timed_job(url: str, body: dict) -> float:
     return time.perf_counter() - t0
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--scenario", default="narrow-waterway", help="bundled scenario")
-    ap.add_argument("--big-runs", type=int, default=100, help="runs of the memory job")
-    ap.add_argument("--poll-seconds", type=float, default=3.0)
-    args = ap.parse_args()
+def scaling(args: argparse.Namespace) -> None:
     eight = {"scenario": args.scenario, "seeds": list(range(8))}
     warm = {"scenario": args.scenario, "seeds": [100, 101]}  # spawns and warms the pool
     times = {}
@@ -156,6 +164,131 @@ def main() -> None:
                 srv.stop()
     ratio = times[1] / times[2]
     print(f"speed-up 2 vs 1 workers: {ratio:.2f}x (target >= 1.7x)")
+
+
+def percentile(values: list[float], q: float) -> float:
+    v = sorted(values)
+    return v[min(len(v) - 1, int(round(q / 100 * (len(v) - 1))))]
+
+
+def padded(name: str, pad_bytes: int) -> dict:
+    """A bundled scenario with `pad_bytes` of metadata: a large submission."""
+    sc = httpx.get(f"{BUNDLED_URL[0]}/api/scenarios/{name}", timeout=30).json()
+    sc["metadata"] = {"notes": "x" * pad_bytes}
+    return sc
+
+
+BUNDLED_URL = [""]
+
+
+def store_bytes(data_dir: Path) -> int:
+    return sum(p.stat().st_size for p in data_dir.glob("jobs.sqlite3*"))
+
+
+def hardening(args: argparse.Namespace) -> None:
+    with tempfile.TemporaryDirectory(prefix="auv-bench-") as tmp:
+        srv = Server(1, Path(tmp) / "h", AUV_MAX_RUNS_PER_JOB="1000")
+        BUNDLED_URL[0] = srv.url
+        try:
+            timed_job(srv.url, {"scenario": args.scenario, "seeds": [100]})  # warm the pool
+            # (4) health while ten large field requests and a job run
+            grid = {"format": 1, "name": "open-498", "map": {"width": 498.0,
+                    "height": 498.0, "resolution": 1.0}, "start": {"x": 5.0, "y": 5.0},
+                    "goal": {"x": 490.0, "y": 490.0}, "obstacles": [
+                        {"kind": "circle", "center": [250.0, 250.0], "radius": 30.0}]}
+            idle: list[float] = []
+            with httpx.Client(base_url=srv.url, timeout=30) as http:
+                for _ in range(60):  # the same requests with nothing else running
+                    a = time.perf_counter()
+                    http.get("/api/health")
+                    idle.append((time.perf_counter() - a) * 1000)
+                    time.sleep(0.05)
+            job_id = submit(srv.url, {"scenario": args.scenario, "seeds": [0, 1]})
+            rss0 = srv.rss()
+            codes: list[int] = []
+
+            def field_request() -> None:
+                r = httpx.post(srv.url + "/api/fields", json={"scenario": grid},
+                               timeout=600)
+                codes.append(r.status_code)
+
+            threads = [threading.Thread(target=field_request) for _ in range(10)]
+            lat: list[float] = []
+            with httpx.Client(base_url=srv.url, timeout=30) as http:
+                http.get("/api/health")
+                for t in threads:
+                    t.start()
+                t0 = time.perf_counter()
+                while any(t.is_alive() for t in threads) or time.perf_counter() - t0 < 2:
+                    a = time.perf_counter()
+                    assert http.get("/api/health").status_code == 200
+                    lat.append((time.perf_counter() - a) * 1000)
+                    time.sleep(0.05)
+                    if time.perf_counter() - t0 > 600:
+                        break
+            for t in threads:
+                t.join()
+            wait(srv.url, job_id)
+            print(f"/api/health while 10 POST /api/fields (249,001 nodes) and a 2-run job "
+                  f"run: p50 {percentile(lat, 50):.1f} ms, p95 {percentile(lat, 95):.1f} ms, "
+                  f"max {max(lat):.1f} ms over {len(lat)} requests (target p95 < 100 ms; "
+                  f"idle before: p50 {percentile(idle, 50):.1f} ms, p95 "
+                  f"{percentile(idle, 95):.1f} ms); "
+                  f"fields answered {sorted(codes)}; server RSS {rss0 / 2**20:.0f} -> "
+                  f"{srv.rss() / 2**20:.0f} MiB", flush=True)
+
+            if args.skip_store:
+                return
+            # (5) a job of 1,000 runs of one scenario
+            sc = padded(args.scenario, 90_000)
+            body = {"scenario": sc, "seeds": list(range(1000))}
+            size = len(json.dumps(body))
+            before, peak, stop = store_bytes(srv.data_dir), [srv.rss()], threading.Event()
+
+            def sample() -> None:
+                while not stop.is_set():
+                    peak.append(srv.rss())
+                    time.sleep(0.05)
+
+            th = threading.Thread(target=sample, daemon=True)
+            th.start()
+            t0 = time.perf_counter()
+            big = submit(srv.url, body)
+            t_submit = time.perf_counter() - t0
+            time.sleep(1.0)
+            stop.set()
+            th.join()
+            grown = store_bytes(srv.data_dir) - before
+            t0 = time.perf_counter()
+            httpx.delete(f"{srv.url}/api/jobs/{big}", timeout=120).raise_for_status()
+            t_cancel = time.perf_counter() - t0
+            print(f"1,000-run job of one {len(json.dumps(sc)) / 1e3:.0f} kB scenario "
+                  f"({size / 1e6:.2f} MB body): stored in {t_submit:.2f} s, store grew "
+                  f"{grown / 2**20:.1f} MiB, peak RSS {max(peak) / 2**20:.0f} MiB, "
+                  f"cancelled in {t_cancel:.2f} s", flush=True)
+            sc = padded(args.scenario, 1_900_000)
+            t0 = time.perf_counter()
+            r = httpx.post(srv.url + "/api/jobs", json={"scenario": sc,
+                                                        "seeds": list(range(1000))},
+                           timeout=120)
+            print(f"the same with a 1.9 MB scenario: {r.status_code} in "
+                  f"{time.perf_counter() - t0:.2f} s: {r.json()['detail'][:160]}", flush=True)
+        finally:
+            srv.stop()
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenario", default="narrow-waterway", help="bundled scenario")
+    ap.add_argument("--big-runs", type=int, default=100, help="runs of the memory job")
+    ap.add_argument("--poll-seconds", type=float, default=3.0)
+    ap.add_argument("--only", choices=["scaling", "hardening"])
+    ap.add_argument("--skip-store", action="store_true", help="hardening: health only")
+    args = ap.parse_args()
+    if args.only != "hardening":
+        scaling(args)
+    if args.only != "scaling":
+        hardening(args)
 
 
 def http_status(url: str, job_id: str) -> str:

@@ -17,13 +17,9 @@ scenario and its seed, and the seed is set in the scenario when the run is claim
 
 from __future__ import annotations
 
-import concurrent.futures as cf
 import hashlib
 import json
-import logging
-import queue
 import sqlite3
-import threading
 import time
 import uuid
 from collections.abc import Callable, Iterator, Sequence
@@ -31,6 +27,10 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+from server.sqlite import StoreDamaged, Writer, check_file, is_damage
+
+__all__ = ["JobConflict", "JobNotFound", "RunSpec", "Store", "StoreDamaged", "check_file"]
 
 SCHEMA_VERSION = 2
 TERMINAL = ("succeeded", "failed", "cancelled")
@@ -88,8 +88,7 @@ UPDATE runs SET scenario_id = rowid;
 ALTER TABLE runs DROP COLUMN scenario;
 """
 
-log = logging.getLogger("server")
-_RETRIES = 8  # attempts of a write whose lock is held from outside, each busy_timeout long
+
 
 
 class JobNotFound(LookupError):
@@ -98,42 +97,6 @@ class JobNotFound(LookupError):
 
 class JobConflict(RuntimeError):
     pass
-
-
-class StoreDamaged(RuntimeError):
-    """The SQLite file is not a database, or fails its integrity check."""
-
-    def __init__(self, path: Path, reason: str):
-        self.path, self.reason = path, reason
-        super().__init__(
-            f"the job store {path} is damaged ({reason}); stop the server, move the file "
-            f"aside (mv {path} {path}.damaged) and start again for an empty store, or "
-            "restore a backup of it")
-
-
-def _damage(exc: sqlite3.DatabaseError) -> bool:
-    """A DatabaseError that means a bad file, not a busy one."""
-    text = str(exc).lower()
-    return not ("locked" in text or "busy" in text) and (
-        "malformed" in text or "not a database" in text or "corrupt" in text
-        or "disk image" in text or not isinstance(exc, sqlite3.OperationalError))
-
-
-def check_file(path: Path) -> None:
-    """`PRAGMA quick_check` on an existing store; StoreDamaged if it fails."""
-    path = Path(path)
-    if not path.exists():
-        return
-    try:
-        db = sqlite3.connect(f"file:{path}?mode=ro", uri=True, timeout=5.0)
-        try:
-            rows = [r[0] for r in db.execute("PRAGMA quick_check").fetchall()]
-        finally:
-            db.close()
-    except sqlite3.DatabaseError as exc:
-        raise StoreDamaged(path, str(exc)) from None
-    if rows != ["ok"]:
-        raise StoreDamaged(path, "; ".join(str(r) for r in rows[:3]))
 
 
 @dataclass
@@ -159,57 +122,6 @@ def _seeded(scenario: dict[str, Any], seed: int) -> dict[str, Any]:
     return scenario
 
 
-class _Writer:
-    """The one thread that writes: a queue of transactions on one connection."""
-
-    def __init__(self, connect: Callable[[], sqlite3.Connection]):
-        self._connect = connect
-        self._queue: queue.SimpleQueue = queue.SimpleQueue()
-        self._thread = threading.Thread(target=self._loop, name="store-writer", daemon=True)
-        self._thread.start()
-
-    def call(self, fn: Callable[[sqlite3.Connection], Any]) -> Any:
-        fut: cf.Future = cf.Future()
-        self._queue.put((fn, fut))
-        return fut.result()
-
-    def close(self) -> None:
-        self._queue.put(None)
-        self._thread.join(timeout=30)
-
-    def _loop(self) -> None:
-        db = self._connect()
-        try:
-            while (item := self._queue.get()) is not None:
-                fn, fut = item
-                try:
-                    fut.set_result(self._run(db, fn))
-                except BaseException as exc:  # noqa: BLE001 (handed to the caller)
-                    fut.set_exception(exc)
-        finally:
-            db.close()
-
-    @staticmethod
-    def _run(db: sqlite3.Connection, fn: Callable[[sqlite3.Connection], Any]) -> Any:
-        for attempt in range(_RETRIES):
-            try:
-                db.execute("BEGIN IMMEDIATE")
-            except sqlite3.OperationalError as exc:
-                if _damage(exc) or attempt == _RETRIES - 1:
-                    raise
-                log.warning("job store busy (%s); retrying the write", exc)
-                time.sleep(min(2.0, 0.05 * 2 ** attempt))
-                continue
-            try:
-                out = fn(db)
-            except BaseException:
-                db.execute("ROLLBACK")
-                raise
-            db.execute("COMMIT")
-            return out
-        raise AssertionError("unreachable")
-
-
 class Store:
     def __init__(self, path: Path, busy_timeout_s: float = 5.0):
         self.path = Path(path)
@@ -228,10 +140,10 @@ class Store:
                 db.executescript(_SCHEMA)
                 db.execute(f"PRAGMA user_version={SCHEMA_VERSION}")
         except sqlite3.DatabaseError as exc:
-            if _damage(exc):
+            if is_damage(exc):
                 raise StoreDamaged(self.path, str(exc)) from None
             raise
-        self._writer = _Writer(self._open)
+        self._writer = Writer(self._open)
 
     def _open(self) -> sqlite3.Connection:
         db = sqlite3.connect(self.path, timeout=self.busy_timeout_s, isolation_level=None,
@@ -247,7 +159,7 @@ class Store:
 
     def note_error(self, exc: sqlite3.DatabaseError) -> None:
         """Remember a damaged file, so /api/health reports it."""
-        if _damage(exc):
+        if is_damage(exc):
             self.state = f"damaged: {exc}"
 
     @contextmanager
