@@ -39,8 +39,10 @@ def cmd_serve(args: argparse.Namespace) -> int:
     from server.preflight import problems
 
     args.workers = args.data_dir = args.dask_scheduler = None  # from AUV_* only
+    settings = None
     try:
-        bad = problems(load_settings(args), args.host, args.port)
+        settings = load_settings(args)  # with args.host: the Host names the API accepts
+        bad = problems(settings, args.host, args.port)
     except UsageError as exc:
         bad = [str(exc)]
     if bad:
@@ -56,6 +58,6 @@ def cmd_serve(args: argparse.Namespace) -> int:
     live = Live(scenario, args.host, args.viser_port, rest_url=url,
                 max_sessions=args.max_sessions, idle_timeout_s=60 * args.idle_minutes,
                 on_ready=ready)
-    app = build_app(live)
+    app = build_app(live, settings)
     uvicorn.run(app, host=args.host, port=args.port, log_level="warning")
     return 0
