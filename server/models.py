@@ -9,7 +9,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from planner.scenario import Scenario
+from planner.scenario import Scenario, json_value_errors
 from server.problems import FieldError
 
 Seed = Annotated[int, Field(ge=0, le=2**32 - 1)]  # as simulation.seed in the contract
@@ -46,6 +46,15 @@ class JobCreate(BaseModel):
                                     "scenario's).")
     runs: list[Scenario] | None = Field(None, min_length=1,
                                         description="Scenarios to run as they are.")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _plain_json(cls, data: Any) -> Any:
+        # in-process callers (the live view) get the checks a REST body gets
+        problems = json_value_errors(data)
+        if problems:
+            raise ValueError(problems[0])
+        return data
 
     @model_validator(mode="after")
     def _one_form(self) -> JobCreate:
