@@ -7,6 +7,7 @@ lower-left corner at (0, 0), heading counter-clockwise from +x.
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import re
@@ -314,6 +315,14 @@ _TAGS = frozenset({"polygon", "circle", "raster", "str", "int", "float", "bool",
 _FIELD = re.compile(r"^[A-Za-z_][\w]*(\[\d+\]|\.[A-Za-z_][\w]*)*$")
 
 
+@functools.cache
+def _model_names() -> frozenset[str]:
+    """Class names of the models here: pydantic names union members by them."""
+    return frozenset(c.__name__ for c in (Scenario, MapSpec, Start, Goal, PolygonObstacle,
+                                          CircleObstacle, RasterObstacle, Sensing,
+                                          PlannerSpec, Simulation))
+
+
 def _format_loc(loc: tuple[Any, ...]) -> str:
     out = ""
     for part in loc:
@@ -321,7 +330,7 @@ def _format_loc(loc: tuple[Any, ...]) -> str:
             out += f"[{part}]"
             continue
         text = str(part)
-        if text in _TAGS or text[:1].isupper() or "[" in text or "-" in text:
+        if text in _TAGS or text in _model_names() or "[" in text:
             continue  # a union member or validator tag ('Scenario', 'function-after[...]')
         out = _join(out, text)
     return out or "(root)"

@@ -42,7 +42,7 @@ def check_file(path: Path) -> None:
     if not path.exists():
         return
     try:
-        db = sqlite3.connect(f"file:{path}?mode=ro", uri=True, timeout=5.0)
+        db = sqlite3.connect(path.resolve().as_uri() + "?mode=ro", uri=True, timeout=5.0)
         try:
             rows = [r[0] for r in db.execute("PRAGMA quick_check").fetchall()]
         finally:
