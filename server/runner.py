@@ -77,17 +77,19 @@ class JobRunner:
     def _save(self, key: Key, result: dict) -> None:
         self._write(key, lambda: self.store.finish_run(key[0], key[1], result))
 
-    def _write(self, key: Key, fn: Callable[[], None]) -> None:
+    def _write(self, key: Key, fn: Callable[[], None], retry: bool = False) -> None:
         try:
             fn()
-        except Exception:
-            log.exception("cannot record run %s yet; keeping it to write again", key)
+        except Exception as exc:
+            if not retry:  # said once; a store that stays unwritable is in /api/health
+                log.warning("cannot record run %s yet (%s); keeping it to write again",
+                            key, exc)
             self._unsaved.append((key, fn))
 
     def _flush_unsaved(self) -> None:
         pending, self._unsaved = self._unsaved, []
         for key, fn in pending:
-            self._write(key, fn)
+            self._write(key, fn, retry=True)
 
     def stop(self) -> None:
         """Stop dispatching; runs in flight go back to the queue for the next start."""
