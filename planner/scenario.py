@@ -24,6 +24,8 @@ from pydantic import (
     model_validator,
 )
 
+from planner.jsonvalue import json_value_errors, path_join
+
 PLANNER_NAMES = ("mpc-fmcbf", "mpc-apfcbf", "mpc-dc", "astar", "fmm", "qlearning")
 BLOCKED_CHARS = frozenset("#@")
 RASTER_CHARS = frozenset("#@.")
@@ -258,57 +260,6 @@ class Scenario(_Model):
         return parse_scenario(data)
 
 
-MAX_JSON_DEPTH = 64  # nesting of free-form values (metadata, planner.params)
-
-
-def _show_key(key: str) -> str:
-    return key.encode("utf-8", "backslashreplace").decode("utf-8")
-
-
-def _join(path: str, part: str | int) -> str:
-    if isinstance(part, int):
-        return f"{path}[{part}]"
-    part = _show_key(part)
-    return f"{path}.{part}" if path else part
-
-
-def _lone_surrogate(text: str) -> bool:
-    try:
-        text.encode("utf-8")
-    except UnicodeEncodeError:
-        return True
-    return False
-
-
-def json_value_errors(value: Any, where: str = "", max_depth: int = MAX_JSON_DEPTH,
-                      limit: int = 5) -> list[str]:
-    """Parts of a decoded JSON value no scenario file can hold, as 'field: problem':
-    nesting deeper than `max_depth`, strings or keys with a lone surrogate ("\\ud800",
-    not UTF-8), and non-finite numbers (NaN, Infinity). Iterative: any depth is safe."""
-    out: list[str] = []
-    stack: list[tuple[Any, str, int]] = [(value, where, 0)]
-    while stack and len(out) < limit:
-        v, path, depth = stack.pop()
-        if isinstance(v, dict | list | tuple):
-            if depth >= max_depth:
-                out.append(f"{path or '(root)'}: nested more than {max_depth} levels deep")
-                continue
-            items = v.items() if isinstance(v, dict) else enumerate(v)
-            for k, sub in reversed(list(items)):
-                if isinstance(k, str) and _lone_surrogate(k):
-                    out.append(f"{_join(path, k)}: the key is not valid UTF-8 text "
-                               "(a lone surrogate such as \\ud800)")
-                    continue
-                stack.append((sub, _join(path, k), depth + 1))
-        elif isinstance(v, str):
-            if _lone_surrogate(v):
-                out.append(f"{path or '(root)'}: not valid UTF-8 text (a lone surrogate such "
-                           "as \\ud800)")
-        elif isinstance(v, float) and not math.isfinite(v):
-            out.append(f"{path or '(root)'}: {v} is not a finite number")
-    return out
-
-
 # pydantic's tags for union members and wrapped validators; not fields of the file.
 _TAGS = frozenset({"polygon", "circle", "raster", "str", "int", "float", "bool", "dict",
                    "list", "none"})
@@ -332,7 +283,7 @@ def _format_loc(loc: tuple[Any, ...]) -> str:
         text = str(part)
         if text in _TAGS or text in _model_names() or "[" in text:
             continue  # a union member or validator tag ('Scenario', 'function-after[...]')
-        out = _join(out, text)
+        out = path_join(out, text)
     return out or "(root)"
 
 

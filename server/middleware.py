@@ -17,7 +17,7 @@ from starlette.requests import Request
 from starlette.responses import Response
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
-from planner.scenario import MAX_JSON_DEPTH, json_value_errors
+from planner.jsonvalue import MAX_JSON_DEPTH, json_value_errors
 from server.problems import (
     PROBLEM_MEDIA,
     TYPE_BASE,

@@ -9,7 +9,8 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from planner.scenario import Scenario, json_value_errors
+from planner.jsonvalue import json_value_errors
+from planner.scenario import Scenario
 from server.problems import FieldError
 
 Seed = Annotated[int, Field(ge=0, le=2**32 - 1)]  # as simulation.seed in the contract
