@@ -7,14 +7,14 @@ from __future__ import annotations
 import hashlib
 import json
 
-from planner.run import SweepError, sweep, with_seeds
+from planner.run import SweepError, sweep
 from planner.scenario import Scenario
 from server.bundled import UnknownScenario, bundled
-from server.limits import size_errors
 from server.models import JobCreate
 from server.problems import FieldError, ProblemError, join_field
 from server.settings import Settings
 from server.store import RunSpec
+from server.validation import ScenarioChecks
 
 
 def body_hash(body: JobCreate) -> str:
@@ -52,12 +52,13 @@ def _explicit(runs: list[Scenario], settings: Settings) -> list[RunSpec]:
     if len(runs) > settings.max_runs_per_job:
         raise _too_many(len(runs), settings, "runs")
     errors: list[FieldError] = []
+    checks = ScenarioChecks(settings)
     names = {sc.planner.name for sc in runs}
     if len(names) > settings.max_planners:
         errors.append(FieldError(field="runs", message=f"{len(names)} planners, more than "
                                  f"the limit {settings.max_planners} (AUV_MAX_PLANNERS)"))
     for i, sc in enumerate(runs):
-        errors += size_errors(sc, settings, f"runs[{i}]")
+        errors += checks.errors(sc, f"runs[{i}]")[0]  # planner params: checked by the model
     if errors:
         raise ProblemError(422, _summary(errors), errors)
     return [RunSpec(sc.model_dump(mode="json"), sc.planner.name, {}, sc.simulation.seed)
@@ -67,7 +68,7 @@ def _explicit(runs: list[Scenario], settings: Settings) -> list[RunSpec]:
 def _sweep(body: JobCreate, settings: Settings) -> list[RunSpec]:
     """The library's sweep expander (planner/run.py `sweep`) on the request's world."""
     sc = _resolve(body.scenario)  # type: ignore[arg-type]
-    errors = size_errors(sc, settings, "scenario")
+    errors = ScenarioChecks(settings).errors(sc, "scenario")[0]
     planners = body.planners or [sc.planner.name]
     if len(set(planners)) > settings.max_planners:
         errors.append(FieldError(field="planners", message=f"{len(set(planners))} planners, "
@@ -79,17 +80,23 @@ def _sweep(body: JobCreate, settings: Settings) -> list[RunSpec]:
         errors.append(FieldError(field="seeds", message="a seed is listed twice"))
     if errors:
         raise ProblemError(422, _summary(errors), errors)
-    worlds = with_seeds(sc, body.seeds) if body.seeds else [sc]
+    seeds = body.seeds or [sc.simulation.seed]
     try:
-        tasks = sweep(worlds, planners, body.sweep or {}, max_runs=settings.max_runs_per_job)
+        tasks = sweep([sc], planners, body.sweep or {},
+                      max_runs=max(1, settings.max_runs_per_job // len(seeds)))
     except SweepError as exc:
         if exc.runs is not None:
-            raise _too_many(exc.runs, settings, "sweep") from None
+            raise _too_many(exc.runs * len(seeds), settings, "sweep") from None
         fes = [FieldError(field=f if f.startswith(("sweep", "planners")) else
                           join_field("scenario", f), message=m) for f, m in exc.errors]
         raise ProblemError(422, _summary(fes), fes) from None
-    return [RunSpec(json.loads(t.scenario_json), t.planner, dict(t.params),
-                    json.loads(t.scenario_json)["simulation"]["seed"]) for t in tasks]
+    if len(tasks) * len(seeds) > settings.max_runs_per_job:
+        raise _too_many(len(tasks) * len(seeds), settings, "sweep")
+    # one dict per distinct scenario, shared by its runs: the store keeps it once
+    worlds: dict[str, dict] = {}
+    return [RunSpec(worlds.setdefault(t.scenario_json, json.loads(t.scenario_json)),
+                    t.planner, dict(t.params), seed)
+            for t in tasks for seed in seeds]
 
 
 def _summary(errors: list[FieldError]) -> str:

@@ -9,6 +9,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from planner.jsonvalue import json_value_errors
 from planner.scenario import Scenario
 from server.problems import FieldError
 
@@ -46,6 +47,15 @@ class JobCreate(BaseModel):
                                     "scenario's).")
     runs: list[Scenario] | None = Field(None, min_length=1,
                                         description="Scenarios to run as they are.")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _plain_json(cls, data: Any) -> Any:
+        # in-process callers (the live view) get the checks a REST body gets
+        problems = json_value_errors(data)
+        if problems:
+            raise ValueError(problems[0])
+        return data
 
     @model_validator(mode="after")
     def _one_form(self) -> JobCreate:
@@ -234,12 +244,19 @@ class JobResults(BaseModel):
     runs: list[RunPublic]
 
 
+class StoreHealth(BaseModel):
+    state: Literal["ok", "damaged"]
+    detail: str | None = Field(None, description="What is wrong and what to do.")
+    schema_version: int
+
+
 class Health(BaseModel):
-    status: Literal["ok"]
+    status: Literal["ok", "degraded"] = Field(description="'degraded' when the job store "
+                                              "is damaged (jobs cannot be read or written).")
     version: str
     executor: dict[str, Any]
     runs_in_flight: int
-    data_dir: str
+    store: StoreHealth
 
 
 class PlannerPublic(BaseModel):
