@@ -68,7 +68,7 @@ class CasadiSolver:
             psi = psi + r * p.dt
             tci = tc_f(point(g, x, y))
             cost += (p.Q if i < n else p.Qp) * tci
-            hs.append(barrier(x, y, par[4] + i * p.dt))
+            hs.append(barrier(x, y, par[4] + p.prediction_time_factor * i * p.dt))
         cost += p.R * r**2
         if p.heading_weight > 0:  # the same central differences as ArrivalTime.descent_at
             e = g.res

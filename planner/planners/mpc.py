@@ -8,6 +8,10 @@ prediction. Objective and constraints:
     t_c(x_p) <= t_c(x_0)                                   (no reversing)
     h(x_{i+1}, t_{i+1}) - h(x_i, t_i) >= -gamma h(x_i, t_i), i = 0..p-1  (discrete CBF)
 
+where t_i = t_0 + s i dt is the time at which the movers' fields are looked up: s = 1
+("translate", the default: a named cure, movers assumed to keep their velocity) or s = 0
+("static", the paper's eq. 5: the field as it is at the step's start).
+
 The bracketed heading term is this project's *heading cure* (a departure from the paper,
 method page section 7): with c = 1, u >= 0 and no reversing, a vehicle stopped facing
 uphill in t_c can only choose u = 0 and then nothing but R r^2 depends on r, so it never
@@ -83,6 +87,10 @@ class MPCParams:
     """Iteration cap of the CasADi solver."""
     k_v: float = 1.43
     """Moving-obstacle propagation gain, s/m (0.7 m/s reaches about 2x further ahead)."""
+    moving_prediction: Literal["translate", "static"] = "translate"
+    """How predicted steps see the movers: "static" is the paper's eq. 5 (their field as
+    it is at the step's start, for every predicted step); "translate" (default, a named
+    cure) moves each mover's field by v t to predicted step t (method page section 7)."""
     fmm_order: int = 2
     """Fast-marching order (1 or 2)."""
     record_candidates: bool = False
@@ -108,6 +116,14 @@ class MPCParams:
         check_range("max_iter", self.max_iter, 1, 1000)
         if self.fmm_order not in (1, 2):
             raise ValueError("planner.params.fmm_order: must be 1 or 2")
+        if self.moving_prediction not in ("translate", "static"):
+            raise ValueError("planner.params.moving_prediction: must be 'translate' or 'static'")
+
+    @property
+    def prediction_time_factor(self) -> float:
+        """Multiplier of the predicted steps' time offsets in mover look-ups: 1 translates
+        the movers with the prediction, 0 holds them where they are (paper eq. 5)."""
+        return 1.0 if self.moving_prediction == "translate" else 0.0
 
 
 @dataclass
@@ -217,7 +233,7 @@ class MPCPlanner:
         look = Lookup(self.grid, X, Y)
         H = look(self.barrier.h)
         if self.barrier.movers:
-            times = obs.t + p.dt * np.arange(p.horizon + 1)
+            times = obs.t + p.prediction_time_factor * p.dt * np.arange(p.horizon + 1)
             for m in self.barrier.movers:
                 H = np.minimum(H, m.evaluate(X, Y, times[None, :]))
         tc = look(self.arrival.T)[:, 1:]
