@@ -137,7 +137,7 @@ def reproduce(out: Path, workers: int = 2, seeds: list[int] | None = None,
     rows_gamma = run(C.sweep_tasks(narrow, "mpc-fmcbf", {"gamma": [0.035, 0.15, 0.35]}))
     rows_moving = run(C.compare_tasks(moving, ("mpc-fmcbf", "mpc-apfcbf"), True))
     # ablation: the APF barrier with the FMM barrier's linear profile (explains a result)
-    ablation = run([C.Task(dumps_scenario(s), "mpc-apfcbf", {"profile": "linear"},
+    ablation = run([C.Task(dumps_scenario(s), "mpc-apfcbf", {"apf_profile": "linear"},
                            {"scenario_key": k}) for k, s in
                     (("narrow-waterway", narrow), ("moving-obstacles", moving))])
     conv = _convergence()

@@ -8,16 +8,21 @@ an obstacle,
 
 is turned into a barrier of the same shape as the FMM one (0 on the boundary, 1 far
 away, negative inside). With U measured in units of 1/2 eta / rho0^2 (the scale drops
-out, so there is no eta to choose), U = (rho0 / rho - 1)^2 and
+out into `apf_gain`, default 1), U = (rho0 / rho - 1)^2 and
 
     h(rho) = 1 / (1 + U) = 1 / (1 + (rho0 / rho - 1)^2)   in water (rho > 0),
     h(rho) = rho / rho0                                   inside (rho <= 0),
 
 which is 0 at the boundary, 1/2 at rho0 / 2 and exactly 1 (flat) beyond rho0: the
 short-range influence is the defining difference from the FMM barrier, whose band
-reaches `d_clip` (typically several metres). rho is the exact Euclidean distance to
-the known obstacles, marched exactly as the FMM barrier's distance is (so the two
-fields differ only in the profile and the band). Moving obstacles get the same
+reaches `d_clip` (typically several metres). The paper gives no formula (it cites [27])
+and says only that the APF barrier affects "only the immediate grid" around an
+obstacle, so the default `rho0` is one cell of the field grid. Open parameters:
+`rho0` (metres), `apf_profile` (`khatib` as above, or `linear`: U = rho0/rho - 1, so
+h = rho/rho0 at gain 1) and `apf_gain` (h = 1 / (1 + apf_gain U)).
+rho is the exact Euclidean distance to the known obstacles, marched exactly as the FMM
+barrier's distance is (so the two fields differ only in the profile and the band).
+Moving obstacles get the same
 h of their own exact signed distance, translated with them (no velocity adjustment:
 that is the FMM method's own idea).
 """
@@ -39,26 +44,40 @@ from planner.sonar import KnownMap
 
 @dataclass(frozen=True)
 class APFParams(MPCParams):
-    """MPC parameters plus the repulsion's range of influence."""
+    """MPC parameters plus the repulsion's range of influence, profile and gain."""
 
-    rho0: float = 2.5
-    """Range of influence of the repulsion, metres (h = 1 beyond it)."""
-    profile: Literal["khatib", "linear"] = "khatib"
-    """h from Khatib's repulsion (default), or linear min(rho / rho0, 1) (an ablation:
-    the FMM barrier's shape with a short band)."""
+    rho0: float | None = None
+    """Range of influence of the repulsion, metres (h = 1 beyond it); None: one cell of
+    the field grid (the paper: the APF barrier affects "only the immediate grid")."""
+    apf_profile: Literal["khatib", "linear"] = "khatib"
+    """Repulsive potential U: "khatib" (rho0/rho - 1)^2 (Khatib's, ref. [27]'s family),
+    or "linear" rho0/rho - 1, for which h = rho/rho0 (linear in distance) at gain 1."""
+    apf_gain: float = 1.0
+    """Weight of the potential in h = 1 / (1 + apf_gain U), dimensionless (1: h = 1/2
+    where U = 1)."""
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        check_range("rho0", self.rho0, 0.0, 1e3, lo_open=True)
+        if self.rho0 is not None:
+            check_range("rho0", self.rho0, 0.0, 1e3, lo_open=True)
+        if self.apf_profile not in ("khatib", "linear"):
+            raise ValueError("planner.params.apf_profile: must be 'khatib' or 'linear'")
+        check_range("apf_gain", self.apf_gain, 0.0, 1e6, lo_open=True)
 
 
-def apf_barrier(rho: np.ndarray, rho0: float, profile: str = "khatib") -> np.ndarray:
-    """h(rho) of the repulsive potential: rho signed distance (m), negative inside."""
+def apf_barrier(rho: np.ndarray, rho0: float, profile: str = "khatib", gain: float = 1.0
+                ) -> np.ndarray:
+    """h(rho) = 1 / (1 + gain U(rho)) of the repulsive potential U, 0 beyond rho0.
+
+    rho is the signed distance (m), negative inside, where h = rho / rho0 (>= -1) so the
+    zero level stays on the boundary. U = (rho0/rho - 1)^k, k = 2 ("khatib") or 1
+    ("linear": h = rho / rho0 exactly at gain 1).
+    """
     rho = np.asarray(rho, float)
-    if profile == "linear":
-        return np.clip(rho / rho0, -1.0, 1.0)
     pos = np.maximum(rho, 1e-12)
-    h_out = 1.0 / (1.0 + np.square(np.maximum(rho0 / pos - 1.0, 0.0)))
+    base = np.maximum(rho0 / pos - 1.0, 0.0)
+    potential = np.square(base) if profile == "khatib" else base
+    h_out = 1.0 / (1.0 + gain * potential)
     return np.where(rho <= 0, np.clip(rho / rho0, -1.0, 0.0), h_out)
 
 
@@ -78,16 +97,23 @@ class APFCBFPlanner(MPCPlanner):
     name = "mpc-apfcbf"
     Params = APFParams
 
+    @property
+    def rho0(self) -> float:
+        """The range of influence in metres (None in the parameters: one cell)."""
+        return self.params.rho0 if self.params.rho0 is not None else self.grid.res
+
+    def _profile(self, rho: np.ndarray) -> np.ndarray:
+        p = self.params
+        return apf_barrier(rho, self.rho0, p.apf_profile, p.apf_gain)
+
     def build_barrier(self, known: KnownMap) -> BarrierField:
         g = self.grid
-        p = self.params
-        rho = signed_distance_grid(known.occ, known.raster.sd, g.res, p.rho0 + 2 * g.res)
-        return BarrierField(g, apf_barrier(rho, p.rho0, p.profile), p.rho0)
+        rho = signed_distance_grid(known.occ, known.raster.sd, g.res, self.rho0 + 2 * g.res)
+        return BarrierField(g, self._profile(rho), self.rho0)
 
     def build_moving_terms(self, tracks: list, d_clip: float) -> list:
-        return [exact_moving_term(m, self.grid.res, d_clip,
-                                  lambda sd: apf_barrier(sd, self.params.rho0, self.params.profile),
-                                  self._mover_cache) for m in tracks]
+        return [exact_moving_term(m, self.grid.res, d_clip, self._profile, self._mover_cache)
+                for m in tracks]
 
 
 def exact_moving_term(obstacle: MovingObstacle, res: float, reach: float, shape,

@@ -59,7 +59,7 @@ def test_apf_field_is_flat_beyond_a_short_range_and_the_fmm_band_is_wider():
     w, f = _fields(sc)
     X, Y = w.grid.mesh()
     d = w.geometry.signed_distance(X, Y)
-    rho0 = 2.5
+    rho0 = w.grid.res  # the default: one cell ("only the immediate grid")
     apf, fmm = f["mpc-apfcbf"].h, f["mpc-fmcbf"].h
     assert np.all(apf[d > rho0 + 0.1] == 1.0)  # 0.1 m: the march's own error
     assert np.all(apf[(d > 0.3) & (d < rho0 - 0.3)] < 1.0)
