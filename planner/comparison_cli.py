@@ -332,7 +332,8 @@ def add_commands(sub) -> None:
     p.add_argument("--rooms", type=int, help="maze: rooms per side (default 7)")
     p.add_argument("--size", type=float, help="map side, m (default 60)")
     p.add_argument("--resolution", type=float, help="field grid, m (default 0.5)")
-    p.add_argument("--sensing", choices=("global", "local"), default="global")
+    p.add_argument("--sensing", choices=("global", "local"),
+                   help="default: global (crossing: local)")
     p.set_defaults(func=cmd_generate)
 
     p = sub.add_parser("import-map", help="a MovingAI .map grid map as a scenario")

@@ -1,5 +1,6 @@
 """Seeded random worlds beyond the paper's four, so comparisons are statistics, not
-anecdotes: cluttered islands, walls with gaps of a given width, and a maze.
+anecdotes: cluttered islands, walls with gaps of a given width, a maze, and movers crossing the
+route.
 
 Each generator is a pure function of its seed and options and returns a validated
 `Scenario` with a start-to-goal path on the scenario's own field grid (checked with
@@ -14,11 +15,12 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
-from shapely.geometry import Polygon
+from shapely.geometry import LineString, Point, Polygon
 
 from planner.scenario import Scenario, parse_scenario
 
-KINDS = ("islands", "channels", "maze")
+KINDS = ("islands", "channels", "maze", "crossing")
+NOMINAL_SPEED = 2.0  # m/s: the MPC's u_max, the speed of a vehicle that ignores the movers
 MAX_ATTEMPTS = 50
 
 
@@ -155,8 +157,87 @@ def maze(seed: int, size: float = 60.0, resolution: float = 0.5, sensing: str = 
     return sc
 
 
+def crossing(seed: int, size: float = 60.0, resolution: float = 0.5, sensing: str = "local",
+             movers: int | None = None, count: int | None = None, **_: Any) -> Scenario:
+    """Static clutter plus 2-4 moving discs timed to cross the straight start-goal route,
+    each where a vehicle that ignored it would be (as in the bundled moving-obstacles).
+
+    A vehicle on the straight route at NOMINAL_SPEED, starting from rest at 1 m/s^2, is
+    at arc length s at t(s) = s / v + v / 2 (for s beyond the ramp's v^2 / 2 m). Mover k
+    (radius 1.5-3 m, 0.3-0.8 m/s, crossing at 45-135 degrees to the route) is centred on
+    the route at s_k at t(s_k). The clutter (circles and convex polygons of 1.5-4 m) keeps
+    2 m from the route and from every mover's swept path, so the movers, not the clutter,
+    decide whether the straight route is safe."""
+    n_movers = movers
+    if n_movers is not None and not 1 <= n_movers <= 8:
+        raise GenerateError(f"--movers: must be in [1, 8], got {n_movers}")
+    rng = np.random.default_rng([seed, 4])
+    start, goal = (0.08 * size, 0.08 * size), (0.92 * size, 0.92 * size)
+    route = LineString([start, goal])  # the straight route the movers are timed to cross
+    length = route.length
+    ux, uy = (goal[0] - start[0]) / length, (goal[1] - start[1]) / length
+    n_static = count if count is not None else int(round(0.003 * size * size))
+    v = NOMINAL_SPEED
+    for attempt in range(MAX_ATTEMPTS):
+        k = n_movers if n_movers is not None else int(rng.integers(2, 5))
+        fractions = np.sort(rng.uniform(0.2, 0.85, k))
+        if k > 1 and np.diff(fractions).min() < 0.1:  # crossings apart along the route
+            continue
+        obstacles, swept, timing, ok = [], [], [], True
+        for f in fractions:
+            rad = float(rng.uniform(1.5, 3.0))
+            speed = float(rng.uniform(0.3, 0.8))
+            angle = math.atan2(uy, ux) + rng.choice([-1, 1]) * rng.uniform(math.pi / 4,
+                                                                           3 * math.pi / 4)
+            vx, vy = speed * math.cos(angle), speed * math.sin(angle)
+            s_hit = float(f * length)
+            t_hit = s_hit / v + v / 2
+            hit = (start[0] + s_hit * ux, start[1] + s_hit * uy)
+            c0 = (hit[0] - vx * t_hit, hit[1] - vy * t_hit)
+            if not (rad <= c0[0] <= size - rad and rad <= c0[1] <= size - rad) or \
+                    min(math.dist(c0, start), math.dist(c0, goal)) < rad + 3.0:
+                ok = False
+                break
+            obstacles.append({"kind": "circle", "center": [round(c0[0], 3), round(c0[1], 3)],
+                              "radius": round(rad, 3), "velocity": [round(vx, 4), round(vy, 4)]})
+            swept.append(LineString([c0, (c0[0] + 2 * vx * t_hit, c0[1] + 2 * vy * t_hit)])
+                         .buffer(rad))
+            timing.append({"s": round(s_hit, 3), "t_hit": round(t_hit, 3)})
+        if not ok:
+            continue
+        keep_out = route.buffer(2.0).union(swept[0].buffer(2.0))
+        for sw in swept[1:]:
+            keep_out = keep_out.union(sw.buffer(2.0))
+        clutter, tries = [], 0
+        while len(clutter) < n_static and tries < 50 * max(n_static, 1):
+            tries += 1
+            c = rng.uniform(0.05 * size, 0.95 * size, 2)
+            r = float(rng.uniform(1.5, 4.0))
+            if Point(c).buffer(r).intersects(keep_out):
+                continue
+            if min(math.dist(c, start), math.dist(c, goal)) < r + 4.0:
+                continue
+            if rng.random() < 0.5:
+                clutter.append({"kind": "circle", "center": [round(c[0], 3), round(c[1], 3)],
+                                "radius": round(r, 3)})
+            else:
+                ang = np.sort(rng.uniform(0, 2 * math.pi, int(rng.integers(5, 9))))
+                rr = r * rng.uniform(0.6, 1.0, len(ang))
+                hull = Polygon([(c[0] + a * math.cos(t), c[1] + a * math.sin(t))
+                                for t, a in zip(ang, rr, strict=True)]).convex_hull
+                pts = [[round(x, 3), round(y, 3)] for x, y in hull.exterior.coords[:-1]]
+                if len(pts) >= 3 and Polygon(pts).is_valid and Polygon(pts).area >= 0.5:
+                    clutter.append({"kind": "polygon", "points": pts})
+        sc = _base("crossing", seed, size, resolution, sensing, start, goal, clutter + obstacles,
+                   {"movers": k, "clutter": len(clutter), "nominal_speed": v,
+                    "crossings": timing, "attempt": attempt})
+        if has_path(sc):
+            return sc
+    raise GenerateError(f"crossing: no valid world in {MAX_ATTEMPTS} attempts at size {size}")
+
+
 GENERATORS: dict[str, Callable[..., Scenario]] = {
-    "islands": islands, "channels": channels, "maze": maze,
+    "islands": islands, "channels": channels, "maze": maze, "crossing": crossing,
 }
 
 

@@ -81,7 +81,7 @@ def test_seed_sweep_reports_mean_and_interval_per_planner(capsys):
         assert lo <= mean <= hi
 
 
-@pytest.mark.parametrize("kind", ["islands", "channels", "maze"])
+@pytest.mark.parametrize("kind", ["islands", "channels", "maze", "crossing"])
 def test_generate_is_seeded_and_always_solvable(kind, tmp_path, capsys):
     files = []
     for k in range(2):
