@@ -4,10 +4,17 @@ C = 1 in water and known obstacles are impassable (masked), so T_C is metres of 
 around the known obstacles. Every node gets a finite value, never NaN:
 
 - known obstacle nodes within `EXTEND_CELLS` of the water continue T_C from it, rising
-  1 m per metre inside (8-neighbour chamfer steps). A constant "large" fill there would
-  make the bilinear t_c jump by hundreds of metres within one cell of every wall, a
-  ridge that traps the MPC in channels a few cells wide; safety near walls is the
-  barrier's job, not the objective's.
+  inside (one cell a 4-neighbour step). A constant "large" fill there would make the
+  bilinear t_c jump by hundreds of metres within one cell of every wall, a ridge that
+  traps the MPC in channels a few cells wide; safety near walls is the barrier's job,
+  not the objective's. The continuation takes the *largest* neighbour value plus the
+  step (a grey dilation), never the smallest: an obstacle node is then above every
+  water node around it, so a look-up from either side of a thin wall rises into it and
+  T_C never descends through an obstacle to the other side's lower values (the
+  smallest-neighbour continuation connected the two sides of walls up to three cells
+  thick: the narrow waterway on a 1 m grid fell 58 m across a wall). Along a wall the
+  continued values keep the water's slope, so look-ups near walls still see its
+  gradient.
 - deeper obstacle nodes and free pockets sealed off from the goal get
   `unreachable_value`, larger than every reachable time.
 """
@@ -25,7 +32,7 @@ from planner.fields.interp import bilinear
 from planner.grid import Grid
 
 EXTEND_CELLS = 3
-_CHAMFER = np.array([[np.sqrt(2), 1.0, np.sqrt(2)], [1.0, 0.0, 1.0], [np.sqrt(2), 1.0, np.sqrt(2)]])
+_CROSS = np.array([[0, 1, 0], [1, 1, 1], [0, 1, 0]], bool)  # 4-neighbours: a step of one cell
 
 
 @dataclass
@@ -53,6 +60,23 @@ class ArrivalTime:
         norm = np.hypot(gx, gy)
         norm = np.where(norm > 0, norm, 1.0)
         return -gx / norm, -gy / norm
+
+
+def continue_into(T: np.ndarray, reach: np.ndarray, res: float,
+                  cells: int = EXTEND_CELLS) -> np.ndarray:
+    """T continued from the `reach` nodes `cells` deep into the others: each new node
+    takes the largest value of its 4-neighbours reached so far plus one cell (m), so it
+    lies above every reached node next to it (next to a straight wall: the water's value
+    plus the distance, slope 1 into it); nodes further in stay inf."""
+    ext = np.where(reach, T, -np.inf)
+    done = reach.copy()
+    for _ in range(cells):
+        grown = ndimage.grey_dilation(ext, footprint=_CROSS, structure=res * _CROSS,
+                                      mode="constant", cval=-np.inf)
+        new = ~done & np.isfinite(grown)
+        ext = np.where(new, grown, ext)
+        done |= new
+    return np.where(done & ~reach, ext, np.where(reach, T, np.inf))
 
 
 def goal_phi(grid: Grid, goal: tuple[float, float]) -> tuple[np.ndarray, float]:
@@ -90,14 +114,9 @@ def arrival_time(
     reach = np.isfinite(T)
     unreachable = (np.max(T[reach]) if reach.any() else 0.0) + big
     if reach.any() and not reach.all():
-        # Continue T_C into the obstacles from the water (min over neighbours of T + the
-        # step, a few cells deep: as far as a look-up from the water reaches).
-        ext = np.where(reach, T, np.inf)
-        step = -grid.res * _CHAMFER
-        for _ in range(EXTEND_CELLS):
-            ext = ndimage.grey_erosion(ext, structure=step, mode="nearest")
-        ext[~np.isfinite(ext)] = unreachable
-        T = np.where(reach, T, np.where(blocked, ext, unreachable))
+        T = np.where(reach, T, np.where(blocked, continue_into(T, reach, grid.res),
+                                        unreachable))
+        T = np.where(np.isfinite(T), T, unreachable)
     elif not reach.any():
         X, Y = grid.mesh()
         T = unreachable + np.hypot(X - goal[0], Y - goal[1])
