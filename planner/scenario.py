@@ -170,10 +170,19 @@ class PlannerSpec(_Model):
     params: dict[str, Any] = Field(default_factory=dict)
 
 
+class ModelError(_Model):
+    """Factors on the plant's Table 2 terms; the planner and the tracker keep the nominal
+    model (scenario-format.md, optional additions)."""
+
+    mass: float = Field(1.0, gt=0, le=100, description="Factor on the inertia terms.")
+    damping: float = Field(1.0, gt=0, le=100, description="Factor on the damping terms.")
+
+
 class Simulation(_Model):
     dt: float = Field(0.01, gt=0, le=0.1, description="Dynamics and tracking step in seconds.")
     max_time: float = Field(400.0, gt=0, le=MAX_MAX_TIME, description="Simulated seconds.")
     seed: int = Field(0, ge=0, le=2**32 - 1)
+    model_error: ModelError = Field(default_factory=ModelError)
 
     @model_validator(mode="after")
     def _bounded(self) -> Simulation:

@@ -152,8 +152,9 @@ class Simulation:
         self._field_planner = None  # fields shown for planners that have none
         self.sim_dt = scenario.simulation.dt
         self.sonar = self._make_sonar()
-        self.dyn = Dynamics()
-        self.tracker = VelocityTracker(self.dyn)
+        me = scenario.simulation.model_error  # the plant differs; the tracker keeps nominal
+        self.dyn = Dynamics().with_model_error(me.mass, me.damping)
+        self.tracker = VelocityTracker(Dynamics())
         st = scenario.start
         self.state = VehicleState(st.x, st.y, st.heading)
         self.command = (0.0, 0.0)  # the last velocity reference sent to the tracker

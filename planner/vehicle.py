@@ -7,7 +7,7 @@ State eta = [x, y, psi] (m, m, rad); body velocity v = [u, 0, r] (m/s, rad/s).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -63,6 +63,13 @@ class Dynamics:
     tz_max: float = 2.0
     """Yaw torque limit, N m."""
 
+    def with_model_error(self, mass: float = 1.0, damping: float = 1.0) -> Dynamics:
+        """This model with its inertia terms (m, Iz, Xu_dot, Nr_dot) scaled by `mass` and
+        its damping terms (Xu, Xuu, Nr, Nrr) by `damping`; thrust limits unchanged."""
+        return replace(self, m=self.m * mass, Iz=self.Iz * mass, Xu_dot=self.Xu_dot * mass,
+                       Nr_dot=self.Nr_dot * mass, Xu=self.Xu * damping, Xuu=self.Xuu * damping,
+                       Nr=self.Nr * damping, Nrr=self.Nrr * damping)
+
     def surge_drag(self, u: float) -> float:
         return (self.Xu + self.Xuu * abs(u)) * u
 
@@ -72,7 +79,12 @@ class Dynamics:
 
 @dataclass
 class VelocityTracker:
-    """PI velocity tracking with damping feed-forward and anti-windup (per axis)."""
+    """PI velocity tracking with damping feed-forward and anti-windup (per axis).
+
+    Fx = drag(u_ref) + kp (u_ref - u) + ki integral, with drag(u) = (Xu + Xuu |u|) u of
+    the model it is given (the nominal Table 2 model; `simulation.model_error` changes
+    only the plant), so the feed-forward cancels the damping exactly only without model
+    error; the integral then absorbs the difference. Likewise for Tz with the yaw drag."""
 
     dyn: Dynamics
     kp_u: float = 80.0
