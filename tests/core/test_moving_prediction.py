@@ -9,6 +9,27 @@ from planner.scenario import load_scenario
 from planner.sim import Simulation, run
 
 
+def _cli_run(argv, capsys) -> dict:
+    import json
+
+    from planner.cli import main
+
+    assert main(["run", "moving-obstacles", "--json", *argv]) == 0
+    row = json.loads(capsys.readouterr().out)
+    for timing in ("step_time_ms", "wall_time_s", "realtime_factor", "field_update_ms"):
+        row.pop(timing, None)
+    return row
+
+
+def test_cli_run_equals_the_translate_switch(capsys):
+    default = _cli_run([], capsys)
+    assert default == _cli_run(["--param", "moving_prediction=translate"], capsys)
+    assert default["reached"] and not default["collided"]
+    static = _cli_run(["--param", "moving_prediction=static"], capsys)
+    assert static["reached"] and not static["collided"]
+    assert static["min_clearance"] != default["min_clearance"]
+
+
 def test_default_is_translate_and_run_equals_the_explicit_switch():
     sc = load_scenario("moving-obstacles")
     default = run(sc)
