@@ -15,7 +15,9 @@ marched once in its own frame with the speed raised ahead of it,
     F(p) = 1 + k_v |v| max(0, cos(angle(p - c, v))),
 
 so arrival times are smaller ahead and the band reaches further ahead than behind. At
-time t the field is that patch translated by v * t; h is the minimum of all terms.
+time t the field is that patch translated by v * t; h is the minimum of all terms. Which
+t a predicted step uses is the MPC's `moving_prediction`: the step's own time
+("translate") or the step's start for every step ("static", the paper's eq. 5).
 """
 
 from __future__ import annotations
