@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from importlib.util import find_spec
 from typing import Literal
 
 import numpy as np
@@ -35,6 +36,12 @@ from planner.sonar import KnownMap
 from planner.vehicle import rollout
 
 FEAS_TOL = 1e-9
+FINE_SAMPLES = 5  # samples per axis of the refinement around the coarse search's best
+
+
+def default_kernel() -> str:
+    """"numba" when numba is installed (looked up without importing it), else "numpy"."""
+    return "numba" if find_spec("numba") is not None else "numpy"
 
 
 @dataclass(frozen=True)
@@ -87,6 +94,10 @@ class MPCParams:
     """Fast-marching order (1 or 2)."""
     record_candidates: bool = False
     """Keep every sampled rollout and its feasibility in the step record (teaching view)."""
+    kernel: Literal["numba", "numpy"] = default_kernel()
+    """Candidate evaluation of the sampled search: the compiled kernel (planner/planners/
+    _kernel.py, the default when numba is installed) or the numpy reference; both choose
+    the same (u, r) at every step."""
 
     def __post_init__(self) -> None:
         check_range("gamma", self.gamma, 0.0, 1.0, lo_open=True)
@@ -108,6 +119,11 @@ class MPCParams:
         check_range("max_iter", self.max_iter, 1, 1000)
         if self.fmm_order not in (1, 2):
             raise ValueError("planner.params.fmm_order: must be 1 or 2")
+        if self.kernel not in ("numba", "numpy"):
+            raise ValueError("planner.params.kernel: must be 'numba' or 'numpy'")
+        if self.kernel == "numba" and find_spec("numba") is None:
+            raise ValueError("planner.params.kernel: 'numba' needs numba installed "
+                             "(pip install numba), or use 'numpy'")
 
 
 @dataclass
@@ -162,6 +178,7 @@ class MPCPlanner:
         self.arrival: ArrivalTime | None = None
         self.barrier: BarrierField | None = None
         self._casadi = None
+        self._packed: tuple | None = None  # (movers list, their kernel arrays)
         self.fields_version = 0  # bumped whenever a field changes (solver rebuilds key on it)
 
     # -- fields -------------------------------------------------------------------------
@@ -211,7 +228,42 @@ class MPCPlanner:
         return u_lo, u_hi, r_lo, r_hi
 
     def evaluate(self, obs: Observation, u: np.ndarray, r: np.ndarray) -> Evaluation:
-        """Roll every candidate out over the horizon and score cost and constraints."""
+        """Roll every candidate out over the horizon and score cost and constraints
+        (the compiled kernel or the numpy reference, `MPCParams.kernel`)."""
+        if self.params.kernel == "numba":
+            return self.evaluate_compiled(obs, u, r)
+        return self.evaluate_numpy(obs, u, r)
+
+    def mover_time_scale(self) -> float:
+        """Multiplier of the predicted steps' time offsets in the movers' look-ups
+        (1: each step sees the movers where they will be)."""
+        return 1.0
+
+    def _kernel_inputs(self, obs: Observation):
+        """The compiled kernel's module, its scalar inputs and the packed movers."""
+        from planner.planners import _kernel
+
+        p = self.params
+        if self._packed is None or self._packed[0] is not self.barrier.movers:
+            self._packed = (self.barrier.movers, _kernel.pack_movers(self.barrier.movers))
+        cfg = _kernel.config(
+            obs.x, obs.y, obs.psi, dt=p.dt, horizon=p.horizon, grid=self.grid, t0=obs.t,
+            mover_time_scale=self.mover_time_scale(), Q=p.Q, Qp=p.Qp, R=p.R,
+            gamma=p.gamma, heading_weight=p.heading_weight,
+        )
+        return _kernel, cfg, self._packed[1]
+
+    def evaluate_compiled(self, obs: Observation, u: np.ndarray, r: np.ndarray
+                          ) -> Evaluation:
+        """`evaluate_numpy` in one compiled kernel (identical results)."""
+        kernel, cfg, movers = self._kernel_inputs(obs)
+        X, Y, psi_end, cost, cbf, nr, h0, tc0 = kernel.evaluate(
+            cfg, u, r, self.barrier.h, self.arrival.T, movers)
+        return Evaluation(np.asarray(u, float), np.asarray(r, float), X, Y, psi_end, cost,
+                          cbf, nr, h0, tc0)
+
+    def evaluate_numpy(self, obs: Observation, u: np.ndarray, r: np.ndarray) -> Evaluation:
+        """The reference evaluation in numpy (what the compiled kernel must equal)."""
         p = self.params
         X, Y, PSI = rollout(obs.x, obs.y, obs.psi, u, r, p.dt, p.horizon)
         look = Lookup(self.grid, X, Y)
@@ -249,7 +301,19 @@ class MPCPlanner:
         return int(near[np.argmin(ev.cost[near])]), "least-violation"
 
     def sampled(self, obs: Observation, box) -> tuple[Evaluation, int, str | None, int]:
-        """Exhaustive search of the box, then a finer search around the best."""
+        """Exhaustive search of the box, then a finer search around the best (the whole
+        search in the compiled kernel, or the numpy reference, `MPCParams.kernel`)."""
+        if self.params.kernel == "numpy":
+            return self.sampled_numpy(obs, box)
+        kernel, cfg, movers = self._kernel_inputs(obs)
+        u, r, X, Y, psi_end, cost, cbf, nr, h0, tc0, k, fb, iters = kernel.sampled(
+            cfg, box, self.params.samples, FINE_SAMPLES, self.params.no_reversing, FEAS_TOL,
+            self.barrier.h, self.arrival.T, movers)
+        return Evaluation(u, r, X, Y, psi_end, cost, cbf, nr, h0, tc0), k, fb, iters
+
+    def sampled_numpy(self, obs: Observation, box
+                      ) -> tuple[Evaluation, int, str | None, int]:
+        """The reference sampled search in numpy (what the compiled kernel must equal)."""
         n = self.params.samples
         u, r = self._grid_candidates(box, n)
         ev = self.evaluate(obs, u, r)
@@ -262,7 +326,7 @@ class MPCPlanner:
                 max(u_lo, ev.u[k] - du), min(u_hi, ev.u[k] + du),
                 max(r_lo, ev.r[k] - dr), min(r_hi, ev.r[k] + dr),
             )
-            u2, r2 = self._grid_candidates(fine, 5)
+            u2, r2 = self._grid_candidates(fine, FINE_SAMPLES)
             ev = ev.concat(self.evaluate(obs, u2, r2))
             k, fb = self.choose(ev)
             return ev, k, fb, 2

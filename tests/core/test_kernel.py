@@ -1,0 +1,111 @@
+"""The compiled MPC kernel against the numpy reference: the same (u, r) at every step and
+the same trajectory on every bundled scenario, bit-identical candidate scores, the
+movers' clock, currents, and determinism."""
+
+import numpy as np
+import pytest
+
+from planner.planners.base import Observation
+from planner.planners.mpc import MPCParams
+from planner.scenario import bundled_names, load_scenario
+from planner.sim import Simulation
+from planner.vehicle import rollout
+
+pytest.importorskip("numba")
+
+
+def _run(name, planner=None, kernel="numba"):
+    sim = Simulation(load_scenario(name), planner=planner, params={"kernel": kernel})
+    recs = []
+    while not sim.done:
+        recs.append(sim.step())
+    return sim, recs
+
+
+def _assert_same_runs(a, b):
+    (sa, ra), (sb, rb) = a, b
+    assert len(ra) == len(rb) and sa.status == sb.status
+    for x, y in zip(ra, rb, strict=True):
+        assert (x.decision.u, x.decision.r) == (y.decision.u, y.decision.r), x.k
+        assert (x.x, x.y, x.heading) == (y.x, y.y, y.heading), x.k
+        assert x.decision.fallback == y.decision.fallback, x.k
+    assert sa.trajectory.to_dict() == sb.trajectory.to_dict()
+
+
+@pytest.mark.parametrize("name", bundled_names())
+def test_compiled_and_numpy_kernels_choose_the_same_on_every_bundled_scenario(name):
+    _assert_same_runs(_run(name, kernel="numpy"), _run(name, kernel="numba"))
+
+
+@pytest.mark.parametrize("planner", ["mpc-apfcbf", "mpc-dc"])
+def test_compiled_kernel_matches_on_the_other_barriers_with_movers(planner):
+    _assert_same_runs(_run("moving-obstacles", planner, "numpy"),
+                      _run("moving-obstacles", planner, "numba"))
+
+
+def test_compiled_kernel_is_deterministic():
+    _assert_same_runs(_run("moving-obstacles"), _run("moving-obstacles"))
+
+
+def _mid_run_observation(name, steps):
+    sim = Simulation(load_scenario(name), params={"kernel": "numpy"})
+    for _ in range(steps):
+        sim.step()
+    s = sim.state
+    obs = Observation(sim.t, s.x, s.y, s.psi, s.u, s.r, sim.sonar.known,
+                      list(sim.sonar.tracked), *sim.command)
+    sim.planner.update_fields(obs)
+    return sim.planner, obs
+
+
+@pytest.mark.parametrize("horizon", [1, 7, 20, 150])
+def test_candidate_scores_are_bit_identical(horizon):
+    planner, obs = _mid_run_observation("moving-obstacles", 150)
+    assert planner.barrier.movers, "the check needs tracked movers"
+    planner.params = MPCParams(horizon=horizon)
+    u, r = planner._grid_candidates(planner.box(obs), 9)
+    ref = planner.evaluate_numpy(obs, u, r)
+    got = planner.evaluate_compiled(obs, u, r)
+    for f in ("X", "Y", "psi_end", "cost", "cbf_margin", "nr_margin"):
+        np.testing.assert_array_equal(getattr(got, f), getattr(ref, f), err_msg=f)
+    assert (got.h0, got.tc0) == (ref.h0, ref.tc0)
+
+
+def test_static_mover_clock_sees_movers_where_they_are_at_the_step_start():
+    from planner.planners import _kernel
+
+    planner, obs = _mid_run_observation("moving-obstacles", 150)
+    u, r = planner._grid_candidates(planner.box(obs), 9)
+    p = planner.params
+    cfg = _kernel.config(obs.x, obs.y, obs.psi, dt=p.dt, horizon=p.horizon, grid=planner.grid,
+                         t0=obs.t, mover_time_scale=0.0, Q=p.Q, Qp=p.Qp, R=p.R,
+                         gamma=p.gamma, heading_weight=p.heading_weight)
+    X, Y, _, _, cbf, _, _, _ = _kernel.evaluate(cfg, u, r, planner.barrier.h,
+                                                planner.arrival.T,
+                                                _kernel.pack_movers(planner.barrier.movers))
+    H = planner.barrier.evaluate(X, Y, obs.t)  # every step at the start's time
+    np.testing.assert_allclose(cbf, (H[:, 1:] - (1 - p.gamma) * H[:, :-1]).min(axis=1),
+                               atol=1e-12)
+
+
+def test_current_is_added_to_every_predicted_step():
+    from planner.planners import _kernel
+
+    planner, obs = _mid_run_observation("convergence", 50)
+    u, r = planner._grid_candidates(planner.box(obs), 9)
+    p = planner.params
+    cur = (0.3, -0.2)
+    cfg = _kernel.config(obs.x, obs.y, obs.psi, dt=p.dt, horizon=p.horizon, grid=planner.grid,
+                         t0=obs.t, mover_time_scale=1.0, Q=p.Q, Qp=p.Qp, R=p.R,
+                         gamma=p.gamma, heading_weight=p.heading_weight, current=cur)
+    X, Y, *_ = _kernel.evaluate(cfg, u, r, planner.barrier.h, planner.arrival.T,
+                                _kernel.pack_movers([]))
+    X0, Y0, _ = rollout(obs.x, obs.y, obs.psi, u, r, p.dt, p.horizon)
+    drift = p.dt * np.arange(p.horizon + 1)
+    np.testing.assert_allclose(X, X0 + cur[0] * drift, atol=1e-9)
+    np.testing.assert_allclose(Y, Y0 + cur[1] * drift, atol=1e-9)
+
+
+def test_kernel_parameter_is_checked():
+    with pytest.raises(ValueError, match="planner.params.kernel"):
+        MPCParams(kernel="fortran")
