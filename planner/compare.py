@@ -29,7 +29,8 @@ COMPARISON_PLANNERS = ("astar", "fmm", "qlearning", "mpc-apfcbf", "mpc-dc", "mpc
 MAX_RUNS = 2000  # a sweep larger than this is refused
 MAX_WORKERS = 8
 WALL_LIMIT_S = 600.0  # a single run stops (status "wall-timeout") after this long
-TIMING_KEYS = ("step_time_ms", "wall_time_s", "realtime_factor", "plan_ms_total", "train_s")
+TIMING_KEYS = ("step_time_ms", "wall_time_s", "realtime_factor", "plan_ms_total", "train_s",
+               "field_update_ms")
 METRIC_COLUMNS = ("planner", "status", "reached", "collided", "min_clearance", "path_length",
                   "travel_time", "steps", "infeasible_steps", "step_time_ms", "field_updates",
                   "wall_time_s")

@@ -28,6 +28,7 @@ class Metrics:
     field_updates: int
     wall_time_s: float | None
     realtime_factor: float | None
+    field_update_ms: dict[str, float]  # median, p95, max over the steps that rebuilt fields
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -70,4 +71,6 @@ def summarise(sim: Simulation, wall_s: float | None = None) -> Metrics:
         field_updates=sum(1 for r in recs if r.decision.field_updated),
         wall_time_s=None if wall_s is None else round(wall_s, 4),
         realtime_factor=None if not wall_s else round(sim.t / wall_s, 2),
+        field_update_ms=step_time_summary(
+            [r.decision.field_ms for r in recs if r.decision.field_updated]),
     )

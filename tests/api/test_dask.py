@@ -11,7 +11,7 @@ from tests.api.conftest import test_settings, tiny, wait_job
 distributed = pytest.importorskip("distributed")
 
 # Timings differ from run to run; everything else must be equal.
-TIMING = {"step_time_ms", "wall_time_s", "realtime_factor"}
+TIMING = {"step_time_ms", "wall_time_s", "realtime_factor", "field_update_ms"}
 BODY = {"scenario": tiny(), "sweep": {"gamma": [0.035, 0.15]}, "seeds": [0, 1]}
 
 

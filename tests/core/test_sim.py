@@ -32,6 +32,16 @@ def test_metrics_carry_the_contract_names(bundled_runs):
     assert d["planner"] == "mpc-fmcbf"
 
 
+def test_field_update_ms_summarises_the_steps_that_rebuilt_fields(bundled_runs):
+    res = bundled_runs["narrow-waterway"]  # local sonar: many field updates
+    ms = [r.decision.field_ms for r in res.records if r.decision.field_updated]
+    f = res.metrics.to_dict()["field_update_ms"]
+    assert len(ms) == res.metrics.field_updates > 1
+    assert set(f) == {"median", "p95", "max"}
+    assert f["median"] == round(float(np.median(ms)), 4) and f["max"] == round(max(ms), 4)
+    assert 0 < f["median"] <= f["p95"] <= f["max"]
+
+
 def test_trajectory_follows_the_contract(bundled_runs):
     res = bundled_runs["coastal"]
     tr = res.trajectory.to_dict()
