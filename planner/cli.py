@@ -13,15 +13,9 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from planner.planners.base import ParamError, available, planner_class
-from planner.scenario import (
-    ScenarioError,
-    bundled_names,
-    json_schema,
-    load_scenario,
-)
-
 EXIT_BAD_INPUT = 2
+# The library (numpy, scipy, shapely, pydantic, the planners) is imported inside the
+# commands that use it, so `--help` and argument errors answer at once.
 
 
 class UsageError(Exception):
@@ -46,6 +40,8 @@ def parse_param_args(items: list[str] | None) -> dict[str, Any]:
 
 
 def _load(name: str):
+    from planner.scenario import ScenarioError, load_scenario
+
     try:
         return load_scenario(name)
     except ScenarioError as exc:
@@ -77,6 +73,7 @@ def _print_metrics(metrics: dict[str, Any], out=sys.stdout) -> None:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
+    from planner.planners.base import ParamError
     from planner.sim import Simulation
 
     scenario = _load(args.scenario)
@@ -112,6 +109,8 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def cmd_validate(args: argparse.Namespace) -> int:
+    from planner.planners.base import ParamError, planner_class
+
     scenario = _load(args.file)
     try:
         planner_class(scenario.planner.name)
@@ -124,6 +123,8 @@ def cmd_validate(args: argparse.Namespace) -> int:
 
 
 def cmd_scenarios(args: argparse.Namespace) -> int:
+    from planner.scenario import bundled_names, load_scenario
+
     rows = []
     for name in bundled_names():
         sc = load_scenario(name)
@@ -139,6 +140,8 @@ def cmd_scenarios(args: argparse.Namespace) -> int:
 
 
 def cmd_schema(args: argparse.Namespace) -> int:
+    from planner.scenario import json_schema
+
     print(json.dumps(json_schema(), indent=2))
     return 0
 
@@ -152,8 +155,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("run", help="run one scenario and print its metrics")
     p.add_argument("scenario", help="a scenario file or a bundled name (see `scenarios`)")
-    p.add_argument("--planner", help=f"planner name (default: the scenario's); "
-                                      f"one of {', '.join(available())}")
+    p.add_argument("--planner", help="planner name (default: the scenario's), e.g. "
+                                      "mpc-fmcbf, mpc-apfcbf, mpc-dc, astar, fmm; an unknown "
+                                      "name is refused with the list of available ones")
     p.add_argument("--param", action="append", metavar="KEY=VALUE",
                    help="override a planner parameter (repeatable), e.g. gamma=0.15")
     p.add_argument("--json", action="store_true", help="print the metrics as one JSON object")

@@ -10,7 +10,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import ndimage
 
 from planner.geometry import StaticGeometry
 
@@ -51,10 +50,22 @@ class Grid:
         return iy, ix
 
 
+def _any8(a: np.ndarray, border: bool, reduce) -> np.ndarray:
+    """`reduce` (np.logical_or / and) of each node's 3 x 3 neighbourhood, `border`
+    beyond the grid (scipy's binary dilation / erosion, without importing scipy)."""
+    ny, nx = a.shape
+    p = np.pad(a, 1, constant_values=border)
+    out = p[1:ny + 1, 1:nx + 1].copy()
+    for dy in range(3):
+        for dx in range(3):
+            reduce(out, p[dy:dy + ny, dx:dx + nx], out=out)
+    return out
+
+
 def near_boundary(occ: np.ndarray) -> np.ndarray:
     """Nodes on either side of an occupancy edge (8-neighbourhood)."""
-    st = np.ones((3, 3), bool)
-    return ndimage.binary_dilation(occ, st) & ~ndimage.binary_erosion(occ, st, border_value=1)
+    occ = np.asarray(occ, bool)
+    return _any8(occ, False, np.logical_or) & ~_any8(occ, True, np.logical_and)
 
 
 @dataclass

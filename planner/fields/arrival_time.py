@@ -19,7 +19,6 @@ from functools import cached_property
 
 import numpy as np
 import skfmm
-from scipy import ndimage
 
 from planner.fields.interp import bilinear
 from planner.grid import Grid
@@ -92,6 +91,8 @@ def arrival_time(
     if reach.any() and not reach.all():
         # Continue T_C into the obstacles from the water (min over neighbours of T + the
         # step, a few cells deep: as far as a look-up from the water reaches).
+        from scipy import ndimage  # imported on first use: startup time
+
         ext = np.where(reach, T, np.inf)
         step = -grid.res * _CHAMFER
         for _ in range(EXTEND_CELLS):

@@ -24,7 +24,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import skfmm
-from scipy import ndimage
 
 from planner.fields.interp import bilinear
 from planner.geometry import MovingObstacle
@@ -77,6 +76,8 @@ def distance_field(phi: np.ndarray, res: float, narrow: float | None = None) -> 
 
 def max_distance(phi: np.ndarray, res: float) -> float:
     """The largest distance (m) from any node to the region phi < 0."""
+    from scipy import ndimage  # imported on first use: startup time
+
     return float(ndimage.distance_transform_edt(phi >= 0, sampling=res).max())
 
 

@@ -22,7 +22,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import ndimage
 
 from planner.fields.barrier import BarrierField, MovingTerm, max_distance
 from planner.grid import Grid, seed_phi
@@ -45,6 +44,8 @@ class DCParams(MPCParams):
 
 def obstacle_circles(occ: np.ndarray, grid: Grid, tile: float = 0.0) -> np.ndarray:
     """Circles (n, 3) [cx, cy, radius] enclosing the clusters of blocked nodes."""
+    from scipy import ndimage  # imported on first use: startup time
+
     labels, n = ndimage.label(occ, structure=np.ones((3, 3), bool))
     if n == 0:
         return np.zeros((0, 3))

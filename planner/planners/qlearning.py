@@ -25,7 +25,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy import ndimage
 
 from planner.planners.base import check_range, register
 from planner.planners.geometric import MOVES, GeometricPlanner, PathParams
@@ -76,6 +75,8 @@ class QLearningParams(PathParams):
 def coarse_blocked(occ: np.ndarray, k: int) -> np.ndarray:
     """Blocked coarse nodes (stride k): any blocked field node within ceil(k/2) nodes."""
     h = (k + 1) // 2
+    from scipy import ndimage  # imported on first use: startup time
+
     grown = ndimage.maximum_filter(occ.astype(np.uint8), size=2 * h + 1, mode="nearest") > 0
     return grown[::k, ::k] if k > 1 else occ.copy()
 
