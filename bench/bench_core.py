@@ -1,150 +1,234 @@
 """Benchmark of the planner core (run on demand, not in the test suite).
 
-    python bench/bench_core.py [--repeat 3]
+    python bench/bench_core.py [--json] [--large islands|FILE] [--large-time 60]
 
-Prints, on the 200 x 200 grids of the bundled scenarios (201 x 201 nodes):
-  1. the MPC step time of each solver (median, p95), steps without a field update;
-  2. the field update after the sonar reveals new cells, beside the bare scikit-fmm
-     calls it makes (the ratio is our overhead);
-  3. the added per-step cost of moving obstacles;
-  4. whole-run wall time of each bundled scenario against its simulated time;
-  5. the peak memory (RSS) of a whole run of each bundled scenario.
-Targets (2-core machine): sampled median < 1 ms and p95 < 3 ms; field update within
-1.3x of bare scikit-fmm; moving obstacles < 1 ms a step more; every scenario >= 50x
-faster than real time; peak RSS < 400 MB.
+One run of each bundled scenario (the defaults: compiled kernel, incremental h), and on
+the same run:
+  1. step_ms: the planner step (median, p95) over steps without a field update, and
+     field_update_ms over the steps with one;
+  2. bare_fmm_ms: the two bare full-grid scikit-fmm calls (T_C's travel_time and h's
+     narrow-band distance) on the known map of each of those updates, timed after the
+     run; field_update / bare is our update's cost as a share of those calls;
+  3. realtime_factor: simulated time over the run's own wall time.
+Then ratios measured interleaved in one process (load-independent): the compiled
+kernel against the numpy reference on the same observations, the incremental h against
+the full recompute on the same scan sequence; the kernel's first-use compile cost with
+a cold and a warm numba cache (fresh processes); optionally a 1,001 x 1,001 world with
+local sonar (`--large islands` generates a 500 m archipelago; `--large FILE` runs a
+scenario file), cut at `--large-time` simulated seconds.
+`--json` prints one JSON object with every figure on the last line.
+Targets (issue 11, 2 cores): step median <= 0.2 ms, p95 <= 0.5 ms; field update <= 0.5x
+bare scikit-fmm; every bundled scenario >= 200x real time; the 1,001 x 1,001 world
+>= 20x real time with field update median <= 100 ms.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import os
 import subprocess
 import sys
+import tempfile
 import time
+from dataclasses import replace
 
 import numpy as np
 import skfmm
 
-from planner.fields.barrier import max_distance
+from planner.fields.arrival_time import arrival_time
+from planner.fields.barrier import fmm_static_barrier, max_distance
+from planner.fields.incremental import IncrementalArrival, IncrementalBarrier
 from planner.grid import seed_phi
 from planner.planners.base import Observation
-from planner.scenario import bundled_names, load_scenario
+from planner.scenario import Scenario, bundled_names, load_scenario
 from planner.sim import Simulation
 
-SCENARIOS = ["convergence", "narrow-waterway", "moving-obstacles", "coastal"]
+
+def summary(ms: list[float]) -> dict[str, float]:
+    if not ms:
+        return {"median": 0.0, "p95": 0.0}
+    return {"median": round(float(np.median(ms)), 4),
+            "p95": round(float(np.percentile(ms, 95)), 4)}
 
 
-def pct(a, q):
-    return float(np.percentile(np.asarray(a), q))
-
-
-def solver_steps(repeat: int) -> None:
-    print("1. MPC step time on narrow-waterway (201 x 201 nodes), steps without a field update")
-    for solver in ("sampled", "casadi"):
-        ms = []
-        for _ in range(repeat):
-            sim = Simulation(load_scenario("narrow-waterway"), params={"solver": solver})
-            for rec in sim.steps():
-                if not rec.decision.field_updated:
-                    ms.append(rec.planner_ms)
-        print(f"   {solver:8s} median {np.median(ms):6.3f} ms   p95 {pct(ms, 95):6.3f} ms   "
-              f"({len(ms)} steps)")
-
-
-def field_updates(repeat: int) -> None:
-    print("2. field update after a sonar scan reveals cells (narrow-waterway, 201 x 201)")
-    sim = Simulation(load_scenario("narrow-waterway"))
-    knowns = []
-    while not sim.done and len(knowns) < 40:
-        rec = sim.step()
-        if rec.decision.field_updated and rec.k > 0:
-            knowns.append(sim.sonar.known)
-    pl = sim.planner
+def bare_fmm_ms(pl, occ: np.ndarray, sd: np.ndarray) -> float:
+    """The bare full-grid scikit-fmm calls of one field update, ms."""
     g = pl.grid
-    ours, bare = [], []
-    for _ in range(repeat):
-        for known in knowns:
-            obs = Observation(0.0, 3, 2, 0, 0, 0, known, [])
-            pl._version = None
-            t = time.perf_counter()
-            pl.update_fields(obs)
-            ours.append(time.perf_counter() - t)
-            # the scikit-fmm calls update_fields makes, on the same inputs
-            phi = seed_phi(known.occ, known.raster.sd, g.res)
-            d_clip = pl.params.alpha_clip * max_distance(phi, g.res)
-            t = time.perf_counter()
-            skfmm.travel_time(np.ma.MaskedArray(pl._phi_goal, known.occ), np.ones(g.shape),
-                              dx=g.res, order=2)
-            skfmm.distance(phi, dx=g.res, narrow=d_clip)
-            bare.append(time.perf_counter() - t)
-    o, b = np.median(ours) * 1e3, np.median(bare) * 1e3
-    print(f"   update_fields median {o:6.2f} ms   bare scikit-fmm median {b:6.2f} ms   "
-          f"ratio {o / b:4.2f}x   ({len(knowns)} maps x {repeat})")
+    phi = seed_phi(occ, sd, g.res)
+    d_clip = pl.params.d_clip or pl.params.alpha_clip * max_distance(phi, g.res)
+    t = time.perf_counter()
+    skfmm.travel_time(np.ma.MaskedArray(pl._phi_goal, occ), np.ones(g.shape), dx=g.res,
+                      order=pl.params.fmm_order)
+    skfmm.distance(phi, dx=g.res, narrow=d_clip)
+    return (time.perf_counter() - t) * 1e3
 
 
-def moving_cost(repeat: int) -> None:
-    print("3. added per-step cost of moving obstacles (moving-obstacles, 2 tracked movers)")
-    sim = Simulation(load_scenario("moving-obstacles"))
-    states = []
-    while not sim.done:
-        rec = sim.step()
-        if len(rec.tracked) == 2 and not rec.decision.field_updated:
+def unpack(bits: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    return np.unpackbits(bits, count=shape[0] * shape[1]).reshape(shape).astype(bool)
+
+
+def one_run(scenario: Scenario, max_time: float | None = None) -> dict:
+    """Run to the end (or `max_time` s simulated); figures from this one run."""
+    sim = Simulation(scenario)
+    steps, updates, maps, obs = [], [], [], []
+    t0 = time.perf_counter()
+    k = 0
+    while not sim.done and (max_time is None or sim.t < max_time):
+        o = None
+        if k % 3 == 0 and len(obs) < 300:  # observations for the kernel comparison
             s = sim.state
-            states.append(Observation(sim.t, s.x, s.y, s.psi, s.u, s.r, sim.sonar.known,
-                                      list(sim.sonar.tracked), *sim.command))
+            o = Observation(sim.t, s.x, s.y, s.psi, s.u, s.r, sim.sonar.known,
+                            list(sim.sonar.tracked), *sim.command)
+        rec = sim.step()
+        k += 1
+        if rec.decision.field_updated:
+            updates.append(rec.planner_ms)
+            maps.append(np.packbits(sim.sonar.known.occ))  # 1 bit a node
+        else:
+            steps.append(rec.planner_ms)
+            if o is not None:
+                obs.append(o)
+    wall = time.perf_counter() - t0
     pl = sim.planner
-    with_m, without = [], []
-    movers = pl.barrier.movers
-    for _ in range(repeat):
-        for obs in states[::3]:
-            box = pl.box(obs)
-            pl.barrier.movers = movers
+    shape = pl.grid.shape
+    known = [unpack(m, shape) for m in maps[:60]]
+    bare = [bare_fmm_ms(pl, occ, sim.world.raster.sd) for occ in known if occ.any()]
+    fu, bm = summary(updates), summary(bare)
+    return {
+        "grid": list(shape), "status": sim.status, "sim_time_s": round(sim.t, 2),
+        "wall_s": round(wall, 3), "realtime_factor": round(sim.t / wall, 1),
+        "steps": len(steps) + len(updates), "step_ms": summary(steps),
+        "field_updates": len(updates), "field_update_ms": fu,
+        "bare_fmm_ms": bm, "update_over_bare": round(fu["median"] / bm["median"], 3)
+        if bm["median"] else None,
+        "_sim": sim, "_obs": obs, "_maps": maps,
+    }
+
+
+def kernel_ratio(run: dict) -> dict:
+    """The compiled kernel against the numpy reference on the run's observations,
+    interleaved (the sampled search only; fields fixed at the run's end)."""
+    pl = run["_sim"].planner
+    params = pl.params
+    modes = ((replace(params, kernel="numba"), []), (replace(params, kernel="numpy"), []))
+    for o in run["_obs"]:
+        box = pl.box(o)
+        for p, out in modes:
+            pl.params = p
             t = time.perf_counter()
-            pl.sampled(obs, box)
-            with_m.append(time.perf_counter() - t)
-            pl.barrier.movers = []
-            t = time.perf_counter()
-            pl.sampled(obs, box)
-            without.append(time.perf_counter() - t)
-    pl.barrier.movers = movers
-    a, b = np.median(with_m) * 1e3, np.median(without) * 1e3
-    print(f"   with movers {a:6.3f} ms   without {b:6.3f} ms   added {a - b:6.3f} ms a step")
+            pl.sampled(o, box)
+            out.append((time.perf_counter() - t) * 1e3)
+    pl.params = params
+    comp, ref = modes[0][1], modes[1][1]
+    a, b = float(np.median(comp)), float(np.median(ref))
+    return {"compiled_ms": round(a, 4), "numpy_ms": round(b, 4), "speedup": round(b / a, 1),
+            "observations": len(comp)}
 
 
-def whole_runs(repeat: int) -> None:
-    print("4. whole runs (median of repeats): wall time against simulated time")
-    for name in SCENARIOS:
-        walls, m = [], None
-        for _ in range(repeat):
-            t = time.perf_counter()
-            m = Simulation(load_scenario(name)).run().metrics
-            walls.append(time.perf_counter() - t)
-        w = float(np.median(walls))
-        print(f"   {name:17s} sim {m.travel_time:7.2f} s   wall {w:6.3f} s   "
-              f"{m.travel_time / w:6.1f}x real time   {m.status}, clearance "
-              f"{m.min_clearance}, length {m.path_length:.1f} m, {m.field_updates} updates")
+def incremental_ratio(run: dict) -> dict:
+    """The incremental fields against their full recompute on the run's scan sequence,
+    interleaved: h (IncrementalBarrier vs fmm_static_barrier) and T_C
+    (IncrementalArrival vs arrival_time)."""
+    sim = run["_sim"]
+    g = sim.planner.grid
+    p = sim.planner.params
+    sd = sim.world.raster.sd
+    shape = g.shape
+    pl = sim.planner
+    inc = IncrementalBarrier(g, p.alpha_clip, p.d_clip)
+    inc_tc = IncrementalArrival(g, pl.world.goal, pl._phi_goal, p.fmm_order)
+    ti, tf, ci, cf, worst, worst_tc = [], [], [], [], 0.0, 0.0
+    for m in run["_maps"]:
+        occ = unpack(m, shape)
+        t = time.perf_counter()
+        a = inc.update(occ, sd)
+        ti.append((time.perf_counter() - t) * 1e3)
+        t = time.perf_counter()
+        b = fmm_static_barrier(seed_phi(occ, sd, g.res), g, p.alpha_clip, p.d_clip)
+        tf.append((time.perf_counter() - t) * 1e3)
+        worst = max(worst, float(np.abs(a.h - b.h).max()))
+        t = time.perf_counter()
+        a = inc_tc.update(occ)
+        ci.append((time.perf_counter() - t) * 1e3)
+        t = time.perf_counter()
+        b = arrival_time(occ, g, pl.world.goal, pl._phi_goal, p.fmm_order)
+        cf.append((time.perf_counter() - t) * 1e3)
+        reach = b.T < b.unreachable_value
+        if reach.any():
+            worst_tc = max(worst_tc, float((np.abs(a.T - b.T)[reach] / b.T[reach]).max()))
+    h_i, h_f, t_i, t_f = (float(np.median(x)) for x in (ti, tf, ci, cf))
+    return {"incremental_h_ms": round(h_i, 3), "full_h_ms": round(h_f, 3),
+            "h_speedup": round(h_f / h_i, 2), "max_abs_h_difference": worst,
+            "incremental_tc_ms": round(t_i, 3), "full_tc_ms": round(t_f, 3),
+            "tc_speedup": round(t_f / t_i, 2), "max_rel_tc_difference": worst_tc,
+            "scans": len(ti)}
 
 
-def peak_memory() -> None:
-    print("5. peak RSS of a whole run (fresh process each)")
-    code = ("import resource,sys; from planner.scenario import load_scenario; "
-            "from planner.sim import run; run(load_scenario(sys.argv[1])); "
-            "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)")
-    for name in SCENARIOS:
-        out = subprocess.run([sys.executable, "-c", code, name], capture_output=True,
-                             text=True, check=True, timeout=600)
-        print(f"   {name:17s} {int(out.stdout.split()[-1]) / 1024:6.1f} MB")
+def compile_cost() -> dict:
+    """First sampled search in a fresh process: cold numba cache, then warm."""
+    code = ("import time; from planner.scenario import load_scenario; "
+            "from planner.sim import Simulation; sim = Simulation(load_scenario('convergence')); "
+            "t = time.perf_counter(); sim.step(); print(time.perf_counter() - t)")
+    out = {}
+    with tempfile.TemporaryDirectory() as cache:
+        env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+        for label in ("cold_cache_s", "warm_cache_s"):
+            r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                               text=True, check=True, timeout=900)
+            out[label] = round(float(r.stdout.split()[-1]), 3)
+    return out
+
+
+def large_world(spec: str) -> Scenario:
+    if spec == "islands":
+        from planner.generate import generate
+
+        return generate("islands", 7, size=500.0, sensing="local", count=400)
+    return load_scenario(spec)
+
+
+def public(run: dict) -> dict:
+    return {k: v for k, v in run.items() if not k.startswith("_")}
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--json", action="store_true", help="last line: one JSON object")
+    ap.add_argument("--large", metavar="islands|FILE", help="also a 1,001 x 1,001 world")
+    ap.add_argument("--large-time", type=float, default=60.0,
+                    help="simulated seconds of the large world (default 60)")
+    ap.add_argument("--no-compile", action="store_true", help="skip the compile-cost runs")
     args = ap.parse_args()
-    assert set(SCENARIOS) <= set(bundled_names())
-    solver_steps(max(1, args.repeat - 2))
-    field_updates(args.repeat)
-    moving_cost(args.repeat)
-    whole_runs(args.repeat)
-    peak_memory()
+    out: dict = {"load_average": [round(x, 2) for x in os.getloadavg()],
+                 "cpus": os.cpu_count(), "scenarios": {}}
+    runs = {}
+    # warm-up: scipy's import and the kernels' cache load happen once per process, not
+    # in the first scenario's figures (the first-use cost is measured on its own below)
+    Simulation(load_scenario("narrow-waterway")).run()
+    for name in bundled_names():
+        r = one_run(load_scenario(name))
+        runs[name] = r
+        out["scenarios"][name] = public(r)
+        print(f"{name:17s} {r['status']:8s} step {r['step_ms']['median']:.3f} / "
+              f"{r['step_ms']['p95']:.3f} ms   field update {r['field_update_ms']['median']:7.2f}"
+              f" ms (bare fmm {r['bare_fmm_ms']['median']:7.2f} ms, {r['field_updates']} "
+              f"updates)   {r['realtime_factor']:7.1f}x real time", flush=True)
+    local = [n for n in runs if runs[n]["field_updates"] > 1]
+    out["kernel_vs_numpy"] = kernel_ratio(runs["narrow-waterway"])
+    print("compiled kernel vs numpy:", out["kernel_vs_numpy"], flush=True)
+    out["incremental_vs_full"] = {n: incremental_ratio(runs[n]) for n in local}
+    print("incremental vs full fields:", out["incremental_vs_full"], flush=True)
+    if not args.no_compile:
+        out["kernel_compile"] = compile_cost()
+        print("kernel first use:", out["kernel_compile"], flush=True)
+    if args.large:
+        r = one_run(large_world(args.large), args.large_time)
+        out["large"] = {"world": args.large, **public(r)}
+        print("large world:", out["large"], flush=True)
+    out["load_average_end"] = [round(x, 2) for x in os.getloadavg()]
+    if args.json:
+        print(json.dumps(out))
 
 
 if __name__ == "__main__":

@@ -70,19 +70,33 @@ def arrival_time(
     order: int = 2,
 ) -> ArrivalTime:
     """Fast-marching arrival time from the goal around the `blocked` nodes (ny, nx)."""
-    r0 = 2 * grid.res
     if phi_goal is None:
-        phi_goal, r0 = goal_phi(grid, goal)
-    ny, nx = grid.shape
-    big = 2.0 * (ny + nx) * grid.res
+        phi_goal, _ = goal_phi(grid, goal)
+    return finish_arrival(march_arrival(blocked, grid, phi_goal, order), blocked, grid, goal,
+                          phi_goal)
+
+
+def march_arrival(blocked: np.ndarray, grid: Grid, phi_goal: np.ndarray, order: int = 2
+                  ) -> np.ndarray:
+    """The bare march: scikit-fmm's travel time (m) from the goal disc's edge around the
+    `blocked` nodes, NaN where it does not reach (blocked nodes, sealed pockets)."""
     try:
         tt = skfmm.travel_time(
             np.ma.MaskedArray(phi_goal, mask=blocked), np.ones(grid.shape), dx=grid.res,
             order=order,
         )
-        T = np.ma.filled(tt.astype(float), np.nan)
+        return np.ma.filled(tt.astype(float), np.nan)
     except ValueError:  # the goal disc is entirely inside known obstacles
-        T = np.full(grid.shape, np.nan)
+        return np.full(grid.shape, np.nan)
+
+
+def finish_arrival(T: np.ndarray, blocked: np.ndarray, grid: Grid, goal: tuple[float, float],
+                   phi_goal: np.ndarray) -> ArrivalTime:
+    """T_C from the bare march `T`: exact inside the goal disc, continued into the
+    obstacles, `unreachable_value` where the march did not reach."""
+    r0 = 2 * grid.res
+    ny, nx = grid.shape
+    big = 2.0 * (ny + nx) * grid.res
     # Inside the seed disc the distance to the goal is known exactly (travel_time is
     # unsigned there, which would make the goal a local maximum).
     T = np.where((phi_goal < 0) & ~blocked, phi_goal + r0, T + r0)

@@ -29,6 +29,7 @@ import numpy as np
 
 from planner.fields.arrival_time import ArrivalTime, arrival_time, goal_phi
 from planner.fields.barrier import BarrierField, fmm_static_barrier, moving_term
+from planner.fields.incremental import IncrementalArrival, IncrementalBarrier
 from planner.fields.interp import Lookup, bilinear
 from planner.grid import seed_phi
 from planner.planners.base import Decision, Observation, WorldSpec, check_range, register
@@ -94,6 +95,10 @@ class MPCParams:
     """Fast-marching order (1 or 2)."""
     record_candidates: bool = False
     """Keep every sampled rollout and its feasibility in the step record (teaching view)."""
+    incremental_fields: bool = True
+    """After a scan, re-march h near the new obstacle nodes and T_C in their shadow only
+    (planner/fields/incremental.py; equal to the full recompute within 1 % of d_clip and
+    0.5 % of T_C); False recomputes both on the whole map every scan."""
     kernel: Literal["numba", "numpy"] = default_kernel()
     """Candidate evaluation of the sampled search: the compiled kernel (planner/planners/
     _kernel.py, the default when numba is installed) or the numpy reference; both choose
@@ -178,12 +183,19 @@ class MPCPlanner:
         self.arrival: ArrivalTime | None = None
         self.barrier: BarrierField | None = None
         self._casadi = None
+        self._incremental: IncrementalBarrier | None = None
+        self._incremental_tc: IncrementalArrival | None = None
         self._packed: tuple | None = None  # (movers list, their kernel arrays)
         self.fields_version = 0  # bumped whenever a field changes (solver rebuilds key on it)
 
     # -- fields -------------------------------------------------------------------------
     def build_barrier(self, known: KnownMap) -> BarrierField:
         """The static barrier of the known obstacles (FMM, method page section 2)."""
+        if self.params.incremental_fields:
+            if self._incremental is None:
+                self._incremental = IncrementalBarrier(self.grid, self.params.alpha_clip,
+                                                       self.params.d_clip)
+            return self._incremental.update(known.occ, known.raster.sd)
         phi = seed_phi(known.occ, known.raster.sd, self.grid.res)
         return fmm_static_barrier(phi, self.grid, self.params.alpha_clip, self.params.d_clip)
 
@@ -195,9 +207,14 @@ class MPCPlanner:
         """Recompute fields if the known map or the tracked obstacles changed."""
         changed = False
         if obs.known.version != self._version or self.arrival is None:
-            self.arrival = arrival_time(
-                obs.known.occ, self.grid, self.world.goal, self._phi_goal, self.params.fmm_order
-            )
+            if self.params.incremental_fields:
+                if self._incremental_tc is None:
+                    self._incremental_tc = IncrementalArrival(
+                        self.grid, self.world.goal, self._phi_goal, self.params.fmm_order)
+                self.arrival = self._incremental_tc.update(obs.known.occ)
+            else:
+                self.arrival = arrival_time(obs.known.occ, self.grid, self.world.goal,
+                                            self._phi_goal, self.params.fmm_order)
             movers = self.barrier.movers if self.barrier is not None else []
             self.barrier = self.build_barrier(obs.known)
             self.barrier.movers = movers

@@ -1,0 +1,156 @@
+"""The FMM barrier h updated after a sonar scan instead of recomputed (method page,
+section 2; issue 11).
+
+A scan only adds blocked nodes, and a new node changes the distance d only where it is
+nearer than the old nearest obstacle, so within the band `d_clip` of it: h is re-marched
+on a window around the new nodes (their bounding box grown by 2 d_clip, so every
+obstacle that can be the nearest of a node in the inner box grown by d_clip lies inside
+it) and copied back on the inner box. The paper's relative band d_clip = alpha_clip
+max(d) changes with max(d); max(d) comes from the exact distance transform kept as a
+map and lowered by the distance to the new nodes (on a window grown by the old max(d),
+beyond which nothing can get nearer), and h = clip(d / d_clip) is a multiply over the
+stored d. Anything else (a node removed, a new raster, the first obstacles) is a full
+recompute with `fmm_static_barrier`'s arithmetic.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from importlib.util import find_spec
+
+import numpy as np
+
+from planner.fields.arrival_time import ArrivalTime, finish_arrival, march_arrival
+from planner.fields.barrier import BarrierField, distance_field, fmm_static_barrier
+from planner.grid import Grid, seed_phi
+
+MARGIN_CELLS = 3  # extra cells around every window (the march's one-sided border stencil)
+
+
+@dataclass
+class _State:
+    occ: np.ndarray  # the known obstacle nodes the fields were built on
+    sd: np.ndarray  # the raster's exact edge distances (identity: a new raster -> full)
+    phi: np.ndarray
+    edt: np.ndarray  # exact distance (m) from every node to the nearest blocked node
+    d: np.ndarray  # signed distance (m), exact up to `band`, +-band beyond
+    band: float
+
+
+def _window(rows: np.ndarray, cols: np.ndarray, grow: int, shape) -> tuple[slice, slice]:
+    ny, nx = shape
+    return (slice(max(int(rows.min()) - grow, 0), min(int(rows.max()) + grow + 1, ny)),
+            slice(max(int(cols.min()) - grow, 0), min(int(cols.max()) + grow + 1, nx)))
+
+
+class IncrementalBarrier:
+    """`fmm_static_barrier` of a growing known map, re-marched only near new nodes.
+
+    `update(occ, sd)` returns the BarrierField for the known nodes `occ`; the result
+    equals the full recompute within the march's truncation (tests/core/
+    test_incremental.py: within 1 % of d_clip over every scan of the bundled scenarios).
+    """
+
+    def __init__(self, grid: Grid, alpha_clip: float = 0.2, d_clip: float | None = None):
+        self.grid = grid
+        self.alpha_clip = alpha_clip
+        self.d_clip = d_clip
+        self._s: _State | None = None
+        self.last_mode = "full"  # "full" or "window": what the last update did
+
+    def _full(self, occ: np.ndarray, sd: np.ndarray) -> BarrierField:
+        from scipy import ndimage  # imported on first use: startup time
+
+        g = self.grid
+        self.last_mode = "full"
+        phi = seed_phi(occ, sd, g.res)
+        if not occ.any():
+            self._s = None
+            return fmm_static_barrier(phi, g, self.alpha_clip, self.d_clip)
+        edt = ndimage.distance_transform_edt(phi >= 0, sampling=g.res)
+        # max(d) from the map just built, as fmm_static_barrier would compute it
+        d_clip = self.d_clip if self.d_clip is not None else self.alpha_clip * float(edt.max())
+        field = fmm_static_barrier(phi, g, self.alpha_clip, d_clip)
+        self._s = _State(occ.copy(), sd, phi, edt, field.h * field.d_clip, field.d_clip)
+        return field
+
+    def update(self, occ: np.ndarray, sd: np.ndarray) -> BarrierField:
+        from scipy import ndimage
+
+        s = self._s
+        g = self.grid
+        if s is None or s.sd is not sd or s.occ.shape != occ.shape or (s.occ & ~occ).any():
+            return self._full(occ, sd)
+        new = occ & ~s.occ
+        if not new.any():
+            return BarrierField(g, np.clip(s.d / self._band_now(s), -1.0, 1.0),
+                                self._band_now(s))
+        rows, cols = np.nonzero(new)
+        res = g.res
+        # phi is pointwise in (occ, sd): only the new nodes change
+        s.phi[new] = seed_phi(occ[new], sd[new], res)
+        # max(d): lower the distance map by the distance to the new nodes
+        reach = int(np.ceil(float(s.edt.max()) / res)) + MARGIN_CELLS
+        wy, wx = _window(rows, cols, reach, occ.shape)
+        to_new = ndimage.distance_transform_edt(~new[wy, wx], sampling=res)
+        np.minimum(s.edt[wy, wx], to_new, out=s.edt[wy, wx])
+        d_clip = self._band_now(s)
+        if d_clip > s.band:  # the band grew (only possible with a fixed d_clip change)
+            return self._full(occ, sd)
+        cells = int(np.ceil(d_clip / res))
+        wy, wx = _window(rows, cols, 2 * cells + MARGIN_CELLS, occ.shape)
+        iy, ix = _window(rows, cols, cells + MARGIN_CELLS, occ.shape)
+        d_w = distance_field(np.ascontiguousarray(s.phi[wy, wx]), res, narrow=d_clip)
+        s.d[iy, ix] = d_w[iy.start - wy.start:iy.stop - wy.start,
+                          ix.start - wx.start:ix.stop - wx.start]
+        # beyond the new band, keep +-band (values marched with a wider band clip to +-1)
+        s.occ = occ.copy()
+        self.last_mode = "window"
+        return BarrierField(g, np.clip(s.d / d_clip, -1.0, 1.0), d_clip)
+
+    def _band_now(self, s: _State) -> float:
+        if self.d_clip is not None:
+            return self.d_clip
+        return self.alpha_clip * float(s.edt.max())
+
+
+class IncrementalArrival:
+    """`arrival_time` of a growing known map: after a scan only the nodes in the new
+    nodes' shadow are marched again (planner/fields/_fmm_kernel.py), then the same
+    finish as the full function (goal disc, continuation into obstacles, unreachable).
+
+    Full march (`march_arrival`) on the first call, when a node is removed, when a new
+    node lies near the goal disc (its seed would change), and without numba.
+    """
+
+    def __init__(self, grid: Grid, goal: tuple[float, float], phi_goal: np.ndarray,
+                 order: int = 2):
+        self.grid = grid
+        self.goal = goal
+        self.phi_goal = phi_goal
+        self.order = order
+        self._near_goal = phi_goal < (2 + MARGIN_CELLS) * grid.res
+        self._blocked: np.ndarray | None = None
+        self._T: np.ndarray | None = None  # bare march, +inf where not reached
+        self.last_mode = "full"
+        self.last_marched = 0
+
+    def update(self, blocked: np.ndarray) -> ArrivalTime:
+        b0 = self._blocked
+        if (b0 is None or b0.shape != blocked.shape or (b0 & ~blocked).any()
+                or (blocked & ~b0 & self._near_goal).any() or find_spec("numba") is None):
+            raw = march_arrival(blocked, self.grid, self.phi_goal, self.order)
+            self._T = np.where(np.isfinite(raw), raw, np.inf).ravel()
+            self.last_mode = "full"
+            self.last_marched = raw.size
+        else:
+            from planner.fields._fmm_kernel import remarch
+
+            new = np.flatnonzero(blocked & ~b0)
+            ny, nx = blocked.shape
+            self.last_marched = remarch(self._T, blocked.ravel(), new, ny, nx,
+                                        self.grid.res, self.order == 2)
+            self.last_mode = "window"
+        self._blocked = blocked.copy()
+        raw = np.where(np.isfinite(self._T), self._T, np.nan).reshape(blocked.shape)
+        return finish_arrival(raw, blocked, self.grid, self.goal, self.phi_goal)
