@@ -67,7 +67,7 @@ def _solve(T, acc, k, ny, nx, h, order2):
 @njit(cache=True)
 def remarch(T, blocked, new, ny, nx, h, order2):
     """Update T in place after `new` nodes became blocked; returns how many nodes were
-    marched again."""
+    marched again and the bounding box (row0, row1, col0, col1) of the forgotten ones."""
     n = ny * nx
     inv = np.zeros(n, np.bool_)
     stack = np.empty(n, np.int64)
@@ -103,7 +103,12 @@ def remarch(T, blocked, new, ny, nx, h, order2):
                 stack[top] = q
                 top += 1
     acc = np.empty(n, np.bool_)
+    r0, r1, c0, c1 = ny, -1, nx, -1
     for k in range(n):
+        if inv[k]:
+            iy = k // nx
+            ix = k - iy * nx
+            r0, r1, c0, c1 = min(r0, iy), max(r1, iy), min(c0, ix), max(c1, ix)
         if inv[k] or blocked[k]:
             T[k] = math.inf
         acc[k] = not inv[k] and math.isfinite(T[k])
@@ -140,4 +145,4 @@ def remarch(T, blocked, new, ny, nx, h, order2):
                 if tq < tent[q]:
                     tent[q] = tq
                     heapq.heappush(heap, (tq, np.int64(q)))
-    return marched
+    return marched, r0, r1, c0, c1

@@ -20,7 +20,12 @@ from importlib.util import find_spec
 
 import numpy as np
 
-from planner.fields.arrival_time import ArrivalTime, finish_arrival, march_arrival
+from planner.fields.arrival_time import (
+    EXTEND_CELLS,
+    ArrivalTime,
+    finish_arrival,
+    march_arrival,
+)
 from planner.fields.barrier import BarrierField, distance_field, fmm_static_barrier
 from planner.grid import Grid, seed_phi
 
@@ -134,23 +139,67 @@ class IncrementalArrival:
         self._T: np.ndarray | None = None  # bare march, +inf where not reached
         self.last_mode = "full"
         self.last_marched = 0
+        self._last: ArrivalTime | None = None
 
     def update(self, blocked: np.ndarray) -> ArrivalTime:
         b0 = self._blocked
         if (b0 is None or b0.shape != blocked.shape or (b0 & ~blocked).any()
                 or (blocked & ~b0 & self._near_goal).any() or find_spec("numba") is None):
-            raw = march_arrival(blocked, self.grid, self.phi_goal, self.order)
-            self._T = np.where(np.isfinite(raw), raw, np.inf).ravel()
-            self.last_mode = "full"
-            self.last_marched = raw.size
-        else:
-            from planner.fields._fmm_kernel import remarch
+            return self._full(blocked)
+        from planner.fields._fmm_kernel import remarch
 
-            new = np.flatnonzero(blocked & ~b0)
-            ny, nx = blocked.shape
-            self.last_marched = remarch(self._T, blocked.ravel(), new, ny, nx,
-                                        self.grid.res, self.order == 2)
-            self.last_mode = "window"
+        new = np.flatnonzero(blocked & ~b0)
         self._blocked = blocked.copy()
+        if not new.size:
+            return self._last
+        ny, nx = blocked.shape
+        self.last_marched, r0, r1, c0, c1 = remarch(
+            self._T, blocked.ravel(), new, ny, nx, self.grid.res, self.order == 2)
+        self.last_mode = "window"
+        return self._finish_window(blocked, r0, r1, c0, c1)
+
+    def _full(self, blocked: np.ndarray) -> ArrivalTime:
+        raw = march_arrival(blocked, self.grid, self.phi_goal, self.order)
+        self._T = np.where(np.isfinite(raw), raw, np.inf).ravel()
+        self.last_mode = "full"
+        self.last_marched = raw.size
+        self._blocked = blocked.copy()
+        self._last = finish_arrival(raw, blocked, self.grid, self.goal, self.phi_goal)
+        return self._last
+
+    def _finish_window(self, blocked: np.ndarray, r0: int, r1: int, c0: int, c1: int
+                       ) -> ArrivalTime:
+        """`finish_arrival` where the march changed: on a window around the re-marched
+        nodes (its continuation into obstacles reaches EXTEND_CELLS), with the map-wide
+        unreachable value; the full finish where a window cannot say."""
+        g = self.grid
+        T = self._T.reshape(blocked.shape)
+        finite = np.isfinite(self._T)
+        r_goal = 2 * g.res
+        top = float(self._T[finite].max()) if finite.any() else 0.0
+        if top <= 2 * r_goal:  # the largest time may be the goal disc's own: full finish
+            return self._finish_full(blocked)
+        ny, nx = blocked.shape
+        unreachable = top + r_goal + 2.0 * (ny + nx) * g.res  # as finish_arrival's
+        rows, cols = np.array([r0, r1]), np.array([c0, c1])
+        iy, ix = _window(rows, cols, EXTEND_CELLS + 1, blocked.shape)
+        wy, wx = _window(rows, cols, 2 * EXTEND_CELLS + 1, blocked.shape)
+        raw = np.where(np.isfinite(T[wy, wx]), T[wy, wx], np.nan)
+        if not np.isfinite(raw).any():
+            return self._finish_full(blocked)
+        sub_grid = Grid(raw.shape, g.res, g.x0 + wx.start * g.res, g.y0 + wy.start * g.res)
+        part = finish_arrival(raw, blocked[wy, wx], sub_grid, self.goal,
+                              self.phi_goal[wy, wx])
+        inner = part.T[iy.start - wy.start:iy.stop - wy.start,
+                       ix.start - wx.start:ix.stop - wx.start]
+        out = self._last.T.copy()
+        if self._last.unreachable_value != unreachable:
+            out[out == self._last.unreachable_value] = unreachable
+        out[iy, ix] = np.where(inner == part.unreachable_value, unreachable, inner)
+        self._last = ArrivalTime(g, out, float(unreachable))
+        return self._last
+
+    def _finish_full(self, blocked: np.ndarray) -> ArrivalTime:
         raw = np.where(np.isfinite(self._T), self._T, np.nan).reshape(blocked.shape)
-        return finish_arrival(raw, blocked, self.grid, self.goal, self.phi_goal)
+        self._last = finish_arrival(raw, blocked, self.grid, self.goal, self.phi_goal)
+        return self._last
