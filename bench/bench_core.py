@@ -68,9 +68,13 @@ def unpack(bits: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
     return np.unpackbits(bits, count=shape[0] * shape[1]).reshape(shape).astype(bool)
 
 
-def one_run(scenario: Scenario, max_time: float | None = None) -> dict:
+REFERENCE = {"kernel": "numpy", "incremental_fields": False}  # the paths before issue 11
+
+
+def one_run(scenario: Scenario, max_time: float | None = None,
+            params: dict | None = None) -> dict:
     """Run to the end (or `max_time` s simulated); figures from this one run."""
-    sim = Simulation(scenario)
+    sim = Simulation(scenario, params=params)
     steps, updates, maps, obs = [], [], [], []
     t0 = time.perf_counter()
     k = 0
@@ -156,7 +160,8 @@ def incremental_ratio(run: dict) -> dict:
         cf.append((time.perf_counter() - t) * 1e3)
         reach = b.T < b.unreachable_value
         if reach.any():
-            worst_tc = max(worst_tc, float((np.abs(a.T - b.T)[reach] / b.T[reach]).max()))
+            rel = np.abs(a.T - b.T)[reach] / np.maximum(b.T[reach], g.res)
+            worst_tc = max(worst_tc, float(rel.max()))
     h_i, h_f, t_i, t_f = (float(np.median(x)) for x in (ti, tf, ci, cf))
     return {"incremental_h_ms": round(h_i, 3), "full_h_ms": round(h_f, 3),
             "h_speedup": round(h_f / h_i, 2), "max_abs_h_difference": worst,
@@ -199,6 +204,9 @@ def main() -> None:
     ap.add_argument("--large-time", type=float, default=60.0,
                     help="simulated seconds of the large world (default 60)")
     ap.add_argument("--no-compile", action="store_true", help="skip the compile-cost runs")
+    ap.add_argument("--reference", action="store_true",
+                    help="also run each scenario on the numpy kernel with full field "
+                         "recomputes, right after the default run (the speed-up, one load)")
     args = ap.parse_args()
     out: dict = {"load_average": [round(x, 2) for x in os.getloadavg()],
                  "cpus": os.cpu_count(), "scenarios": {}}
@@ -214,6 +222,18 @@ def main() -> None:
               f"{r['step_ms']['p95']:.3f} ms   field update {r['field_update_ms']['median']:7.2f}"
               f" ms (bare fmm {r['bare_fmm_ms']['median']:7.2f} ms, {r['field_updates']} "
               f"updates)   {r['realtime_factor']:7.1f}x real time", flush=True)
+        if args.reference:
+            ref = one_run(load_scenario(name), params=REFERENCE)
+            same = ref["status"] == r["status"]
+            out["scenarios"][name]["reference"] = {
+                k: ref[k] for k in ("status", "wall_s", "realtime_factor", "step_ms",
+                                    "field_update_ms")}
+            out["scenarios"][name]["speedup_vs_reference"] = round(ref["wall_s"] / r["wall_s"], 2)
+            print(f"{'':17s} reference (numpy, full fields): {ref['realtime_factor']:7.1f}x real "
+                  f"time, step {ref['step_ms']['median']:.3f} ms, field update "
+                  f"{ref['field_update_ms']['median']:.2f} ms; speed-up "
+                  f"{ref['wall_s'] / r['wall_s']:.2f}x{'' if same else ' (other outcome)'}",
+                  flush=True)
     local = [n for n in runs if runs[n]["field_updates"] > 1]
     out["kernel_vs_numpy"] = kernel_ratio(runs["narrow-waterway"])
     print("compiled kernel vs numpy:", out["kernel_vs_numpy"], flush=True)
