@@ -171,17 +171,24 @@ def incremental_ratio(run: dict) -> dict:
 
 
 def compile_cost() -> dict:
-    """First sampled search in a fresh process: cold numba cache, then warm."""
-    code = ("import time; from planner.scenario import load_scenario; "
-            "from planner.sim import Simulation; sim = Simulation(load_scenario('convergence')); "
-            "t = time.perf_counter(); sim.step(); print(time.perf_counter() - t)")
+    """The kernels' first use in a fresh process, cold numba cache then warm: importing
+    numba (with the kernel module), then the first sampled search and T_C re-march."""
+    code = ("import time, numpy as np, scipy.ndimage; from planner.scenario import "
+            "load_scenario; from planner.sim import Simulation; "
+            "sim = Simulation(load_scenario('convergence')); "
+            "t = time.perf_counter(); import planner.planners._kernel, "
+            "planner.fields._fmm_kernel as F; a = time.perf_counter() - t; "
+            "t = time.perf_counter(); sim.step(); "
+            "F.remarch(np.zeros(4), np.zeros(4, np.bool_), np.array([0]), 2, 2, 1.0, True); "
+            "print(a, time.perf_counter() - t)")
     out = {}
     with tempfile.TemporaryDirectory() as cache:
         env = {**os.environ, "NUMBA_CACHE_DIR": cache}
-        for label in ("cold_cache_s", "warm_cache_s"):
+        for label in ("cold_cache", "warm_cache"):
             r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
                                text=True, check=True, timeout=900)
-            out[label] = round(float(r.stdout.split()[-1]), 3)
+            imp, first = (float(v) for v in r.stdout.split()[-2:])
+            out[label] = {"import_s": round(imp, 3), "first_step_s": round(first, 3)}
     return out
 
 
