@@ -6,15 +6,16 @@ nearer than the old nearest obstacle, so within the band `d_clip` of it: h is re
 on a window around the new nodes (their bounding box grown by 2 d_clip, so every
 obstacle that can be the nearest of a node in the inner box grown by d_clip lies inside
 it) and copied back on the inner box. The paper's relative band d_clip = alpha_clip
-max(d) changes with max(d); max(d) comes from the exact distance transform kept as a
-map and lowered by the distance to the new nodes (on a window grown by the old max(d),
-beyond which nothing can get nearer), and h = clip(d / d_clip) is a multiply over the
-stored d. Anything else (a node removed, a new raster, the first obstacles) is a full
+max(d) changes with max(d), which new nodes can only lower: while they stay at least
+max(d) from a node where it is attained, that node keeps it and max(d) is unchanged;
+otherwise the exact distance transform is redone. h = clip(d / d_clip) is a multiply
+over the stored d. Anything else (a node removed, a new raster, the first obstacles) is a full
 recompute with `fmm_static_barrier`'s arithmetic.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from importlib.util import find_spec
 
@@ -37,7 +38,8 @@ class _State:
     occ: np.ndarray  # the known obstacle nodes the fields were built on
     sd: np.ndarray  # the raster's exact edge distances (identity: a new raster -> full)
     phi: np.ndarray
-    edt: np.ndarray  # exact distance (m) from every node to the nearest blocked node
+    top: float  # max(d): the largest distance (m) from a node to the nearest blocked node
+    top_at: tuple[int, int]  # a node where it is attained
     d: np.ndarray  # signed distance (m), exact up to `band`, +-band beyond
     band: float
 
@@ -64,24 +66,22 @@ class IncrementalBarrier:
         self.last_mode = "full"  # "full" or "window": what the last update did
 
     def _full(self, occ: np.ndarray, sd: np.ndarray) -> BarrierField:
-        from scipy import ndimage  # imported on first use: startup time
-
         g = self.grid
         self.last_mode = "full"
         phi = seed_phi(occ, sd, g.res)
         if not occ.any():
             self._s = None
             return fmm_static_barrier(phi, g, self.alpha_clip, self.d_clip)
-        edt = ndimage.distance_transform_edt(phi >= 0, sampling=g.res)
-        # max(d) from the map just built, as fmm_static_barrier would compute it
-        d_clip = self.d_clip if self.d_clip is not None else self.alpha_clip * float(edt.max())
+        top, top_at = math.inf, (0, 0)  # max(d) is not needed for a band in metres
+        if self.d_clip is None:  # as fmm_static_barrier computes it
+            top, top_at = _max_distance(occ, g.res)
+        d_clip = self.d_clip if self.d_clip is not None else self.alpha_clip * top
         field = fmm_static_barrier(phi, g, self.alpha_clip, d_clip)
-        self._s = _State(occ.copy(), sd, phi, edt, field.h * field.d_clip, field.d_clip)
+        self._s = _State(occ.copy(), sd, phi, top, top_at, field.h * field.d_clip,
+                         field.d_clip)
         return field
 
     def update(self, occ: np.ndarray, sd: np.ndarray) -> BarrierField:
-        from scipy import ndimage
-
         s = self._s
         g = self.grid
         if s is None or s.sd is not sd or s.occ.shape != occ.shape or (s.occ & ~occ).any():
@@ -94,11 +94,11 @@ class IncrementalBarrier:
         res = g.res
         # phi is pointwise in (occ, sd): only the new nodes change
         s.phi[new] = seed_phi(occ[new], sd[new], res)
-        # max(d): lower the distance map by the distance to the new nodes
-        reach = int(np.ceil(float(s.edt.max()) / res)) + MARGIN_CELLS
-        wy, wx = _window(rows, cols, reach, occ.shape)
-        to_new = ndimage.distance_transform_edt(~new[wy, wx], sampling=res)
-        np.minimum(s.edt[wy, wx], to_new, out=s.edt[wy, wx])
+        if self.d_clip is None:  # max(d) only lowers, and only if a new node is nearer
+            py, px = s.top_at
+            nearest = float(np.sqrt(((rows - py) * res) ** 2 + ((cols - px) * res) ** 2).min())
+            if nearest < s.top:
+                s.top, s.top_at = _max_distance(occ, res)
         d_clip = self._band_now(s)
         if d_clip > s.band:  # the band grew (only possible with a fixed d_clip change)
             return self._full(occ, sd)
@@ -116,7 +116,17 @@ class IncrementalBarrier:
     def _band_now(self, s: _State) -> float:
         if self.d_clip is not None:
             return self.d_clip
-        return self.alpha_clip * float(s.edt.max())
+        return self.alpha_clip * s.top
+
+
+def _max_distance(occ: np.ndarray, res: float) -> tuple[float, tuple[int, int]]:
+    """max(d) over the nodes (m, the exact distance transform of `max_distance`) and a
+    node where it is attained."""
+    from scipy import ndimage  # imported on first use: startup time
+
+    edt = ndimage.distance_transform_edt(~occ, sampling=res)
+    k = int(np.argmax(edt))
+    return float(edt.ravel()[k]), (k // occ.shape[1], k % occ.shape[1])
 
 
 class IncrementalArrival:

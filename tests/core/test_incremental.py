@@ -62,3 +62,19 @@ def test_full_recompute_switch_gives_the_full_fields():
     for _ in range(60):
         sim.step()
     assert sim.planner._incremental is None
+
+
+def test_incremental_barrier_with_a_band_in_metres():
+    sim = Simulation(load_scenario("narrow-waterway"), params={"d_clip": 3.0})
+    pl = sim.planner
+    checked = 0
+    while not sim.done and sim.t < 40:
+        rec = sim.step()
+        if rec.decision.field_updated and pl._incremental._s is not None:
+            known = sim.sonar.known
+            full = fmm_static_barrier(seed_phi(known.occ, known.raster.sd, pl.grid.res),
+                                      pl.grid, pl.params.alpha_clip, 3.0)
+            assert pl.barrier.d_clip == 3.0
+            assert np.abs(pl.barrier.h - full.h).max() <= 0.01, rec.k
+            checked += pl._incremental.last_mode == "window"
+    assert checked > 5
