@@ -14,10 +14,10 @@ import sys
 from pathlib import Path
 from typing import Any
 
+# The library (numpy, scipy, shapely, pydantic, the planners) is imported inside the
+# commands that use it, so `--help` and argument errors answer at once.
+from planner.bounds import WALL_LIMIT_S
 from planner.cli_common import EXIT_BAD_INPUT, UsageError, load
-from planner.planners.base import ParamError, available
-from planner.run import WALL_LIMIT_S, RunTask, finish, open_run
-from planner.scenario import bundled_names, dumps_scenario, json_schema, load_scenario
 
 __all__ = ["EXIT_BAD_INPUT", "UsageError", "build_parser", "main", "parse_param_args"]
 
@@ -66,6 +66,10 @@ def _print_metrics(metrics: dict[str, Any], out=sys.stdout) -> None:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
+    from planner.planners.base import ParamError
+    from planner.run import RunTask, finish, open_run
+    from planner.scenario import dumps_scenario
+
     scenario = load(args.scenario)
     task = RunTask(dumps_scenario(scenario), args.planner, parse_param_args(args.param),
                    keep_trajectory=True, wall_limit_s=args.wall_limit)
@@ -118,6 +122,8 @@ def cmd_validate(args: argparse.Namespace) -> int:
 
 
 def cmd_scenarios(args: argparse.Namespace) -> int:
+    from planner.scenario import bundled_names, load_scenario
+
     rows = []
     for name in bundled_names():
         sc = load_scenario(name)
@@ -133,6 +139,8 @@ def cmd_scenarios(args: argparse.Namespace) -> int:
 
 
 def cmd_schema(args: argparse.Namespace) -> int:
+    from planner.scenario import json_schema
+
     print(json.dumps(json_schema(), indent=2))
     return 0
 
@@ -146,8 +154,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("run", help="run one scenario and print its metrics")
     p.add_argument("scenario", help="a scenario file or a bundled name (see `scenarios`)")
-    p.add_argument("--planner", help=f"planner name (default: the scenario's); "
-                                      f"one of {', '.join(available())}")
+    p.add_argument("--planner", help="planner name (default: the scenario's), e.g. "
+                                      "mpc-fmcbf, mpc-apfcbf, mpc-dc, astar, fmm; an unknown "
+                                      "name is refused with the list of available ones")
     p.add_argument("--param", action="append", metavar="KEY=VALUE",
                    help="override a planner parameter (repeatable), e.g. gamma=0.15")
     p.add_argument("--json", action="store_true", help="print the metrics as one JSON object")

@@ -3,7 +3,10 @@ that names the problem, no traceback) and loading a scenario by name or path."""
 
 from __future__ import annotations
 
-from planner.scenario import Scenario, ScenarioError, load_scenario
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from planner.scenario import Scenario
 
 EXIT_BAD_INPUT = 2
 
@@ -14,6 +17,8 @@ class UsageError(Exception):
 
 def load(name: str) -> Scenario:
     """A bundled scenario by name or a file by path; a bad one is a UsageError."""
+    from planner.scenario import ScenarioError, load_scenario  # on first use: startup time
+
     try:
         return load_scenario(name)
     except ScenarioError as exc:

@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from planner.bounds import COMPARISON_PLANNERS  # noqa: E402,F401
 from planner.run import (  # noqa: F401  (the names code written against compare uses)
     MAX_RUNS,
     MAX_WORKERS,
@@ -33,7 +34,6 @@ from planner.run import (  # noqa: F401  (the names code written against compare
 )
 from planner.scenario import Scenario
 
-COMPARISON_PLANNERS = ("astar", "fmm", "qlearning", "mpc-apfcbf", "mpc-dc", "mpc-fmcbf")
 METRIC_COLUMNS = ("planner", "status", "reached", "collided", "min_clearance", "path_length",
                   "travel_time", "steps", "infeasible_steps", "step_time_ms", "field_updates",
                   "wall_time_s")

@@ -11,11 +11,23 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from planner import compare as C
+from planner import bounds
 from planner.cli_common import UsageError, load
-from planner.compare import summary_markdown
-from planner.planners.base import available
-from planner.run import SweepError, sweep
+
+
+class _OnFirstUse:
+    """A module imported on first attribute access: `--help` never loads the library."""
+
+    def __init__(self, name: str):
+        self._name = name
+
+    def __getattr__(self, attr: str) -> Any:
+        import importlib
+
+        return getattr(importlib.import_module(self._name), attr)
+
+
+C = _OnFirstUse("planner.compare")
 
 
 def _usage_error() -> type[UsageError]:
@@ -39,14 +51,16 @@ def _bar(total: int, enabled: bool, desc: str):
 
 def _workers(n: int | None) -> int:
     if n is None:
-        return C.default_workers()
-    if not 1 <= n <= C.MAX_WORKERS:
-        raise UsageError(f"--workers: must be in 1..{C.MAX_WORKERS}, got {n}")
+        return bounds.default_workers()
+    if not 1 <= n <= bounds.MAX_WORKERS:
+        raise UsageError(f"--workers: must be in 1..{bounds.MAX_WORKERS}, got {n}")
     return n
 
 
 def _planners(spec: str | None) -> list[str]:
-    names = [p.strip() for p in (spec or ",".join(C.COMPARISON_PLANNERS)).split(",")]
+    names = [p.strip() for p in (spec or ",".join(bounds.COMPARISON_PLANNERS)).split(",")]
+    from planner.planners.base import available
+
     known = available()
     bad = [p for p in names if p not in known]
     if bad or not names or "" in names:
@@ -57,6 +71,8 @@ def _planners(spec: str | None) -> list[str]:
 
 def _tasks(worlds, planners, grid, keep_trajectory: bool = False) -> list:
     """The sweep's runs (planner/run.py's one expander); a bad one exits 2 naming it."""
+    from planner.run import SweepError, sweep
+
     try:
         return sweep(worlds, planners, grid, keep_trajectory=keep_trajectory)
     except SweepError as exc:
@@ -162,8 +178,8 @@ def _seed_sweep(args: argparse.Namespace, grid: dict[str, list[Any]]) -> int:
         raise UsageError(str(exc)) from None
     planners = _planners(args.planners or "mpc-fmcbf,mpc-apfcbf,mpc-dc")
     n = len(seeds) * len(planners) * math.prod(len(v) for v in grid.values())
-    if n > C.MAX_RUNS:  # before generating any world
-        raise UsageError(f"--seeds: {n} runs exceed the cap of {C.MAX_RUNS}")
+    if n > bounds.MAX_RUNS:  # before generating any world
+        raise UsageError(f"--seeds: {n} runs exceed the cap of {bounds.MAX_RUNS}")
     worlds = []
     for seed in seeds:
         try:
@@ -186,7 +202,7 @@ def _seed_sweep(args: argparse.Namespace, grid: dict[str, list[Any]]) -> int:
         return 0
     print(f"{args.generator}: seeds {seeds[0]}..{seeds[-1]} ({len(seeds)} worlds), "
           f"{len(rows)} runs; mean [95 % interval]")
-    print(summary_markdown(summary, by))
+    print(C.summary_markdown(summary, by))
     return 0
 
 
@@ -263,13 +279,13 @@ def add_commands(sub) -> None:
     def common(p, workers: bool = True) -> None:
         if workers:
             p.add_argument("--workers", type=int, help=f"worker processes (default: "
-                           f"{C.default_workers()}, at most {C.MAX_WORKERS})")
+                           f"{bounds.default_workers()}, at most {bounds.MAX_WORKERS})")
         p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     p = sub.add_parser("compare", help="run several planners on one scenario, one row each")
     p.add_argument("scenario", help="a scenario file or a bundled name")
     p.add_argument("--planners", metavar="A,B,...",
-                   help=f"default: {','.join(C.COMPARISON_PLANNERS)}")
+                   help=f"default: {','.join(bounds.COMPARISON_PLANNERS)}")
     p.add_argument("--json", action="store_true", help="print the rows as JSON")
     p.add_argument("--out", metavar="DIR", help="write compare.csv, compare.json, paths.png")
     common(p)

@@ -28,6 +28,7 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
+from planner.bounds import MAX_RUNS, MAX_WORKERS, WALL_LIMIT_S
 from planner.planners.base import HasStats, ParamError, param_names, parse_params, planner_class
 from planner.scenario import Scenario, dumps_scenario, loads_scenario, parse_scenario
 
@@ -36,9 +37,6 @@ if TYPE_CHECKING:  # a type only; planner.sim imports nothing from here
 
 log = logging.getLogger("planner")
 
-WALL_LIMIT_S = 600.0  # a single run stops (status "wall-timeout") after this long
-MAX_RUNS = 2000  # a sweep larger than this is refused
-MAX_WORKERS = 8
 TIMING_KEYS = ("step_time_ms", "wall_time_s", "realtime_factor", "plan_ms_total", "train_s",
                "field_update_ms")
 
@@ -290,7 +288,3 @@ def run_tasks(tasks: Sequence[RunTask], workers: int = 1,
                 if progress:
                     progress(done, len(tasks))
     return [r for r in out if r is not None]
-
-
-def default_workers() -> int:
-    return max(1, min(os.cpu_count() or 1, 2))

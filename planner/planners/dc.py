@@ -27,7 +27,6 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
-from scipy import ndimage
 
 from planner.fields.barrier import BarrierField, MovingTerm, max_distance
 from planner.grid import Grid, seed_phi
@@ -59,6 +58,8 @@ def obstacle_pieces(occ: np.ndarray, grid: Grid, tile: float = 0.0
                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
     """Blocked nodes' coordinates (x, y) and the piece each belongs to (8-connected
     clusters, split along a square `tile`-metre grid when tile > 0), and the count."""
+    from scipy import ndimage  # imported on first use: startup time
+
     labels, n = ndimage.label(occ, structure=np.ones((3, 3), bool))
     if n == 0:
         return np.zeros(0), np.zeros(0), np.zeros(0, np.int64), 0

@@ -26,12 +26,14 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from importlib.util import find_spec
 from typing import Literal
 
 import numpy as np
 
 from planner.fields.arrival_time import ArrivalTime, arrival_time, goal_phi
 from planner.fields.barrier import BarrierField, fmm_static_barrier, moving_term
+from planner.fields.incremental import IncrementalArrival, IncrementalBarrier
 from planner.fields.interp import Lookup, bilinear
 from planner.grid import seed_phi
 from planner.planners.base import Decision, Observation, WorldSpec, check_range, register
@@ -39,6 +41,12 @@ from planner.sonar import KnownMap
 from planner.vehicle import rollout
 
 FEAS_TOL = 1e-9
+FINE_SAMPLES = 5  # samples per axis of the refinement around the coarse search's best
+
+
+def default_kernel() -> str:
+    """"numba" when numba is installed (looked up without importing it), else "numpy"."""
+    return "numba" if find_spec("numba") is not None else "numpy"
 
 
 @dataclass(frozen=True)
@@ -95,6 +103,14 @@ class MPCParams:
     """Fast-marching order (1 or 2)."""
     record_candidates: bool = False
     """Keep every sampled rollout and its feasibility in the step record (teaching view)."""
+    incremental_fields: bool = True
+    """After a scan, re-march h near the new obstacle nodes and T_C in their shadow only
+    (planner/fields/incremental.py; equal to the full recompute within 1 % of d_clip and
+    0.5 % of T_C); False recomputes both on the whole map every scan."""
+    kernel: Literal["numba", "numpy"] = default_kernel()
+    """Candidate evaluation of the sampled search: the compiled kernel (planner/planners/
+    _kernel.py, the default when numba is installed) or the numpy reference; both choose
+    the same (u, r) at every step."""
 
     def __post_init__(self) -> None:
         check_range("gamma", self.gamma, 0.0, 1.0, lo_open=True)
@@ -116,6 +132,11 @@ class MPCParams:
         check_range("max_iter", self.max_iter, 1, 1000)
         if self.fmm_order not in (1, 2):
             raise ValueError("planner.params.fmm_order: must be 1 or 2")
+        if self.kernel not in ("numba", "numpy"):
+            raise ValueError("planner.params.kernel: must be 'numba' or 'numpy'")
+        if self.kernel == "numba" and find_spec("numba") is None:
+            raise ValueError("planner.params.kernel: 'numba' needs numba installed "
+                             "(pip install numba), or use 'numpy'")
         if self.moving_prediction not in ("translate", "static"):
             raise ValueError("planner.params.moving_prediction: must be 'translate' or 'static'")
 
@@ -178,11 +199,19 @@ class MPCPlanner:
         self.arrival: ArrivalTime | None = None
         self.barrier: BarrierField | None = None
         self._casadi = None
+        self._incremental: IncrementalBarrier | None = None
+        self._incremental_tc: IncrementalArrival | None = None
+        self._packed: tuple | None = None  # (movers list, their kernel arrays)
         self.fields_version = 0  # bumped whenever a field changes (solver rebuilds key on it)
 
     # -- fields -------------------------------------------------------------------------
     def build_barrier(self, known: KnownMap) -> BarrierField:
         """The static barrier of the known obstacles (FMM, method page section 2)."""
+        if self.params.incremental_fields:
+            if self._incremental is None:
+                self._incremental = IncrementalBarrier(self.grid, self.params.alpha_clip,
+                                                       self.params.d_clip)
+            return self._incremental.update(known.occ, known.raster.sd)
         phi = seed_phi(known.occ, known.raster.sd, self.grid.res)
         return fmm_static_barrier(phi, self.grid, self.params.alpha_clip, self.params.d_clip)
 
@@ -194,9 +223,14 @@ class MPCPlanner:
         """Recompute fields if the known map or the tracked obstacles changed."""
         changed = False
         if obs.known.version != self._version or self.arrival is None:
-            self.arrival = arrival_time(
-                obs.known.occ, self.grid, self.world.goal, self._phi_goal, self.params.fmm_order
-            )
+            if self.params.incremental_fields:
+                if self._incremental_tc is None:
+                    self._incremental_tc = IncrementalArrival(
+                        self.grid, self.world.goal, self._phi_goal, self.params.fmm_order)
+                self.arrival = self._incremental_tc.update(obs.known.occ)
+            else:
+                self.arrival = arrival_time(obs.known.occ, self.grid, self.world.goal,
+                                            self._phi_goal, self.params.fmm_order)
             movers = self.barrier.movers if self.barrier is not None else []
             self.barrier = self.build_barrier(obs.known)
             self.barrier.movers = movers
@@ -227,7 +261,42 @@ class MPCPlanner:
         return u_lo, u_hi, r_lo, r_hi
 
     def evaluate(self, obs: Observation, u: np.ndarray, r: np.ndarray) -> Evaluation:
-        """Roll every candidate out over the horizon and score cost and constraints."""
+        """Roll every candidate out over the horizon and score cost and constraints
+        (the compiled kernel or the numpy reference, `MPCParams.kernel`)."""
+        if self.params.kernel == "numba":
+            return self.evaluate_compiled(obs, u, r)
+        return self.evaluate_numpy(obs, u, r)
+
+    def mover_time_scale(self) -> float:
+        """Multiplier of the predicted steps' time offsets in the movers' look-ups
+        (`MPCParams.moving_prediction`: 1 translates them, 0 holds them, paper eq. 5)."""
+        return self.params.prediction_time_factor
+
+    def _kernel_inputs(self, obs: Observation):
+        """The compiled kernel's module, its scalar inputs and the packed movers."""
+        from planner.planners import _kernel
+
+        p = self.params
+        if self._packed is None or self._packed[0] is not self.barrier.movers:
+            self._packed = (self.barrier.movers, _kernel.pack_movers(self.barrier.movers))
+        cfg = _kernel.config(
+            obs.x, obs.y, obs.psi, dt=p.dt, horizon=p.horizon, grid=self.grid, t0=obs.t,
+            mover_time_scale=self.mover_time_scale(), Q=p.Q, Qp=p.Qp, R=p.R,
+            gamma=p.gamma, heading_weight=p.heading_weight,
+        )
+        return _kernel, cfg, self._packed[1]
+
+    def evaluate_compiled(self, obs: Observation, u: np.ndarray, r: np.ndarray
+                          ) -> Evaluation:
+        """`evaluate_numpy` in one compiled kernel (identical results)."""
+        kernel, cfg, movers = self._kernel_inputs(obs)
+        X, Y, psi_end, cost, cbf, nr, h0, tc0 = kernel.evaluate(
+            cfg, u, r, self.barrier.h, self.arrival.T, movers)
+        return Evaluation(np.asarray(u, float), np.asarray(r, float), X, Y, psi_end, cost,
+                          cbf, nr, h0, tc0)
+
+    def evaluate_numpy(self, obs: Observation, u: np.ndarray, r: np.ndarray) -> Evaluation:
+        """The reference evaluation in numpy (what the compiled kernel must equal)."""
         p = self.params
         X, Y, PSI = rollout(obs.x, obs.y, obs.psi, u, r, p.dt, p.horizon)
         look = Lookup(self.grid, X, Y)
@@ -266,7 +335,19 @@ class MPCPlanner:
         return int(near[np.argmin(ev.cost[near])]), "least-violation"
 
     def sampled(self, obs: Observation, box) -> tuple[Evaluation, int, str | None, int]:
-        """Exhaustive search of the box, then a finer search around the best."""
+        """Exhaustive search of the box, then a finer search around the best (the whole
+        search in the compiled kernel, or the numpy reference, `MPCParams.kernel`)."""
+        if self.params.kernel == "numpy":
+            return self.sampled_numpy(obs, box)
+        kernel, cfg, movers = self._kernel_inputs(obs)
+        u, r, X, Y, psi_end, cost, cbf, nr, h0, tc0, k, fb, iters = kernel.sampled(
+            cfg, box, self.params.samples, FINE_SAMPLES, self.params.no_reversing, FEAS_TOL,
+            self.barrier.h, self.arrival.T, movers)
+        return Evaluation(u, r, X, Y, psi_end, cost, cbf, nr, h0, tc0), k, fb, iters
+
+    def sampled_numpy(self, obs: Observation, box
+                      ) -> tuple[Evaluation, int, str | None, int]:
+        """The reference sampled search in numpy (what the compiled kernel must equal)."""
         n = self.params.samples
         u, r = self.grid_candidates(box, n)
         ev = self.evaluate(obs, u, r)
@@ -279,7 +360,7 @@ class MPCPlanner:
                 max(u_lo, ev.u[k] - du), min(u_hi, ev.u[k] + du),
                 max(r_lo, ev.r[k] - dr), min(r_hi, ev.r[k] + dr),
             )
-            u2, r2 = self.grid_candidates(fine, 5)
+            u2, r2 = self.grid_candidates(fine, FINE_SAMPLES)
             ev = ev.concat(self.evaluate(obs, u2, r2))
             k, fb = self.choose(ev)
             return ev, k, fb, 2

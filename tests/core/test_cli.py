@@ -94,3 +94,10 @@ def test_python_dash_m_planner_works():
                          capture_output=True, text=True, timeout=60)
     assert out.returncode == 0 and "coastal" in out.stdout
     assert load_scenario("coastal").name == "coastal"
+
+
+def test_cli_wall_limit_default_is_the_library_s():
+    """The CLI states the run's wall limit without importing the library at start."""
+    from planner import cli, run
+
+    assert cli.WALL_LIMIT_S == run.WALL_LIMIT_S
