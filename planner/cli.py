@@ -176,6 +176,9 @@ def build_parser() -> argparse.ArgumentParser:
     from planner.comparison_cli import add_commands
 
     add_commands(sub)
+    from planner.worlds.coast_cli import add_commands as add_coast_commands
+
+    add_coast_commands(sub)  # import-coast
 
     # Further commands plug in through entry points (group "auv_sandbox.commands"): each
     # is a callable taking this subparsers object. The web server registers `api` and
