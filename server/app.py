@@ -17,7 +17,7 @@ from pathlib import Path
 import anyio
 from fastapi import FastAPI
 
-from server.api import fields, jobs, meta, plan, scenarios
+from server.api import coast, fields, jobs, meta, plan, scenarios
 from server.execution import make_executor
 from server.middleware import BodyLimit
 from server.problems import install_handlers
@@ -90,6 +90,6 @@ def create_app(settings: Settings | None = None, *,
     app.state.settings = settings
     install_handlers(app)
     app.add_middleware(BodyLimit, max_bytes=settings.max_request_bytes)
-    for module in (plan, scenarios, fields, jobs, meta):
+    for module in (plan, scenarios, coast, fields, jobs, meta):
         app.include_router(module.router)
     return app

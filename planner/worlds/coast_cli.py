@@ -17,8 +17,8 @@ class StageProgress:
     """Prints each stage to `stream` with the time since the start; on a terminal, a
     ticking clock while the land mask loads (it gives no progress of its own)."""
 
-    def __init__(self, stream: TextIO = sys.stderr):
-        self.stream = stream
+    def __init__(self, stream: TextIO | None = None):
+        self.stream = stream or sys.stderr
         self.t0 = time.monotonic()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
