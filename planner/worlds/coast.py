@@ -315,18 +315,19 @@ def check_sizes(size: float, resolution: float, cell: float | None) -> tuple[int
     if resolution > size / 4:
         raise CoastError("resolution", f"{resolution:g} m is too coarse for a {size:g} m map "
                          "(at most size / 4)")
-    nodes = (round(size / resolution) + 1) ** 2
-    if nodes > MAX_GRID_CELLS:
-        raise CoastError("resolution", f"a {size:g} m map at {resolution:g} m has {nodes} grid "
-                         f"nodes, more than {MAX_GRID_CELLS}; use a coarser resolution")
+    side_nodes = size / resolution + 1  # compared as a float: huge ratios must not overflow
+    if side_nodes * side_nodes > MAX_GRID_CELLS:
+        raise CoastError("resolution", f"a {size:g} m map at {resolution:g} m has "
+                         f"{side_nodes * side_nodes:.3g} grid nodes, more than "
+                         f"{MAX_GRID_CELLS}; use a coarser resolution")
     if cell is None:
         cell = 2 * resolution
     if not (isinstance(cell, int | float) and math.isfinite(cell) and 0 < cell <= size / 4):
         raise CoastError("cell", f"must be a number in (0, size / 4], got {cell!r}")
+    if size / cell > MAX_RASTER_SIDE + 0.5:
+        raise CoastError("cell", f"{size / cell:.3g} raster cells per side, more than "
+                         f"{MAX_RASTER_SIDE}; use larger cells")
     n = max(1, round(size / cell))
-    if n > MAX_RASTER_SIDE:
-        raise CoastError("cell", f"{n} raster cells per side, more than {MAX_RASTER_SIDE}; "
-                         "use larger cells")
     return n, size / n
 
 

@@ -118,14 +118,15 @@ def test_bundled_scenarios_load_by_name():
 
 
 def test_coastal_raster_is_the_real_land_mask():
-    globe = pytest.importorskip("global_land_mask.globe")
+    pytest.importorskip("roaring_landmask")
     import numpy as np
 
-    rows = load_scenario("coastal").obstacles[0].rows
+    from planner.worlds.coast import BBox, land_cells, landmask
+
+    sc = load_scenario("coastal")
+    rows = sc.obstacles[0].rows
     assert len(rows) == 100 and all(len(r) == 100 for r in rows)
-    lat = np.linspace(30.4, 29.5, 100)
-    lon = np.linspace(121.6, 122.6, 100)
-    land = globe.is_land(*np.meshgrid(lat, lon, indexing="ij"))
+    land = land_cells(landmask(), BBox(*sc.metadata["bbox"]), 100)
     ours = np.array([[c == "#" for c in r] for r in rows])
     assert (ours == land).all()
 
