@@ -16,11 +16,12 @@ wheel that takes about 10 s to load, once per process): `pip install
 ordinary files.
 
 Start and goal, unless given, are two points of open water far apart: both at least
-`clearance` metres (default 2) from land and from the map's edge, and joined through
-water that keeps that clearance. Of such pairs the one with (approximately: two
-farthest-point sweeps of a fast-marching distance) the longest route is taken. A
-given point must lie in water; the missing one is then the farthest open-water point
-reachable from it.
+`clearance` metres (default 2) from land and from the map's edge, joined through water
+that keeps that clearance, by a route at most 3 % (+1 cell) longer than the shortest
+route through any water, so that the shortest route needs no narrower passage. Of such
+pairs the one with (approximately: farthest-point sweeps of a fast-marching distance)
+the longest route is taken. A given point must lie in water; the missing one is then
+the farthest open-water point reachable from it.
 """
 
 from __future__ import annotations
@@ -43,6 +44,7 @@ SUPERSAMPLE = 3  # sample points per cell side
 MAX_SPAN_DEG = 20.0  # widest box side, degrees
 MAX_RASTER_SIDE = 4000  # the scenario contract's raster limit
 KM_PER_DEG_LAT = 111.32
+SHORTCUT = 0.03  # a picked pair's clear route is at most this much longer than any route
 
 Progress = Callable[[str], None]
 XY = tuple[float, float]
@@ -277,8 +279,13 @@ def pick_endpoints(land: np.ndarray, cell: float, start: XY | None, goal: XY | N
         region = lab == int(np.argmax(sizes)) + 1
         seed = tuple(int(v) for v in np.argwhere(region)[0])
         a = _farthest(route_distance(region, seed, cell), region)
-        d_a = route_distance(region, a, cell)
-        b = _farthest(d_a, region)
+        wet = ndimage.label(water)[0]
+        b = a
+        for _ in range(2):  # two sweeps, each to the farthest point with no narrow shortcut
+            a = b
+            d_a = route_distance(region, a, cell)
+            d_any = route_distance(wet == wet[a], a, cell)
+            b = _farthest(d_a, region & (d_any * (1 + SHORTCUT) + cell >= d_a))
         route = float(d_a[b])
         if route < min_route:
             raise CoastError("bbox", f"no two points of open water (at least {clearance:g} m "
