@@ -5,7 +5,7 @@ through ``planner.worlds.coast``, the code behind ``auv-sandbox import-coast``) 
 box 121.8-122.2 E, 29.6-30.0 N, the south-west of the Zhoushan archipelago off Ningbo
 (Zhejiang, China): the Beilun coast and the Xiangshan peninsula in the west, Meishan,
 Liuheng and the islands around them in the east. The box is scaled to a 100 m x 100 m
-map (about 0.26 m per km east-west, 0.22 m per km north-south), land as 1 m raster
+map (about 2.6 m per km east-west, 2.2 m per km north-south), land as 1 m raster
 cells, the fields on a 0.5 m grid, global sensing (the paper's "global motion planning"
 on "a scaled-down replica of a real coastal map").
 
@@ -15,7 +15,7 @@ E, 29.3-30.7 N) no two water points of this map are more than 137 m apart by wat
 no such route exists there; ``--search`` scans a box for start/goal pairs whose
 shortest water route is 150-230 m and whose route keeping 1.85 m from land is at most
 3 % (+1 m) longer, i.e. the shortest route needs no passage narrower than 3.7 m. START
-and GOAL below are one pair such a scan found (a scan of 98 boxes of 0.3 and 0.4
+and GOAL below came from such a scan (on a 2 m lattice, over 98 boxes of 0.3 and 0.4
 degrees over the archipelago; this box gave the route nearest 191 m): from the channel
 north of the Beilun coast (north-west) round the east of the peninsula into Xiangshan
 Bay (south-west).
