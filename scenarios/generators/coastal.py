@@ -11,8 +11,8 @@ on "a scaled-down replica of a real coastal map").
 
 The paper's route is 191 m (A* and FMM) and its MPC-FMCBF keeps 1.86 m from the coast,
 which needs passages of at least 3.7 m. At the wider extent first proposed (121.5-122.9
-E, 29.3-30.7 N) no two water points of this map are more than 137 m apart by water, so
-no such route exists there; ``--search`` scans a box for start/goal pairs whose
+E, 29.3-30.7 N) no water route between points 3 m from land is longer than about
+140 m, so no such route exists there; ``--search`` scans a box for start/goal pairs whose
 shortest water route is 150-230 m and whose route keeping 1.85 m from land is at most
 3 % (+1 m) longer, i.e. the shortest route needs no passage narrower than 3.7 m. START
 and GOAL below came from such a scan (on a 2 m lattice, over 98 boxes of 0.3 and 0.4
