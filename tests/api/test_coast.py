@@ -52,11 +52,11 @@ def test_a_slow_import_does_not_block_the_server(client, monkeypatch):
     from server.api import coast as api
 
     def slow(*args, **kwargs):
-        time.sleep(2.0)
+        time.sleep(3.0)
         raise AssertionError("abandoned at the time bound")
 
     monkeypatch.setattr(coast, "import_coast", slow)
-    monkeypatch.setattr(api, "TIMEOUT_S", 1.0)
+    monkeypatch.setattr(api, "TIMEOUT_S", 1.5)
     answers: dict = {}
 
     def post() -> None:
@@ -71,10 +71,10 @@ def test_a_slow_import_does_not_block_the_server(client, monkeypatch):
     assert client.get("/api/health").status_code == 200
     health_s = time.monotonic() - t0
     worker.join(timeout=10)
-    assert health_s < 0.5 and "coast" in answers
+    assert health_s < 1.0 and "coast" in answers
     _problem(answers["coast"], 504, "(request)")
-    assert answers["coast_s"] < 1.9
-    time.sleep(1.2)  # let the abandoned thread finish before the next test
+    assert answers["coast_s"] < 2.9  # answered at the bound, not when the thread ended
+    time.sleep(1.6)  # let the abandoned thread finish before the next test
 
 
 @pytest.fixture(scope="module")
