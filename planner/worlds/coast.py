@@ -27,6 +27,7 @@ the farthest open-water point reachable from it.
 from __future__ import annotations
 
 import math
+import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -135,6 +136,9 @@ class BBox:
 
 
 # -- the land mask ----------------------------------------------------------------------
+_LOAD_LOCK = threading.Lock()
+
+
 @lru_cache(maxsize=1)
 def _load() -> Any:
     from roaring_landmask import RoaringLandmask
@@ -149,12 +153,13 @@ def landmask(progress: Progress | None = None) -> Any:
         import roaring_landmask  # noqa: F401
     except ImportError:
         raise CoastExtraMissing() from None
-    if _load.cache_info().currsize:
-        return _load()
-    if progress:
-        progress("loading the GSHHG land mask (about 10 s, once per process)")
-    t0 = time.monotonic()
-    mask = _load()
+    with _LOAD_LOCK:  # concurrent callers (REST threads) wait for one load
+        if _load.cache_info().currsize:
+            return _load()
+        if progress:
+            progress("loading the GSHHG land mask (about 10 s, once per process)")
+        t0 = time.monotonic()
+        mask = _load()
     if progress:
         progress(f"land mask loaded in {time.monotonic() - t0:.1f} s")
     return mask
