@@ -18,7 +18,7 @@ import anyio
 from fastapi import FastAPI
 from fastapi_offline import FastAPIOffline
 
-from server.api import fields, jobs, meta, plan, scenarios
+from server.api import coast, fields, jobs, meta, plan, scenarios
 from server.execution import make_executor
 from server.fieldwork import FieldsPool
 from server.middleware import BodyLimit, CrashGuard, HostCheck, accepted_hosts, is_loopback
@@ -106,6 +106,6 @@ def create_app(settings: Settings | None = None, *,
     app.add_middleware(CrashGuard)  # innermost: sees every unexpected error first
     app.add_middleware(BodyLimit, max_bytes=settings.max_request_bytes)
     app.add_middleware(HostCheck, hosts=accepted_hosts(settings.host, settings.allowed_hosts))
-    for module in (plan, scenarios, fields, jobs, meta):
+    for module in (plan, scenarios, coast, fields, jobs, meta):
         app.include_router(module.router)
     return app
