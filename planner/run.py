@@ -28,7 +28,7 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
-from planner.bounds import MAX_RUNS, MAX_WORKERS, WALL_LIMIT_S
+from planner.bounds import MAX_RUNS, MAX_WORKERS, WALL_LIMIT_S, default_workers  # noqa: F401
 from planner.planners.base import HasStats, ParamError, param_names, parse_params, planner_class
 from planner.scenario import Scenario, dumps_scenario, loads_scenario, parse_scenario
 
