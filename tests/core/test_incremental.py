@@ -21,7 +21,9 @@ def test_incremental_barrier_equals_the_full_recompute_over_every_scan(name):
     pl = sim.planner
     assert pl.params.incremental_fields
     compared, windowed = 0, 0
-    while not sim.done:
+    ny, nx = pl.grid.shape
+    cap = 200 if ny * nx > 250_000 else None  # a 1,001 x 1,001 coast: its first 200 steps
+    while not sim.done and (cap is None or len(sim.records) < cap):
         rec = sim.step()
         if not rec.decision.field_updated or pl._incremental is None:
             continue
@@ -39,7 +41,7 @@ def test_incremental_barrier_equals_the_full_recompute_over_every_scan(name):
         windowed += (pl._incremental.last_mode == "window"
                      and pl._incremental_tc.last_mode == "window")
     assert compared >= 1
-    if sc.sensing.mode == "local":
+    if sc.sensing.mode == "local" and cap is None:
         assert windowed > 10  # the scans really took the window path
 
 

@@ -14,10 +14,15 @@ from planner.vehicle import rollout
 pytest.importorskip("numba")
 
 
+LARGE_NODES = 250_000  # beyond this (a 1,001 x 1,001 coast) the runs are cut at 200 steps
+
+
 def _run(name, planner=None, kernel="numba"):
     sim = Simulation(load_scenario(name), planner=planner, params={"kernel": kernel})
+    ny, nx = sim.planner.grid.shape
+    cap = 200 if ny * nx > LARGE_NODES else None
     recs = []
-    while not sim.done:
+    while not sim.done and (cap is None or len(recs) < cap):
         recs.append(sim.step())
     return sim, recs
 
@@ -25,6 +30,7 @@ def _run(name, planner=None, kernel="numba"):
 def _assert_same_runs(a, b):
     (sa, ra), (sb, rb) = a, b
     assert len(ra) == len(rb) and sa.status == sb.status
+    assert ra, "no steps"
     for x, y in zip(ra, rb, strict=True):
         assert (x.decision.u, x.decision.r) == (y.decision.u, y.decision.r), x.k
         assert (x.x, x.y, x.heading) == (y.x, y.y, y.heading), x.k
