@@ -18,6 +18,7 @@ def _cli_run(argv, capsys) -> dict:
     row = json.loads(capsys.readouterr().out)
     for timing in ("step_time_ms", "wall_time_s", "realtime_factor", "field_update_ms"):
         row.pop(timing, None)
+    row.pop("params")  # the overrides asked for, not what the run did
     return row
 
 
