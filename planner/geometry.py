@@ -7,6 +7,7 @@ by velocity * t.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -195,3 +196,24 @@ def moving_obstacles(scenario: Scenario) -> list[MovingObstacle]:
             shapely.prepare(g)
             out.append(MovingObstacle(i, g, (obs.velocity[0], obs.velocity[1]), circ))
     return out
+
+
+def grow_static(geometry: StaticGeometry, radius: float) -> StaticGeometry:
+    """The static obstacles grown by `radius` metres (the configuration space of a disc
+    hull); the same object when radius is 0."""
+    if radius <= 0 or geometry.empty:
+        return geometry
+    return StaticGeometry.build([g.buffer(radius, quad_segs=16) for g in geometry.parts],
+                                list(geometry.indices))
+
+
+def grow_moving(obstacle: MovingObstacle, radius: float) -> MovingObstacle:
+    """A moving obstacle grown by `radius` metres (a circle stays a circle)."""
+    if radius <= 0:
+        return obstacle
+    g = obstacle.shape0.buffer(radius, quad_segs=16)
+    shapely.prepare(g)
+    circ = obstacle.circle
+    if circ is not None:
+        circ = (circ[0], circ[1], circ[2] + radius)
+    return dataclasses.replace(obstacle, shape0=g, circle=circ)

@@ -153,6 +153,17 @@ Obstacle = Annotated[
 ]
 
 
+class SonarNoise(_Model):
+    """Sonar noise (extension, "Optional additions"); all drawn from `simulation.seed`."""
+
+    range_sigma: float = Field(0.0, ge=0, le=100.0, description="Range error std, m.")
+    bearing_sigma: float = Field(0.0, ge=0, le=math.pi, description="Bearing error std, rad.")
+    miss_rate: float = Field(0.0, ge=0, le=1, description="Probability that an obstacle "
+                             "cell within range is not detected in a scan.")
+    false_rate: float = Field(0.0, ge=0, le=1, description="Probability that a free cell "
+                              "within range is reported occupied in a scan.")
+
+
 class Sensing(_Model):
     mode: Literal["global", "local"] = "global"
     sonar_range: float = Field(30.0, gt=0, le=MAX_COORD, description="Sonar range in metres.")
@@ -163,6 +174,75 @@ class Sensing(_Model):
         description="Seconds between sonar scans (extension): the known map changes at most "
         "this often, which bounds field recomputation.",
     )
+    noise: SonarNoise | None = Field(
+        None, description="Sonar noise (extension); absent: perfect detections.")
+    track_movers: bool = Field(
+        False, description="True: moving obstacles' velocities are estimated from "
+        "detections (a Kalman filter per track), not given (extension).")
+
+
+Velocity = tuple[Annotated[float, Field(ge=-100, le=100)],
+                 Annotated[float, Field(ge=-100, le=100)]]
+MAX_CURRENT_SAMPLES = 1_000_000
+
+
+class UniformCurrent(_Model):
+    kind: Literal["uniform"]
+    velocity: Velocity = Field(description="Water velocity [vx, vy], m/s.")
+
+
+class VortexCurrent(_Model):
+    """A Rankine vortex: solid rotation inside the core, 1 / r outside."""
+
+    kind: Literal["vortex"]
+    center: Point
+    circulation: float = Field(ge=-1e4, le=1e4,
+                               description="m^2/s, positive counter-clockwise.")
+    core_radius: Length
+
+
+class GridCurrent(_Model):
+    """Samples u, v on a regular grid; rows[0] is the TOP row (as for `raster`)."""
+
+    kind: Literal["grid"]
+    origin: Point = (0.0, 0.0)
+    cell: Length
+    u: list[list[Annotated[float, Field(ge=-100, le=100)]]] = Field(min_length=1)
+    v: list[list[Annotated[float, Field(ge=-100, le=100)]]] = Field(min_length=1)
+
+    @field_validator("u", "v")
+    @classmethod
+    def _rows(cls, rows: list[list[float]]) -> list[list[float]]:
+        width = len(rows[0])
+        if width == 0:
+            raise ValueError("row 0 is empty")
+        for k, row in enumerate(rows):
+            if len(row) != width:
+                raise ValueError(f"row {k} has {len(row)} samples, row 0 has {width}")
+        if len(rows) * width > MAX_CURRENT_SAMPLES:
+            raise ValueError(f"more than {MAX_CURRENT_SAMPLES} samples")
+        return rows
+
+    @model_validator(mode="after")
+    def _shape(self) -> GridCurrent:
+        su, sv = (len(self.u), len(self.u[0])), (len(self.v), len(self.v[0]))
+        if su != sv:
+            raise ValueError(f"v has {sv[0]} x {sv[1]} samples but u has {su[0]} x {su[1]} "
+                             "(rows x columns); they must match")
+        return self
+
+
+Current = Annotated[UniformCurrent | VortexCurrent | GridCurrent, Field(discriminator="kind")]
+
+
+class Environment(_Model):
+    current: Current | None = Field(None, description="Water current (extension); absent: "
+                                    "still water.")
+
+
+class VehicleSpec(_Model):
+    radius: float = Field(0.0, ge=0, le=100.0, description="Hull radius, m (extension); 0 "
+                          "is the paper's point vehicle.")
 
 
 class PlannerSpec(_Model):
@@ -199,6 +279,8 @@ class Scenario(_Model):
     sensing: Sensing = Field(default_factory=Sensing)
     planner: PlannerSpec = Field(default_factory=PlannerSpec)
     simulation: Simulation = Field(default_factory=Simulation)
+    environment: Environment = Field(default_factory=Environment)
+    vehicle: VehicleSpec = Field(default_factory=VehicleSpec)
     metadata: dict[str, Any] = Field(
         default_factory=dict, description="Free-form data for tools (extension)."
     )
@@ -222,6 +304,17 @@ class Scenario(_Model):
                         hit = m.index
             if hit is not None:
                 raise ValueError(f"{label}: lies inside obstacles[{hit}]")
+        hull = self.vehicle.radius
+        if hull > 0:
+            st = self.start
+            for g, i in zip(static.parts, static.indices, strict=True):
+                if g.distance(_point(st.x, st.y)) < hull:
+                    raise ValueError(f"start: the hull (vehicle.radius {hull} m) overlaps "
+                                     f"obstacles[{i}]")
+            for m in moving_obstacles(self):
+                if m.signed_distance(st.x, st.y, 0.0) < hull:
+                    raise ValueError(f"start: the hull (vehicle.radius {hull} m) overlaps "
+                                     f"obstacles[{m.index}]")
         from planner.planners.base import ParamError, parse_params, planner_class
 
         try:
@@ -238,6 +331,12 @@ class Scenario(_Model):
         return parse_scenario(data)
 
 
+def _point(x: float, y: float):
+    from shapely.geometry import Point as ShapelyPoint
+
+    return ShapelyPoint(x, y)
+
+
 def _format_loc(loc: tuple[Any, ...]) -> str:
     out = ""
     prev_int = False
@@ -249,6 +348,8 @@ def _format_loc(loc: tuple[Any, ...]) -> str:
         if prev_int and part in ("polygon", "circle", "raster"):
             prev_int = False
             continue  # pydantic's discriminator tag, not a field of the file
+        if out.endswith("current") and part in ("uniform", "vortex", "grid"):
+            continue
         prev_int = False
         out += f".{part}" if out else str(part)
     return out or "(root)"

@@ -16,7 +16,13 @@ from typing import Any
 
 import numpy as np
 
-from planner.geometry import StaticGeometry, moving_obstacles, static_union
+from planner.geometry import (
+    StaticGeometry,
+    grow_moving,
+    grow_static,
+    moving_obstacles,
+    static_union,
+)
 from planner.grid import Grid, Raster, rasterise
 from planner.metrics import Metrics, summarise
 from planner.planners.base import Decision, Observation, WorldSpec, make_planner
@@ -65,24 +71,46 @@ def _num(v: float) -> float | None:
 
 @dataclass
 class World:
-    """A scenario prepared for simulation: grid, raster, exact geometry, movers."""
+    """A scenario prepared for simulation: grid, raster, exact geometry, movers.
+
+    `geometry`, `raster` and `movers` are the true obstacles; `cspace` and
+    `cspace_movers` are them grown by the hull radius (`vehicle.radius`, the
+    configuration space), which is what the sonar reports and the planner's fields are
+    built on. With the paper's point vehicle (radius 0) they are the same objects."""
 
     scenario: Scenario
     grid: Grid
     geometry: StaticGeometry
     raster: Raster
     movers: list
+    hull: float = 0.0
+    cspace: Raster | None = None
+    cspace_movers: list | None = None
+
+    def __post_init__(self) -> None:
+        if self.cspace is None:
+            self.cspace = self.raster
+        if self.cspace_movers is None:
+            self.cspace_movers = self.movers
 
     @classmethod
     def build(cls, scenario: Scenario) -> World:
         m = scenario.map
         grid = Grid.for_map(m.width, m.height, m.resolution)
         geometry = static_union(scenario)
-        return cls(scenario, grid, geometry, rasterise(geometry, grid), moving_obstacles(scenario))
+        raster = rasterise(geometry, grid)
+        movers = moving_obstacles(scenario)
+        hull = scenario.vehicle.radius
+        if hull <= 0:
+            return cls(scenario, grid, geometry, raster, movers)
+        cspace = rasterise(grow_static(geometry, hull), grid)
+        return cls(scenario, grid, geometry, raster, movers, hull, cspace,
+                   [grow_moving(mv, hull) for mv in movers])
 
     def clearance(self, xy: np.ndarray, t: np.ndarray) -> tuple[float, bool]:
-        """Exact distance from a short polyline (n, 2) at times t to every obstacle, and
-        whether any of its points lies strictly inside one (a collision)."""
+        """Exact distance from the hull along a short polyline (n, 2) of its centre at
+        times t to every obstacle, and whether the hull ever overlaps one (a collision:
+        for the point vehicle, a point strictly inside)."""
         g = self.geometry
         best = math.inf
         hit = False
@@ -93,6 +121,8 @@ class World:
             sd = m.signed_distance(xy[:, 0], xy[:, 1], t)
             hit = hit or bool((sd < 0).any())
             best = min(best, float(sd.min()))
+        best -= self.hull
+        hit = hit or best < 0
         return (0.0 if hit else max(best, 0.0)), hit
 
 
@@ -179,7 +209,7 @@ class Simulation:
 
     def _make_sonar(self) -> Sonar:
         sens = self.scenario.sensing
-        return Sonar(self.world.raster, self.world.movers, sens.mode, sens.sonar_range,
+        return Sonar(self.world.cspace, self.world.cspace_movers, sens.mode, sens.sonar_range,
                      sens.sonar_period)
 
     def set_params(self, params: dict[str, Any], planner: str | None = None) -> None:
@@ -203,8 +233,8 @@ class Simulation:
         self.planner = self._make_planner()
         self._field_planner = None
         self.sonar = self._make_sonar()
-        if known.shape == self.world.raster.occ.shape and scenario.sensing.mode == "local":
-            self.sonar.reveal(known & self.world.raster.occ)
+        if known.shape == self.world.cspace.occ.shape and scenario.sensing.mode == "local":
+            self.sonar.reveal(known & self.world.cspace.occ)
         self.sonar.scan(self.state.x, self.state.y, self.t, force=True)
 
     @property
