@@ -8,6 +8,7 @@ collision, or at `simulation.max_time`.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Iterator
@@ -16,6 +17,8 @@ from typing import Any
 
 import numpy as np
 
+from planner.currents import at as current_at
+from planner.currents import make_current
 from planner.geometry import (
     StaticGeometry,
     grow_moving,
@@ -181,6 +184,7 @@ class Simulation:
         self.planner = self._make_planner()
         self._field_planner = None  # fields shown for planners that have none
         self.sim_dt = scenario.simulation.dt
+        self.current = make_current(scenario.environment.current)
         self.sonar = self._make_sonar()
         self.dyn = Dynamics()
         self.tracker = VelocityTracker(self.dyn)
@@ -230,6 +234,7 @@ class Simulation:
         known = self.sonar.known.occ
         self.scenario = scenario
         self.world = World.build(scenario)
+        self.current = make_current(scenario.environment.current)
         self.planner = self._make_planner()
         self._field_planner = None
         self.sonar = self._make_sonar()
@@ -252,7 +257,8 @@ class Simulation:
         s = self.state
         self.sonar.scan(s.x, s.y, self.t)
         obs = Observation(self.t, s.x, s.y, s.psi, s.u, s.r, self.sonar.known,
-                          list(self.sonar.tracked), *self.command)
+                          list(self.sonar.tracked), *self.command,
+                          current=current_at(self.current, s.x, s.y))
         t0 = time.perf_counter()
         dec = self.planner.step(obs)
         planner_ms = (time.perf_counter() - t0) * 1e3
@@ -266,6 +272,10 @@ class Simulation:
         for _ in range(self.n_sub if dec.path is None else 0):
             fx, tz = self.tracker(dec.u, dec.r, s.u, s.r, self.sim_dt)
             nxt = integrate(s, fx, tz, self.dyn, self.sim_dt)
+            if self.current is not None:  # (u, r) are relative to the water: drift with it
+                cx, cy = current_at(self.current, s.x, s.y)
+                nxt = dataclasses.replace(nxt, x=nxt.x + cx * self.sim_dt,
+                                          y=nxt.y + cy * self.sim_dt)
             self.path_length += math.hypot(nxt.x - s.x, nxt.y - s.y)
             s = nxt
             self.t += self.sim_dt

@@ -41,7 +41,7 @@ class CasadiSolver:
         movers = [(_interp(f"m{m.index}", m.grid, m.h0), m) for m in mpc.barrier.movers]
 
         w = ca.MX.sym("w", 2)
-        par = ca.MX.sym("par", 5)  # x0, y0, psi0, tc0, t0
+        par = ca.MX.sym("par", 7)  # x0, y0, psi0, tc0, t0, current vx, vy
         u, r = w[0], w[1]
         x, y, psi = par[0], par[1], par[2]
         n = p.horizon
@@ -63,8 +63,8 @@ class CasadiSolver:
         hs = [barrier(x, y, par[4])]
         cost = 0
         for i in range(1, n + 1):
-            x = x + u * ca.cos(psi) * p.dt
-            y = y + u * ca.sin(psi) * p.dt
+            x = x + (u * ca.cos(psi) + par[5]) * p.dt
+            y = y + (u * ca.sin(psi) + par[6]) * p.dt
             psi = psi + r * p.dt
             tci = tc_f(point(g, x, y))
             cost += (p.Q if i < n else p.Qp) * tci
@@ -112,7 +112,8 @@ class CasadiSolver:
         sol = self._solver(
             x0=[guess_ev.u[kg], guess_ev.r[kg]], lbx=[u_lo, r_lo], ubx=[u_hi, r_hi],
             lbg=np.zeros(self._ng), ubg=np.full(self._ng, np.inf),
-            p=[obs.x, obs.y, obs.psi, tc0, obs.t],
+            p=[obs.x, obs.y, obs.psi, tc0, obs.t, *(obs.current if mpc.params.current_aware
+                                                    else (0.0, 0.0))],
         )
         stats = self._solver.stats()
         status = str(stats.get("return_status", "unknown"))

@@ -51,6 +51,7 @@ class Observation:
     tracks: list[MovingObstacle]
     u_prev: float = 0.0  # the previous step's velocity reference (increment limits)
     r_prev: float = 0.0
+    current: tuple[float, float] = (0.0, 0.0)  # water velocity (m/s) here at the step's start
 
 
 @dataclass

@@ -87,6 +87,13 @@ class MPCParams:
     """Fast-marching order (1 or 2)."""
     record_candidates: bool = False
     """Keep every sampled rollout and its feasibility in the step record (teaching view)."""
+    current_aware: bool = True
+    """Add the water current at the vehicle (`Observation.current`) to every predicted
+    step's velocity (extension); False: the naive planner that ignores the current."""
+    k_sigma: float = 2.0
+    """Barrier inflation for estimated moving obstacles (`sensing.track_movers`), in
+    standard deviations of their predicted position (extension); 0 = off. Has no effect
+    on obstacles whose velocity is given."""
 
     def __post_init__(self) -> None:
         check_range("gamma", self.gamma, 0.0, 1.0, lo_open=True)
@@ -102,7 +109,7 @@ class MPCParams:
         check_range("du_min", self.du_min, None, 0.0)
         check_range("du_max", self.du_max, 0.0, None, lo_open=True)
         check_range("dr_max", self.dr_max, 0.0, None, lo_open=True)
-        for k in ("Q", "Qp", "R", "heading_weight", "k_v"):
+        for k in ("Q", "Qp", "R", "heading_weight", "k_v", "k_sigma"):
             check_range(k, getattr(self, k), 0.0)
         check_range("samples", self.samples, 3, 101)
         check_range("max_iter", self.max_iter, 1, 1000)
@@ -214,6 +221,9 @@ class MPCPlanner:
         """Roll every candidate out over the horizon and score cost and constraints."""
         p = self.params
         X, Y, PSI = rollout(obs.x, obs.y, obs.psi, u, r, p.dt, p.horizon)
+        if p.current_aware and obs.current != (0.0, 0.0):  # drift with the water
+            drift = p.dt * np.arange(p.horizon + 1)
+            X, Y = X + obs.current[0] * drift, Y + obs.current[1] * drift
         look = Lookup(self.grid, X, Y)
         H = look(self.barrier.h)
         if self.barrier.movers:
