@@ -94,6 +94,8 @@ def format_loc(loc: Sequence[Any]) -> str:
             continue
         if part in _UNION_TAGS or str(part).startswith("function-"):
             continue
+        if out.endswith("current") and part in ("uniform", "vortex", "grid"):
+            continue  # the tag of environment.current's kind, not a field
         out += f".{part}" if out else str(part)
     return out or "(root)"
 
