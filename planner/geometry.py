@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import shapely
@@ -164,6 +164,7 @@ class MovingObstacle:
     shape0: object  # shapely geometry at t = 0
     velocity: tuple[float, float]
     circle: tuple[float, float, float] | None  # (cx, cy, radius) when a circle
+    estimate: Any = None  # planner.tracking.Estimate for a tracked (estimated) obstacle
 
     def offset(self, t: float | np.ndarray) -> tuple:
         return self.velocity[0] * np.asarray(t), self.velocity[1] * np.asarray(t)

@@ -28,6 +28,7 @@ class Metrics:
     field_updates: int
     wall_time_s: float | None
     realtime_factor: float | None
+    mover_velocity_error: dict[str, float] | None = None  # m/s, tracked movers after 5 s
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -70,4 +71,13 @@ def summarise(sim: Simulation, wall_s: float | None = None) -> Metrics:
         field_updates=sum(1 for r in recs if r.decision.field_updated),
         wall_time_s=None if wall_s is None else round(wall_s, 4),
         realtime_factor=None if not wall_s else round(sim.t / wall_s, 2),
+        mover_velocity_error=_error_summary(sim.velocity_errors),
     )
+
+
+def _error_summary(errors: list[float]) -> dict[str, float] | None:
+    """Median and max of the tracks' velocity errors (None without tracking)."""
+    if not errors:
+        return None
+    a = np.asarray(errors)
+    return {"median": round(float(np.median(a)), 4), "max": round(float(a.max()), 4)}

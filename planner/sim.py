@@ -31,6 +31,7 @@ from planner.metrics import Metrics, summarise
 from planner.planners.base import Decision, Observation, WorldSpec, make_planner
 from planner.scenario import Scenario
 from planner.sonar import Sonar
+from planner.tracking import MoverTracker
 from planner.vehicle import Dynamics, VehicleState, VelocityTracker, integrate
 
 
@@ -186,6 +187,8 @@ class Simulation:
         self.sim_dt = scenario.simulation.dt
         self.current = make_current(scenario.environment.current)
         self.sonar = self._make_sonar()
+        self.mover_tracker = self._make_mover_tracker()
+        self.velocity_errors: list[float] = []  # |v estimate - v true| of tracks, m/s
         self.dyn = Dynamics()
         self.tracker = VelocityTracker(self.dyn)
         st = scenario.start
@@ -214,7 +217,18 @@ class Simulation:
     def _make_sonar(self) -> Sonar:
         sens = self.scenario.sensing
         return Sonar(self.world.cspace, self.world.cspace_movers, sens.mode, sens.sonar_range,
-                     sens.sonar_period)
+                     sens.sonar_period, sens.noise, self.scenario.simulation.seed)
+
+    def _make_mover_tracker(self) -> MoverTracker | None:
+        if not self.scenario.sensing.track_movers:
+            return None
+        return MoverTracker({m.index: m for m in self.world.cspace_movers})
+
+    def _tracks(self) -> list:
+        """The moving obstacles as the planner knows them: given, or estimated."""
+        if self.mover_tracker is None:
+            return list(self.sonar.tracked)
+        return self.mover_tracker.tracks()
 
     def set_params(self, params: dict[str, Any], planner: str | None = None) -> None:
         """New planner parameters (or planner) from the next step on; the vehicle keeps
@@ -238,6 +252,7 @@ class Simulation:
         self.planner = self._make_planner()
         self._field_planner = None
         self.sonar = self._make_sonar()
+        self.mover_tracker = self._make_mover_tracker()
         if known.shape == self.world.cspace.occ.shape and scenario.sensing.mode == "local":
             self.sonar.reveal(known & self.world.cspace.occ)
         self.sonar.scan(self.state.x, self.state.y, self.t, force=True)
@@ -256,8 +271,12 @@ class Simulation:
             raise RuntimeError("the run has ended")
         s = self.state
         self.sonar.scan(s.x, s.y, self.t)
+        if self.mover_tracker is not None:
+            self.mover_tracker.update(self.t, self.sonar.detect_movers(s.x, s.y, self.t))
+            truth = {m.index: m.velocity for m in self.world.movers}
+            self.velocity_errors += self.mover_tracker.velocity_errors(truth)
         obs = Observation(self.t, s.x, s.y, s.psi, s.u, s.r, self.sonar.known,
-                          list(self.sonar.tracked), *self.command,
+                          self._tracks(), *self.command,
                           current=current_at(self.current, s.x, s.y))
         t0 = time.perf_counter()
         dec = self.planner.step(obs)
@@ -350,7 +369,7 @@ class Simulation:
                 pl = self._field_planner
             s = self.state
             pl.update_fields(Observation(self.t, s.x, s.y, s.psi, s.u, s.r, self.sonar.known,
-                                         list(self.sonar.tracked)))
+                                         self._tracks()))
         g = self.world.grid
         X, Y = g.mesh()
         h = pl.barrier.evaluate(X, Y, t) if pl.barrier.movers else pl.barrier.h

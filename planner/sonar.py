@@ -8,12 +8,15 @@ from the first scan that finds any part of it within range.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 from planner.geometry import MovingObstacle
 from planner.grid import Raster
+from planner.tracking import Detection, reference_point
 
 
 @dataclass
@@ -32,11 +35,14 @@ class Sonar:
     mode: str = "global"
     sonar_range: float = 30.0
     period: float = 1.0
+    noise: Any = None  # planner.scenario.SonarNoise, or None: perfect detections
+    seed: int = 0
     known: KnownMap = field(init=False)
     tracked: list[MovingObstacle] = field(init=False, default_factory=list)
     _next_scan: float = field(init=False, default=0.0)
 
     def __post_init__(self) -> None:
+        self._mover_rng = np.random.default_rng([self.seed, 12, 2])
         occ = self.raster.occ
         if self.mode == "global":
             self.known = KnownMap(self.raster, occ.copy())
@@ -82,3 +88,30 @@ class Sonar:
                 self.tracked.append(m)
                 changed = True
         return changed
+
+    def detect_movers(self, x: float, y: float, t: float) -> list[Detection]:
+        """This step's echoes of the moving obstacles in range (every one in `global`
+        mode): each a noisy reference point with its covariance (`sensing.noise`: range
+        and bearing errors, misses), for the tracker."""
+        out = []
+        n = self.noise
+        for m in self.movers:
+            if self.mode == "local" and m.signed_distance(x, y, t) > self.sonar_range:
+                continue
+            if n is not None and n.miss_rate > 0 and self._mover_rng.random() < n.miss_rate:
+                continue
+            rx, ry = reference_point(m)
+            ox, oy = m.offset(t)
+            px, py = rx + float(ox), ry + float(oy)
+            rng_, brg = math.hypot(px - x, py - y), math.atan2(py - y, px - x)
+            sr = n.range_sigma if n is not None else 0.0
+            sb = n.bearing_sigma if n is not None else 0.0
+            if sr > 0 or sb > 0:
+                rng_ = max(rng_ + sr * self._mover_rng.standard_normal(), 0.0)
+                brg = brg + sb * self._mover_rng.standard_normal()
+            c, s_ = math.cos(brg), math.sin(brg)
+            rot = np.array([[c, -s_], [s_, c]])
+            floor = 1e-3**2  # keeps R invertible for a perfect sonar
+            R = rot @ np.diag([sr**2 + floor, (rng_ * sb) ** 2 + floor]) @ rot.T
+            out.append(Detection(m.index, t, (x + rng_ * c, y + rng_ * s_), R))
+        return out

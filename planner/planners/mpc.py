@@ -164,7 +164,8 @@ class MPCPlanner:
         self.grid = world.grid
         self._phi_goal, _ = goal_phi(self.grid, world.goal)
         self._version: int | None = None
-        self._tracks: tuple[int, ...] = ()
+        self._tracks: tuple[tuple[int, int], ...] = ()
+        self._estimates: list = []  # per moving term: its tracking.Estimate, or None
         self._mover_cache: dict = {}
         self.arrival: ArrivalTime | None = None
         self.barrier: BarrierField | None = None
@@ -194,9 +195,12 @@ class MPCPlanner:
             self._version = obs.known.version
             self._tracks = ()  # d_clip may have changed: rebuild the moving terms
             changed = True
-        ids = tuple(m.index for m in obs.tracks)
+        ids = tuple((m.index, m.estimate.version if m.estimate else 0) for m in obs.tracks)
         if ids != self._tracks:
+            if any(m.estimate for m in obs.tracks):
+                self._mover_cache.clear()  # an estimate moved: its cached march is stale
             self.barrier.movers = self.build_moving_terms(obs.tracks, self.barrier.d_clip)
+            self._estimates = [m.estimate for m in obs.tracks]
             self._tracks = ids
             changed = True
         if changed:
@@ -228,8 +232,13 @@ class MPCPlanner:
         H = look(self.barrier.h)
         if self.barrier.movers:
             times = obs.t + p.dt * np.arange(p.horizon + 1)
-            for m in self.barrier.movers:
-                H = np.minimum(H, m.evaluate(X, Y, times[None, :]))
+            for m, est in zip(self.barrier.movers, self._estimates, strict=True):
+                Hm = m.evaluate(X, Y, times[None, :])
+                if est is not None and p.k_sigma > 0:  # inflate by the position uncertainty
+                    mu = np.minimum(p.k_sigma * est.position_sigma(times - est.t)
+                                    / self.barrier.d_clip, 0.9)
+                    Hm = (Hm - mu) / (1.0 - mu)  # zero level moved out by k sigma, h = 1 kept
+                H = np.minimum(H, Hm)
         tc = look(self.arrival.T)[:, 1:]
         tc0 = float(self.t_c(obs.x, obs.y))
         cost = p.Q * tc[:, :-1].sum(axis=1) + p.Qp * tc[:, -1] + p.R * r**2
