@@ -4,6 +4,14 @@
 is within `sonar_range` of the vehicle at a scan (scans every `sonar_period` seconds;
 no occlusion). A moving obstacle is tracked (shape and velocity, as the paper assumes)
 from the first scan that finds any part of it within range.
+
+With `sensing.noise` (local mode) a scan is a set of echoes instead: each obstacle node
+within range echoes unless missed (`miss_rate`), at a position off by the range and
+bearing errors (`range_sigma`, `bearing_sigma`); each free node echoes falsely with
+`false_rate`. The known map is then the evidence map of those echoes
+(planner/evidence.py), not the union of everything seen. `detect_movers` gives the
+tracker (`sensing.track_movers`) its noisy echoes of the moving obstacles. All noise
+comes from generators seeded by `simulation.seed`.
 """
 
 from __future__ import annotations
@@ -14,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from planner.evidence import EvidenceMap
 from planner.geometry import MovingObstacle
 from planner.grid import Raster
 from planner.tracking import Detection, reference_point
@@ -43,6 +52,10 @@ class Sonar:
 
     def __post_init__(self) -> None:
         self._mover_rng = np.random.default_rng([self.seed, 12, 2])
+        self._map_rng = np.random.default_rng([self.seed, 12, 1])
+        self.evidence = None
+        if self.noise is not None and self.mode == "local":
+            self.evidence = EvidenceMap(self.raster.occ.shape)
         occ = self.raster.occ
         if self.mode == "global":
             self.known = KnownMap(self.raster, occ.copy())
@@ -60,6 +73,11 @@ class Sonar:
         """Mark the blocked nodes in `occ` known (an edited world keeps what was seen)."""
         if self.mode == "global" or not occ.any():
             return
+        if self.evidence is not None:
+            lo = self.evidence.logodds
+            lo[occ & self.raster.occ] = self.evidence.params.l_max
+            self.known = KnownMap(self.raster, self.evidence.occupied(), self.known.version + 1)
+            return
         new = self.known.occ | (occ & self.raster.occ)
         keep = ~new.ravel()[self._hidden]
         self._hidden, self._hx, self._hy = self._hidden[keep], self._hx[keep], self._hy[keep]
@@ -71,7 +89,9 @@ class Sonar:
             return False
         self._next_scan = t + self.period
         changed = False
-        if self._hidden.size:
+        if self.evidence is not None:
+            changed = self._noisy_scan(x, y)
+        elif self._hidden.size:
             seen = (self._hx - x) ** 2 + (self._hy - y) ** 2 <= self.sonar_range**2
             if seen.any():
                 occ = self.known.occ.copy()  # a new array: older views stay valid
@@ -88,6 +108,38 @@ class Sonar:
                 self.tracked.append(m)
                 changed = True
         return changed
+
+    def _noisy_scan(self, x: float, y: float) -> bool:
+        """One scan into the evidence map; True when the known map changed."""
+        g, n, rng = self.raster.grid, self.noise, self._map_rng
+        ny, nx = g.shape
+        rad = self.sonar_range
+        def span(c: float, origin: float, n: int) -> np.ndarray:
+            lo, hi = (int(np.clip(np.floor((v - origin) / g.res), 0, n - 1))
+                      for v in (c - rad, c + rad))
+            return np.arange(lo, min(hi + 2, n))
+
+        cols, rows = np.meshgrid(span(x, g.x0, nx), span(y, g.y0, ny))
+        X, Y = g.x0 + g.res * cols, g.y0 + g.res * rows
+        inr = (X - x) ** 2 + (Y - y) ** 2 <= rad**2
+        idx = (rows * nx + cols)[inr]
+        true = self.raster.occ.ravel()[idx]
+        echo = idx[true]
+        echo = echo[rng.random(echo.size) >= n.miss_rate]
+        ex, ey = g.x0 + g.res * (echo % nx), g.y0 + g.res * (echo // nx)
+        r = np.hypot(ex - x, ey - y) + n.range_sigma * rng.standard_normal(echo.size)
+        b = np.arctan2(ey - y, ex - x) + n.bearing_sigma * rng.standard_normal(echo.size)
+        hx = np.rint((x + r * np.cos(b) - g.x0) / g.res).astype(np.intp)
+        hy = np.rint((y + r * np.sin(b) - g.y0) / g.res).astype(np.intp)
+        ok = (hx >= 0) & (hx < nx) & (hy >= 0) & (hy < ny)
+        free = idx[~true]
+        false = free[rng.random(free.size) < n.false_rate]
+        hits = np.concatenate([hy[ok] * nx + hx[ok], false])
+        occ = self.evidence.update(idx, hits)
+        if np.array_equal(occ, self.known.occ):
+            return False
+        self.known = KnownMap(self.raster, occ, self.known.version + 1)
+        return True
 
     def detect_movers(self, x: float, y: float, t: float) -> list[Detection]:
         """This step's echoes of the moving obstacles in range (every one in `global`
