@@ -21,7 +21,8 @@ from pydantic import (
     model_validator,
 )
 
-PLANNER_NAMES = ("mpc-fmcbf", "mpc-apfcbf", "mpc-dc", "astar", "fmm", "qlearning")
+PLANNER_NAMES = ("mpc-fmcbf", "mpc-apfcbf", "mpc-dc", "astar", "fmm", "qlearning")  # built in;
+# a file may name any registered planner (planner.planners.base.available())
 BLOCKED_CHARS = frozenset("#@")
 RASTER_CHARS = frozenset("#@.")
 
@@ -245,9 +246,27 @@ class VehicleSpec(_Model):
                           "is the paper's point vehicle.")
 
 
+def _registered_names(schema: dict[str, Any]) -> None:
+    from planner.planners.base import available
+
+    schema["enum"] = available()  # the registry at schema time, entry-point planners too
+
+
 class PlannerSpec(_Model):
-    name: Literal["mpc-fmcbf", "mpc-apfcbf", "mpc-dc", "astar", "fmm", "qlearning"] = "mpc-fmcbf"
+    name: str = Field("mpc-fmcbf", max_length=100, json_schema_extra=_registered_names,
+                      description="A registered planner (`auv-sandbox run --help` lists them).")
     params: dict[str, Any] = Field(default_factory=dict)
+
+    @field_validator("name")
+    @classmethod
+    def _registered(cls, name: str) -> str:
+        from planner.planners.base import ParamError, planner_class
+
+        try:
+            planner_class(name)
+        except ParamError as exc:
+            raise ValueError(str(exc).removeprefix("planner.name: ")) from None
+        return name
 
 
 class Simulation(_Model):
@@ -329,69 +348,6 @@ class Scenario(_Model):
         data = self.model_dump(mode="json")
         data.update(changes)
         return parse_scenario(data)
-
-
-MAX_PATH_PARTS = 16
-
-
-def is_scenario_path(key: str) -> bool:
-    """True for a sweep key that names a scenario field ('environment.current.velocity',
-    'obstacles[2].radius'), not a planner parameter (planner parameters have no dots)."""
-    return "." in key or "[" in key
-
-
-def _path_parts(path: str) -> list[str | int]:
-    parts: list[str | int] = []
-    for chunk in path.split("."):
-        name, _, rest = chunk.partition("[")
-        if name:
-            parts.append(name)
-        while rest:
-            index, sep, rest = rest.partition("]")
-            if not sep or not index.isdigit() or (rest and not rest.startswith("[")):
-                raise ValueError(f"{path}: malformed index in '{chunk}'")
-            parts.append(int(index))
-            rest = rest[1:]
-        if not chunk:
-            raise ValueError(f"{path}: expected a dotted field path such as "
-                             "'environment.current.velocity'")
-    if not parts or len(parts) > MAX_PATH_PARTS or any(p == "" for p in parts):
-        raise ValueError(f"{path}: expected a dotted field path such as "
-                         "'environment.current.velocity'")
-    return parts
-
-
-def apply_scenario_path(scenario: dict[str, Any], path: str, value: Any) -> dict[str, Any]:
-    """A copy of the scenario dict with the field at dotted `path` set to `value`
-    ('environment.current.velocity', 'sensing.noise.range_sigma', 'obstacles[2].radius'
-    or 'obstacles.2.radius'). Missing objects on the way are created; the input is not
-    changed and the result is not validated (parse it). Raises ValueError naming the
-    path when it runs through a value that is not an object or a list, or past a
-    list's end."""
-    import copy
-
-    parts = _path_parts(path)
-    out = copy.deepcopy(scenario)
-    node: Any = out
-    for k, part in enumerate(parts):
-        last = k == len(parts) - 1
-        if isinstance(node, list):
-            if isinstance(part, str) and part.isdigit():
-                part = int(part)
-            if not isinstance(part, int) or part >= len(node):
-                raise ValueError(f"{path}: no element {part} in a list of {len(node)}")
-        elif isinstance(node, dict):
-            if isinstance(part, int):
-                raise ValueError(f"{path}: {parts[k - 1] if k else '(root)'} is not a list")
-        else:
-            raise ValueError(f"{path}: {parts[k - 1]} is not an object")
-        if last:
-            node[part] = copy.deepcopy(value)
-        else:
-            if isinstance(node, dict) and node.get(part) is None:
-                node[part] = {}
-            node = node[part]
-    return out
 
 
 def _point(x: float, y: float):

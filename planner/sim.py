@@ -11,7 +11,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -28,7 +28,7 @@ from planner.geometry import (
 )
 from planner.grid import Grid, Raster, rasterise
 from planner.metrics import Metrics, summarise
-from planner.planners.base import Decision, Observation, WorldSpec, make_planner
+from planner.planners.base import Decision, HasFields, Observation, WorldSpec, make_planner
 from planner.scenario import Scenario
 from planner.sonar import Sonar
 from planner.tracking import MoverTracker
@@ -210,7 +210,7 @@ class Simulation:
             sc.map.width, sc.map.height, sc.simulation.seed,
         )
         planner = make_planner(self.planner_name, self.params, spec)
-        self.planner_dt = float(getattr(planner.params, "dt", 0.1))
+        self.planner_dt = float(planner.params.dt)
         self.n_sub = max(1, int(round(self.planner_dt / self.scenario.simulation.dt)))
         return planner
 
@@ -256,6 +256,11 @@ class Simulation:
         if known.shape == self.world.cspace.occ.shape and scenario.sensing.mode == "local":
             self.sonar.reveal(known & self.world.cspace.occ)
         self.sonar.scan(self.state.x, self.state.y, self.t, force=True)
+
+    def stop(self, status: str) -> None:
+        """End the run early with this status (e.g. "wall-timeout", "cancelled")."""
+        if not self.done:
+            self.status = status
 
     @property
     def done(self) -> bool:
@@ -360,13 +365,14 @@ class Simulation:
         moving obstacles included; planners without fields get MPC-FMCBF's."""
         t = self.t if t is None else t
         pl = self.planner
-        if getattr(pl, "barrier", None) is None or getattr(pl, "arrival", None) is None:
-            if not hasattr(pl, "update_fields"):  # a geometric planner: show MPC-FMCBF's
-                from planner.planners.mpc import FMCBFPlanner, MPCParams
+        refresh = not isinstance(pl, HasFields) or pl.barrier is None or pl.arrival is None
+        if not isinstance(pl, HasFields):  # a geometric planner: show MPC-FMCBF's
+            from planner.planners.mpc import FMCBFPlanner, MPCParams
 
-                if self._field_planner is None:
-                    self._field_planner = FMCBFPlanner(MPCParams(), pl.world)
-                pl = self._field_planner
+            if self._field_planner is None:
+                self._field_planner = FMCBFPlanner(MPCParams(), pl.world)
+            pl = self._field_planner
+        if refresh:
             s = self.state
             pl.update_fields(Observation(self.t, s.x, s.y, s.psi, s.u, s.r, self.sonar.known,
                                          self._tracks()))
@@ -379,11 +385,31 @@ class Simulation:
         while not self.done:
             yield self.step()
 
-    def run(self, progress=None) -> RunResult:
+    def step_bound(self) -> int:
+        """The most planner steps a run can take: `max_time` at one planner step each."""
+        return math.ceil(self.scenario.simulation.max_time / (self.n_sub * self.sim_dt)) + 1
+
+    def run(self, progress: Callable[[StepRecord], None] | None = None,
+            should_stop: Callable[[], bool] | None = None,
+            wall_limit_s: float | None = None) -> RunResult:
+        """Step to the end (the library's one run loop; planner/run.py `run_to_end` builds
+        a result row on it): the goal, a collision or `max_time` (status "timeout"), or
+        earlier: after `wall_limit_s` of wall clock ("wall-timeout"), at the step bound
+        ("step-limit", a guard), or when `should_stop()`, polled every step, is true
+        ("cancelled"). `progress(record)` is called after every step."""
         t_wall = time.perf_counter()
-        for rec in self.steps():
-            if progress is not None:
-                progress(rec)
+        limit = self.step_bound()
+        while not self.done:
+            if should_stop is not None and should_stop():
+                self.stop("cancelled")
+            elif wall_limit_s is not None and time.perf_counter() - t_wall > wall_limit_s:
+                self.stop("wall-timeout")
+            elif self.k >= limit:
+                self.stop("step-limit")
+            else:
+                rec = self.step()
+                if progress is not None:
+                    progress(rec)
         return self.result(time.perf_counter() - t_wall)
 
     def result(self, wall_s: float | None = None) -> RunResult:

@@ -2,7 +2,8 @@
 
 import pytest
 
-from planner.scenario import apply_scenario_path, is_scenario_path, parse_scenario
+from planner.scenario import parse_scenario
+from planner.scenario_path import apply_scenario_path, is_scenario_path
 from tests.core.conftest import open_map
 
 
