@@ -189,8 +189,9 @@ class Simulation:
         self.sonar = self._make_sonar()
         self.mover_tracker = self._make_mover_tracker()
         self.velocity_errors: list[float] = []  # |v estimate - v true| of tracks, m/s
-        self.dyn = Dynamics()
-        self.tracker = VelocityTracker(self.dyn)
+        me = scenario.simulation.model_error  # the plant differs; the tracker keeps nominal
+        self.dyn = Dynamics().with_model_error(me.mass, me.damping)
+        self.tracker = VelocityTracker(Dynamics())
         st = scenario.start
         self.state = VehicleState(st.x, st.y, st.heading)
         self.command = (0.0, 0.0)  # the last velocity reference sent to the tracker
