@@ -172,6 +172,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_commands(sub)
 
+    # `study robustness` (planner/studies/robustness.py): beyond the paper.
+    from planner.studies.robustness import add_command as add_study
+
+    add_study(sub)
+
     # Further commands plug in through entry points (group "auv_sandbox.commands"): each
     # is a callable taking this subparsers object. The web server registers `api` and
     # `serve` this way, so the planner library never imports it.

@@ -1,0 +1,230 @@
+"""`auv-sandbox study robustness`: what the paper left out, measured.
+
+On generated worlds with crossing movers (`generate("crossing", seed)`), one factor at a
+time is moved away from the paper's setting (still water, a perfect sonar, movers'
+velocities given, the nominal plant), and all of them at once:
+
+    current     0.2 / 0.4 / 0.6 m/s across the start-goal line, current_aware true and false
+    noise       moderate (range 0.2 m, bearing 0.01 rad, 5 % misses, 0.1 % false echoes)
+                and high (0.5 m, 0.03 rad, 15 %, 0.5 %)
+    tracking    movers' velocities estimated (sensing.track_movers), k_sigma = 2
+    model error plant inertia x damping 0.7 x 1.3 and 1.3 x 0.7 (simulation.model_error)
+    combined    0.4 m/s current, moderate noise, tracking and 1.3 x 0.7, aware true / false
+
+for MPC-FMCBF and MPC-APFCBF on the same worlds (`--worlds`, 50 in the full study, 5
+with `--quick`). Reported per setting and planner: success and collision rates with
+Wilson 95 % intervals, and minimum clearance (0 for a collision) with a Student-t 95 %
+interval of its mean. Writes results.json (every row), summary.json, summary.md and
+robustness.png.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+PLANNERS = ("mpc-fmcbf", "mpc-apfcbf")
+MODERATE = {"range_sigma": 0.2, "bearing_sigma": 0.01, "miss_rate": 0.05, "false_rate": 0.001}
+HIGH = {"range_sigma": 0.5, "bearing_sigma": 0.03, "miss_rate": 0.15, "false_rate": 0.005}
+WALL_LIMIT_S = 300.0
+
+
+@dataclass(frozen=True)
+class Setting:
+    """One departure from the paper's world: a factor, its level and what it changes."""
+
+    name: str
+    factor: str
+    level: str
+    current: float = 0.0  # m/s across the route
+    noise: dict[str, float] | None = None
+    track: bool = False
+    model_error: tuple[float, float] = (1.0, 1.0)  # (mass, damping)
+    params: dict[str, Any] = field(default_factory=dict)
+
+
+def settings() -> list[Setting]:
+    out = [Setting("paper", "baseline", "paper")]
+    for c in (0.2, 0.4, 0.6):
+        for aware in (True, False):
+            out.append(Setting(f"current {c}{'' if aware else ' naive'}", "current", str(c),
+                               current=c, params={"current_aware": aware}))
+    out += [Setting("noise moderate", "noise", "moderate", noise=MODERATE),
+            Setting("noise high", "noise", "high", noise=HIGH),
+            Setting("tracking", "tracking", "on", track=True),
+            Setting("model 0.7 x 1.3", "model error", "0.7/1.3", model_error=(0.7, 1.3)),
+            Setting("model 1.3 x 0.7", "model error", "1.3/0.7", model_error=(1.3, 0.7))]
+    for aware in (True, False):
+        out.append(Setting(f"combined{'' if aware else ' naive'}", "combined", "all",
+                           current=0.4, noise=MODERATE, track=True, model_error=(1.3, 0.7),
+                           params={"current_aware": aware}))
+    return out
+
+
+def world(seed: int, s: Setting) -> dict[str, Any]:
+    """The generated crossing world `seed` under setting `s`, as a scenario dict."""
+    from planner.generate import generate
+
+    data = generate("crossing", seed).model_dump(mode="json")
+    sx, sy = data["start"]["x"], data["start"]["y"]
+    gx, gy = data["goal"]["x"], data["goal"]["y"]
+    d = math.hypot(gx - sx, gy - sy)
+    across = ((gy - sy) / d, -(gx - sx) / d)  # the route turned 90 degrees clockwise
+    if s.current > 0:
+        v = [round(s.current * across[0], 6), round(s.current * across[1], 6)]
+        data["environment"] = {"current": {"kind": "uniform", "velocity": v}}
+    if s.noise is not None:
+        data["sensing"]["noise"] = dict(s.noise)
+    data["sensing"]["track_movers"] = s.track
+    if s.model_error != (1.0, 1.0):
+        data["simulation"]["model_error"] = {"mass": s.model_error[0],
+                                             "damping": s.model_error[1]}
+    return data
+
+
+def tasks(n_worlds: int) -> list:
+    from planner.run import RunTask
+    from planner.scenario import dumps_scenario, parse_scenario
+
+    out = []
+    for s in settings():
+        for seed in range(n_worlds):
+            text = dumps_scenario(parse_scenario(world(seed, s)))
+            for planner in PLANNERS:
+                labels = {"setting": s.name, "factor": s.factor, "level": s.level,
+                          "current_aware": s.params.get("current_aware", True),
+                          "world": seed}
+                out.append(RunTask(text, planner, dict(s.params), labels, False,
+                                   WALL_LIMIT_S))
+    return out
+
+
+def summarise(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Per (setting, planner): n, success, collisions (Wilson) and clearance (mean CI)."""
+    from planner.compare import mean_ci, wilson
+
+    groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
+    for r in rows:
+        groups.setdefault((r["setting"], r["planner"]), []).append(r)
+    order = [s.name for s in settings()]
+    out = []
+    for (name, planner), rs in sorted(groups.items(),
+                                      key=lambda kv: (order.index(kv[0][0]), kv[0][1])):
+        n = len(rs)
+        ok = sum(1 for r in rs if r["reached"] and not r["collided"])
+        hit = sum(1 for r in rs if r["collided"])
+        clear = [0.0 if r["collided"] else (r["min_clearance"] or 0.0) for r in rs]
+        errs = [r["mover_velocity_error"]["median"] for r in rs if r.get("mover_velocity_error")]
+        out.append({
+            "setting": name, "factor": rs[0]["factor"], "level": rs[0]["level"],
+            "current_aware": rs[0]["current_aware"], "planner": planner, "n": n,
+            "success": wilson(ok, n), "collisions": wilson(hit, n),
+            "clearance": mean_ci(clear),
+            "timeouts": sum(1 for r in rs if r["status"] in ("timeout", "wall-timeout")),
+            "velocity_error_median": round(sorted(errs)[len(errs) // 2], 4) if errs else None,
+        })
+    return out
+
+
+def _ci(v, pct: bool = False) -> str:
+    if v is None or (isinstance(v[0], float) and math.isnan(v[0])):
+        return "-"
+    if pct:
+        return f"{100 * v[0]:.0f} % [{100 * v[1]:.0f}, {100 * v[2]:.0f}]"
+    return f"{v[0]:.2f} [{v[1]:.2f}, {v[2]:.2f}]"
+
+
+def markdown(summary: list[dict[str, Any]], n_worlds: int) -> str:
+    lines = [f"Robustness study, {n_worlds} generated crossing worlds per setting "
+             "(95 % intervals: Wilson for rates, Student-t for the mean clearance).", "",
+             "| setting | planner | success | collisions | clearance m | timeouts | "
+             "velocity error m/s |", "| --- | --- | --- | --- | --- | --- | --- |"]
+    for s in summary:
+        ve = "-" if s["velocity_error_median"] is None else f"{s['velocity_error_median']:.3f}"
+        lines.append(f"| {s['setting']} | {s['planner']} | {_ci(s['success'], True)} | "
+                     f"{_ci(s['collisions'], True)} | {_ci(s['clearance'])} | "
+                     f"{s['timeouts']} | {ve} |")
+    return "\n".join(lines) + "\n"
+
+
+def figure(summary: list[dict[str, Any]], path: Path) -> None:
+    """Success rate and mean clearance per setting, one marker per planner, intervals."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = [s.name for s in settings()]
+    fig, axes = plt.subplots(2, 1, figsize=(11, 7), sharex=True)
+    for k, planner in enumerate(PLANNERS):
+        rows = {s["setting"]: s for s in summary if s["planner"] == planner}
+        xs = [i + (k - 0.5) * 0.25 for i, n in enumerate(names) if n in rows]
+        for ax, key, scale in ((axes[0], "success", 100.0), (axes[1], "clearance", 1.0)):
+            vals = [rows[n][key] for n in names if n in rows]
+            mid = [scale * (v[0] if v else math.nan) for v in vals]
+            lo = [scale * (v[0] - v[1]) if v else 0.0 for v in vals]
+            hi = [scale * (v[2] - v[0]) if v else 0.0 for v in vals]
+            ax.errorbar(xs, mid, yerr=[lo, hi], fmt="o" if k == 0 else "s", capsize=3,
+                        label=planner)
+    axes[0].set_ylabel("success, %")
+    axes[0].set_ylim(-5, 105)
+    axes[1].set_ylabel("min clearance, m (0 = collision)")
+    axes[1].set_xticks(range(len(names)), names, rotation=35, ha="right")
+    axes[0].legend(loc="lower left")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    fig.suptitle("Beyond the paper: currents, sonar noise, tracked movers, model error")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def run_study(n_worlds: int, out: Path, workers: int, progress: bool = True) -> list:
+    from planner.run import deterministic, run_tasks
+
+    ts = tasks(n_worlds)
+
+    def report(done: int, total: int) -> None:
+        print(f"\r{done}/{total} runs", end="", file=sys.stderr, flush=True)
+
+    rows = run_tasks(ts, workers, report if progress else None)
+    if progress:
+        print(file=sys.stderr)
+    summary = summarise(rows)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "results.json").write_text(json.dumps([deterministic(r) for r in rows],
+                                                 indent=1) + "\n")
+    (out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
+    (out / "summary.md").write_text(markdown(summary, n_worlds))
+    figure(summary, out / "robustness.png")
+    return summary
+
+
+def cmd_study(args: argparse.Namespace) -> int:
+    from planner.cli_common import UsageError
+    from planner.run import default_workers
+
+    n = 5 if args.quick else args.worlds
+    if not 1 <= n <= 200:
+        raise UsageError(f"--worlds: must be in [1, 200], got {n}")
+    summary = run_study(n, Path(args.out), args.workers or default_workers(),
+                        not args.no_progress)
+    print(markdown(summary, n), end="")
+    print(f"wrote {Path(args.out) / 'summary.md'}, summary.json, results.json, robustness.png")
+    return 0
+
+
+def add_command(sub) -> None:
+    p = sub.add_parser("study", help="studies beyond the paper (robustness)")
+    p.add_argument("name", choices=["robustness"], help="the study to run")
+    p.add_argument("--worlds", type=int, default=50, help="generated worlds per setting")
+    p.add_argument("--quick", action="store_true", help="5 worlds per setting")
+    p.add_argument("--out", default="robustness-out", metavar="DIR")
+    p.add_argument("--workers", type=int, default=None)
+    p.add_argument("--no-progress", action="store_true")
+    p.set_defaults(func=cmd_study)
