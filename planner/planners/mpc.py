@@ -223,6 +223,23 @@ class MPCPlanner:
             self.fields_version += 1
         return changed
 
+    def mover_margins(self, t: float) -> np.ndarray | None:
+        """The k_sigma inflation of each moving term at each predicted step, in units of
+        h: mu[j, i] = min(k_sigma sigma_j(t + i dt) / d_clip, 0.9), with sigma_j the
+        largest standard deviation of track j's predicted position (0 for movers whose
+        velocity is given). A term's h becomes (h - mu) / (1 - mu): its zero level moves
+        out by k_sigma sigma and h = 1 stays 1. None when nothing is inflated."""
+        p = self.params
+        if p.k_sigma <= 0 or not any(e is not None for e in self._estimates):
+            return None
+        ahead = t + p.dt * np.arange(p.horizon + 1)  # the predicted steps' real times
+        mu = np.zeros((len(self._estimates), p.horizon + 1))
+        for j, est in enumerate(self._estimates):
+            if est is not None:
+                mu[j] = np.minimum(p.k_sigma * est.position_sigma(ahead - est.t)
+                                   / self.barrier.d_clip, 0.9)
+        return mu
+
     def t_c(self, x, y) -> np.ndarray:
         return bilinear(self.arrival.T, self.grid, x, y)
 
@@ -248,13 +265,11 @@ class MPCPlanner:
         H = look(self.barrier.h)
         if self.barrier.movers:
             times = obs.t + p.prediction_time_factor * p.dt * np.arange(p.horizon + 1)
-            ahead = obs.t + p.dt * np.arange(p.horizon + 1)  # the predicted steps' real times
-            for m, est in zip(self.barrier.movers, self._estimates, strict=True):
+            mu = self.mover_margins(obs.t)
+            for j, m in enumerate(self.barrier.movers):
                 Hm = m.evaluate(X, Y, times[None, :])
-                if est is not None and p.k_sigma > 0:  # inflate by the position uncertainty
-                    mu = np.minimum(p.k_sigma * est.position_sigma(ahead - est.t)
-                                    / self.barrier.d_clip, 0.9)
-                    Hm = (Hm - mu) / (1.0 - mu)  # zero level moved out by k sigma, h = 1 kept
+                if mu is not None:  # inflate by the position uncertainty (k_sigma)
+                    Hm = (Hm - mu[j]) / (1.0 - mu[j])
                 H = np.minimum(H, Hm)
         tc = look(self.arrival.T)[:, 1:]
         tc0 = float(self.t_c(obs.x, obs.y))
