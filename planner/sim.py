@@ -225,7 +225,7 @@ class Simulation:
             return None
         return MoverTracker({m.index: m for m in self.world.cspace_movers})
 
-    def _tracks(self) -> list:
+    def tracked_movers(self) -> list:
         """The moving obstacles as the planner knows them: given, or estimated."""
         if self.mover_tracker is None:
             return list(self.sonar.tracked)
@@ -282,7 +282,7 @@ class Simulation:
             truth = {m.index: m.velocity for m in self.world.movers}
             self.velocity_errors += self.mover_tracker.velocity_errors(truth)
         obs = Observation(self.t, s.x, s.y, s.psi, s.u, s.r, self.sonar.known,
-                          self._tracks(), *self.command,
+                          self.tracked_movers(), *self.command,
                           current=current_at(self.current, s.x, s.y))
         t0 = time.perf_counter()
         dec = self.planner.step(obs)
@@ -376,7 +376,7 @@ class Simulation:
         if refresh:
             s = self.state
             pl.update_fields(Observation(self.t, s.x, s.y, s.psi, s.u, s.r, self.sonar.known,
-                                         self._tracks()))
+                                         self.tracked_movers()))
         g = self.world.grid
         X, Y = g.mesh()
         h = pl.barrier.evaluate(X, Y, t) if pl.barrier.movers else pl.barrier.h

@@ -54,6 +54,7 @@ class Sonar:
         self._mover_rng = np.random.default_rng([self.seed, 12, 2])
         self._map_rng = np.random.default_rng([self.seed, 12, 1])
         self.evidence = None
+        self.last_echoes = np.zeros((0, 2))  # world (x, y) of the last noisy scan's echoes
         if self.noise is not None and self.mode == "local":
             self.evidence = EvidenceMap(self.raster.occ.shape)
         occ = self.raster.occ
@@ -135,6 +136,8 @@ class Sonar:
         free = idx[~true]
         false = free[rng.random(free.size) < n.false_rate]
         hits = np.concatenate([hy[ok] * nx + hx[ok], false])
+        self.last_echoes = np.column_stack([g.x0 + g.res * (hits % nx),
+                                            g.y0 + g.res * (hits // nx)])
         occ = self.evidence.update(idx, hits)
         if np.array_equal(occ, self.known.occ):
             return False

@@ -80,6 +80,8 @@ def test_a_wall_stays_known_despite_misses_and_range_noise():
         sonar.scan(15.0, 15.0, float(k))
         fractions.append(sonar.known.occ[near].mean())
     assert min(fractions[10:]) > 0.95, fractions
+    ex, ey = sonar.last_echoes.T  # the last scan's echoes, for the live view
+    assert len(ex) > 0.9 * near.sum() and (np.hypot(ex - 15.0, ey - 15.0) <= 31.0).all()
     assert (sonar.known.occ & ~wall).sum() <= 2  # off-wall echoes do not pile up
 
 

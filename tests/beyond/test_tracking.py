@@ -64,11 +64,11 @@ def test_position_uncertainty_grows_over_the_horizon_and_inflates_the_barrier():
     sim = Simulation(sc)
     for _ in range(5):
         sim.step()
-    (track,) = sim._tracks()
+    (track,) = sim.tracked_movers()
     sig = track.estimate.position_sigma(np.array([0.0, 1.0, 2.0]))
     assert 0 < sig[0] < sig[1] < sig[2]
     s = sim.state
-    obs = Observation(sim.t, s.x, s.y, s.psi, s.u, s.r, sim.sonar.known, sim._tracks())
+    obs = Observation(sim.t, s.x, s.y, s.psi, s.u, s.r, sim.sonar.known, sim.tracked_movers())
     u, r = np.array([0.0]), np.array([0.0])
     h = {}
     for k in (0.0, 2.0):
@@ -76,7 +76,7 @@ def test_position_uncertainty_grows_over_the_horizon_and_inflates_the_barrier():
         planner.update_fields(obs)
         h[k] = planner.evaluate(obs, u, r).h0
     assert 0 < h[2.0] < h[0.0] < 1  # near the track the margin lowers h
-    far = Observation(sim.t, 10.0, 50.0, 0.0, 0.0, 0.0, sim.sonar.known, sim._tracks())
+    far = Observation(sim.t, 10.0, 50.0, 0.0, 0.0, 0.0, sim.sonar.known, sim.tracked_movers())
     planner.update_fields(far)
     assert planner.evaluate(far, u, r).h0 == 1.0  # beyond the band h stays 1
 
@@ -85,11 +85,11 @@ def test_velocities_are_not_given_to_the_planner():
     sim = Simulation(crossing(0, {"range_sigma": 0.2}, start={"x": 45.0, "y": 30.0,
                                                              "heading": 0.0}))
     sim.step()
-    (track,) = sim._tracks()
+    (track,) = sim.tracked_movers()
     assert track.velocity == (0.0, 0.0)  # one detection: no velocity yet
     for _ in range(30):
         sim.step()
-    (track,) = sim._tracks()
+    (track,) = sim.tracked_movers()
     assert track.velocity != VELOCITY
     assert np.hypot(track.velocity[0] - VELOCITY[0], track.velocity[1] - VELOCITY[1]) < 0.2
 
