@@ -201,6 +201,14 @@ class VortexCurrent(_Model):
                                description="m^2/s, positive counter-clockwise.")
     core_radius: Length
 
+    @model_validator(mode="after")
+    def _peak_speed(self) -> VortexCurrent:
+        peak = abs(self.circulation) / (2 * math.pi * self.core_radius)  # at the core's edge
+        if peak > 100:
+            raise ValueError(f"core_radius: the vortex peaks at {peak:.3g} m/s at its core's "
+                             "edge, more than 100 m/s; widen the core or lower circulation")
+        return self
+
 
 class GridCurrent(_Model):
     """Samples u, v on a regular grid; rows[0] is the TOP row (as for `raster`)."""
