@@ -19,6 +19,7 @@ class Simulation(Protocol):
     path_length: float
     t: float
     planner_name: str
+    velocity_errors: Sequence[float]  # tracked movers' velocity errors, m/s
 
 
 @dataclass
@@ -39,6 +40,7 @@ class Metrics:
     wall_time_s: float | None
     realtime_factor: float | None
     field_update_ms: dict[str, float]  # median, p95, max over the steps that rebuilt fields
+    mover_velocity_error: dict[str, float] | None = None  # m/s, tracked movers after 5 s
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -83,4 +85,13 @@ def summarise(sim: Simulation, wall_s: float | None = None) -> Metrics:
         realtime_factor=None if not wall_s else round(sim.t / wall_s, 2),
         field_update_ms=step_time_summary(
             [r.decision.field_ms for r in recs if r.decision.field_updated]),
+        mover_velocity_error=_error_summary(sim.velocity_errors),
     )
+
+
+def _error_summary(errors: list[float]) -> dict[str, float] | None:
+    """Median and max of the tracks' velocity errors (None without tracking)."""
+    if not errors:
+        return None
+    a = np.asarray(errors)
+    return {"median": round(float(np.median(a)), 4), "max": round(float(a.max()), 4)}

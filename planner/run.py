@@ -30,7 +30,14 @@ from typing import TYPE_CHECKING, Any
 
 from planner.bounds import MAX_RUNS, MAX_WORKERS, WALL_LIMIT_S, default_workers  # noqa: F401
 from planner.planners.base import HasStats, ParamError, param_names, parse_params, planner_class
-from planner.scenario import Scenario, dumps_scenario, loads_scenario, parse_scenario
+from planner.scenario import (
+    Scenario,
+    ScenarioError,
+    dumps_scenario,
+    loads_scenario,
+    parse_scenario,
+)
+from planner.scenario_path import apply_scenario_path, is_scenario_path
 
 if TYPE_CHECKING:  # a type only; planner.sim imports nothing from here
     from planner.sim import Simulation, StepRecord
@@ -132,6 +139,11 @@ def sweep(worlds: Sequence[Scenario], planners: Sequence[str] | None,
     before anything runs. A run's labels are its swept values."""
     if not worlds:
         raise SweepError([("scenario", "no world to run")])
+    # keys with a dot are scenario paths ('environment.current.velocity'): each value
+    # is a variant of every world (apply_scenario_path), labelled with the value
+    variants = _scenario_variants(worlds, {k: v for k, v in grid.items()
+                                           if is_scenario_path(k)})
+    grid = {k: v for k, v in grid.items() if not is_scenario_path(k)}
     planners = list(planners or [worlds[0].planner.name])
     errors: list[tuple[str, str]] = []
     axes: dict[str, list[str]] = {}
@@ -147,10 +159,11 @@ def sweep(worlds: Sequence[Scenario], planners: Sequence[str] | None,
                    for key in grid if not any(key in keys for keys in axes.values())]
     if errors:
         raise SweepError(errors)
-    n = sum(math.prod(len(grid[k]) for k in keys) for keys in axes.values()) * len(worlds)
+    n = sum(math.prod(len(grid[k]) for k in keys) for keys in axes.values()) * len(variants)
     if n > max_runs:
         raise SweepError([("sweep", f"{n} runs, more than the cap of {max_runs}")], runs=n)
-    texts = [dumps_scenario(w) for w in worlds]
+    worlds = [w for _, w in variants]
+    texts = [(labels, dumps_scenario(w)) for labels, w in variants]
     tasks = []
     for name in planners:
         keys = axes[name]
@@ -165,11 +178,40 @@ def sweep(worlds: Sequence[Scenario], planners: Sequence[str] | None,
                     errors.append(_param_field(str(exc), grid, name))
                     break
             else:
-                tasks += [RunTask(t, name, params, dict(params), keep_trajectory,
-                                  wall_limit_s) for t in texts]
+                tasks += [RunTask(t, name, params, {**labels, **params}, keep_trajectory,
+                                  wall_limit_s) for labels, t in texts]
     if errors:
         raise SweepError(list(dict.fromkeys(errors)))
     return tasks
+
+
+def _scenario_variants(worlds: Sequence[Scenario], paths: Mapping[str, Sequence[Any]]
+                       ) -> list[tuple[dict[str, Any], Scenario]]:
+    """Each world under each combination of scenario-path values, validated; labels are
+    the path values. Raises SweepError naming `sweep.<path>` for a value it refuses."""
+    if not paths:
+        return [({}, w) for w in worlds]
+    keys = list(paths)
+    n = math.prod(len(paths[k]) for k in keys) * len(worlds)
+    if n > MAX_RUNS:
+        raise SweepError([("sweep", f"{n} worlds, more than the cap of {MAX_RUNS}")], runs=n)
+    out, errors = [], []
+    for combo in itertools.product(*(paths[k] for k in keys)):
+        labels = dict(zip(keys, combo, strict=True))
+        for w in worlds:
+            data = w.model_dump(mode="json")
+            try:
+                for k, v in labels.items():
+                    data = apply_scenario_path(data, k, v)
+                out.append((labels, parse_scenario(data)))
+            except ScenarioError as exc:
+                errors += [(f"sweep.{k}", f"{v!r}: {'; '.join(exc.errors)}")
+                           for k, v in labels.items()][:1]
+            except ValueError as exc:
+                errors.append((f"sweep.{str(exc).partition(':')[0]}", str(exc)))
+    if errors:
+        raise SweepError(list(dict.fromkeys(errors)))
+    return out
 
 
 def _param_field(msg: str, grid: Mapping[str, Any], planner: str) -> tuple[str, str]:

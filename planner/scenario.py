@@ -16,8 +16,6 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 from pydantic import (
-    BaseModel,
-    ConfigDict,
     Field,
     ValidationError,
     field_validator,
@@ -25,6 +23,24 @@ from pydantic import (
 )
 
 from planner.jsonvalue import json_value_errors, path_join
+from planner.scenario_base import (  # noqa: F401  (re-exported: the contract's names)
+    MAX_COORD,
+    MAX_SUBSTEPS,
+    Coord,
+    Length,
+    Point,
+    ScenarioError,
+    _Model,
+)
+from planner.scenario_extras import (  # noqa: F401  (re-exported: the contract's names)
+    Environment,
+    GridCurrent,
+    ModelError,
+    SonarNoise,
+    UniformCurrent,
+    VehicleSpec,
+    VortexCurrent,
+)
 
 PLANNER_NAMES = ("mpc-fmcbf", "mpc-apfcbf", "mpc-dc", "astar", "fmm", "qlearning")  # built in;
 # a file may name any registered planner (planner.planners.base.available())
@@ -34,27 +50,6 @@ RASTER_CHARS = frozenset("#@.")
 # Bounds that keep every run finite; the REST API applies tighter ones of its own.
 MAX_GRID_CELLS = 4_000_000
 MAX_MAX_TIME = 36_000.0
-
-
-class ScenarioError(ValueError):
-    """A scenario that breaks the contract; `errors` are 'field.path: problem' strings."""
-
-    def __init__(self, errors: list[str]):
-        self.errors = errors
-        super().__init__("; ".join(errors))
-
-
-class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
-
-
-# Numbers are strict (pydantic strict mode on the field): "20" and true are refused where
-# a number is expected, never coerced to 20.0 or 1.0 m. JSON arrays still give tuples.
-MAX_COORD = 1e6  # metres: keeps every geometry operation finite
-Coord = Annotated[float, Field(ge=-MAX_COORD, le=MAX_COORD, strict=True)]
-Length = Annotated[float, Field(gt=0, le=MAX_COORD, strict=True)]
-Point = Annotated[tuple[Coord, Coord], Field(strict=False)]
-MAX_SUBSTEPS = 10_000_000
 
 
 class MapSpec(_Model):
@@ -176,6 +171,11 @@ class Sensing(_Model):
         description="Seconds between sonar scans (extension): the known map changes at most "
         "this often, which bounds field recomputation.",
     )
+    noise: SonarNoise | None = Field(
+        None, description="Sonar noise (extension); absent: perfect detections.")
+    track_movers: bool = Field(
+        False, description="True: moving obstacles' velocities are estimated from "
+        "detections (a Kalman filter per track), not given (extension).")
 
 
 def _registered_names(schema: dict[str, Any]) -> None:
@@ -199,16 +199,6 @@ class PlannerSpec(_Model):
         except ParamError as exc:
             raise ValueError(str(exc).removeprefix("planner.name: ")) from None
         return name
-
-
-class ModelError(_Model):
-    """Factors on the plant's Table 2 terms; the planner and the tracker keep the nominal
-    model (scenario-format.md, optional additions)."""
-
-    mass: float = Field(1.0, gt=0, le=100, strict=True,
-                        description="Factor on the inertia terms.")
-    damping: float = Field(1.0, gt=0, le=100, strict=True,
-                           description="Factor on the damping terms.")
 
 
 class Simulation(_Model):
@@ -243,6 +233,8 @@ class Scenario(_Model):
     sensing: Sensing = Field(default_factory=Sensing)
     planner: PlannerSpec = Field(default_factory=PlannerSpec)
     simulation: Simulation = Field(default_factory=Simulation)
+    environment: Environment = Field(default_factory=Environment)
+    vehicle: VehicleSpec = Field(default_factory=VehicleSpec)
     metadata: dict[str, Any] = Field(
         default_factory=dict, description="Free-form data for tools (extension)."
     )
@@ -274,6 +266,17 @@ class Scenario(_Model):
                         hit = m.index
             if hit is not None:
                 raise ValueError(f"{label}: lies inside obstacles[{hit}]")
+        hull = self.vehicle.radius
+        if hull > 0:
+            st = self.start
+            for g, i in zip(static.parts, static.indices, strict=True):
+                if g.distance(_point(st.x, st.y)) < hull:
+                    raise ValueError(f"start: the hull (vehicle.radius {hull} m) overlaps "
+                                     f"obstacles[{i}]")
+            for m in moving_obstacles(self):
+                if m.signed_distance(st.x, st.y, 0.0) < hull:
+                    raise ValueError(f"start: the hull (vehicle.radius {hull} m) overlaps "
+                                     f"obstacles[{m.index}]")
         from planner.planners.base import ParamError, parse_params, planner_class
 
         try:
@@ -304,6 +307,12 @@ def _model_names() -> frozenset[str]:
                                           PlannerSpec, Simulation))
 
 
+def _point(x: float, y: float):
+    from shapely.geometry import Point as ShapelyPoint
+
+    return ShapelyPoint(x, y)
+
+
 def _format_loc(loc: tuple[Any, ...]) -> str:
     out = ""
     for part in loc:
@@ -313,6 +322,8 @@ def _format_loc(loc: tuple[Any, ...]) -> str:
         text = str(part)
         if text in _TAGS or text in _model_names() or "[" in text:
             continue  # a union member or validator tag ('Scenario', 'function-after[...]')
+        if out.endswith("current") and text in ("uniform", "vortex", "grid"):
+            continue  # the tag of environment.current's kind, not a field
         out = path_join(out, text)
     return out or "(root)"
 

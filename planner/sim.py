@@ -8,6 +8,7 @@ collision, or at `simulation.max_time`.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Callable, Iterator
@@ -16,12 +17,21 @@ from typing import Any
 
 import numpy as np
 
-from planner.geometry import StaticGeometry, moving_obstacles, static_union
+from planner.currents import at as current_at
+from planner.currents import make_current
+from planner.geometry import (
+    StaticGeometry,
+    grow_moving,
+    grow_static,
+    moving_obstacles,
+    static_union,
+)
 from planner.grid import Grid, Raster, rasterise
 from planner.metrics import Metrics, summarise
 from planner.planners.base import Decision, HasFields, Observation, WorldSpec, make_planner
 from planner.scenario import Scenario
 from planner.sonar import Sonar
+from planner.tracking import MoverTracker
 from planner.vehicle import Dynamics, VehicleState, VelocityTracker, integrate
 
 
@@ -65,24 +75,46 @@ def _num(v: float) -> float | None:
 
 @dataclass
 class World:
-    """A scenario prepared for simulation: grid, raster, exact geometry, movers."""
+    """A scenario prepared for simulation: grid, raster, exact geometry, movers.
+
+    `geometry`, `raster` and `movers` are the true obstacles; `cspace` and
+    `cspace_movers` are them grown by the hull radius (`vehicle.radius`, the
+    configuration space), which is what the sonar reports and the planner's fields are
+    built on. With the paper's point vehicle (radius 0) they are the same objects."""
 
     scenario: Scenario
     grid: Grid
     geometry: StaticGeometry
     raster: Raster
     movers: list
+    hull: float = 0.0
+    cspace: Raster | None = None
+    cspace_movers: list | None = None
+
+    def __post_init__(self) -> None:
+        if self.cspace is None:
+            self.cspace = self.raster
+        if self.cspace_movers is None:
+            self.cspace_movers = self.movers
 
     @classmethod
     def build(cls, scenario: Scenario) -> World:
         m = scenario.map
         grid = Grid.for_map(m.width, m.height, m.resolution)
         geometry = static_union(scenario)
-        return cls(scenario, grid, geometry, rasterise(geometry, grid), moving_obstacles(scenario))
+        raster = rasterise(geometry, grid)
+        movers = moving_obstacles(scenario)
+        hull = scenario.vehicle.radius
+        if hull <= 0:
+            return cls(scenario, grid, geometry, raster, movers)
+        cspace = rasterise(grow_static(geometry, hull), grid)
+        return cls(scenario, grid, geometry, raster, movers, hull, cspace,
+                   [grow_moving(mv, hull) for mv in movers])
 
     def clearance(self, xy: np.ndarray, t: np.ndarray) -> tuple[float, bool]:
-        """Exact distance from a short polyline (n, 2) at times t to every obstacle, and
-        whether any of its points lies strictly inside one (a collision)."""
+        """Exact distance from the hull along a short polyline (n, 2) of its centre at
+        times t to every obstacle, and whether the hull ever overlaps one (a collision:
+        for the point vehicle, a point strictly inside)."""
         g = self.geometry
         best = math.inf
         hit = False
@@ -93,6 +125,8 @@ class World:
             sd = m.signed_distance(xy[:, 0], xy[:, 1], t)
             hit = hit or bool((sd < 0).any())
             best = min(best, float(sd.min()))
+        best -= self.hull
+        hit = hit or best < 0
         return (0.0 if hit else max(best, 0.0)), hit
 
 
@@ -151,7 +185,10 @@ class Simulation:
         self.planner = self._make_planner()
         self._field_planner = None  # fields shown for planners that have none
         self.sim_dt = scenario.simulation.dt
+        self.current = make_current(scenario.environment.current)
         self.sonar = self._make_sonar()
+        self.mover_tracker = self._make_mover_tracker()
+        self.velocity_errors: list[float] = []  # |v estimate - v true| of tracks, m/s
         me = scenario.simulation.model_error  # the plant differs; the tracker keeps nominal
         self.dyn = Dynamics().with_model_error(me.mass, me.damping)
         self.tracker = VelocityTracker(Dynamics())
@@ -180,8 +217,19 @@ class Simulation:
 
     def _make_sonar(self) -> Sonar:
         sens = self.scenario.sensing
-        return Sonar(self.world.raster, self.world.movers, sens.mode, sens.sonar_range,
-                     sens.sonar_period)
+        return Sonar(self.world.cspace, self.world.cspace_movers, sens.mode, sens.sonar_range,
+                     sens.sonar_period, sens.noise, self.scenario.simulation.seed)
+
+    def _make_mover_tracker(self) -> MoverTracker | None:
+        if not self.scenario.sensing.track_movers:
+            return None
+        return MoverTracker({m.index: m for m in self.world.cspace_movers})
+
+    def tracked_movers(self) -> list:
+        """The moving obstacles as the planner knows them: given, or estimated."""
+        if self.mover_tracker is None:
+            return list(self.sonar.tracked)
+        return self.mover_tracker.tracks()
 
     def set_params(self, params: dict[str, Any], planner: str | None = None) -> None:
         """New planner parameters (or planner) from the next step on; the vehicle keeps
@@ -201,11 +249,13 @@ class Simulation:
         known = self.sonar.known.occ
         self.scenario = scenario
         self.world = World.build(scenario)
+        self.current = make_current(scenario.environment.current)
         self.planner = self._make_planner()
         self._field_planner = None
         self.sonar = self._make_sonar()
-        if known.shape == self.world.raster.occ.shape and scenario.sensing.mode == "local":
-            self.sonar.reveal(known & self.world.raster.occ)
+        self.mover_tracker = self._make_mover_tracker()
+        if known.shape == self.world.cspace.occ.shape and scenario.sensing.mode == "local":
+            self.sonar.reveal(known & self.world.cspace.occ)
         self.sonar.scan(self.state.x, self.state.y, self.t, force=True)
 
     def stop(self, status: str) -> None:
@@ -227,8 +277,13 @@ class Simulation:
             raise RuntimeError("the run has ended")
         s = self.state
         self.sonar.scan(s.x, s.y, self.t)
+        if self.mover_tracker is not None:
+            self.mover_tracker.update(self.t, self.sonar.detect_movers(s.x, s.y, self.t))
+            truth = {m.index: m.velocity for m in self.world.movers}
+            self.velocity_errors += self.mover_tracker.velocity_errors(truth)
         obs = Observation(self.t, s.x, s.y, s.psi, s.u, s.r, self.sonar.known,
-                          list(self.sonar.tracked), *self.command)
+                          self.tracked_movers(), *self.command,
+                          current=current_at(self.current, s.x, s.y))
         t0 = time.perf_counter()
         dec = self.planner.step(obs)
         planner_ms = (time.perf_counter() - t0) * 1e3
@@ -242,6 +297,10 @@ class Simulation:
         for _ in range(self.n_sub if dec.path is None else 0):
             fx, tz = self.tracker(dec.u, dec.r, s.u, s.r, self.sim_dt)
             nxt = integrate(s, fx, tz, self.dyn, self.sim_dt)
+            if self.current is not None:  # (u, r) are relative to the water: drift with it
+                cx, cy = current_at(self.current, s.x, s.y)
+                nxt = dataclasses.replace(nxt, x=nxt.x + cx * self.sim_dt,
+                                          y=nxt.y + cy * self.sim_dt)
             self.path_length += math.hypot(nxt.x - s.x, nxt.y - s.y)
             s = nxt
             self.t += self.sim_dt
@@ -317,7 +376,7 @@ class Simulation:
         if refresh:
             s = self.state
             pl.update_fields(Observation(self.t, s.x, s.y, s.psi, s.u, s.r, self.sonar.known,
-                                         list(self.sonar.tracked)))
+                                         self.tracked_movers()))
         g = self.world.grid
         X, Y = g.mesh()
         h = pl.barrier.evaluate(X, Y, t) if pl.barrier.movers else pl.barrier.h

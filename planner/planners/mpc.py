@@ -111,6 +111,13 @@ class MPCParams:
     """Candidate evaluation of the sampled search: the compiled kernel (planner/planners/
     _kernel.py, the default when numba is installed) or the numpy reference; both choose
     the same (u, r) at every step."""
+    current_aware: bool = True
+    """Add the water current at the vehicle (`Observation.current`) to every predicted
+    step's velocity (extension); False: the naive planner that ignores the current."""
+    k_sigma: float = 2.0
+    """Barrier inflation for estimated moving obstacles (`sensing.track_movers`), in
+    standard deviations of their predicted position (extension); 0 = off. Has no effect
+    on obstacles whose velocity is given."""
 
     def __post_init__(self) -> None:
         check_range("gamma", self.gamma, 0.0, 1.0, lo_open=True)
@@ -126,7 +133,7 @@ class MPCParams:
         check_range("du_min", self.du_min, None, 0.0)
         check_range("du_max", self.du_max, 0.0, None, lo_open=True)
         check_range("dr_max", self.dr_max, 0.0, None, lo_open=True)
-        for k in ("Q", "Qp", "R", "heading_weight", "k_v"):
+        for k in ("Q", "Qp", "R", "heading_weight", "k_v", "k_sigma"):
             check_range(k, getattr(self, k), 0.0)
         check_range("samples", self.samples, 3, 101)
         check_range("max_iter", self.max_iter, 1, 1000)
@@ -194,7 +201,8 @@ class MPCPlanner:
         self.grid = world.grid
         self._phi_goal, _ = goal_phi(self.grid, world.goal)
         self._version: int | None = None
-        self._tracks: tuple[int, ...] = ()
+        self._tracks: tuple[tuple[int, int], ...] = ()
+        self._estimates: list = []  # per moving term: its tracking.Estimate, or None
         self._mover_cache: dict = {}
         self.arrival: ArrivalTime | None = None
         self.barrier: BarrierField | None = None
@@ -237,14 +245,34 @@ class MPCPlanner:
             self._version = obs.known.version
             self._tracks = ()  # d_clip may have changed: rebuild the moving terms
             changed = True
-        ids = tuple(m.index for m in obs.tracks)
+        ids = tuple((m.index, m.estimate.version if m.estimate else 0) for m in obs.tracks)
         if ids != self._tracks:
+            if any(m.estimate for m in obs.tracks):
+                self._mover_cache.clear()  # an estimate moved: its cached march is stale
             self.barrier.movers = self.build_moving_terms(obs.tracks, self.barrier.d_clip)
+            self._estimates = [m.estimate for m in obs.tracks]
             self._tracks = ids
             changed = True
         if changed:
             self.fields_version += 1
         return changed
+
+    def mover_margins(self, t: float) -> np.ndarray | None:
+        """The k_sigma inflation of each moving term at each predicted step, in units of
+        h: mu[j, i] = min(k_sigma sigma_j(t + i dt) / d_clip, 0.9), with sigma_j the
+        largest standard deviation of track j's predicted position (0 for movers whose
+        velocity is given). A term's h becomes (h - mu) / (1 - mu): its zero level moves
+        out by k_sigma sigma and h = 1 stays 1. None when nothing is inflated."""
+        p = self.params
+        if p.k_sigma <= 0 or not any(e is not None for e in self._estimates):
+            return None
+        ahead = t + p.dt * np.arange(p.horizon + 1)  # the predicted steps' real times
+        mu = np.zeros((len(self._estimates), p.horizon + 1))
+        for j, est in enumerate(self._estimates):
+            if est is not None:
+                mu[j] = np.minimum(p.k_sigma * est.position_sigma(ahead - est.t)
+                                   / self.barrier.d_clip, 0.9)
+        return mu
 
     def t_c(self, x, y) -> np.ndarray:
         return bilinear(self.arrival.T, self.grid, x, y)
@@ -263,9 +291,14 @@ class MPCPlanner:
     def evaluate(self, obs: Observation, u: np.ndarray, r: np.ndarray) -> Evaluation:
         """Roll every candidate out over the horizon and score cost and constraints
         (the compiled kernel or the numpy reference, `MPCParams.kernel`)."""
-        if self.params.kernel == "numba":
+        if self._compiled(obs):
             return self.evaluate_compiled(obs, u, r)
         return self.evaluate_numpy(obs, u, r)
+
+    def _compiled(self, obs: Observation) -> bool:
+        """Whether the compiled kernel evaluates this step: asked for, and no k_sigma
+        inflation of estimated movers (which only the numpy reference applies)."""
+        return self.params.kernel == "numba" and self.mover_margins(obs.t) is None
 
     def mover_time_scale(self) -> float:
         """Multiplier of the predicted steps' time offsets in the movers' look-ups
@@ -283,6 +316,7 @@ class MPCPlanner:
             obs.x, obs.y, obs.psi, dt=p.dt, horizon=p.horizon, grid=self.grid, t0=obs.t,
             mover_time_scale=self.mover_time_scale(), Q=p.Q, Qp=p.Qp, R=p.R,
             gamma=p.gamma, heading_weight=p.heading_weight,
+            current=obs.current if p.current_aware else (0.0, 0.0),
         )
         return _kernel, cfg, self._packed[1]
 
@@ -299,12 +333,19 @@ class MPCPlanner:
         """The reference evaluation in numpy (what the compiled kernel must equal)."""
         p = self.params
         X, Y, PSI = rollout(obs.x, obs.y, obs.psi, u, r, p.dt, p.horizon)
+        if p.current_aware and obs.current != (0.0, 0.0):  # drift with the water
+            drift = p.dt * np.arange(p.horizon + 1)
+            X, Y = X + obs.current[0] * drift, Y + obs.current[1] * drift
         look = Lookup(self.grid, X, Y)
         H = look(self.barrier.h)
         if self.barrier.movers:
             times = obs.t + p.prediction_time_factor * p.dt * np.arange(p.horizon + 1)
-            for m in self.barrier.movers:
-                H = np.minimum(H, m.evaluate(X, Y, times[None, :]))
+            mu = self.mover_margins(obs.t)
+            for j, m in enumerate(self.barrier.movers):
+                Hm = m.evaluate(X, Y, times[None, :])
+                if mu is not None:  # inflate by the position uncertainty (k_sigma)
+                    Hm = (Hm - mu[j]) / (1.0 - mu[j])
+                H = np.minimum(H, Hm)
         tc = look(self.arrival.T)[:, 1:]
         tc0 = float(self.t_c(obs.x, obs.y))
         cost = p.Q * tc[:, :-1].sum(axis=1) + p.Qp * tc[:, -1] + p.R * r**2
@@ -337,7 +378,7 @@ class MPCPlanner:
     def sampled(self, obs: Observation, box) -> tuple[Evaluation, int, str | None, int]:
         """Exhaustive search of the box, then a finer search around the best (the whole
         search in the compiled kernel, or the numpy reference, `MPCParams.kernel`)."""
-        if self.params.kernel == "numpy":
+        if not self._compiled(obs):
             return self.sampled_numpy(obs, box)
         kernel, cfg, movers = self._kernel_inputs(obs)
         u, r, X, Y, psi_end, cost, cbf, nr, h0, tc0, k, fb, iters = kernel.sampled(
