@@ -2,7 +2,7 @@
 
 Every face runs a task through `run_to_end`: `auv-sandbox run`, `compare` and `sweep`,
 the REST job worker (`server/worker.py`, on the local pool or on Dask) and the reproduction
-study. So a run gives the same row everywhere (docs/scenario-format.md, "Result rows"):
+study. So a run gives the same row everywhere (docs/results.md):
 
     {**labels, "scenario", "seed", "planner", "params", **Metrics.to_dict(),
      "planner_stats"?, "trajectory"?}
