@@ -22,7 +22,7 @@ BAD = [
     ({"environment": {"current": {"kind": "vortex", "center": [5, 5], "circulation": 3.0,
                                   "core_radius": 0.0}}}, "environment.current.core_radius"),
     ({"environment": {"current": {"kind": "vortex", "center": [5, 5], "circulation": 1e4,
-                                  "core_radius": 1e-3}}}, "environment.current"),
+                                  "core_radius": 1e-3}}}, "environment.current.core_radius"),
     ({"vehicle": {"radius": -0.5}}, "vehicle.radius"),
 ]
 
