@@ -1,51 +1,49 @@
-"""One world and its runs: the object both the live view and the REST side drive.
+"""One live session: a world, a player and the runs on it, under one lock.
 
-A `Session` holds the world being edited (a validated `Scenario`, with an undo stack) and
-the runs on it: the main planner's run and, in compare mode, one run per further planner,
-all advanced together by one background thread per session, paced by a speed factor
-(simulated seconds per wall second; `math.inf` runs as fast as it goes). Edits and
-parameter changes are applied between two planner steps, so they take effect at the next
-step. Every public method is thread-safe (one lock per session).
+A `Session` holds the world being edited (a validated `Scenario`; edits are the pure
+functions of `server.world_edit`, with an undo `History`), a `Player` (playing, speed,
+pacing) and the runs: the main planner's and, in compare mode, one per further planner,
+advanced together by one background thread per session. Edits and parameter changes
+are applied between two planner steps, so they take effect at the next step. Every
+public method is thread-safe; the view reads the live state only through `frame()`, one
+frozen `Frame`. The REST side runs the same world through the job service
+(`job_request()` is the body of `POST /api/jobs`).
 
-`SessionManager` owns the sessions: it bounds how many exist, closes idle ones, and caps
-the cost of a world (grid size, compare runs). Nothing here imports viser or FastAPI.
+`SessionManager` owns the sessions: it bounds how many exist and closes idle ones.
+Nothing here imports viser or FastAPI.
 """
 
 from __future__ import annotations
 
-import math
 import secrets
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from planner.planners.base import Observation, ParamError, available
+from planner.planners.base import ParamError, available
 from planner.scenario import (
     Scenario,
     ScenarioError,
     dumps_scenario,
-    load_scenario,
     loads_scenario,
-    parse_scenario,
 )
-from planner.sim import FieldSnapshot, Simulation, StepRecord
+from planner.sim import Simulation
+from server import world_edit as we
+from server.frame import Frame
+from server.live_run import Run, candidates, readouts
+from server.player import Player
 
-MAX_UNDO = 50
-MAX_HISTORY = 4000  # points kept per run for the live plot; older ones are thinned
+MAX_SEEK_STEPS = 600  # planner steps one "next barrier break" search may take
 
 
 @dataclass(frozen=True)
-class SessionLimits:
-    """What one session may cost."""
+class SessionLimits(we.WorldLimits):
+    """What one session may cost (the world's limits plus the runs')."""
 
-    max_grid_nodes: int = 250_000
-    """Field grid nodes of a world (a 500 x 500 grid recomputes its fields in ~0.1 s)."""
-    max_obstacles: int = 500
-    """Obstacles in a world drawn or uploaded in the browser."""
     max_runs: int = 4
     """Runs at once: the main planner plus compare planners."""
     max_upload_bytes: int = 4 * 1024 * 1024
@@ -53,67 +51,16 @@ class SessionLimits:
     max_speed: float = 200.0
     """Fastest pacing in simulated seconds per wall second ("max" is clamped to this)."""
 
-
-@dataclass
-class Run:
-    """One planner's run on the session's world, with what the live plot needs."""
-
-    planner: str
-    sim: Simulation
-    last: StepRecord | None = None
-    hist_t: list[float] = field(default_factory=list)
-    hist_speed: list[float] = field(default_factory=list)
-    hist_h: list[float] = field(default_factory=list)
-    hist_clearance: list[float] = field(default_factory=list)
-    infeasible_steps: int = 0
-    error: str | None = None  # an exception raised by the planner stops this run
-
-    @property
-    def status(self) -> str:
-        return "error" if self.error else self.sim.status
-
-    def record(self, rec: StepRecord) -> None:
-        self.last = rec
-        if rec.decision.fallback is not None:
-            self.infeasible_steps += 1
-        h = rec.decision.h
-        self.hist_t.append(rec.t)
-        self.hist_speed.append(rec.u)
-        self.hist_h.append(float(h) if math.isfinite(h) else float("nan"))
-        self.hist_clearance.append(float(rec.clearance))
-        if len(self.hist_t) > MAX_HISTORY:
-            for lst in (self.hist_t, self.hist_speed, self.hist_h, self.hist_clearance):
-                del lst[1::2]
-
-
-def scenario_cost_errors(sc: Scenario, limits: SessionLimits) -> list[str]:
-    """Reasons a world is too costly for a live session (empty when it is fine)."""
-    ny, nx = sc.map.shape
-    errs = []
-    if ny * nx > limits.max_grid_nodes:
-        errs.append(
-            f"map: a {nx} x {ny} grid has more than {limits.max_grid_nodes} nodes; "
-            "use a coarser map.resolution for the live view"
-        )
-    if len(sc.obstacles) > limits.max_obstacles:
-        errs.append(f"obstacles: more than {limits.max_obstacles} obstacles")
-    return errs
-
-
-def blank_scenario(width: float = 100.0, height: float = 100.0,
-                   resolution: float = 0.5) -> Scenario:
-    """An empty world: start near the lower-left corner, goal near the upper-right."""
-    return parse_scenario({
-        "format": 1, "name": "new-world", "description": "",
-        "map": {"width": width, "height": height, "resolution": resolution},
-        "start": {"x": 0.05 * width, "y": 0.05 * height, "heading": math.atan2(height, width)},
-        "goal": {"x": 0.9 * width, "y": 0.9 * height, "tolerance": 1.0},
-        "obstacles": [],
-    })
+    @classmethod
+    def from_settings(cls, settings: Any) -> SessionLimits:
+        """The REST API's limits (`server.settings.Settings`, AUV_*) for live worlds."""
+        return cls(max_grid_nodes=settings.max_grid_cells,
+                   max_obstacles=settings.max_obstacles,
+                   max_upload_bytes=settings.max_request_bytes)
 
 
 class Session:
-    """One world + its runs, advanced by a background thread while playing."""
+    """One world + a player + its runs, advanced by a background thread while playing."""
 
     def __init__(self, scenario: Scenario, limits: SessionLimits | None = None,
                  session_id: str | None = None):
@@ -121,33 +68,36 @@ class Session:
         self.limits = limits or SessionLimits()
         self._lock = threading.RLock()
         self._wake = threading.Condition(self._lock)
-        errs = scenario_cost_errors(scenario, self.limits)
+        errs = we.cost_errors(scenario, self.limits)
         if errs:
             raise ScenarioError(errs)
         self.scenario = scenario
-        self._undo: list[Scenario] = []
+        self._history = we.History()
         self.planner = scenario.planner.name
         self.params: dict[str, Any] = dict(scenario.planner.params)
         self.compare: list[str] = []
         self.runs: list[Run] = []
-        self.playing = False
-        self.speed = 1.0
-        self.world_version = 0  # bumped on every change of the world (redraw obstacles)
-        self.run_version = 0  # bumped when the runs are rebuilt (reset, load, compare)
-        self.steps_taken = 0  # total planner steps over all runs (the view polls it)
-        self.message = ""  # the plain-words outcome of the main run ("Goal reached ...")
-        self.created = time.monotonic()
+        self.player = Player(self.limits.max_speed)
+        self.world_version = 0
+        self.run_version = 0
+        self.steps_taken = 0
+        self.message = ""
+        self.barrier_steps: list[int] = []  # main-run steps seen breaking the barrier
         self.last_active = time.monotonic()
         self.closed = False
-        self._pace: tuple[float, float] | None = None  # (wall, sim t) anchor while playing
-        self.last_step_wall = time.perf_counter()  # when the last planner step ended
+        self.last_step_wall = time.perf_counter()
         self._listeners: list[Callable[[str], None]] = []
         self._thread: threading.Thread | None = None
+        self._table: tuple[Any, tuple[dict[str, Any], ...]] = (None, ())
         self._rebuild_runs()
 
     # -- bookkeeping ----------------------------------------------------------------------
     def touch(self) -> None:
         self.last_active = time.monotonic()
+
+    @property
+    def playing(self) -> bool:
+        return self.player.playing
 
     def subscribe(self, fn: Callable[[str], None]) -> None:
         """`fn(event)` is called (from the run thread) on 'reached', 'collided', ... ."""
@@ -163,12 +113,11 @@ class Session:
     def close(self) -> None:
         with self._lock:
             self.closed = True
-            self.playing = False
+            self.player.pause()
             self._wake.notify_all()
         t = self._thread
         if t is not None and t is not threading.current_thread():
             t.join(timeout=2.0)
-        self.runs = []
 
     @property
     def main(self) -> Run:
@@ -176,28 +125,24 @@ class Session:
 
     # -- runs -----------------------------------------------------------------------------
     def _new_run(self, planner: str, primary: bool) -> Run:
-        sc = self.scenario
-        if primary:
-            sim = Simulation(sc, planner, self.params)
-        else:
-            try:  # a compare planner takes the shared parameters it knows
-                sim = Simulation(sc, planner, self.params)
-            except ParamError:
-                sim = Simulation(sc, planner, {})
-        return Run(planner, sim)
+        """The main run takes the session's parameters; a compare planner its defaults,
+        as `auv-sandbox run FILE --planner NAME` and a REST job of the saved file do."""
+        return Run(planner, Simulation(self.scenario, planner, self.params if primary
+                                       else {}))
 
     def _rebuild_runs(self) -> None:
         names = [self.planner] + [p for p in self.compare if p != self.planner]
         self.runs = [self._new_run(n, i == 0) for i, n in enumerate(names)]
         self.run_version += 1
         self.message = ""
-        self._pace = None
+        self.barrier_steps = []
+        self.player.rewind()
 
     def reset(self) -> None:
         """Back to the start of the current world, paused."""
         with self._lock:
             self.touch()
-            self.playing = False
+            self.player.pause()
             self._rebuild_runs()
 
     @property
@@ -211,7 +156,7 @@ class Session:
         with self._lock:
             self.touch()
             run = self.main
-            params = {k: v for k, v in self.params.items()}
+            params = dict(self.params)
             try:
                 run.sim.set_params(params, planner=name)
             except ParamError:
@@ -219,27 +164,16 @@ class Session:
                 run.sim.set_params({}, planner=name)
             run.planner = name
             self.planner, self.params = name, params
-            self._store_planner_spec()
+            self.scenario = we.set_planner(self.scenario, name, params)
 
     def set_params(self, params: dict[str, Any]) -> None:
-        """Planner parameters from the next step on; ParamError leaves everything as was."""
+        """The main planner's parameters from the next step on (compare runs keep their
+        defaults); ParamError leaves everything as it was."""
         with self._lock:
             self.touch()
             self.main.sim.set_params(params)  # raises before anything changes
             self.params = {**self.params, **params}
-            for run in self.runs[1:]:
-                try:
-                    run.sim.set_params(params)
-                except ParamError:
-                    pass  # that planner has no such parameter
-            self._store_planner_spec()
-
-    def _store_planner_spec(self) -> None:
-        spec = {"name": self.planner, "params": dict(self.params)}
-        try:
-            self.scenario = self.scenario.with_changes(planner=spec)
-        except ScenarioError:
-            pass  # a planner outside the file contract's list: keep the file as it was
+            self.scenario = we.set_planner(self.scenario, self.planner, self.params)
 
     def set_compare(self, planners: list[str]) -> None:
         """Further planners run on the same world; rebuilds every run (paused at t = 0)."""
@@ -252,59 +186,60 @@ class Session:
         with self._lock:
             self.touch()
             self.compare = extra
-            self.playing = False
+            self.player.pause()
             self._rebuild_runs()
 
     # -- the world ------------------------------------------------------------------------
     def _apply_world(self, scenario: Scenario, undoable: bool = True,
                      restart: bool = False) -> None:
-        errs = scenario_cost_errors(scenario, self.limits)
+        errs = we.cost_errors(scenario, self.limits)
         if errs:
             raise ScenarioError(errs)
         with self._lock:
             self.touch()
             if undoable:
-                self._undo.append(self.scenario)
-                del self._undo[:-MAX_UNDO]
+                self._history.push(self.scenario)
             self.scenario = scenario
             self.world_version += 1
             if restart or not self.started:
-                self.playing = self.playing and not restart
+                if restart:
+                    self.player.pause()
                 self._rebuild_runs()
                 return
             for i, run in enumerate(self.runs):
                 if run.sim.k == 0:
                     self.runs[i] = self._new_run(run.planner, i == 0)
-                elif not run.sim.done:
+                elif not run.over:
                     run.sim.set_scenario(scenario)  # from the next step, fields recomputed
+                    run.edited = True
 
-    def _edit(self, **changes: Any) -> Scenario:
-        """A validated copy of the world with top-level fields replaced, applied."""
-        sc = self.scenario.with_changes(**changes)  # ScenarioError names the field
-        self._apply_world(sc)
-        return sc
-
-    def _obstacles(self) -> list[dict[str, Any]]:
-        return [o.model_dump(mode="json", exclude_none=True) for o in self.scenario.obstacles]
+    def _edit(self, fn: Callable[..., Scenario | None], *args: Any, **kw: Any) -> bool:
+        """Apply the pure edit `fn(world, ...)`; False when it changed nothing."""
+        with self._lock:
+            sc = fn(self.scenario, *args, **kw)  # ScenarioError names the field
+            if sc is None:
+                return False
+            self._apply_world(sc)
+            return True
 
     def undo(self) -> bool:
         """Undo the last edit of the world; False when there is nothing to undo."""
         with self._lock:
-            if not self._undo:
+            prev = self._history.pop()
+            if prev is None:
                 return False
-            prev = self._undo.pop()
             self._apply_world(prev, undoable=False)
             return True
 
     @property
     def can_undo(self) -> bool:
-        return bool(self._undo)
+        return bool(self._history)
 
     def load(self, scenario: Scenario) -> None:
         """Replace the world (undoable); the runs restart from its start, paused."""
         with self._lock:
-            self.planner = scenario.planner.name if scenario.planner.name in available() \
-                else self.planner
+            if scenario.planner.name in available():
+                self.planner = scenario.planner.name
             self.params = dict(scenario.planner.params)
             self._apply_world(scenario, restart=True)
 
@@ -333,7 +268,7 @@ class Session:
 
     def new_world(self, width: float = 100.0, height: float = 100.0,
                   resolution: float = 0.5) -> None:
-        self.load(blank_scenario(width, height, resolution))
+        self.load(we.blank(width, height, resolution))
 
     def dumps(self) -> str:
         """The current world in the file contract's format."""
@@ -343,159 +278,91 @@ class Session:
     def add_obstacle(self, obstacle: dict[str, Any]) -> int:
         """Append an obstacle (contract form); returns its index."""
         with self._lock:
-            obs = self._obstacles() + [obstacle]
-            if len(obs) > self.limits.max_obstacles:
+            n = len(self.scenario.obstacles)
+            if n + 1 > self.limits.max_obstacles:
                 raise ScenarioError([f"obstacles: more than {self.limits.max_obstacles}"])
-            self._edit(obstacles=obs)
-            return len(obs) - 1
+            self._edit(we.add_obstacle, obstacle)
+            return n
 
     def remove_obstacle(self, index: int) -> None:
-        with self._lock:
-            obs = self._obstacles()
-            del obs[index]
-            self._edit(obstacles=obs)
+        self._edit(we.remove_obstacle, index)
 
     def move_obstacle(self, index: int, dx: float, dy: float) -> None:
-        """Translate obstacle `index` by (dx, dy) metres."""
-        with self._lock:
-            obs = self._obstacles()
-            o = obs[index]
-            if o["kind"] == "polygon":
-                o["points"] = [[p[0] + dx, p[1] + dy] for p in o["points"]]
-            elif o["kind"] == "circle":
-                o["center"] = [o["center"][0] + dx, o["center"][1] + dy]
-            else:
-                o["origin"] = [o["origin"][0] + dx, o["origin"][1] + dy]
-            self._edit(obstacles=obs)
+        self._edit(we.move_obstacle, index, dx, dy)
 
     def set_velocity(self, index: int, vx: float, vy: float) -> None:
-        """Constant velocity (m/s) of a polygon or circle; (0, 0) makes it static."""
-        with self._lock:
-            obs = self._obstacles()
-            o = obs[index]
-            if o["kind"] == "raster":
-                raise ScenarioError([f"obstacles[{index}].velocity: a raster cannot move"])
-            if vx == 0 and vy == 0:
-                o.pop("velocity", None)
-            else:
-                o["velocity"] = [float(vx), float(vy)]
-            self._edit(obstacles=obs)
+        self._edit(we.set_velocity, index, vx, vy)
 
     def set_start(self, x: float, y: float, heading: float | None = None) -> None:
-        with self._lock:
-            st = self.scenario.start
-            h = st.heading if heading is None else float(heading)
-            self._edit(start={"x": float(x), "y": float(y), "heading": h})
+        self._edit(we.set_start, x, y, heading)
 
     def set_goal(self, x: float, y: float, tolerance: float | None = None) -> None:
-        with self._lock:
-            g = self.scenario.goal
-            tol = g.tolerance if tolerance is None else float(tolerance)
-            self._edit(goal={"x": float(x), "y": float(y), "tolerance": tol})
+        self._edit(we.set_goal, x, y, tolerance)
 
     def set_sensing(self, mode: str | None = None, sonar_range: float | None = None) -> None:
-        with self._lock:
-            s = self.scenario.sensing.model_dump(mode="json")
-            if mode is not None:
-                s["mode"] = mode
-            if sonar_range is not None:
-                s["sonar_range"] = float(sonar_range)
-            self._edit(sensing=s)
-
-    def brush_cell(self) -> float:
-        m = self.scenario.map
-        return max(m.resolution, min(m.width, m.height) / 100.0)
+        self._edit(we.set_sensing, mode, sonar_range)
 
     def paint(self, points: list[tuple[float, float]], radius: float,
               erase: bool = False) -> bool:
-        """Brush (or erase) raster cells within `radius` m of a stroke's points.
+        """Brush (or erase) raster cells near a stroke; one stroke is one undoable edit."""
+        return self._edit(we.paint, points, radius, erase)
 
-        Painting goes into one raster obstacle covering the map (created on first use);
-        erasing clears cells of every raster obstacle. One stroke is one undoable edit.
-        Returns False when nothing changed."""
-        if not points:
-            return False
+    def describe_obstacle(self, index: int) -> str:
         with self._lock:
-            obs = self._obstacles()
-            pts = np.asarray(points, float).reshape(-1, 2)
-            changed = False
-            m = self.scenario.map
-            if not erase:
-                layer = next((i for i, o in enumerate(obs) if o["kind"] == "raster"
-                              and tuple(o["origin"]) == (0.0, 0.0)
-                              and len(o["rows"][0]) * o["cell"] >= m.width - 1e-9
-                              and len(o["rows"]) * o["cell"] >= m.height - 1e-9), None)
-                if layer is None:
-                    cell = self.brush_cell()
-                    nx, ny = math.ceil(m.width / cell), math.ceil(m.height / cell)
-                    obs.append({"kind": "raster", "origin": [0.0, 0.0], "cell": cell,
-                                "rows": ["." * nx] * ny})
-                    layer = len(obs) - 1
-                targets = [layer]
-            else:
-                targets = [i for i, o in enumerate(obs) if o["kind"] == "raster"]
-            for i in targets:
-                o = obs[i]
-                grid = np.array([list(r) for r in o["rows"]])
-                ny, nx = grid.shape
-                cell, (ox, oy) = o["cell"], o["origin"]
-                cx = ox + (np.arange(nx) + 0.5) * cell
-                cy = oy + (ny - 1 - np.arange(ny) + 0.5) * cell  # row 0 is the top
-                X, Y = np.meshgrid(cx, cy)
-                hit = np.zeros(grid.shape, bool)
-                for px, py in pts:
-                    hit |= (X - px) ** 2 + (Y - py) ** 2 <= radius**2
-                if erase:
-                    hit &= grid != "."
-                    grid[hit] = "."
-                else:
-                    hit &= grid == "."
-                    grid[hit] = "#"
-                if hit.any():
-                    changed = True
-                    o["rows"] = ["".join(r) for r in grid]
-            if not changed:
-                return False
-            self._edit(obstacles=obs)
-            return True
+            return we.describe(self.scenario, index)
 
     # -- running --------------------------------------------------------------------------
     def play(self) -> None:
         with self._lock:
             self.touch()
-            if all(r.sim.done or r.error for r in self.runs):
+            if all(r.over for r in self.runs):
                 return
-            self.playing = True
-            self._pace = None
+            self.player.play()
             self._ensure_thread()
             self._wake.notify_all()
 
     def pause(self) -> None:
         with self._lock:
             self.touch()
-            self.playing = False
+            self.player.pause()
 
     def set_speed(self, speed: float) -> None:
         """Simulated seconds per wall second (math.inf: as fast as it goes)."""
-        if not speed > 0:
-            raise ValueError("speed: must be > 0")
         with self._lock:
             self.touch()
-            self.speed = min(float(speed), self.limits.max_speed)
-            self._pace = None
+            self.player.set_speed(speed)
 
     def step_once(self) -> None:
         """One planner step of every run (pauses the run)."""
         with self._lock:
             self.touch()
-            self.playing = False
+            self.player.pause()
             self._step_all()
+
+    def seek_barrier_break(self, max_steps: int = MAX_SEEK_STEPS) -> int | None:
+        """Step (paused) until the main run's candidates at the current state include
+        some that break the barrier; returns how many break it, None if the run ended or
+        `max_steps` steps passed without one. Planners without candidates: ParamError."""
+        with self._lock:
+            self.touch()
+            self.player.pause()
+            for _ in range(max_steps + 1):
+                c = self._candidates()
+                bad = int((~c["cbf_ok"]).sum())
+                if bad:
+                    k = self.main.sim.k
+                    if k not in self.barrier_steps:
+                        self.barrier_steps.append(k)
+                    return bad
+                if self.main.over or not self._step_all():
+                    return None
+            return None
 
     def _step_all(self) -> bool:
         """One planner step of every run still going; False when all have ended."""
         any_ran = False
         for i, run in enumerate(self.runs):
-            if run.sim.done or run.error:
+            if run.over:
                 continue
             try:
                 rec = run.sim.step()
@@ -511,12 +378,11 @@ class Session:
             if i == 0 and run.sim.done:
                 self._finish(run)
         if not any_ran:
-            self.playing = False
+            self.player.pause()
         return any_ran
 
     def _finish(self, run: Run) -> None:
-        sim = run.sim
-        st = run.status
+        sim, st = run.sim, run.status
         if st == "reached":
             self.message = (f"Goal reached at t = {sim.t:.1f} s "
                             f"(min clearance {sim.min_clearance:.2f} m).")
@@ -538,86 +404,74 @@ class Session:
     def _loop(self) -> None:
         while True:
             with self._lock:
-                while not self.closed and not self.playing:
+                while not self.closed and not self.player.playing:
                     self._wake.wait(timeout=1.0)
                 if self.closed:
                     return
-                now = time.perf_counter()
                 # pace on the runs still going: a finished main run must not let the
                 # compare runs race ahead of the chosen speed
-                going = [r.sim.t for r in self.runs if not (r.sim.done or r.error)]
-                t_sim = max(going) if going else self.main.sim.t
-                if self._pace is None:
-                    self._pace = (now, t_sim)
-                wall0, t0 = self._pace
-                ahead = (t_sim - t0) / self.speed - (now - wall0)
-                if ahead <= 0:
+                going = [r.sim.t for r in self.runs if not r.over]
+                wait = self.player.wait_s(max(going) if going else self.main.sim.t,
+                                          time.perf_counter())
+                newly_infeasible = False
+                if wait <= 0:
                     before = self.main.infeasible_steps
                     self._step_all()
                     newly_infeasible = self.main.infeasible_steps > before
-                    wait = 0.0
-                else:
-                    newly_infeasible = False
-                    wait = min(ahead, 0.05)
             if newly_infeasible:
                 self._emit("infeasible")
             # release the lock (and the GIL) between steps so the view and the REST API
             # are never starved, even at "max" speed
-            time.sleep(wait if wait > 0 else 0.0005)
+            time.sleep(min(wait, 0.05) if wait > 0 else 0.0005)
 
     # -- what the view reads ----------------------------------------------------------------
-    def frame(self) -> dict[str, Any]:
-        """A consistent snapshot of everything that moves, for one rendered frame."""
-        with self._lock:
-            runs = []
-            for run in self.runs:
-                s = run.sim.state
-                pred = run.last.decision.predicted if run.last is not None else None
-                runs.append({
-                    "planner": run.planner, "x": s.x, "y": s.y, "heading": s.psi, "u": s.u,
-                    "t": run.sim.t, "status": run.status, "k": run.sim.k,
-                    "predicted": None if pred is None else np.array(pred[:, :2]),
-                    "trail_len": len(run.sim.trajectory.x),
-                })
-            return {"runs": runs, "t": self.main.sim.t, "playing": self.playing,
-                    "speed": self.speed, "since_step": time.perf_counter() - self.last_step_wall,
-                    "planner_dt": float(getattr(self.main.sim, "planner_dt", 0.1)),
-                    "world_version": self.world_version, "run_version": self.run_version,
-                    "steps": self.steps_taken, "message": self.message}
-
-    def trail(self, index: int, max_points: int = 2000) -> np.ndarray:
-        """The run's (x, y) path so far, thinned to at most `max_points` (n, 2)."""
-        with self._lock:
-            tr = self.runs[index].sim.trajectory
-            xy = np.column_stack([tr.x, tr.y])
-        if len(xy) > max_points:
-            idx = np.linspace(0, len(xy) - 1, max_points).round().astype(int)
-            xy = xy[idx]
-        return xy
+    def _readouts(self) -> dict[str, Any]:
+        return readouts(self.main, self.scenario.goal)
 
     def readouts(self) -> dict[str, Any]:
         """Live numbers of the main run."""
         with self._lock:
-            run = self.main
-            sim = run.sim
-            s = sim.state
-            g = self.scenario.goal
-            d = run.last.decision if run.last else None
-            return {
-                "t": sim.t, "speed": s.u, "distance_to_goal": math.hypot(s.x - g.x, s.y - g.y),
-                "h": d.h if d else float("nan"), "t_c": d.t_c if d else float("nan"),
-                "min_clearance": sim.min_clearance, "solver_status": d.solver_status if d
-                else "-", "fallback": d.fallback if d else None,
-                "step_ms": run.last.planner_ms if run.last else float("nan"),
-                "status": run.status, "planner": run.planner, "k": sim.k,
-                "infeasible_steps": run.infeasible_steps, "error": run.error,
-            }
+            return self._readouts()
 
-    def history(self, index: int = 0) -> tuple[list[float], ...]:
+    def metrics_table(self) -> list[dict[str, Any]]:
+        """One row of metrics per run (the compare table)."""
         with self._lock:
-            r = self.runs[index]
-            return (list(r.hist_t), list(r.hist_speed), list(r.hist_h),
-                    list(r.hist_clearance))
+            key = (self.steps_taken, self.run_version, self.world_version)
+            if self._table[0] != key:
+                self._table = (key, tuple(run.table_row() for run in self.runs))
+            return [dict(r) for r in self._table[1]]
+
+    def frame(self, field: bool = False, candidates: bool = False) -> Frame:
+        """One consistent, frozen snapshot of everything the view shows. `field` adds the
+        main run's fields now; `candidates` the candidate rollouts at the current state
+        (only while paused)."""
+        with self._lock:
+            main = self.main
+            p = getattr(main.sim.planner, "params", None)
+            cands, cand_err = None, None
+            if candidates and not self.player.playing:
+                try:
+                    cands = self._candidates()
+                except ParamError as exc:
+                    cand_err = str(exc)
+            hist = tuple(np.asarray(lst, float) for lst in main.hist)
+            return Frame(
+                scenario=self.scenario, world_version=self.world_version,
+                run_version=self.run_version, steps=self.steps_taken,
+                playing=self.player.playing, smooth=self.player.smooth,
+                speed=self.player.speed,
+                since_step=time.perf_counter() - self.last_step_wall,
+                planner_dt=float(main.sim.planner_dt),
+                horizon_s=float(getattr(p, "horizon", 20) * getattr(p, "dt", 0.1)),
+                message=self.message, can_undo=bool(self._history), planner=self.planner,
+                params=dict(vars(p)) if p is not None and hasattr(p, "__dict__") else {},
+                runs=tuple(r.frame() for r in self.runs),
+                readouts=self._readouts(), history=hist,
+                table=tuple(self.metrics_table()),
+                occ=main.sim.world.raster.occ, known_version=main.sim.sonar.known.version,
+                field=main.sim.field_snapshot() if field else None,
+                candidates=cands, candidates_error=cand_err,
+                barrier_steps=tuple(self.barrier_steps))
 
     def job_request(self) -> dict[str, Any]:
         """The body of `POST /api/jobs` that runs this world with this session's planners."""
@@ -625,130 +479,19 @@ class Session:
             planners = list(dict.fromkeys(r.planner for r in self.runs))
             return {"scenario": self.scenario.model_dump(mode="json"), "planners": planners}
 
-    def metrics_table(self) -> list[dict[str, Any]]:
-        """One row of metrics per run (the compare table)."""
-        rows = []
-        with self._lock:
-            for run in self.runs:
-                sim = run.sim
-                row: dict[str, Any] = {"planner": run.planner, "status": run.status,
-                                       "t": sim.t, "path_length": sim.path_length,
-                                       "min_clearance": sim.min_clearance,
-                                       "infeasible_steps": run.infeasible_steps, "steps": sim.k}
-                if sim.k > 0:
-                    try:
-                        m = sim.result().metrics.to_dict()
-                        row.update({k: m[k] for k in ("path_length", "min_clearance",
-                                                      "travel_time", "step_time_ms")
-                                    if k in m})
-                    except Exception:
-                        pass
-                rows.append(row)
-        return rows
-
-    def field(self, index: int = 0) -> FieldSnapshot:
+    def field(self, index: int = 0):
         """The run's arrival-time and barrier fields now (moving obstacles included)."""
         with self._lock:
             return self.runs[index].sim.field_snapshot()
 
-    def known_version(self, index: int = 0) -> int:
-        with self._lock:
-            return self.runs[index].sim.sonar.known.version
+    def _candidates(self) -> dict[str, Any]:
+        return candidates(self.main.sim)
 
     def peek_candidates(self, index: int = 0) -> dict[str, Any]:
-        """Every candidate rollout the planner would weigh at the current (paused) state,
-        with whether it meets the barrier (CBF) and no-reversing constraints.
-
-        The run is not advanced. Raises ParamError for planners that sample no
-        candidates."""
+        """Every candidate rollout the main planner would weigh at the current state, with
+        whether it meets the barrier (CBF) and no-reversing constraints. The run is not
+        advanced. Raises ParamError for planners that sample no candidates."""
+        if index != 0:
+            raise ParamError("candidates: only the main run's are shown")
         with self._lock:
-            run = self.runs[index]
-            sim = run.sim
-            s = sim.state
-            pl = sim.planner
-            if not hasattr(pl, "inspect"):
-                raise ParamError(
-                    f"{sim.planner_name} does not sample candidate rollouts; "
-                    "choose an MPC planner for this view")
-            obs = Observation(sim.t, s.x, s.y, s.psi, s.u, s.r, sim.sonar.known,
-                              list(sim.sonar.tracked), *sim.command)
-            dec = pl.inspect(obs)  # the run's own planner and fields: no new fast march
-        c = dec.candidates or {}
-        return {"x": np.asarray(c.get("x", [])), "y": np.asarray(c.get("y", [])),
-                "cbf_ok": np.asarray(c.get("cbf_ok", []), bool),
-                "no_reversing_ok": np.asarray(c.get("no_reversing_ok", []), bool),
-                "chosen": c.get("chosen"), "u": c.get("u", []), "r": c.get("r", []),
-                "cbf_margin": c.get("cbf_margin", []), "cost": c.get("cost", []),
-                "t": sim.t, "u_cmd": dec.u, "r_cmd": dec.r}
-
-
-class SessionLimitError(RuntimeError):
-    """No room for another session."""
-
-
-class SessionManager:
-    """All live sessions: bounded in number, idle ones closed by a reaper thread."""
-
-    def __init__(self, default_scenario: Scenario | Callable[[], Scenario] | None = None, *,
-                 max_sessions: int = 16, idle_timeout_s: float = 30 * 60,
-                 limits: SessionLimits | None = None):
-        self._default = default_scenario
-        self.max_sessions = max_sessions
-        self.idle_timeout_s = idle_timeout_s
-        self.limits = limits or SessionLimits()
-        self._sessions: dict[str, Session] = {}
-        self._lock = threading.Lock()
-        self._stop = threading.Event()
-        self._reaper: threading.Thread | None = None
-
-    def _default_scenario(self) -> Scenario:
-        d = self._default
-        if d is None:
-            return load_scenario("narrow-waterway")
-        return d() if callable(d) else d
-
-    def create(self, scenario: Scenario | None = None) -> Session:
-        with self._lock:
-            if len(self._sessions) >= self.max_sessions:
-                raise SessionLimitError(
-                    f"the server already runs {self.max_sessions} live sessions; "
-                    "close a tab or try again later")
-            s = Session(scenario or self._default_scenario(), self.limits)
-            self._sessions[s.id] = s
-            return s
-
-    def get(self, session_id: str) -> Session:
-        return self._sessions[session_id]
-
-    def list(self) -> list[Session]:
-        return list(self._sessions.values())
-
-    def close(self, session_id: str) -> None:
-        with self._lock:
-            s = self._sessions.pop(session_id, None)
-        if s is not None:
-            s.close()
-
-    def close_idle(self, now: float | None = None) -> list[str]:
-        """Close sessions idle for longer than idle_timeout_s (playing counts as active)."""
-        now = time.monotonic() if now is None else now
-        stale = [s.id for s in self.list()
-                 if not s.playing and now - s.last_active > self.idle_timeout_s]
-        for sid in stale:
-            self.close(sid)
-        return stale
-
-    def start(self, interval_s: float = 30.0) -> None:
-        def reap():
-            while not self._stop.wait(interval_s):
-                self.close_idle()
-
-        self._reaper = threading.Thread(target=reap, name="session-reaper", daemon=True)
-        self._reaper.start()
-
-    def stop(self) -> None:
-        self._stop.set()
-        for sid in list(self._sessions):
-            self.close(sid)
-        if self._reaper is not None:
-            self._reaper.join(timeout=2.0)
+            return self._candidates()

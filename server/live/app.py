@@ -21,7 +21,8 @@ from fastapi.staticfiles import StaticFiles
 
 from planner.scenario import Scenario, bundled_names
 from server.live.view import LiveServer
-from server.session import SessionLimits, SessionManager
+from server.session import SessionLimits
+from server.sessions import SessionManager
 
 log = logging.getLogger("server.live")
 
@@ -59,7 +60,7 @@ class Live:
                                           limits=self.limits)
             self.manager.start()
             self.server = LiveServer(self.manager, self.host, self.viser_port, self.fps,
-                                     self.rest_url)
+                                     self.rest_url, submit_job=job_submitter(app))
             self.server.start()
             app.state.live = self
             if self.server.port != self.viser_port:
@@ -73,6 +74,25 @@ class Live:
                 self.server.stop()
                 self.manager.stop()
         return lifespan()
+
+
+def job_submitter(app: FastAPI) -> Callable[[dict[str, Any]], dict[str, Any]] | None:
+    """`POST /api/jobs` called in-process (the same handler, validation and limits):
+    `submit(body) -> job` as the API answers it; raises the handler's ProblemError (or a
+    pydantic ValidationError) on a refused body. None when the app has no job service."""
+    if not hasattr(app.state, "store"):
+        return None
+    from fastapi import Response
+
+    from server.api.jobs import create_job
+    from server.models import JobCreate
+
+    def submit(body: dict[str, Any]) -> dict[str, Any]:
+        st = app.state
+        job = create_job(JobCreate.model_validate(body), Response(), st.store, st.runner,
+                         st.settings)
+        return job.model_dump(mode="json")
+    return submit
 
 
 def live_router(live: Live) -> APIRouter:
@@ -119,41 +139,39 @@ def live_router(live: Live) -> APIRouter:
         """The open live sessions (one per browser tab)."""
         out = []
         for s in _manager().list():
-            r = s.readouts()
-            out.append({"id": s.id, "scenario": s.scenario.name, "planner": s.planner,
-                        "runs": [run.planner for run in s.runs], "playing": s.playing,
-                        "t": r["t"], "status": r["status"], "steps": s.steps_taken,
-                        "obstacles": len(s.scenario.obstacles), "params": s.params})
+            fr = s.frame()
+            out.append({"id": s.id, "scenario": fr.scenario.name, "planner": fr.planner,
+                        "runs": [r.planner for r in fr.runs], "playing": fr.playing,
+                        "t": fr.main.t, "status": fr.main.status, "steps": fr.steps,
+                        "obstacles": len(fr.scenario.obstacles), "params": s.params})
         return out
+
+    def _session(session_id: str):
+        try:
+            return _manager().get(session_id)
+        except KeyError:
+            raise HTTPException(404, f"no live session '{session_id}'") from None
 
     @router.get("/live/sessions/{session_id}/scenario", response_class=PlainTextResponse)
     def session_scenario(session_id: str) -> PlainTextResponse:
         """The session's current world in the scenario file format (send it to
         POST /api/jobs or save it)."""
-        try:
-            s = _manager().get(session_id)
-        except KeyError:
-            raise HTTPException(404, f"no live session '{session_id}'") from None
-        return PlainTextResponse(s.dumps(), media_type="application/json")
+        return PlainTextResponse(_session(session_id).dumps(), media_type="application/json")
 
     @router.get("/live/sessions/{session_id}/state")
     def session_state(session_id: str) -> dict[str, Any]:
         """The session's live readouts, planner parameters and frame counter."""
-        try:
-            s = _manager().get(session_id)
-        except KeyError:
-            raise HTTPException(404, f"no live session '{session_id}'") from None
-        pl = s.main.sim.planner
-        p = getattr(pl, "params", None)
-        params = {k: getattr(p, k) for k in ("gamma", "alpha_clip", "horizon", "u_max",
-                                             "r_max", "dt")
-                  if p is not None and hasattr(p, k)}
-        r = s.readouts()
-        st = s.main.sim.state
+        fr = _session(session_id).frame()
+        params = {k: fr.params[k] for k in ("gamma", "alpha_clip", "horizon", "u_max",
+                                            "r_max", "dt") if k in fr.params}
+        r = fr.readouts
         return {"readouts": {k: (v if v == v else None) if isinstance(v, float) else v
                              for k, v in r.items()},
-                "planner_params": params, "x": st.x, "y": st.y,
-                "trail_len": len(s.main.sim.trajectory.x), "playing": s.playing}
+                "planner_params": params, "x": fr.main.x, "y": fr.main.y,
+                "trail_len": len(fr.main.trail), "playing": fr.playing,
+                "world_version": fr.world_version, "selected_steps": list(fr.barrier_steps),
+                "runs": [{"planner": x.planner, "status": x.status, "x": x.x, "y": x.y,
+                          "k": x.k, "edited": x.edited} for x in fr.runs]}
 
     return router
 

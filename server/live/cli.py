@@ -50,8 +50,13 @@ def cmd_serve(args: argparse.Namespace) -> int:
     url = f"http://{shown}:{args.port}"
 
     def ready(live: Live) -> None:
-        print(f"AUV sandbox: open {url}/  (live view on port {live.server.port}, "
-              f"API docs at {url}/docs)", flush=True)
+        # after viser's own box (its websocket port: nothing to open there), ours, last
+        sys.stderr.flush()
+        sys.stdout.flush()
+        bar = "=" * 78
+        print(f"{bar}\nAUV sandbox: open {url}/  (live view on port {live.server.port}, "
+              f"API docs at {url}/docs)\n  Open the first address in a browser; the box "
+              f"above is the live view's websocket, used by that page.\n{bar}", flush=True)
 
     live = Live(scenario, args.host, args.viser_port, rest_url=url,
                 max_sessions=args.max_sessions, idle_timeout_s=60 * args.idle_minutes,

@@ -186,3 +186,25 @@ def simple_polygon(points: list[tuple[float, float]]) -> str | None:
     if poly.area <= 0:
         return "the polygon has no area"
     return None
+
+
+MAX_IMAGE_PX = 800  # the map spans at most ~800 screen pixels at the default camera
+
+
+def image_stride(shape: tuple[int, int], max_px: int = MAX_IMAGE_PX) -> int:
+    """Node stride that keeps a (ny, nx) grid's image within `max_px` on its long side."""
+    return max(1, -(-max(shape) // max_px))
+
+
+def pool(a: np.ndarray, stride: int, how: str = "any") -> np.ndarray:
+    """Blocks of `stride` x `stride` nodes reduced to one ("any" for masks, "min" for a
+    field whose low values matter, "first" for a plain sample); edges padded."""
+    if stride == 1:
+        return a
+    ny, nx = a.shape
+    py, px = -ny % stride, -nx % stride
+    pad = np.pad(a, ((0, py), (0, px)), mode="edge")
+    if how == "first":
+        return pad[::stride, ::stride]
+    b = pad.reshape(pad.shape[0] // stride, stride, pad.shape[1] // stride, stride)
+    return b.any(axis=(1, 3)) if how == "any" else np.nanmin(b, axis=(1, 3))

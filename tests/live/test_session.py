@@ -5,11 +5,13 @@ from __future__ import annotations
 import math
 import time
 
+import numpy as np
 import pytest
 
 from planner.planners.base import ParamError
 from planner.scenario import ScenarioError, load_scenario, loads_scenario
-from server.session import Session, SessionLimitError, SessionLimits, SessionManager
+from server.session import Session, SessionLimits
+from server.sessions import SessionLimitError, SessionManager
 
 
 @pytest.fixture
@@ -25,9 +27,9 @@ def test_step_advances_the_vehicle_and_records_history(session):
         session.step_once()
     assert session.main.sim.k == 5
     assert session.main.sim.state.x != x0
-    t, speed, h, clearance = session.history()
+    t, speed, h, clearance = session.frame().history
     assert len(t) == 5 and len(speed) == 5 and len(clearance) == 5
-    assert session.readouts()["solver_status"] in ("optimal", "infeasible")
+    assert session.frame().readouts["solver_status"] in ("optimal", "infeasible")
 
 
 def test_play_runs_in_its_own_thread_and_pause_stops_it(session):
@@ -172,15 +174,34 @@ def test_compare_runs_every_planner_on_the_same_world(session):
         session.set_compare(["no-such-planner"])
 
 
-def test_inside_one_step_candidates_are_marked_by_the_barrier(session):
-    for _ in range(3):
-        session.step_once()
-    k = session.main.sim.k
-    c = session.peek_candidates()
-    assert c["x"].shape[0] == len(c["cbf_ok"]) > 10
-    assert c["x"].shape[1] == session.main.sim.planner.params.horizon + 1
-    assert 0 <= c["chosen"] < len(c["cbf_ok"])
-    assert session.main.sim.k == k  # peeking does not advance the run
+def test_inside_one_step_candidates_are_marked_by_the_barrier():
+    """Each candidate's cbf_ok is the discrete CBF h(x_{i+1}) >= (1 - gamma) h(x_i) along
+    its rollout, h read from the run's own barrier field; the seek stops at a state
+    where some candidates break it."""
+    from planner.fields.interp import bilinear
+
+    s = Session(load_scenario("narrow-waterway"))  # static obstacles
+    try:
+        bad = s.seek_barrier_break()
+        assert bad is not None and bad > 0
+        k = s.main.sim.k
+        c = s.peek_candidates()
+        assert s.main.sim.k == k  # peeking does not advance the run
+        assert s.frame().barrier_steps == (k,)
+        X, Y, ok = c["x"], c["y"], c["cbf_ok"]
+        assert X.shape[0] == len(ok) > 10
+        assert X.shape[1] == s.main.sim.planner.params.horizon + 1
+        assert 0 <= c["chosen"] < len(ok)
+        snap = s.field()
+        gamma = s.main.sim.planner.params.gamma
+        H = bilinear(snap.barrier, snap.grid, X, Y)
+        margin = (H[:, 1:] - (1.0 - gamma) * H[:, :-1]).min(axis=1)
+        assert np.allclose(margin, c["cbf_margin"], atol=1e-6)
+        clear = np.abs(margin) > 1e-4
+        assert (ok[clear] == (margin[clear] >= 0)).all()
+        assert ok.any() and (~ok).sum() == bad
+    finally:
+        s.close()
 
 
 def test_field_snapshot_has_the_grid_shape(session):
@@ -220,10 +241,11 @@ def test_sessions_are_independent_and_bounded():
 def test_idle_sessions_are_closed():
     mgr = SessionManager(load_scenario("convergence"), idle_timeout_s=10.0)
     a, b = mgr.create(), mgr.create()
-    b.touch()
+    b.last_active = a.last_active + 5.0  # b was used 5 s after a
     closed = mgr.close_idle(now=a.last_active + 10.5)
-    assert a.id in closed and a.closed
-    assert mgr.list() == [b] or b.id in closed  # b was touched later, at most as stale
+    assert closed == [a.id] and a.closed
+    assert mgr.list() == [b] and not b.closed
+    assert mgr.close_idle(now=a.last_active + 15.5) == [b.id]
     mgr.stop()
 
 
@@ -233,7 +255,7 @@ def test_new_world_and_bundled_load(session):
     session.load_bundled("narrow-waterway")
     assert session.scenario.name == "narrow-waterway"
     assert session.undo() and session.scenario.name == "new-world"
-    assert math.isfinite(session.readouts()["distance_to_goal"])
+    assert math.isfinite(session.frame().readouts["distance_to_goal"])
 
 
 def test_load_bundled_takes_names_only_never_paths(session):
@@ -244,3 +266,68 @@ def test_load_bundled_takes_names_only_never_paths(session):
     assert session.scenario.name == "moving-obstacles"
     session.load_bundled("coastal")
     assert session.scenario.name == "coastal"
+
+
+def test_a_finished_live_run_equals_the_cli_run_of_the_saved_world(session):
+    """Drawn in the browser, run to the end: the table row equals `auv-sandbox run` on the
+    saved file (same metrics), and the run is not marked as edited."""
+    from planner.sim import run
+
+    session.add_obstacle({"kind": "circle", "center": [60.0, 40.0], "radius": 3.0})
+    session.set_params({"horizon": 15})
+    session.set_compare(["mpc-dc"])
+    for _ in range(3000):
+        if all(r.over for r in session.runs):
+            break
+        session.step_once()
+    saved = loads_scenario(session.dumps())
+    for row in session.metrics_table():
+        assert row["edited"] is False
+        cli = run(saved, row["planner"] if row["planner"] != saved.planner.name else None
+                  ).metrics.to_dict()
+        assert row["status"] == cli["status"]
+        assert row["min_clearance"] == pytest.approx(cli["min_clearance"], abs=1e-4)
+        assert row["path_length"] == pytest.approx(cli["path_length"], abs=1e-4)
+        assert row["t"] == pytest.approx(cli["travel_time"], abs=1e-4)
+
+
+def test_an_edit_mid_run_marks_the_run(session):
+    session.step_once()
+    session.add_obstacle({"kind": "circle", "center": [60.0, 40.0], "radius": 3.0})
+    assert session.metrics_table()[0]["edited"] is True
+    session.reset()
+    assert session.metrics_table()[0]["edited"] is False
+
+
+def test_an_edited_world_is_saved_under_a_new_name(session):
+    session.move_obstacle(0, 1.0, 0.0)
+    sc = loads_scenario(session.dumps())
+    assert sc.name == "moving-obstacles-edited"
+    assert "Edited in the live sandbox from 'moving-obstacles'" in sc.description
+    session.move_obstacle(0, 1.0, 0.0)
+    assert loads_scenario(session.dumps()).name == "moving-obstacles-edited"
+
+
+def test_world_edits_are_pure_functions():
+    from server import world_edit as we
+
+    sc = load_scenario("moving-obstacles")
+    before = sc.model_dump(mode="json")
+    moved = we.move_obstacle(sc, 0, 2.0, 0.0)
+    assert sc.model_dump(mode="json") == before  # the input is unchanged
+    assert moved.obstacles[0].center == (27.0, 35.0)
+    assert we.describe(sc, 0) == "circle at (25.0, 35.0)"
+    with pytest.raises(ScenarioError) as exc:
+        we.remove_obstacle(sc, 99)
+    assert exc.value.errors == ["obstacles[99]: no such obstacle"]
+    assert we.paint(sc, [(10.0, 95.0)], 1.0, erase=True) is None
+
+
+def test_limits_come_from_the_server_settings():
+    from server.settings import Settings
+
+    lim = SessionLimits.from_settings(Settings(max_grid_cells=1000, max_obstacles=3))
+    assert (lim.max_grid_nodes, lim.max_obstacles) == (1000, 3)
+    with pytest.raises(ScenarioError) as exc:
+        Session(load_scenario("moving-obstacles"), lim)
+    assert exc.value.errors[0].startswith("map: a 201 x 201 grid")

@@ -1,0 +1,41 @@
+"""The sonar layer: the white ring of the sonar's range around the main vehicle, always
+at the vehicle's drawn pose (never at the map's origin)."""
+
+from __future__ import annotations
+
+import math
+
+from server.frame import Frame
+from server.live import render
+from server.live.layers import Z_LINE, ViewState
+from server.live.layers.runs import drawn_pose, pixel_m
+
+
+class SonarLayer:
+    def __init__(self, scene, state: ViewState):
+        self.scene, self.state = scene, state
+        self._ring = None
+        self._range: float | None = None
+        self._pos: tuple[float, float] | None = None
+
+    def update(self, fr: Frame) -> bool:
+        sent = False
+        rng = fr.scenario.sensing.sonar_range
+        x, y, _ = drawn_pose(fr, fr.main)
+        if self._ring is None or rng != self._range:
+            if self._ring is not None:
+                self._ring.remove()
+            self._ring = self.scene.add_line_segments(
+                "/sonar", render.ring_segments(rng, z=Z_LINE), (255, 255, 255),
+                thickness=3.0, thickness_units="screen", position=(x, y, 0.0),
+                visible=self.state.show_sonar)
+            self._range, self._pos = rng, (x, y)
+            sent = True
+        if self._pos is None or math.dist(self._pos, (x, y)) >= pixel_m(fr):
+            self._ring.position = (x, y, 0.0)
+            self._pos = (x, y)
+            sent = True
+        if self._ring.visible != self.state.show_sonar:
+            self._ring.visible = self.state.show_sonar
+            sent = True
+        return sent

@@ -1,0 +1,189 @@
+"""The world layer: obstacles (numbered), moving obstacles' arrows and ghosts, the
+selection, the start with its heading knob, the goal and the map's border."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import shapely.affinity
+
+from planner.geometry import obstacle_geometry
+from server.frame import Frame
+from server.live import render
+from server.live.layers import Z_LINE, Z_MARK, Z_OBST, ViewState
+
+SELECTED = (255, 214, 0)
+STATIC, MOVING = (90, 96, 110), (70, 110, 200)
+MAX_NUMBERS = 60  # obstacles numbered on the map (more would hide it)
+
+
+def map_size(sc) -> float:
+    """A length that scales marker sizes with the map (1 m on a 100 m map)."""
+    return max(sc.map.width, sc.map.height) / 100.0
+
+
+def knob_xy(sc, x: float, y: float, heading: float) -> tuple[float, float]:
+    L = max(sc.map.width, sc.map.height) / 18.0
+    return x + L * math.cos(heading), y + L * math.sin(heading)
+
+
+class WorldLayer:
+    def __init__(self, scene, state: ViewState,
+                 obstacle_drag: Callable[[int], Callable], marker_drag: Callable[[str], Callable]):
+        self.scene, self.state = scene, state
+        self._obstacle_drag, self._marker_drag = obstacle_drag, marker_drag
+        self._world = -1
+        self._map_key: tuple | None = None
+        self._nodes: list[Any] = []
+        self._meshes: dict[int, Any] = {}
+        self._movers: dict[int, tuple[Any, list[Any], tuple[float, float]]] = {}
+        self._selected: int | None = None
+        self._sel_node = None
+        self._numbers: list[Any] = []
+        self._numbers_on: bool | None = None
+        self._mover_t = -1.0
+
+    def update(self, fr: Frame) -> bool:
+        sent = False
+        if fr.world_version != self._world:
+            self._draw(fr)
+            self._world = fr.world_version
+            self._selected = None
+            sent = True
+        if self.state.selected != self._selected:
+            self._select(fr, self.state.selected)
+            sent = True
+        if self.state.show_numbers != self._numbers_on:
+            for h in self._numbers:
+                h.visible = self.state.show_numbers
+            self._numbers_on = self.state.show_numbers
+            sent = True
+        return self._move_movers(fr) or sent
+
+    def _move_movers(self, fr: Frame) -> bool:
+        """Moving obstacles drawn where they are at the frame's time (extrapolated between
+        steps while playing), re-sent only when they moved about a pixel."""
+        if not self._movers:
+            return False
+        m = fr.main
+        ahead = min(fr.since_step * fr.speed, fr.planner_dt) if fr.smooth and \
+            m.status == "running" else 0.0
+        t = m.t + ahead
+        vmax = max(math.hypot(*v) for _, _, v in self._movers.values())
+        px = max(fr.scenario.map.width, fr.scenario.map.height) / render.MAX_IMAGE_PX
+        if abs(t - self._mover_t) * vmax < px and self._mover_t >= 0:
+            return False
+        self._mover_t = t
+        for h, extra, (vx, vy) in self._movers.values():
+            for node, (bx, by, bz) in [(h, (0.0, 0.0, 0.0)), *extra]:
+                node.position = (bx + vx * t, by + vy * t, bz)
+        return True
+
+    def _clear(self) -> None:
+        for h in self._nodes:
+            h.remove()
+        self._nodes, self._meshes, self._movers, self._numbers = [], {}, {}, []
+        self._sel_node = None
+        self._mover_t = -1.0
+
+    def _draw(self, fr: Frame) -> None:
+        sc, scene = fr.scenario, self.scene
+        m = sc.map
+        self._clear()
+        if self._map_key != (m.width, m.height):
+            self._map_key = (m.width, m.height)
+            scene.add_line_segments("/border", render.polyline_segments(
+                np.array([[0, 0], [m.width, 0], [m.width, m.height], [0, m.height], [0, 0]]),
+                Z_LINE), (40, 40, 40), thickness=2.0, thickness_units="screen")
+        size = map_size(sc)
+        for i, o in enumerate(sc.obstacles):
+            geom = obstacle_geometry(o)
+            c = geom.centroid
+            if i < MAX_NUMBERS:
+                self._numbers.append(scene.add_label(
+                    f"/num/{i}", f"#{i}", position=(c.x, c.y, Z_MARK),
+                    visible=self.state.show_numbers, font_size_mode="screen",
+                    font_screen_scale=0.8, anchor="center-center"))
+            if o.kind == "raster":
+                continue  # drawn in the ground image, cell by cell
+            v, f = render.triangulate(geom)
+            if len(f) == 0:
+                continue
+            v[:, 2] = Z_OBST
+            moving = getattr(o, "moving", False)
+            h = scene.add_mesh_simple(f"/obst/{i}", v, f, color=MOVING if moving else STATIC,
+                                      opacity=0.55, cast_shadow=False, receive_shadow=False,
+                                      side="double")
+            outline = scene.add_line_segments(f"/obst/{i}/outline", render.outline_segments(
+                geom, Z_LINE), (30, 30, 40), thickness=1.5, thickness_units="screen")
+            h.on_drag("left")(self._obstacle_drag(i))
+            self._meshes[i] = h
+            self._nodes.append(h)
+            if moving:
+                vx, vy = o.velocity
+                arrow = scene.add_line_segments(
+                    f"/mover{i}/arrow", render.arrow_segments(c.x, c.y, vx * 5, vy * 5, Z_MARK),
+                    (20, 60, 220), thickness=3.0, thickness_units="screen")
+                ghosts = [render.outline_segments(
+                    shapely.affinity.translate(geom, vx * tt, vy * tt), Z_LINE)
+                    for tt in np.linspace(fr.horizon_s / 4, fr.horizon_s, 4)]
+                gh = scene.add_line_segments(f"/mover{i}/ghosts", np.concatenate(ghosts),
+                                             (70, 110, 200), thickness=1.0,
+                                             thickness_units="screen")
+                self._nodes += [arrow, gh]
+                extra = [(arrow, (0.0, 0.0, 0.0)), (gh, (0.0, 0.0, 0.0))]
+                if i < MAX_NUMBERS:
+                    extra.append((self._numbers[i], (c.x, c.y, Z_MARK)))
+                self._movers[i] = (h, extra, (vx, vy))
+            del outline  # a child of the mesh: removed with it
+        self._nodes += self._numbers
+        st, g = sc.start, sc.goal
+        v, f = render.disc_mesh(1.2 * size, z=Z_MARK)
+        start = scene.add_mesh_simple("/start", v, f, color=(30, 170, 60),
+                                      position=(st.x, st.y, 0.0), cast_shadow=False,
+                                      receive_shadow=False)
+        start.on_drag("left")(self._marker_drag("start"))
+        kx, ky = knob_xy(sc, st.x, st.y, st.heading)
+        line = scene.add_line_segments(
+            "/start_line", render.polyline_segments(np.array([[st.x, st.y], [kx, ky]]), Z_MARK),
+            (30, 140, 50), thickness=3.0, thickness_units="screen")
+        v, f = render.disc_mesh(0.7 * size, z=Z_MARK)
+        knob = scene.add_mesh_simple("/start_knob", v, f, color=(20, 110, 40),
+                                     position=(kx, ky, 0.0), cast_shadow=False,
+                                     receive_shadow=False)
+        knob.on_drag("left")(self._marker_drag("heading"))
+        r = max(g.tolerance, 1.2 * size)
+        v, f = render.disc_mesh(r, z=Z_MARK)
+        goal = scene.add_mesh_simple("/goal", v, f, color=(220, 40, 40), opacity=0.8,
+                                     position=(g.x, g.y, 0.0), cast_shadow=False,
+                                     receive_shadow=False)
+        scene.add_line_segments("/goal/ring", render.ring_segments(r * 1.6, z=Z_MARK),
+                                (160, 20, 20), thickness=2.0, thickness_units="screen")
+        goal.on_drag("left")(self._marker_drag("goal"))
+        self._nodes += [start, line, knob, goal]
+
+    def _select(self, fr: Frame, index: int | None) -> None:
+        """A strong highlight: the mesh in opaque yellow and a thick yellow outline."""
+        sc = fr.scenario
+        old = self._selected
+        if old in self._meshes:
+            moving = getattr(sc.obstacles[old], "moving", False) if old < len(sc.obstacles) \
+                else False
+            self._meshes[old].color = MOVING if moving else STATIC
+            self._meshes[old].opacity = 0.55
+        if self._sel_node is not None:
+            self._sel_node.remove()
+            self._sel_node = None
+        if index is not None and index < len(sc.obstacles):
+            if index in self._meshes:
+                self._meshes[index].color = SELECTED
+                self._meshes[index].opacity = 0.9
+            geom = obstacle_geometry(sc.obstacles[index])
+            parent = f"/obst/{index}" if index in self._meshes else ""
+            self._sel_node = self.scene.add_line_segments(
+                f"{parent}/selected", render.outline_segments(geom, Z_MARK), SELECTED,
+                thickness=5.0, thickness_units="screen")
+        self._selected = index

@@ -1,0 +1,260 @@
+"""The side panel of one tab: its widgets call session intents (through the tab's worker
+queue) or change the tab's `ViewState`; `update(frame)` shows the frame's numbers.
+
+Layout: Play / Pause / Step / Reset on top, where a rewrapping status line cannot move
+them; then the status line and the World, Run, View and Compare tabs.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import viser
+
+from planner.planners.base import ParamError, available, planner_class
+from planner.scenario import bundled_names
+from server.frame import Frame
+from server.live import render
+from server.live.layers import FieldKind
+from server.live.tools import Tool
+
+if TYPE_CHECKING:
+    from server.live.view import ClientView
+
+SPEEDS = {"0.25x": 0.25, "0.5x": 0.5, "1x (real time)": 1.0, "2x": 2.0, "5x": 5.0,
+          "10x": 10.0, "max": math.inf}
+PARAMS = ("gamma", "alpha_clip", "horizon", "u_max", "r_max")
+# hide viser's own "File uploaded successfully." (a refused file must show only the refusal)
+CSS = ("<style>.mantine-Notification-root:has(.tabler-icon-check){display:none!important}"
+       "</style>")
+
+
+def param_range(cls: type, name: str) -> tuple[float, float, float]:
+    """(min, max, step) of a parameter, found from the dataclass's own validation: the
+    extreme values its constructor accepts (e.g. MPCParams.horizon: 1 to 500)."""
+    base = cls()
+    d = getattr(base, name)
+    is_int = isinstance(d, int)
+    step = 1 if is_int else 10.0 ** (math.floor(math.log10(abs(d) or 1.0)) - 1)
+
+    def ok(v) -> bool:
+        try:
+            dataclasses.replace(base, **{name: int(v) if is_int else v})
+            return True
+        except (ValueError, ParamError, TypeError):
+            return False
+
+    def edge(good: float, direction: float) -> float:
+        bad = None
+        probe = good
+        for _ in range(40):  # out to 1e12 times the default
+            probe = probe * 2 if direction > 0 else probe / 2 if probe > step else probe - step
+            if not ok(probe):
+                bad = probe
+                break
+            good = probe
+        if bad is None:
+            return good
+        for _ in range(60):
+            mid = (good + bad) / 2
+            if is_int:
+                mid = math.floor(mid) if direction > 0 else math.ceil(mid)
+                if mid in (good, bad):
+                    break
+            (good, bad) = (mid, bad) if ok(mid) else (good, mid)
+        return good
+
+    lo, hi = edge(d, -1), edge(d, +1)
+    if not is_int:
+        lo = math.ceil(lo / step - 1e-9) * step
+        hi = math.floor(hi / step + 1e-9) * step
+    return lo, hi, step
+
+
+class Panel:
+    def __init__(self, view: ClientView, fr: Frame):
+        self.view = view
+        self.gui = gui = view.client.gui
+        self._plot_time = 0.0
+        self._last: dict[str, Any] = {}
+        gui.add_html(CSS)
+        self.play_btns = gui.add_button_group("Run", ("Play", "Pause", "Step", "Reset"))
+        self.status_md = gui.add_markdown("")
+        tabs = gui.add_tab_group()
+        with tabs.add_tab("World", icon=viser.Icon.PENCIL):
+            self._world_tab(fr)
+        with tabs.add_tab("Run", icon=viser.Icon.PLAYER_PLAY):
+            self._run_tab(fr)
+        with tabs.add_tab("View", icon=viser.Icon.EYE):
+            self._view_tab()
+        with tabs.add_tab("Compare", icon=viser.Icon.CHART_LINE):
+            gui.add_markdown("Run more planners on the same world at once; each path has "
+                             "its own colour and number. A compare planner runs with its "
+                             "own default parameters (as `auv-sandbox run FILE --planner "
+                             "NAME`).")
+            self.cmp_cb = {p: gui.add_checkbox(p, False) for p in available()}
+            self.cmp_btn = gui.add_button("Apply (restarts the runs)",
+                                          icon=viser.Icon.ARROWS_SPLIT)
+            self.cmp_md = gui.add_markdown("")
+        from server.live.wiring import wire
+
+        wire(self)
+
+    # -- building --------------------------------------------------------------------------
+    def _world_tab(self, fr: Frame) -> None:
+        gui, sc = self.gui, fr.scenario
+        self.tool_dd = gui.add_dropdown("Tool", tuple(t.value for t in Tool),
+                                        initial_value=Tool.SELECT.value)
+        self.tool_hint = gui.add_markdown(self.view.tool.hint)
+        with gui.add_folder("Drawing"):
+            self.close_btn = gui.add_button("Close polygon", icon=viser.Icon.POLYGON)
+            self.cancel_btn = gui.add_button("Cancel drawing", color="gray")
+            self.brush_slider = gui.add_slider("Brush radius (m)", 0.5, 10.0, 0.5, 2.0)
+        with gui.add_folder("Selected obstacle"):
+            self.sel_md = gui.add_markdown("Nothing selected: pick the Select tool and click "
+                                           "an obstacle.")
+            self.vx_in = gui.add_number("velocity x (m/s)", 0.0, step=0.05)
+            self.vy_in = gui.add_number("velocity y (m/s)", 0.0, step=0.05)
+            self.vel_btn = gui.add_button("Set velocity", icon=viser.Icon.ARROW_RIGHT)
+            self.del_btn = gui.add_button("Delete obstacle", color="red",
+                                          icon=viser.Icon.TRASH)
+        with gui.add_folder("Start and goal"):
+            self.heading_slider = gui.add_slider("Start heading (deg)", -180.0, 180.0, 1.0,
+                                                 round(math.degrees(sc.start.heading), 1))
+            self.tol_in = gui.add_number("Goal tolerance (m)", sc.goal.tolerance, min=0.1,
+                                         max=20.0, step=0.1)
+        with gui.add_folder("World file"):
+            self.undo_btn = gui.add_button("Undo last edit", icon=viser.Icon.ARROW_BACK_UP)
+            names = bundled_names()
+            self.bundled_dd = gui.add_dropdown("Bundled scenario", names, initial_value=(
+                sc.name if sc.name in names else names[0]))
+            self.load_btn = gui.add_button("Load bundled", icon=viser.Icon.FOLDER_OPEN)
+            self.new_btn = gui.add_button("New empty world", icon=viser.Icon.FILE_PLUS)
+            self.upload_btn = gui.add_upload_button(
+                "Upload scenario file", icon=viser.Icon.UPLOAD,
+                mime_type=".json,.yaml,.yml,application/json")
+            self.save_btn = gui.add_button("Save / download", icon=viser.Icon.DOWNLOAD)
+            self.rest_btn = gui.add_button("Send to REST API as batch job",
+                                           icon=viser.Icon.SEND,
+                                           disabled=self.view.live.submit_job is None)
+            self.rest_md = gui.add_markdown("")
+
+    def _run_tab(self, fr: Frame) -> None:
+        gui, sc = self.gui, fr.scenario
+        self.speed_dd = gui.add_dropdown("Speed", tuple(SPEEDS), initial_value="1x (real time)")
+        self.planner_dd = gui.add_dropdown("Planner", tuple(available()),
+                                           initial_value=fr.planner)
+        self.param_in: dict[str, Any] = {}
+        cls = planner_class("mpc-fmcbf").Params
+        with gui.add_folder("Parameters (next step)"):
+            for name in PARAMS:
+                lo, hi, step = param_range(cls, name)
+                self.param_in[name] = gui.add_number(
+                    name, fr.params.get(name, getattr(cls(), name)), min=lo, max=hi,
+                    step=step, hint=f"{lo:g} to {hi:g} (the planner's own bounds)")
+            self.sonar_in = gui.add_number("sonar range (m)", sc.sensing.sonar_range,
+                                           min=1.0, max=500.0, step=1.0)
+            self.sensing_dd = gui.add_dropdown("Sensing", ("local", "global"),
+                                               initial_value=sc.sensing.mode)
+        self.readout_md = gui.add_markdown("")
+        self.plot = gui.add_uplot(
+            (np.zeros(1), np.zeros(1), np.zeros(1), np.zeros(1)),
+            ({"label": "t (s)"},
+             {"label": "speed (m/s)", "stroke": "#d03030", "width": 2},
+             {"label": "h", "stroke": "#2a7ab0", "width": 2},
+             {"label": "clearance (m)", "stroke": "#2e9a4a", "width": 2, "scale": "m"}),
+            scales={"x": {"time": False}, "y": {"auto": True}, "m": {"auto": True}},
+            axes=({}, {"scale": "y"}, {"scale": "m", "side": 1, "grid": {"show": False}}),
+            title="speed, h and clearance", aspect=1.6)
+        with gui.add_folder("Inside one step"):
+            self.cand_cb = gui.add_checkbox("Show candidate rollouts", False,
+                                            hint="At a paused step: every (u, r) the MPC "
+                                            "weighed, coloured by the barrier test")
+            self.seek_btn = gui.add_button("Jump ahead to a barrier break",
+                                           icon=viser.Icon.PLAYER_TRACK_NEXT)
+            self.cand_md = gui.add_markdown("Pause (or Step), then tick the box.")
+
+    def _view_tab(self) -> None:
+        gui = self.gui
+        self.field_dd = gui.add_dropdown("Field layer", tuple(k.value for k in FieldKind),
+                                         initial_value=FieldKind.BARRIER.value)
+        self.legend_img = gui.add_image(render.colour_bar(), label="colour map", format="png")
+        self.legend_md = gui.add_markdown("")
+        self.pred_cb = gui.add_checkbox("Predicted horizon", True)
+        self.sonar_cb = gui.add_checkbox("Sonar disk", True)
+        self.trail_cb = gui.add_checkbox("Trail", True)
+        self.numbers_cb = gui.add_checkbox("Obstacle numbers", True)
+        gui.add_markdown(
+            "**Map key.** Orange cells: obstacles the sonar has found. Dark cells: obstacles "
+            "not yet seen. Dimmed water: not yet seen. Grey shapes: true obstacle outlines, "
+            "numbered as in the file (`#3` is `obstacles[3]`); blue arrows and ghosts: moving "
+            "obstacles' velocity and positions over the horizon. Green disc: start (drag it; "
+            "drag the small knob to turn the heading). Red ring: goal (drag it). A red cross: "
+            "where a run collided.")
+
+    # -- reading the widgets ---------------------------------------------------------------
+    def brush_radius(self) -> float:
+        return float(self.brush_slider.value)
+
+    def show_selection(self) -> None:
+        v = self.view
+        sc, i = v.scenario, v.state.selected
+        if i is None or i >= len(sc.obstacles):
+            v.state.selected = None
+            self.sel_md.content = "Nothing selected."
+            return
+        o = sc.obstacles[i]
+        desc = {"polygon": lambda: f"polygon, {len(o.points)} vertices",
+                "circle": lambda: f"circle, r = {o.radius:.2f} m",
+                "raster": lambda: "raster"}[o.kind]()
+        self.sel_md.content = f"**obstacles[{i}]** (#{i} on the map): {desc}"
+        vel = getattr(o, "velocity", None) or (0.0, 0.0)
+        self.vx_in.value, self.vy_in.value = float(vel[0]), float(vel[1])
+
+    def sync_inputs(self, fr: Frame) -> None:
+        """Widgets back to the session's values (after a load or a refused value)."""
+        for name, handle in self.param_in.items():
+            handle.disabled = name not in fr.params
+            if name in fr.params and handle.value != fr.params[name]:
+                handle.value = fr.params[name]
+        if self.planner_dd.value != fr.planner:
+            self.planner_dd.value = fr.planner
+        sc = fr.scenario
+        self.heading_slider.value = round(math.degrees(sc.start.heading), 1)
+        self.tol_in.value = sc.goal.tolerance
+        self.sonar_in.value = sc.sensing.sonar_range
+        self.sensing_dd.value = sc.sensing.mode
+
+    def legend(self, kind: FieldKind, vr: tuple[float, float] | None) -> None:
+        if vr is None:
+            self.legend_md.content = "No field layer: plain water."
+            self.legend_img.visible = False
+            return
+        self.legend_img.visible = True
+        unit = "" if kind is FieldKind.BARRIER else " m (arrival distance, as the paper's t_c)"
+        self.legend_md.content = (
+            f"**{kind.value}**: {vr[0]:.2f} (left, dark) to {vr[1]:.2f} (right, yellow){unit}. "
+            + ("h is 0 on obstacles and grows to 1 beyond the clip distance."
+               if kind is FieldKind.BARRIER else "Low near the goal."))
+
+    # -- showing a frame -------------------------------------------------------------------
+    def _set(self, handle, key: str, text: str) -> None:
+        if self._last.get(key) != text:
+            self._last[key] = text
+            handle.content = text
+
+    def update(self, fr: Frame, plot: bool) -> None:
+        from server.live.text import candidates_text, metrics_markdown, readout_text, status_text
+
+        self._set(self.status_md, "status", status_text(fr, self.view.session.id))
+        self._set(self.readout_md, "readout", readout_text(fr.readouts))
+        if plot and len(fr.history[0]) >= 2:
+            self.plot.data = fr.history
+        self._set(self.cmp_md, "table", metrics_markdown(fr.table))
+        if self.view.state.show_candidates:
+            shown = self.view.cand_layer.shown
+            self._set(self.cand_md, "cand", candidates_text(
+                shown if shown is not None and not fr.playing else fr))

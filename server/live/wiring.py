@@ -1,0 +1,174 @@
+"""What each panel widget does: a session intent queued on the tab's worker, or a change
+of the tab's `ViewState`. Callbacks are `async` (run in order on viser's loop) and only
+read their widget and queue the work."""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+from planner.planners.base import ParamError
+from server.live.layers import FieldKind
+from server.live.panel import SPEEDS
+from server.live.tools import Tool
+
+if TYPE_CHECKING:
+    from server.live.panel import Panel
+
+
+def wire(p: Panel) -> None:
+    v = p.view
+    s, sub = v.session, v.submit
+
+    @p.play_btns.on_click
+    async def _(_e) -> None:
+        act = {"Play": s.play, "Pause": s.pause, "Step": s.step_once,
+               "Reset": s.reset}[p.play_btns.value]
+        sub(act)
+
+    @p.tool_dd.on_update
+    async def _(_e) -> None:
+        sub(lambda: v.set_tool(Tool(p.tool_dd.value)))
+
+    @p.close_btn.on_click
+    async def _(_e) -> None:
+        sub(lambda: v.tool.close() if hasattr(v.tool, "close") else None)
+
+    @p.cancel_btn.on_click
+    async def _(_e) -> None:
+        sub(v.tool.cancel)
+
+    @p.vel_btn.on_click
+    async def _(_e) -> None:
+        idx, vx, vy = v.state.selected, float(p.vx_in.value), float(p.vy_in.value)
+        if idx is not None:
+            sub(lambda: s.set_velocity(idx, vx, vy))
+
+    @p.del_btn.on_click
+    async def _(_e) -> None:
+        idx = v.state.selected
+        if idx is not None:
+            v.state.selected = None
+            sub(lambda: (s.remove_obstacle(idx), p.show_selection()))
+
+    @p.heading_slider.on_update
+    async def _(_e) -> None:
+        h = math.radians(p.heading_slider.value)
+        st = v.scenario.start
+        if abs(h - st.heading) > 1e-3:
+            sub(lambda: s.set_start(st.x, st.y, h))
+
+    @p.tol_in.on_update
+    async def _(_e) -> None:
+        tol = float(p.tol_in.value)
+        g = v.scenario.goal
+        if abs(tol - g.tolerance) > 1e-9:
+            sub(lambda: s.set_goal(g.x, g.y, tol))
+
+    @p.undo_btn.on_click
+    async def _(_e) -> None:
+        sub(lambda: s.undo() or v.notify("Undo", "Nothing to undo."))
+
+    @p.load_btn.on_click
+    async def _(_e) -> None:
+        name = p.bundled_dd.value
+        sub(lambda: (s.load_bundled(name), v.after_load()))
+
+    @p.new_btn.on_click
+    async def _(_e) -> None:
+        sub(lambda: (s.new_world(), v.after_load()))
+
+    @p.upload_btn.on_upload
+    async def _(_e) -> None:
+        f = p.upload_btn.value
+        sub(lambda: v.upload(f.name, f.content))
+
+    @p.save_btn.on_click
+    async def _(_e) -> None:
+        sub(v.download)
+
+    @p.rest_btn.on_click
+    async def _(_e) -> None:
+        sub(v.send_job)
+
+    @p.speed_dd.on_update
+    async def _(_e) -> None:
+        sp = SPEEDS[p.speed_dd.value]
+        sub(lambda: s.set_speed(sp))
+
+    @p.planner_dd.on_update
+    async def _(_e) -> None:
+        name = p.planner_dd.value
+        sub(lambda: (s.set_planner(name), p.sync_inputs(v.frame())))
+
+    for name, handle in p.param_in.items():
+        def make(name=name, handle=handle):
+            async def cb(_e) -> None:
+                value = int(handle.value) if name == "horizon" else handle.value
+
+                def apply() -> None:
+                    if v.frame().params.get(name) == value:
+                        return
+                    try:
+                        s.set_params({name: value})
+                    except ParamError:
+                        p.sync_inputs(v.frame())
+                        raise
+                sub(apply)
+            return cb
+        handle.on_update(make())
+
+    @p.sonar_in.on_update
+    async def _(_e) -> None:
+        r = float(p.sonar_in.value)
+        if abs(r - v.scenario.sensing.sonar_range) > 1e-9:
+            sub(lambda: s.set_sensing(sonar_range=r))
+
+    @p.sensing_dd.on_update
+    async def _(_e) -> None:
+        mode = p.sensing_dd.value
+        if mode != v.scenario.sensing.mode:
+            sub(lambda: s.set_sensing(mode=mode))
+
+    @p.field_dd.on_update
+    async def _(_e) -> None:
+        v.state.field = FieldKind(p.field_dd.value)
+        v.state.changed()
+
+    @p.cand_cb.on_update
+    async def _(_e) -> None:
+        v.state.show_candidates = p.cand_cb.value
+        v.state.changed()
+        if v.state.show_candidates:
+            sub(s.pause)
+        sub(v.set_camera)
+
+    @p.seek_btn.on_click
+    async def _(_e) -> None:
+        def seek() -> None:
+            bad = s.seek_barrier_break()
+            if bad is None:
+                v.notify("No barrier break found", "The run ended (or 600 steps passed) "
+                         "without a step whose candidates break the barrier.", "orange")
+            else:
+                if not v.state.show_candidates:
+                    p.cand_cb.value = True
+                    v.state.show_candidates = True
+                    v.state.changed()
+                v.frame()
+                v.set_camera()  # onto the vehicle where it is now
+        sub(seek)
+
+    async def switches(_e) -> None:
+        st = v.state
+        st.show_predicted, st.show_sonar = p.pred_cb.value, p.sonar_cb.value
+        st.show_trail, st.show_numbers = p.trail_cb.value, p.numbers_cb.value
+        st.changed()
+
+    for cb in (p.pred_cb, p.sonar_cb, p.trail_cb, p.numbers_cb):
+        cb.on_update(switches)
+
+    @p.cmp_btn.on_click
+    async def _(_e) -> None:
+        names = [n for n, c in p.cmp_cb.items() if c.value and n != s.planner]
+        sub(lambda: s.set_compare(names))
