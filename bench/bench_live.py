@@ -89,6 +89,8 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seconds", type=float, default=10.0)
     ap.add_argument("--clicks", type=int, default=12)
+    ap.add_argument("--fps", type=float, default=None,
+                    help="serve --fps (map updates per second; default: serve's)")
     ap.add_argument("--sessions", type=int, default=10,
                     help="open this many tabs to measure memory (1: skip)")
     args = ap.parse_args()
@@ -99,7 +101,8 @@ def main() -> int:
     env = {**os.environ, "AUV_DATA_DIR": data, "AUV_WORKERS": "1"}
     proc = subprocess.Popen([sys.executable, "-m", "planner", "serve", "--scenario",
                              "moving-obstacles", "--port", str(port), "--viser-port",
-                             str(vport), "--max-sessions", str(args.sessions + 2)],
+                             str(vport), "--max-sessions", str(args.sessions + 2)]
+                            + ([] if args.fps is None else ["--fps", str(args.fps)]),
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                             env=env, cwd=ROOT)
     line = ""

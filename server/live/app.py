@@ -41,7 +41,7 @@ class Live:
 
     def __init__(self, scenario: Scenario | None, host: str, viser_port: int,
                  rest_url: str | None, max_sessions: int = 16,
-                 idle_timeout_s: float = 30 * 60, fps: float = 25.0,
+                 idle_timeout_s: float = 30 * 60, fps: float = 12.5,
                  limits: SessionLimits | None = None,
                  on_ready: Callable[[Live], None] | None = None):
         self.scenario = scenario

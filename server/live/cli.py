@@ -20,6 +20,9 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--idle-minutes", type=float, default=30.0,
                    help="close a tab's session after this long without use (default: "
                         "%(default)s)")
+    p.add_argument("--fps", type=float, default=12.5,
+                   help="map updates per second sent to each tab (default: %(default)s; "
+                        "software-rendered browsers redraw the whole map on each)")
     p.set_defaults(func=cmd_serve)
 
 
@@ -60,6 +63,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
 
     live = Live(scenario, args.host, args.viser_port, rest_url=url,
                 max_sessions=args.max_sessions, idle_timeout_s=60 * args.idle_minutes,
+                fps=min(max(args.fps, 1.0), 60.0),
                 on_ready=ready)
     app = build_app(live)
     uvicorn.run(app, host=args.host, port=args.port, log_level="warning")

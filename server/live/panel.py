@@ -68,9 +68,11 @@ def param_range(cls: type, name: str) -> tuple[float, float, float]:
         return good
 
     lo, hi = edge(d, -1), edge(d, +1)
-    if not is_int:
-        lo = math.ceil(lo / step - 1e-9) * step
-        hi = math.floor(hi / step + 1e-9) * step
+    if not is_int:  # on the widget's step grid, inside open bounds
+        lo = round(math.ceil(lo / step - 1e-9) * step, 12)
+        hi = round(math.floor(hi / step + 1e-9) * step, 12)
+        lo = lo if ok(lo) else round(lo + step, 12)
+        hi = hi if ok(hi) else round(hi - step, 12)
     return lo, hi, step
 
 

@@ -4,9 +4,11 @@
 Threads: viser calls our `async` callbacks on its event loop; they only record what the
 user did and queue the work, which one worker thread per tab carries out in order (so a
 slow edit never blocks viser's loop and drag phases never overtake each other). One
-render thread per tab takes a `Session.frame()` ~25 times a second and lets every layer
-(field, world, runs, sonar, candidates) send what changed, in one batch; the panel's
-texts are refreshed ~4 times a second and the plot once a second.
+render thread per tab takes a `Session.frame()` `fps` times a second (12.5 by default:
+a software-rendered browser redraws the whole map for every batch, so fewer batches
+leave it time to answer the pointer) and lets every layer (field, world, runs, sonar,
+candidates) send what changed, in one batch; the panel's texts are refreshed 4 times a
+second and the plot once a second.
 """
 
 from __future__ import annotations
@@ -38,7 +40,7 @@ from server.live.tools import DRAFT, TOOLS, Tool
 from server.session import Session
 from server.sessions import SessionLimitError, SessionManager
 
-PANEL_EVERY = 6  # render ticks between two refreshes of the panel's texts
+PANEL_PERIOD_S = 0.25  # the panel's texts are refreshed at most this often
 PLOT_PERIOD_S = 1.0
 
 
@@ -49,7 +51,7 @@ class LiveServer:
     the job as `GET /api/jobs/{id}` shows it; `rest_url` is where its link points."""
 
     def __init__(self, manager: SessionManager, host: str = "127.0.0.1", port: int = 8080,
-                 fps: float = 25.0, rest_url: str | None = None,
+                 fps: float = 12.5, rest_url: str | None = None,
                  submit_job: Callable[[dict[str, Any]], dict[str, Any]] | None = None):
         self.manager = manager
         self.host, self.requested_port = host, port
@@ -377,7 +379,7 @@ class ClientView:
     # -- the render loop ------------------------------------------------------------------
     def _render_loop(self) -> None:
         period = 1.0 / self.live.fps
-        tick, plot_time = 0, 0.0
+        tick, plot_time, panel_time = 0, 0.0, 0.0
         while not self.closed:
             t0 = time.perf_counter()
             s = self.session
@@ -390,7 +392,8 @@ class ClientView:
                                 candidates=self.cand_layer.wants_candidates(prev))
                 with self.client.atomic():
                     sent = [layer.update(fr) for layer in self.layers]
-                    if tick % PANEL_EVERY == 0:
+                    if t0 - panel_time >= PANEL_PERIOD_S:
+                        panel_time = t0
                         plot = t0 - plot_time >= PLOT_PERIOD_S
                         plot_time = t0 if plot else plot_time
                         self.panel.update(fr, plot)

@@ -10,6 +10,7 @@ import shutil
 import numpy as np
 
 from tests.browser.conftest import ROOT, SHOTS
+from tests.browser.test_live_defects import DRAFT, RUNS, _near, _region
 
 
 def _dismiss(live):
@@ -47,6 +48,12 @@ def test_editing_state(live):
         live.page.mouse.click(*live.to_px(x, y))
         live.page.wait_for_timeout(120)
     live.page.wait_for_timeout(600)
+    img = live.pixels()
+    # the closed polygon is drawn as an obstacle (grey mesh, not water) inside its outline
+    inside = _region(live, img, 66.0, 24.0, 1.5).reshape(-1, 3).astype(int)
+    assert (np.abs(inside - np.array([205, 228, 244])).sum(axis=1) > 60).mean() > 0.8
+    # the polygon in progress: its orange edges between the clicked vertices
+    assert _near(_region(live, img, 25.0, 65.0, 7.0), DRAFT, 40).sum() > 60
     _keep(live, "editing")
 
 
@@ -83,7 +90,12 @@ def test_compare_mode(live):
     live.page.get_by_role("button", name="Pause").click()
     live.tab("Compare")
     live.page.wait_for_timeout(1500)
-    assert "planner" in live.page.inner_text("body")
+    img = live.pixels()
+    box = live.canvas_box()
+    canvas = img[int(box["y"]):int(box["y"] + box["height"]),
+                 int(box["x"]):int(box["x"] + box["width"])]
+    for col in RUNS[:1 + len(extra)]:  # every run's path shows in its colour
+        assert _near(canvas, col, 40).sum() > 80, col
     _keep(live, "compare")
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from shapely.geometry import Polygon
 
 from server.live import render
@@ -49,3 +50,25 @@ def test_colour_map_is_viridis_from_dark_to_yellow():
 def test_disk_mask_marks_nodes_within_range():
     m = render.disk_mask((21, 21), 1.0, 10.0, 10.0, 3.0)
     assert m[10, 10] and m[10, 13] and not m[10, 14]
+
+
+def test_widget_ranges_are_the_parameters_own_bounds():
+    from planner.planners.mpc import MPCParams
+    from server.live.panel import param_range
+
+    assert param_range(MPCParams, "horizon") == (1, 500, 1)
+    lo, hi, step = param_range(MPCParams, "gamma")
+    assert hi == pytest.approx(1.0) and 0 < lo <= step
+    assert param_range(MPCParams, "u_max")[1] == pytest.approx(50.0)
+
+
+def test_a_large_map_is_sent_no_larger_than_the_screen_needs():
+    assert render.image_stride((1001, 1001)) == 2
+    assert render.image_stride((201, 201)) == 1
+    occ = np.zeros((1001, 1001), bool)
+    occ[500, 500] = True  # one obstacle cell survives the downsampling
+    small = render.pool(occ, 2, "any")
+    assert small.shape == (501, 501) and small.sum() == 1
+    h = np.ones((1001, 1001))
+    h[10, 10] = 0.0  # the barrier's low values are kept (min)
+    assert render.pool(h, 2, "min").min() == 0.0
