@@ -1,16 +1,11 @@
 """One live session: a world, a player and the runs on it, under one lock.
 
-A `Session` holds the world being edited (a validated `Scenario`; edits are the pure
-functions of `server.world_edit`, with an undo `History`), a `Player` (playing, speed,
-pacing) and the runs: the main planner's and, in compare mode, one per further planner,
-advanced together by one background thread per session. Edits and parameter changes
-are applied between two planner steps, so they take effect at the next step. Every
-public method is thread-safe; the view reads the live state only through `frame()`, one
-frozen `Frame`. The REST side runs the same world through the job service
-(`job_request()` is the body of `POST /api/jobs`).
-
-`SessionManager` owns the sessions: it bounds how many exist and closes idle ones.
-Nothing here imports viser or FastAPI.
+A `Session` holds the world (a `Scenario`; edits are the pure functions of
+`server.world_edit`, with an undo `History`), a `Player` (pacing) and the runs (the main
+planner's and one per compare planner), advanced together by one thread per session.
+Edits apply between two planner steps. Every public method is thread-safe; the view reads
+the live state only through `frame()`, one frozen `Frame`. `job_request()` is the body
+of `POST /api/jobs` for the same world. No viser, no FastAPI here.
 """
 
 from __future__ import annotations
@@ -263,6 +258,13 @@ class Session:
             except UnicodeDecodeError:
                 raise ScenarioError(["(file): not UTF-8 text"]) from None
         sc = loads_scenario(text)
+        self.load(sc)
+        return sc
+
+    def import_coast(self, bbox: str, size: float,
+                     progress: Callable[[str], None] | None = None) -> Scenario:
+        """Load the real coast in `bbox` as a `size` m square world (world_edit.coast)."""
+        sc = we.coast(bbox, size, progress)
         self.load(sc)
         return sc
 

@@ -205,6 +205,21 @@ def paint(sc: Scenario, points: list[tuple[float, float]], radius: float,
     return edit(sc, obstacles=obs) if changed else None
 
 
+def coast(bbox: str, size: float, progress=None) -> Scenario:
+    """The real coast in `bbox` ("lon_min,lat_min,lon_max,lat_max") as a `size` x `size` m
+    world, by planner.worlds.coast.import_coast; ScenarioError naming the input at fault
+    (or the missing importer)."""
+    try:
+        from planner.worlds.coast import import_coast
+    except ImportError:
+        raise ScenarioError(["coast: the coast importer is not installed in this build "
+                             "(planner.worlds.coast)"]) from None
+    try:
+        return import_coast(bbox, size=size, progress=progress)
+    except ValueError as exc:  # CoastError names the input at fault
+        raise ScenarioError([f"coast: {exc}"]) from None
+
+
 class History:
     """The undo stack: earlier worlds, newest last, at most `MAX_UNDO`."""
 

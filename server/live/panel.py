@@ -143,6 +143,13 @@ class Panel:
                                            icon=viser.Icon.SEND,
                                            disabled=self.view.live.submit_job is None)
             self.rest_md = gui.add_markdown("")
+        with gui.add_folder("Real coast", expand_by_default=False):
+            self.coast_bbox = gui.add_text("bbox (lon,lat,lon,lat)",
+                                           "15.20,43.80,15.21,43.81",
+                                           hint="lon_min,lat_min,lon_max,lat_max in degrees")
+            self.coast_size = gui.add_number("size (m)", 100.0, min=10.0, max=250.0,
+                                             step=10.0)
+            self.coast_btn = gui.add_button("Import coast", icon=viser.Icon.WORLD)
 
     def _run_tab(self, fr: Frame) -> None:
         gui, sc = self.gui, fr.scenario

@@ -83,6 +83,21 @@ def wire(p: Panel) -> None:
         f = p.upload_btn.value
         sub(lambda: v.upload(f.name, f.content))
 
+    @p.coast_btn.on_click
+    async def _(_e) -> None:
+        bbox, size = p.coast_bbox.value, float(p.coast_size.value)
+
+        def run() -> None:
+            def progress(msg: str) -> None:
+                p.rest_md.content = f"Importing the coast: {msg} ..."
+            try:
+                sc = s.import_coast(bbox, size, progress)
+            finally:
+                p.rest_md.content = ""
+            v.after_load()
+            v.notify("Coast loaded", f"{sc.name}: {size:g} x {size:g} m", "green")
+        sub(run)
+
     @p.save_btn.on_click
     async def _(_e) -> None:
         sub(v.download)

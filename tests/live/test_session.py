@@ -331,3 +331,32 @@ def test_limits_come_from_the_server_settings():
     with pytest.raises(ScenarioError) as exc:
         Session(load_scenario("moving-obstacles"), lim)
     assert exc.value.errors[0].startswith("map: a 201 x 201 grid")
+
+
+def test_the_coast_form_loads_import_coast_s_world(session, monkeypatch):
+    """The World tab's coast form calls planner.worlds.coast.import_coast(bbox, size);
+    its refusal names the input (world kept)."""
+    import sys
+    import types
+
+    calls = []
+
+    def import_coast(bbox, size=100.0, progress=None, **kw):
+        calls.append((bbox, size))
+        if bbox == "bad":
+            raise ValueError("bbox: expected four numbers")
+        if progress:
+            progress("sampling")
+        return load_scenario("convergence")
+
+    fake = types.ModuleType("planner.worlds.coast")
+    fake.import_coast = import_coast
+    monkeypatch.setitem(sys.modules, "planner.worlds.coast", fake)
+    msgs = []
+    sc = session.import_coast("15.2,43.8,15.21,43.81", 80.0, msgs.append)
+    assert calls == [("15.2,43.8,15.21,43.81", 80.0)] and msgs == ["sampling"]
+    assert session.scenario.name == sc.name == "convergence"
+    with pytest.raises(ScenarioError) as exc:
+        session.import_coast("bad", 80.0)
+    assert exc.value.errors == ["coast: bbox: expected four numbers"]
+    assert session.scenario.name == "convergence"
