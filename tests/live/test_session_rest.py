@@ -28,3 +28,29 @@ def test_a_session_world_runs_as_a_rest_job(tmp_path):
             assert all(r["metrics"]["reached"] for r in rows)
     finally:
         session.close()
+
+
+def test_send_to_rest_queues_the_job_in_process(tmp_path):
+    """The live view's button calls the POST /api/jobs handler in-process (no HTTP, no
+    httpx): the job runs, and a refused body raises the handler's 4xx problem."""
+    import pytest
+
+    from server.live.app import job_submitter
+    from server.problems import ProblemError
+
+    session = Session(parse_scenario(tiny()))
+    try:
+        app = create_app(test_settings(tmp_path))
+        with TestClient(app) as client:
+            submit = job_submitter(app)
+            job = submit(session.job_request())
+            assert job["status"] in ("queued", "running", "succeeded")
+            done = wait_job(client, job["id"])
+            assert done["status"] == "succeeded", done
+            body = session.job_request()
+            body["scenario"]["simulation"]["max_time"] = 1000.0  # above AUV_MAX_SIM_TIME (120)
+            with pytest.raises(ProblemError) as exc:
+                submit(body)
+            assert 400 <= exc.value.status < 500
+    finally:
+        session.close()
