@@ -55,9 +55,12 @@ class Live:
     def hook(self, app: FastAPI):
         @asynccontextmanager
         async def lifespan() -> AsyncIterator[None]:
+            limits = self.limits
+            if limits is None and hasattr(app.state, "settings"):  # the REST API's limits
+                limits = SessionLimits.from_settings(app.state.settings)
             self.manager = SessionManager(self.scenario, max_sessions=self.max_sessions,
                                           idle_timeout_s=self.idle_timeout_s,
-                                          limits=self.limits)
+                                          limits=limits)
             self.manager.start()
             self.server = LiveServer(self.manager, self.host, self.viser_port, self.fps,
                                      self.rest_url, submit_job=job_submitter(app))
@@ -169,7 +172,7 @@ def live_router(live: Live) -> APIRouter:
                              for k, v in r.items()},
                 "planner_params": params, "x": fr.main.x, "y": fr.main.y,
                 "trail_len": len(fr.main.trail), "playing": fr.playing,
-                "world_version": fr.world_version, "selected_steps": list(fr.barrier_steps),
+                "world_version": fr.world_version, "barrier_steps": list(fr.barrier_steps),
                 "runs": [{"planner": x.planner, "status": x.status, "x": x.x, "y": x.y,
                           "k": x.k, "edited": x.edited} for x in fr.runs]}
 

@@ -334,11 +334,12 @@ class ClientView:
                 self.state.selected = index
 
                 def commit() -> None:
+                    before = self.session.frame().world_version
                     try:
                         self.session.move_obstacle(index, dx, dy)
-                    finally:  # a refused move is drawn back where it was
-                        e.target.position = (bx, by, 0.0)
-                        self.frame()
+                    finally:
+                        if self.frame().world_version == before:  # refused: drawn back
+                            e.target.position = (bx, by, 0.0)
                         self.panel.show_selection()
                 self.submit(commit)
         return cb

@@ -114,7 +114,12 @@ def wire(p: Panel) -> None:
     @p.planner_dd.on_update
     async def _(_e) -> None:
         name = p.planner_dd.value
-        sub(lambda: (s.set_planner(name), p.sync_inputs(v.frame())))
+
+        def apply() -> None:
+            if name != v.frame().planner:  # not the echo of sync_inputs
+                s.set_planner(name)
+                p.sync_inputs(v.frame())
+        sub(apply)
 
     for name, handle in p.param_in.items():
         def make(name=name, handle=handle):
