@@ -100,18 +100,29 @@ def test_compare_mode(live):
 
 
 def test_inside_one_step(live):
+    """A step where some candidates break the barrier (found with the jump button): red
+    and green rollouts both on the zoomed map."""
+    from tests.browser.test_live_defects import _reddish
+
     live.open()
+    live.tab("View")
+    live.page.get_by_label("Trail").uncheck()
     live.tab("Run")
-    live.select("Speed", "5x")
-    live.page.get_by_role("button", name="Play").click()
-    live.poll(lambda: live.state()["readouts"]["t"] > 16.5, timeout=40, what="16.5 s of run")
-    live.page.get_by_role("button", name="Pause").click()
+    live.page.get_by_role("button", name="Step").click()
     live.page.get_by_label("Show candidate rollouts").check()
-    live.poll(lambda: "candidate (u, r) rollouts" in live.page.inner_text("body"),
-              what="the candidates' summary")
-    live.page.wait_for_timeout(1000)
+    live.page.get_by_role("button", name="Jump ahead to a barrier break").click()
+    live.poll(lambda: "Steps found breaking the barrier" in live.page.inner_text("body"),
+              timeout=60, what="a step whose candidates break the barrier")
+    live.page.wait_for_timeout(1500)
+    _dismiss(live)
     img = live.pixels()
     box = live.canvas_box()
-    map_area = img[:, : int(box["x"] + box["width"])]  # the camera is zoomed on the vehicle
-    assert _count(map_area, (40, 200, 60), 50) + _count(map_area, (230, 30, 30), 50) > 200
+    panel = live.page.get_by_role("tab", name="World").bounding_box()["x"] - 10
+    map_area = img[int(box["y"]):int(box["y"] + box["height"]), int(box["x"]):int(panel)]
+    yy, xx = np.mgrid[0:map_area.shape[0], 0:map_area.shape[1]]
+    k = box["height"] / 12.0  # the zoomed view spans 12 m; the red vehicle is 3 m long
+    outside = np.hypot(xx - box["width"] / 2, yy - box["height"] / 2) > 1.8 * k
+    fan = np.where(outside[..., None], map_area, 0)
+    green = ((fan[..., 1].astype(int) - fan[..., 0] > 40) & (fan[..., 1] > 150)).sum()
+    assert green > 200 and _reddish(fan) > 100, (green, _reddish(fan))
     _keep(live, "inside-one-step")
