@@ -280,19 +280,27 @@ def test_candidates_jump_to_a_barrier_break_and_the_stroke_goes_on_untick(live):
     live.page.get_by_role("button", name="Jump ahead to a barrier break").click()
     live.poll(lambda: "Steps found breaking the barrier" in live.page.inner_text("body"),
               timeout=60, what="a step whose candidates break the barrier")
-    live.page.wait_for_timeout(1500)
     _dismiss(live)
-    after = map_area()
+    # pixels, polled (the zoomed view and its rollouts arrive a few frames later)
+    live.poll(lambda: (a := map_area()) is not None and _reddish(a) > red0 + 100
+              and _near(a, CHOSEN, 20).sum() > 100, timeout=20,
+              what="red rollouts and the white chosen one on the map")
     live.shot("barrier-break")
-    assert _reddish(after) > red0 + 100
-    assert _near(after, CHOSEN, 20).sum() > 100  # the chosen one, white
     live.shot("barrier-break")
     live.page.get_by_label("Show candidate rollouts").uncheck()
-    live.page.wait_for_timeout(1500)
     _dismiss(live)
-    whole = live.pixels()[int(box0["y"]):int(box0["y"] + box0["height"]),
-                          int(box0["x"]):int(box0["x"] + box0["width"]) - 400]
-    assert _near(whole, CHOSEN, 20).sum() < white0 + 60  # no chosen stroke left behind
+
+    def whites():
+        whole = live.pixels()[int(box0["y"]):int(box0["y"] + box0["height"]),
+                              int(box0["x"]):int(box0["x"] + box0["width"]) - 400]
+        return _near(whole, CHOSEN, 20).sum()
+    try:
+        live.poll(lambda: whites() < white0 + 60, timeout=20,
+                  what="no chosen stroke left behind")
+    finally:
+        live.shot("after-untick")
+    live.page.wait_for_timeout(1000)
+    assert whites() < white0 + 60  # and it stays gone
 
 
 def test_a_run_edited_midway_is_marked_in_the_table(live):
