@@ -20,6 +20,9 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--idle-minutes", type=float, default=30.0,
                    help="close a tab's session after this long without use (default: "
                         "%(default)s)")
+    p.add_argument("--fps", type=float, default=12.5,
+                   help="map updates per second sent to each tab (default: %(default)s; "
+                        "software-rendered browsers redraw the whole map on each)")
     p.set_defaults(func=cmd_serve)
 
 
@@ -52,11 +55,17 @@ def cmd_serve(args: argparse.Namespace) -> int:
     url = f"http://{shown}:{args.port}"
 
     def ready(live: Live) -> None:
-        print(f"AUV sandbox: open {url}/  (live view on port {live.server.port}, "
-              f"API docs at {url}/docs)", flush=True)
+        # after viser's own box (its websocket port: nothing to open there), ours, last
+        sys.stderr.flush()
+        sys.stdout.flush()
+        bar = "=" * 78
+        print(f"{bar}\nAUV sandbox: open {url}/  (live view on port {live.server.port}, "
+              f"API docs at {url}/docs)\n  Open the first address in a browser; the box "
+              f"above is the live view's websocket, used by that page.\n{bar}", flush=True)
 
     live = Live(scenario, args.host, args.viser_port, rest_url=url,
                 max_sessions=args.max_sessions, idle_timeout_s=60 * args.idle_minutes,
+                fps=min(max(args.fps, 1.0), 60.0),
                 on_ready=ready)
     app = build_app(live, settings)
     uvicorn.run(app, host=args.host, port=args.port, log_level="warning")
