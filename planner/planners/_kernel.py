@@ -313,3 +313,27 @@ def sampled(cfg: np.ndarray, box: tuple[float, float, float, float], num: int,
                                         np.ascontiguousarray(T, float), *movers, u, r, *out)
     cut = (u[:m], r[:m]) + tuple(a[:m] for a in out)
     return (*cut, h0, tc0, k, FALLBACKS[fb], iters)
+
+
+def warm_up() -> float:
+    """Compile both entry points (or load them from numba's cache) on a tiny problem;
+    returns the seconds it took. `python -m planner.planners._kernel` runs it, so an
+    install (`.ci/setup`) and `auv-sandbox serve` pay the first-use compile before a user
+    presses Play."""
+    import time
+
+    from planner.grid import Grid
+
+    t0 = time.perf_counter()
+    grid = Grid.for_map(4.0, 4.0, 0.5)
+    h = np.ones(grid.shape)
+    T = np.zeros(grid.shape)
+    cfg = config(2.0, 2.0, 0.0, dt=0.1, horizon=3, grid=grid, t0=0.0, mover_time_scale=1.0,
+                 Q=1.0, Qp=1.0, R=0.1, gamma=0.1, heading_weight=0.0)
+    evaluate(cfg, np.zeros(2), np.zeros(2), h, T, _NO_MOVERS)
+    sampled(cfg, (0.0, 1.0, -0.1, 0.1), 3, 3, True, 1e-9, h, T, _NO_MOVERS)
+    return time.perf_counter() - t0
+
+
+if __name__ == "__main__":
+    print(f"compiled MPC kernel ready in {warm_up():.1f} s")

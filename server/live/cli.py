@@ -63,6 +63,12 @@ def cmd_serve(args: argparse.Namespace) -> int:
               f"API docs at {url}/docs)\n  Open the first address in a browser; the box "
               f"above is the live view's websocket, used by that page.\n{bar}", flush=True)
 
+    # Compile the MPC kernel (or load it from numba's cache) in a child process while the
+    # server starts, so the first Play does not wait for it; it ends by itself.
+    import subprocess
+
+    subprocess.Popen([sys.executable, "-m", "planner.planners._kernel"],
+                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     live = Live(scenario, args.host, args.viser_port, rest_url=url,
                 max_sessions=args.max_sessions, idle_timeout_s=60 * args.idle_minutes,
                 fps=min(max(args.fps, 1.0), 60.0),
