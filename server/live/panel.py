@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 import viser
@@ -18,14 +18,12 @@ from planner.planners.base import ParamError, available, planner_class
 from planner.scenario import bundled_names
 from server.frame import Frame
 from server.live import render
-from server.live.layers import FieldKind
+from server.live.layers import SPEEDS, FieldKind
 from server.live.tools import Tool
 
-if TYPE_CHECKING:
-    from server.live.view import ClientView
+# The view (server/live/view.py) imports this module, so it is typed here by name only.
+ClientView = Any
 
-SPEEDS = {"0.25x": 0.25, "0.5x": 0.5, "1x (real time)": 1.0, "2x": 2.0, "5x": 5.0,
-          "10x": 10.0, "max": math.inf}
 PARAMS = ("gamma", "alpha_clip", "horizon", "u_max", "r_max")
 # hide viser's own "File uploaded successfully." (a refused file must show only the refusal)
 CSS = ("<style>.mantine-Notification-root:has(.tabler-icon-check){display:none!important}"

@@ -10,15 +10,15 @@ from __future__ import annotations
 
 import math
 from enum import Enum
-from typing import TYPE_CHECKING
+from typing import Any
 
 import numpy as np
 
 from server.live import render
 from server.live.layers import Z_MARK
 
-if TYPE_CHECKING:
-    from server.live.view import ClientView
+# The view (server/live/view.py) imports this module, so it is typed here by name only.
+ClientView = Any
 
 DRAFT = (255, 120, 0)
 

@@ -5,15 +5,14 @@ read their widget and queue the work."""
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from typing import Any
 
 from planner.planners.base import ParamError
-from server.live.layers import FieldKind
-from server.live.panel import SPEEDS
+from server.live.layers import SPEEDS, FieldKind
 from server.live.tools import Tool
 
-if TYPE_CHECKING:
-    from server.live.panel import Panel
+# The panel imports this module to wire its widgets, so it is typed here by name only.
+Panel = Any
 
 
 def wire(p: Panel) -> None:

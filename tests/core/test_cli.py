@@ -35,7 +35,10 @@ def test_run_out_writes_trajectory_and_figure(tmp_path, capsys):
 
 def test_run_stops_at_its_wall_limit_and_says_so(tmp_path, capsys):
     scen = tmp_path / "w.json"
-    scen.write_text(json.dumps(open_map()))
+    # a route of ~560 m: longer than 0.05 s of wall clock even with the compiled kernel
+    scen.write_text(json.dumps(open_map(map={"width": 400.0, "height": 400.0, "resolution": 2.0},
+                                        goal={"x": 395.0, "y": 395.0, "tolerance": 1.0},
+                                        simulation={"max_time": 600.0})))
     assert main(["run", str(scen), "--json", "--wall-limit", "0.05"]) == 0
     m = json.loads(capsys.readouterr().out)
     assert m["status"] == "wall-timeout" and m["reached"] is False

@@ -41,7 +41,11 @@ def test_every_metric_reaches_the_row_through_metrics_to_dict(monkeypatch):
 
 
 def test_the_wall_limit_stops_a_run_with_status_wall_timeout():
-    row = R.run_to_end(_task(wall_limit_s=0.05))
+    # a route of ~560 m: longer than 0.05 s of wall clock even with the compiled kernel
+    sc = parse_scenario(open_map(map={"width": 400.0, "height": 400.0, "resolution": 2.0},
+                                 goal={"x": 395.0, "y": 395.0, "tolerance": 1.0},
+                                 simulation={"max_time": 600.0}))
+    row = R.run_to_end(R.RunTask(dumps_scenario(sc), "mpc-fmcbf", wall_limit_s=0.05))
     assert row["status"] == "wall-timeout" and not row["reached"]
     assert 0 < row["travel_time"] < 30
 

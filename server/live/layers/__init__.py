@@ -8,6 +8,7 @@ switches); layers read it, tools and the panel change it.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from enum import Enum
 from typing import Protocol
@@ -42,3 +43,7 @@ class ViewState:
 
 class Layer(Protocol):
     def update(self, frame: Frame) -> bool: ...
+
+# Playback speeds offered in the panel (simulated seconds per wall second).
+SPEEDS = {"0.25x": 0.25, "0.5x": 0.5, "1x (real time)": 1.0, "2x": 2.0, "5x": 5.0,
+          "10x": 10.0, "max": math.inf}
