@@ -283,7 +283,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     except ValueError as exc:
         raise _usage_error()(str(exc)) from None
     path = reproduce(Path(args.out), _workers(args.workers), seeds,
-                     show_progress=sys.stderr.isatty() and not args.no_progress)
+                     show_progress=sys.stderr.isatty() and not args.no_progress,
+                     quick=args.quick)
     print(f"wrote {path}")
     return 0
 
@@ -349,5 +350,7 @@ def add_commands(sub) -> None:
     p.add_argument("--out", default="docs/reproduction", metavar="DIR")
     p.add_argument("--seeds", default="0..49", metavar="A..B",
                    help="generated worlds per kind for the statistics (default 0..49)")
+    p.add_argument("--quick", action="store_true",
+                   help="the first 5 of those worlds per kind (the same matrix, ~10x faster)")
     common(p)
     p.set_defaults(func=cmd_reproduce)

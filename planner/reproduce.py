@@ -1,26 +1,34 @@
-"""`auv-sandbox reproduce`: the paper's comparisons on the bundled scenarios, side by
-side with its published figures (method page, section 6), plus statistics over
-generated worlds; writes report.md and its PNGs.
+"""`auv-sandbox reproduce`: the paper's comparisons on the bundled scenarios beside its
+published figures, and a sensitivity study: every ordering re-measured with the
+baselines' open parameters and the MPC's numerical choices swept, on the bundled
+scenarios and over generated worlds (docs/comparison.md, "reproduce").
 
-Nothing here is tuned: every planner runs with its documented defaults, and each of
-the paper's orderings is checked automatically and reported as holding or not. The
-notes under a failed ordering explain the measured mechanism; they are printed only
-when that ordering fails.
+Nothing here is tuned: every planner runs with its documented defaults except for the
+one parameter a sweep changes. Every figure and sentence of the report comes from the
+runs it describes (planner.studies.report); the runs are `planner.compare.Task`s on
+the process pool.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import os
 import platform
+import sys
 import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from planner import compare as C
-from planner.scenario import dumps_scenario, load_scenario
+from planner.scenario import load_scenario
+from planner.studies import report as R
+from planner.studies import sensitivity as S
+from planner.studies.investigate import Investigation
 
 PAPER = {  # method page, section 6 (Tian & Chen 2025, section 6)
     "coastal": {"astar": (191.1, 0.0), "fmm": (191.1, 0.0), "mpc-apfcbf": (190.4, 0.97),
@@ -30,51 +38,61 @@ PAPER = {  # method page, section 6 (Tian & Chen 2025, section 6)
     "moving-obstacles": {"mpc-fmcbf": (100.22, 1.76), "mpc-apfcbf": (95.96, 0.13)},
 }
 DPI = 80
+KINDS = ("islands", "channels", "maze")
+ORDERINGS = (  # the paper's orderings on its scenarios, with its figures
+    R.Ordering("coastal", "mpc-fmcbf", "mpc-apfcbf", "1.86 > 0.97"),
+    R.Ordering("coastal", "mpc-fmcbf", "astar", "1.86 > 0"),
+    R.Ordering("coastal", "mpc-fmcbf", "fmm", "1.86 > 0"),
+    R.Ordering("narrow-waterway", "mpc-fmcbf", "mpc-apfcbf", "0.48 > 0.20"),
+    R.Ordering("narrow-waterway", "mpc-fmcbf", "mpc-dc", "0.48 > 0.20"),
+    R.Ordering("moving-obstacles", "mpc-fmcbf", "mpc-apfcbf", "1.76 > 0.13"),
+)
+SCENARIO_PLANNERS = {"coastal": C.COMPARISON_PLANNERS, "narrow-waterway": S.MPCS,
+                     "moving-obstacles": ("mpc-fmcbf", "mpc-apfcbf")}
 
 
-def _f(v: Any, d: int = 2) -> str:
-    if v is None or (isinstance(v, float) and not math.isfinite(v)):
-        return "-"
-    return f"{v:.{d}f}" if isinstance(v, float | int) and not isinstance(v, bool) else str(v)
+@dataclass
+class Plan:
+    """What to run. The defaults are the full study; tests shrink every part."""
+
+    seeds: Sequence[int] = tuple(range(50))
+    kinds: Sequence[str] = KINDS
+    sweeps: Sequence[S.Sweep] = field(default_factory=S.default_sweeps)
+    gen_options: dict[str, Any] = field(default_factory=dict)
+    crossing: bool = True
+    bundled: bool = True  # the paper's scenarios, the investigation and robustness
+    figures: bool = True
 
 
 def _by(rows: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
     return {r["planner"]: r for r in rows}
 
 
-def _clr(r: dict[str, Any] | None) -> float:
-    c = None if r is None else r.get("min_clearance")
-    return -math.inf if c is None else float(c)
-
-
 def _metric_table(rows: list[dict[str, Any]], paper: dict[str, Any], kind: str) -> list[str]:
-    if kind == "length":
-        head = "| planner | status | length (m) | paper length (m) | min clearance (m) | " \
-               "paper clearance (m) | time (s) | fallback steps | step ms (median) |"
-    elif kind == "time":
-        head = "| planner | status | travel time (s) | paper time (s) | min clearance (m) | " \
-               "paper clearance (m) | length (m) | fallback steps | step ms (median) |"
-    else:
-        head = "| planner | status | min clearance (m) | paper clearance (m) | length (m) | " \
-               "time (s) | fallback steps | step ms (median) |"
+    f = R.f
+    cols = {"length": ("length (m)", "paper length (m)", "min clearance (m)",
+                       "paper clearance (m)", "time (s)"),
+            "time": ("travel time (s)", "paper time (s)", "min clearance (m)",
+                     "paper clearance (m)", "length (m)"),
+            "clearance": ("min clearance (m)", "paper clearance (m)", "length (m)",
+                          "time (s)")}[kind]
+    head = "| planner | status | " + " | ".join(cols) + " | fallback steps | step ms (median) |"
     out = [head, "|" + " --- |" * (head.count("|") - 1)]
     for r in rows:
         p = paper.get(r["planner"])
-        common = f"{r['infeasible_steps']} | {_f(r['step_time_ms']['median'], 2)} |"
+        tail = f"{r['infeasible_steps']} | {f(r['step_time_ms']['median'], 2)} |"
         if kind == "length":
             pl, pc = p if p else (None, None)
-            out.append(f"| {r['planner']} | {r['status']} | {_f(r['path_length'], 1)} | "
-                       f"{_f(pl, 1)} | {_f(r['min_clearance'])} | {_f(pc)} | "
-                       f"{_f(r['travel_time'], 1)} | {common}")
+            vals = (f(r["path_length"], 1), f(pl, 1), f(r["min_clearance"]), f(pc),
+                    f(r["travel_time"], 1))
         elif kind == "time":
             pt, pc = p if p else (None, None)
-            out.append(f"| {r['planner']} | {r['status']} | {_f(r['travel_time'], 2)} | "
-                       f"{_f(pt)} | {_f(r['min_clearance'])} | {_f(pc)} | "
-                       f"{_f(r['path_length'], 1)} | {common}")
+            vals = (f(r["travel_time"]), f(pt), f(r["min_clearance"]), f(pc),
+                    f(r["path_length"], 1))
         else:
-            out.append(f"| {r['planner']} | {r['status']} | {_f(r['min_clearance'])} | "
-                       f"{_f(p)} | {_f(r['path_length'], 1)} | {_f(r['travel_time'], 1)} | "
-                       f"{common}")
+            vals = (f(r["min_clearance"]), f(p), f(r["path_length"], 1),
+                    f(r["travel_time"], 1))
+        out.append(f"| {r['planner']} | {r['status']} | " + " | ".join(vals) + f" | {tail}")
     return out
 
 
@@ -90,36 +108,17 @@ def _convergence() -> dict[str, Any]:
             "tc_increases": int((np.diff(tc) >= 0).sum()), "steps": len(tc), "sim": sim}
 
 
-def _d_clip(scenario) -> float:
-    """The FMM barrier's band (m) with the whole map known."""
-    from planner.fields.barrier import fmm_static_barrier
-    from planner.grid import seed_phi
-    from planner.sim import World
-
-    w = World.build(scenario)
-    phi = seed_phi(w.raster.occ, w.raster.sd, w.grid.res)
-    return fmm_static_barrier(phi, w.grid).d_clip
-
-
-def reproduce(out: Path, workers: int = 2, seeds: list[int] | None = None,
-              show_progress: bool = False) -> Path:
-    """Run everything and write out/report.md (+ PNGs, results.json)."""
-    from planner.compare_plot import overlay_figure, sweep_figure
-    from planner.generate import generate
-
-    out.mkdir(parents=True, exist_ok=True)
-    seeds = list(range(50)) if seeds is None else seeds
-    t_start = time.perf_counter()
+def _runner(workers: int, show_progress: bool):
     bar = None
     if show_progress:
         from tqdm import tqdm
 
-        bar = tqdm(desc="reproduce", unit="run", file=__import__("sys").stderr)
+        bar = tqdm(desc="reproduce", unit="run", file=sys.stderr)
 
     def run(tasks: list[C.Task]) -> list[dict[str, Any]]:
-        if bar is not None:
-            bar.total = (bar.total or 0) + len(tasks)
         base = bar.n if bar is not None else 0
+        if bar is not None:
+            bar.total = base + len(tasks)
 
         def prog(done: int, total: int) -> None:
             if bar is not None:
@@ -128,211 +127,239 @@ def reproduce(out: Path, workers: int = 2, seeds: list[int] | None = None,
 
         return C.run_tasks(tasks, workers, prog)
 
-    # -- the paper's four scenarios ------------------------------------------------------
-    coastal = load_scenario("coastal")
-    narrow = load_scenario("narrow-waterway")
-    moving = load_scenario("moving-obstacles")
-    rows_coast = run(C.compare_tasks(coastal, C.COMPARISON_PLANNERS, keep_trajectory=True))
-    rows_narrow = run(C.compare_tasks(narrow, ("mpc-fmcbf", "mpc-apfcbf", "mpc-dc"), True))
-    rows_gamma = run(C.sweep_tasks(narrow, "mpc-fmcbf", {"gamma": [0.035, 0.15, 0.35]}))
-    rows_moving = run(C.compare_tasks(moving, ("mpc-fmcbf", "mpc-apfcbf"), True))
-    # ablation: the APF barrier with the FMM barrier's linear profile (explains a result)
-    ablation = run([C.Task(dumps_scenario(s), "mpc-apfcbf", {"profile": "linear"},
-                           {"scenario_key": k}) for k, s in
-                    (("narrow-waterway", narrow), ("moving-obstacles", moving))])
-    conv = _convergence()
-    bands = {k: _d_clip(sc) for k, sc in (("coastal", coastal), ("narrow-waterway", narrow),
-                                         ("moving-obstacles", moving))}
-    gen_bands = {k: _d_clip(generate(k, 0)) for k in ("islands", "channels", "maze")}
-    overlay_figure(coastal, rows_coast, out / "coastal.png", "coastal (global): all six "
-                   "planners", DPI)
-    overlay_figure(narrow, rows_narrow, out / "narrow-waterway.png",
-                   "narrow waterway (local sonar)", DPI)
-    overlay_figure(moving, rows_moving, out / "moving-obstacles.png",
-                   "moving obstacles (local sonar)", DPI)
-    sweep_figure(rows_gamma, ["gamma"], out / "gamma-sweep.png",
-                 "narrow waterway: MPC-FMCBF, gamma sweep", DPI)
-    tr = conv["sim"].trajectory
-    overlay_figure(load_scenario("convergence"),
-                   [{**conv["metrics"], "trajectory": {"x": tr.x, "y": tr.y, "t": tr.t}}],
-                   out / "convergence.png", "convergence (no obstacles): MPC-FMCBF", DPI)
+    return run, bar
 
-    # -- statistics over generated worlds ------------------------------------------------
-    stat_planners = ("mpc-fmcbf", "mpc-apfcbf", "mpc-dc")
-    stats: dict[str, list[dict[str, Any]]] = {}
-    stat_rows: dict[str, list[dict[str, Any]]] = {}
-    for kind in ("islands", "channels", "maze"):
-        tasks = []
-        for seed in seeds:
-            text = dumps_scenario(generate(kind, seed))
-            tasks += [C.Task(text, p, {}, {"seed": seed}) for p in stat_planners]
-        stat_rows[kind] = run(tasks)
-        stats[kind] = C.summarise_rows(stat_rows[kind])
-    if bar is not None:
-        bar.close()
-    elapsed = time.perf_counter() - t_start
 
-    # -- orderings -----------------------------------------------------------------------
-    c, n, m = _by(rows_coast), _by(rows_narrow), _by(rows_moving)
-    g = [r["min_clearance"] for r in rows_gamma]
-    checks = [
-        ("narrow waterway: MPC-FMCBF clearance > MPC-APFCBF",
-         _clr(n["mpc-fmcbf"]) > _clr(n["mpc-apfcbf"]), "apf"),
-        ("narrow waterway: MPC-FMCBF clearance > MPC-DC",
-         _clr(n["mpc-fmcbf"]) > _clr(n["mpc-dc"]) and n["mpc-dc"]["reached"], "dc"),
-        ("moving obstacles: MPC-FMCBF clearance > MPC-APFCBF",
-         _clr(m["mpc-fmcbf"]) > _clr(m["mpc-apfcbf"]), "apf"),
-        ("coastal: MPC-FMCBF clearance > A*",
-         _clr(c["mpc-fmcbf"]) > _clr(c["astar"]), "grid"),
-        ("coastal: MPC-FMCBF clearance > FMM",
-         _clr(c["mpc-fmcbf"]) > _clr(c["fmm"]), "grid"),
-        ("narrow waterway: clearance falls as gamma rises (0.035 > 0.15 > 0.35)",
-         all(a is not None and b is not None and a > b for a, b in zip(g, g[1:], strict=False)),
-         "gamma"),
-        ("coastal: MPC-FMCBF path at most 10 % longer than A*",
-         c["mpc-fmcbf"]["reached"] and
-         c["mpc-fmcbf"]["path_length"] <= 1.10 * c["astar"]["path_length"], "length"),
-    ]
-    for kind in stats:
-        s = {x["planner"]: x for x in stats[kind]}
-        f = s["mpc-fmcbf"]["min_clearance"]
-        for other in ("mpc-apfcbf", "mpc-dc"):
-            o = s[other]["min_clearance"]
-            checks.append((f"{kind} ({len(seeds)} worlds): MPC-FMCBF mean clearance > {other}",
-                           f is not None and o is not None and f[0] > o[0], "apf"
-                           if other == "mpc-apfcbf" else "dc"))
+def _load() -> float | None:
+    try:
+        return os.getloadavg()[0]
+    except OSError:
+        return None
 
-    # -- the report ----------------------------------------------------------------------
-    L: list[str] = []
-    L += ["# Reproduction of the paper's comparison",
-          "",
-          "Generated by `auv-sandbox reproduce --out docs/reproduction` "
-          f"({time.strftime('%Y-%m-%d')}, {elapsed / 60:.1f} min on {workers} worker(s), "
-          f"Python {platform.python_version()}). Every planner runs with its documented "
-          "defaults; nothing in this file is tuned by hand. The paper's maps are not "
-          "published, so its numbers cannot be matched to the digit: the bundled maps have "
-          "the paper's setup (start, goal, gap widths, obstacle velocities) but not its "
-          "exact geometry. What a reproduction can show is the *orderings*; each is "
-          "checked below.",
-          "",
-          "Geometric planners (A*, FMM, Q-learning) report their path's own metrics: the "
-          "vehicle follows the path kinematically at u_max = 2 m/s. The MPC planners run "
-          "the full closed loop (kinematic MPC, PID tracking, Table 2 dynamics). Clearance "
-          "is the exact distance from the simulated trajectory to the true obstacle "
-          "geometry.",
-          "",
-          "## The paper's orderings", "",
-          "| ordering | holds |", "| --- | --- |"]
-    for text, ok, _ in checks:
-        L.append(f"| {text} | {'yes' if ok else '**no**'} |")
-    L += ["", "## Coastal map (global): all six planners", "",
-          *_metric_table(rows_coast, PAPER["coastal"], "length"), "",
-          "Planner cost: " + "; ".join(
-              f"{r['planner']} {json.dumps(r.get('planner_stats'))}"
-              for r in rows_coast if r.get("planner_stats")), "",
-          "![coastal](coastal.png)", "",
-          "## Narrow waterway (local sonar)", "",
-          *_metric_table(rows_narrow, PAPER["narrow-waterway"], "clearance"), "",
-          "![narrow waterway](narrow-waterway.png)", "",
-          "### MPC-FMCBF, gamma sweep", "",
-          "| gamma | min clearance (m) | paper (m) | length (m) | time (s) | status |",
-          "| --- | --- | --- | --- | --- | --- |"]
-    for r in rows_gamma:
-        L.append(f"| {r['gamma']} | {_f(r['min_clearance'])} | "
-                 f"{_f(PAPER['gamma'].get(r['gamma']))} | {_f(r['path_length'], 1)} | "
-                 f"{_f(r['travel_time'], 1)} | {r['status']} |")
-    L += ["", "![gamma sweep](gamma-sweep.png)", "",
-          "## Moving obstacles (local sonar)", "",
-          *_metric_table(rows_moving, PAPER["moving-obstacles"], "time"), "",
-          "![moving obstacles](moving-obstacles.png)", "",
-          "## Convergence (no obstacles)", ""]
-    cm = conv["metrics"]
-    L += [f"MPC-FMCBF: {cm['status']}, path {cm['path_length']:.2f} m against "
-          f"{conv['straight']:.2f} m straight to the goal circle "
-          f"({100 * (cm['path_length'] / conv['straight'] - 1):+.2f} %), "
-          f"t_c rose or stayed at {conv['tc_increases']} of {conv['steps'] - 1} steps "
-          "(paper: near-straight, t_c strictly decreasing).", "",
-          "![convergence](convergence.png)", "",
-          f"## Statistics over generated worlds ({len(seeds)} per kind)", "",
-          "Worlds from `auv-sandbox generate KIND --seed N` (60 m x 60 m, 0.5 m grid, "
-          "global sensing; channels with 3 m gaps, a 7 x 7 maze with 4.0 m corridors). "
-          "Mean and 95 % interval: Wilson for rates, Student t for means. Clearance is "
-          "over all runs (0 for a collision, as the contract defines it); length and time "
-          "over successful runs.", ""]
+
+def build(plan: Plan, m: S.Matrix) -> dict[str, Any]:
+    """Every study of the plan, its tasks added to `m` (nothing runs yet)."""
+    from planner.generate import KINDS as GEN_KINDS
+    from planner.generate import generate
+
+    built: dict[str, Any] = {"scenarios": {}, "investigation": None}
+    if plan.bundled:
+        for name, planners in SCENARIO_PLANNERS.items():
+            sweeps = S.sweeps_for(planners, plan.sweeps)
+            if name == "moving-obstacles":
+                sweeps += S.sweeps_for(planners, [S.MOVING_PREDICTION])
+            st = S.ScenarioStudy(name, load_scenario(name), planners, sweeps)
+            st.build(m)
+            built["scenarios"][name] = st
+        inv = Investigation(built["scenarios"])
+        inv.build(m)
+        built["investigation"] = inv
+    verdict_sweeps = S.sweeps_for(S.MPCS, plan.sweeps)
+    gen = S.GeneratedStudy(plan.kinds, plan.seeds,
+                           verdict_sweeps + S.sweeps_for(S.MPCS, [S.GAMMA_MATCH]),
+                           gen_options=dict(plan.gen_options))
+    gen.build(m, generate)
+    built["generated"], built["verdict_sweeps"] = gen, verdict_sweeps
+    mp = S.sweeps_for(S.MPCS, [S.MOVING_PREDICTION])
+    if plan.crossing and "crossing" in GEN_KINDS and mp:
+        cross = S.GeneratedStudy(("crossing",), plan.seeds, mp,
+                                 gen_options=dict(plan.gen_options))
+        cross.build(m, generate)
+        built["crossing"] = cross
+    else:
+        built["crossing"] = None
+        built["crossing_missing"] = [x for x, ok in (
+            ("the generator kind `crossing`", "crossing" in GEN_KINDS),
+            ("the MPC parameter `moving_prediction`", bool(mp))) if not ok]
+    return built
+
+
+def reproduce(out: Path, workers: int = 2, seeds: list[int] | None = None,
+              show_progress: bool = False, quick: bool = False,
+              plan: Plan | None = None) -> Path:
+    """Run everything and write out/report.md (+ PNGs, results.json)."""
+    if plan is None:
+        plan = Plan()
+        if seeds is not None:
+            plan.seeds = tuple(seeds)
+        if quick:
+            plan.seeds = tuple(plan.seeds[:5])
+    out.mkdir(parents=True, exist_ok=True)
+    t_start, load0 = time.perf_counter(), _load()
+    m = S.Matrix()
+    built = build(plan, m)
+    run, bar = _runner(workers, show_progress)
+    try:
+        m.run(run)
+        conv = _convergence() if plan.bundled else None
+    finally:
+        if bar is not None:
+            bar.close()
+    elapsed, load1 = time.perf_counter() - t_start, _load()
+    L = _report(plan, m, built, conv, out, elapsed, workers, (load0, load1))
+    (out / "report.md").write_text("\n".join(L) + "\n")
+    (out / "results.json").write_text(json.dumps({
+        "seeds": list(plan.seeds), "kinds": list(plan.kinds), "wall_time_s": round(elapsed, 1),
+        "workers": workers, "runs": [
+            {"key": list(k), **{a: b for a, b in r.items() if a != "trajectory"}}
+            for k, r in m.rows.items()]}, indent=1) + "\n")
+    return out / "report.md"
+
+
+def _report(plan: Plan, m: S.Matrix, built: dict[str, Any], conv: dict[str, Any] | None,
+            out: Path, elapsed: float, workers: int, loads: tuple) -> list[str]:
     from planner.comparison_cli import summary_markdown
 
-    for kind, s in stats.items():
-        L += [f"### {kind}", "", summary_markdown(s), ""]
-    L += ["## Where an ordering does not hold, and why", ""]
-    failed = {tag for _, ok, tag in checks if not ok}
-    ab = {r["scenario_key"]: r for r in ablation}
-    if "apf" in failed:
-        ab_n, ab_m = _clr(ab["narrow-waterway"]), _clr(ab["moving-obstacles"])
-        f_n, f_m = _clr(n["mpc-fmcbf"]), _clr(m["mpc-fmcbf"])
-        L += ["**MPC-APFCBF keeps at least as much clearance as MPC-FMCBF** (wherever the "
-              "table above says no). With a discrete CBF, `h(x+) >= (1 - gamma) h(x)`, a "
-              "barrier linear in the distance d inside its band (the FMM barrier, "
-              "`h = d / d_clip`) constrains `d+ >= (1 - gamma) d` whatever `d_clip` is: the "
-              "band's width decides *where* the constraint starts, not how close it lets "
-              "the vehicle come. Khatib's repulsion, `h ~ (d / rho0)^2` near the boundary, "
-              "allows only `d+ >= sqrt(1 - gamma) d`, about half the approach rate: close "
-              "to walls it is the *more* conservative barrier, and the minimum clearance "
-              "is made close to walls. The bands themselves: d_clip = alpha_clip max(d) = "
-              + ", ".join(f"{v:.1f} m on {k}" for k, v in bands.items())
-              + " with the whole map known (larger while the sonar has seen little), "
-              + ", ".join(f"{v:.1f} m on generated {k} seed 0" for k, v in gen_bands.items())
-              + ", against the APF's rho0 = 2.5 m. The ablation MPC-APFCBF with "
-              "`profile=linear` (the FMM barrier's shape with a 2.5 m band) gives "
-              f"{ab_n:.2f} m on the narrow waterway and {ab_m:.2f} m with moving obstacles, "
-              f"against MPC-FMCBF's {f_n:.2f} m and {f_m:.2f} m"
-              + ("; on the narrow waterway the profile, not the band, makes the difference"
-                 if abs(ab_n - f_n) <= 0.05 else "")
-              + (". With moving obstacles the FMM barrier's velocity-adjusted band does pay"
-                 if f_m > max(ab_m, _clr(m["mpc-apfcbf"])) else "")
-              + ". The paper's 0.20 m for APF points to a different APF barrier or solver; it "
-              "does not define its APF barrier, so this project keeps the textbook "
-              "repulsion and reports what it measures.", ""]
-    if "dc" in failed:
-        dc_runs = [("coastal", c["mpc-dc"]), ("narrow-waterway", n["mpc-dc"])]
-        dc_stats = {k: {x["planner"]: x for x in v}["mpc-dc"]["success"][0]
-                    for k, v in stats.items()}
-        L += ["**MPC-DC against MPC-FMCBF.** Circles about clusters of detected cells "
-              "overhang the true walls (a 4 m tile of a 2 m thick wall becomes a circle of "
-              "about 2.7 m radius), so MPC-DC sees passages narrower than they are. Where a "
-              "circle closes a passage it stalls in front of it: "
-              + ", ".join(f"{k} {r['status']} after {r['path_length']:.1f} m"
-                          for k, r in dc_runs)
-              + "; success over the generated worlds "
-              + ", ".join(f"{k} {100 * v:.0f} %" for k, v in dc_stats.items())
-              + ". Where it passes, the overhang itself keeps it away from the true walls, "
-              "so its clearance (which is measured only on the distance it covered) can "
-              "exceed MPC-FMCBF's; the price is success.", ""]
-    if "grid" in failed:
-        L += ["**A* or FMM keeps more clearance than MPC-FMCBF on the coastal map** "
-              f"(A* {_f(c['astar']['min_clearance'])} m, FMM {_f(c['fmm']['min_clearance'])} "
-              f"m, MPC-FMCBF {_f(c['mpc-fmcbf']['min_clearance'])} m). The geometric paths "
-              "run through free grid nodes; the coast is a raster of 1 m cells on a 0.5 m "
-              "grid, so a free node is at least 0.5 m from land and a node path keeps about "
-              "that much (the paper's A*/FMM report 0 m: their paths touch the coast). "
-              "MPC-FMCBF's clearance is set by the CBF's allowed approach rate (see the "
-              "APF note), not by the band, and between the islands it comes closer than "
-              "half a cell.", ""]
-    if "gamma" in failed:
-        L += ["**Clearance against gamma.** The minimum clearance over a whole run is set "
-              "at one or two tight spots; with local sensing a change of gamma also "
-              "changes when walls are discovered and the route taken, so the minimum "
-              "need not fall monotonically.", ""]
-    if "length" in failed:
-        L += ["**Path length.** MPC-FMCBF is more than 10 % longer than A* here.", ""]
-    if not failed:
-        L += ["Every ordering holds.", ""]
-    L += ["## Reproduce", "", "```", "auv-sandbox reproduce --out docs/reproduction",
-          "```", ""]
-    (out / "report.md").write_text("\n".join(L))
-    keep = {"coastal": rows_coast, "narrow-waterway": rows_narrow, "gamma": rows_gamma,
-            "moving-obstacles": rows_moving, "ablation": ablation,
-            "statistics": stats}
-    (out / "results.json").write_text(json.dumps(
-        {k: [{a: b for a, b in r.items() if a != "trajectory"} for r in v]
-         if isinstance(v, list) else v for k, v in keep.items()}, indent=1) + "\n")
-    return out / "report.md"
+    gen: S.GeneratedStudy = built["generated"]
+    res0 = float(plan.gen_options.get("resolution", 0.5))
+    load = " and ".join(f"{x:.1f}" for x in loads if x is not None)
+    L = ["# Reproduction of the paper's comparison, and how far its orderings depend on our "
+         "choices", "",
+         f"Generated by `auv-sandbox reproduce` ({time.strftime('%Y-%m-%d')}, "
+         f"{elapsed / 60:.1f} min wall time for {len(m.rows)} runs on {workers} worker(s)"
+         + (f", 1-min load average {load} at start and end" if load else "")
+         + f", Python {platform.python_version()}). Every planner runs with its documented "
+         "defaults except the one parameter a sweep changes. The paper's maps are not "
+         "published, so its numbers cannot be matched to the digit; what a reproduction "
+         "can test is its *orderings*.", "",
+         "Geometric planners (A*, FMM, Q-learning) follow their path kinematically at "
+         "u_max = 2 m/s; the MPC planners run the full closed loop (kinematic MPC, PID "
+         "tracking, Table 2 dynamics). Clearance is the exact distance from the simulated "
+         "trajectory to the true obstacles.", "",
+         "**Verdicts.** An ordering \"A clearance > B\" is measured at every value of every "
+         "swept parameter that changes A or B. On a bundled scenario (one run each) it "
+         f"*holds* when A's clearance exceeds B's by at least {R.V.TIE_M:g} m, *fails* when "
+         "it falls short by as much, and is a *tie* in between. Over generated worlds it "
+         "is the mean of the paired per-world difference with a Student-t 95 % interval: "
+         "*holds* when the interval lies above 0, *fails* below, *tie* otherwise. A run "
+         "that collides counts 0 m; one that does not reach the goal counts 0 m against "
+         "one that does (both failing: the pair is dropped). *Depends on X* names the "
+         "values between which the state changes and, for a numeric X, where the "
+         "interpolated difference crosses 0. Rates: Wilson 95 % intervals; means: "
+         "Student t.", ""]
+    measured: list[R.Measured] = []
+    extra: list[tuple[str, str, str]] = []
+    sts: dict[str, S.ScenarioStudy] = built["scenarios"]
+    inv: Investigation | None = built["investigation"]
+    for o in ORDERINGS:
+        if o.where in sts:
+            st = sts[o.where]
+            measured.append(R.measure_scenario(o, st, m, st.sweeps))
+    if inv is not None:
+        extra += inv.extra_orderings(m)
+    gen_measured = [R.measure_generated(R.Ordering(k, "mpc-fmcbf", b), gen, m,
+                                        built["verdict_sweeps"], res0)
+                    for k in plan.kinds for b in ("mpc-apfcbf", "mpc-dc")]
+    cross = built["crossing"]
+    if cross is not None:
+        gen_measured += [R.measure_generated(R.Ordering("crossing", "mpc-fmcbf", b), cross, m,
+                                             cross.sweeps, res0)
+                         for b in ("mpc-apfcbf", "mpc-dc")]
+    L += ["## The orderings", "", *R.orderings_table(measured, extra), ""]
+    if gen_measured:
+        L += [f"Over generated worlds ({len(plan.seeds)} per kind; not orderings the paper "
+              "reports, the same comparison on many maps):", "",
+              *R.orderings_table(gen_measured), ""]
+    L += ["### Each ordering at each swept value", "",
+          *R.sweep_detail(measured + gen_measured), ""]
+    if inv is not None:
+        L += _scenario_sections(m, sts, conv, out, plan.figures)
+        L += inv.sections(m, PAPER)
+        if plan.figures and inv.gamma_rows:
+            from planner.compare_plot import sweep_figure
+
+            sweep_figure(inv.gamma_rows, ["gamma"], out / "gamma-sweep.png",
+                         "narrow waterway: MPC-FMCBF, gamma sweep", DPI)
+            L += ["![gamma sweep](gamma-sweep.png)", ""]
+    L += _generated_sections(plan, m, gen, built, res0, summary_markdown)
+    L += ["## Reproduce", "", "```", "auv-sandbox reproduce --out docs/reproduction   "
+          "# the full study", "auv-sandbox reproduce --quick --out /tmp/repro   "
+          "# 5 worlds per kind", "```"]
+    return L
+
+
+def _scenario_sections(m: S.Matrix, sts: dict[str, S.ScenarioStudy], conv, out: Path,
+                       figures: bool) -> list[str]:
+    from planner.compare_plot import overlay_figure
+
+    base = {k: [st.row(m, "base", None, p) for p in st.planners] for k, st in sts.items()}
+    if figures:
+        for k, title in (("coastal", "coastal (global): all six planners"),
+                         ("narrow-waterway", "narrow waterway (local sonar)"),
+                         ("moving-obstacles", "moving obstacles (local sonar)")):
+            overlay_figure(sts[k].scenario, base[k], out / f"{k}.png", title, DPI)
+    c = base["coastal"]
+    L = ["## Coastal map (global): all six planners", "",
+         *_metric_table(c, PAPER["coastal"], "length"), "",
+         "Planner cost: " + "; ".join(f"{r['planner']} {json.dumps(r.get('planner_stats'))}"
+                                      for r in c if r.get("planner_stats")
+                                      and r["planner"] not in S.MPCS), "",
+         "![coastal](coastal.png)", "",
+         "## Narrow waterway (local sonar)", "",
+         *_metric_table(base["narrow-waterway"], PAPER["narrow-waterway"], "clearance"), "",
+         "![narrow waterway](narrow-waterway.png)", "",
+         "## Moving obstacles (local sonar)", "",
+         *_metric_table(base["moving-obstacles"], PAPER["moving-obstacles"], "time"), "",
+         "![moving obstacles](moving-obstacles.png)", ""]
+    items = [(f"{k}: {r['planner']}", r) for k, rows in base.items() for r in rows
+             if r["planner"] in S.MPCS]
+    table = R.d_clip_table(items)
+    if table:
+        L += ["## The barrier band d_clip the runs used", "",
+              "From each run's field rebuilds (`planner_stats.d_clip`): with local sonar "
+              "the band alpha_clip max(d) is computed on the known map, so it starts wide "
+              "and shrinks as walls are revealed.", "", *table, ""]
+    if conv is not None:
+        cm = conv["metrics"]
+        if figures:
+            tr = conv["sim"].trajectory
+            overlay_figure(load_scenario("convergence"),
+                           [{**cm, "trajectory": {"x": tr.x, "y": tr.y, "t": tr.t}}],
+                           out / "convergence.png", "convergence (no obstacles): MPC-FMCBF",
+                           DPI)
+        L += ["## Convergence (no obstacles)", "",
+              f"MPC-FMCBF: {cm['status']}, path {cm['path_length']:.2f} m against "
+              f"{conv['straight']:.2f} m straight to the goal circle "
+              f"({100 * (cm['path_length'] / conv['straight'] - 1):+.2f} %), t_c rose or "
+              f"stayed at {conv['tc_increases']} of {conv['steps'] - 1} steps (paper: "
+              "near-straight, t_c strictly decreasing).", "", "![convergence](convergence.png)",
+              ""]
+    return L
+
+
+def _generated_sections(plan: Plan, m: S.Matrix, gen: S.GeneratedStudy, built, res0: float,
+                        summary_markdown) -> list[str]:
+    L = [f"## Generated worlds ({len(plan.seeds)} per kind)", "",
+         "Worlds from `auv-sandbox generate KIND --seed N` (defaults: 60 m x 60 m, 0.5 m "
+         "grid, global sensing; channels with 3 m gaps, a 7 x 7 maze with 4 m corridors). "
+         "Clearance is over all runs (0 for a collision); length and time over successful "
+         "runs.", ""]
+    for kind in plan.kinds:
+        rows = [r for p in gen.base_planners for r in gen.rows(m, kind, "base", None, p)]
+        L += [f"### {kind}", "", summary_markdown(C.summarise_rows(rows)), "",
+              "d_clip used (range over worlds and rebuilds): " + ", ".join(
+                  f"{R.SHORT[p]} {R.d_clip_range(gen.rows(m, kind, 'base', None, p))}"
+                  for p in ("mpc-fmcbf", "mpc-dc")), ""]
+    for sw in built["verdict_sweeps"]:
+        L += [f"### Sensitivity: {sw.name}" + (f" ({', '.join(sw.planners)} varied)"
+                                               if not sw.scenario_field else ""), "",
+              *R.generated_sweep_table(gen, m, sw, res0), ""]
+    if any(k[1] == "gamma-match" for k in gen.keys):
+        L += ["### The gamma at which MPC-APFCBF matches MPC-FMCBF's clearance", "",
+              "MPC-FMCBF at its default gamma against MPC-APFCBF over a gamma grid, mean "
+              "clearance over the worlds:", ""]
+        for kind in plan.kinds:
+            target = R.mean_clearance(gen.rows(m, kind, "base", None, "mpc-fmcbf"))
+            apf = [R.mean_clearance(gen.rows(m, kind, "gamma-match", g, "mpc-apfcbf"))
+                   for g in S.GAMMA_MATCH.values]
+            L.append(f"- {kind}: {R.gamma_match(target, S.GAMMA_MATCH.values, apf)}")
+        L.append("")
+    cross = built["crossing"]
+    if cross is not None:
+        sw = cross.sweeps[0]
+        L += [f"## Crossing movers: `moving_prediction` ({len(plan.seeds)} `crossing` worlds)",
+              "", *R.crossing_table(cross, m, sw), ""]
+    else:
+        L += ["## Crossing movers", "", "Not run: this build lacks "
+              + " and ".join(built.get("crossing_missing", [])) + ".", ""]
+    return L

@@ -163,6 +163,7 @@ class MPCPlanner:
         self.barrier: BarrierField | None = None
         self._casadi = None
         self.fields_version = 0  # bumped whenever a field changes (solver rebuilds key on it)
+        self._d_clips: list[float] = []  # the barrier band of every field rebuild (stats)
 
     # -- fields -------------------------------------------------------------------------
     def build_barrier(self, known: KnownMap) -> BarrierField:
@@ -184,6 +185,7 @@ class MPCPlanner:
             movers = self.barrier.movers if self.barrier is not None else []
             self.barrier = self.build_barrier(obs.known)
             self.barrier.movers = movers
+            self._d_clips.append(float(self.barrier.d_clip))
             self._version = obs.known.version
             self._tracks = ()  # d_clip may have changed: rebuild the moving terms
             changed = True
@@ -195,6 +197,16 @@ class MPCPlanner:
         if changed:
             self.fields_version += 1
         return changed
+
+    def stats(self) -> dict:
+        """The barrier band d_clip (m) over the run's field rebuilds: first, last, min,
+        max (it shrinks as the sonar reveals the map), and the rebuild count."""
+        d = self._d_clips
+        if not d:
+            return {"field_rebuilds": 0}
+        return {"field_rebuilds": len(d), "d_clip": {
+            "first": round(d[0], 4), "last": round(d[-1], 4),
+            "min": round(min(d), 4), "max": round(max(d), 4)}}
 
     def t_c(self, x, y) -> np.ndarray:
         return bilinear(self.arrival.T, self.grid, x, y)

@@ -1,0 +1,2 @@
+"""Clients of the core that run many simulations: the reproduction's sensitivity study
+(sensitivity, verdict, report, investigate)."""

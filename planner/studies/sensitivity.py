@@ -1,0 +1,221 @@
+"""The sensitivity matrix of `auv-sandbox reproduce`: the paper's orderings re-measured
+with the baselines' open parameters and the MPC's numerical choices swept, on
+generated worlds (paired over seeds) and on the bundled scenarios (single runs).
+
+A `Sweep` names one parameter, its values and the planners whose runs it changes; the
+other planner of an ordering keeps its defaults on the same world. Every run is a
+`planner.compare.Task`; identical tasks (a sweep's default value is the base run) are
+run once and shared.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+from planner import compare as C
+from planner.scenario import Scenario, dumps_scenario, parse_scenario
+
+MPCS = ("mpc-fmcbf", "mpc-apfcbf", "mpc-dc")
+CELL = "cell"  # a value meaning "one cell of the world's grid", in metres
+
+
+@dataclass(frozen=True)
+class Sweep:
+    name: str
+    values: tuple[Any, ...]
+    planners: tuple[str, ...]  # runs of these planners take the value; others keep defaults
+    unit: str = ""
+    scenario_field: bool = False  # True: map.resolution of the scenario, not a planner param
+    param: str = ""  # the planner parameter, when it differs from `name`
+
+    @property
+    def key(self) -> str:
+        return self.param or self.name
+
+    def resolve(self, value: Any, resolution: float) -> Any:
+        return resolution if value == CELL else value
+
+    def label(self, value: Any, resolution: float) -> str:
+        if value == CELL:
+            return f"1 cell ({resolution:g}{self.unit})"
+        return f"{value:g}{self.unit}" if isinstance(value, float | int) else str(value)
+
+
+def default_sweeps() -> tuple[Sweep, ...]:
+    """The issue's matrix: APF rho0, DC tile, gamma, MPC dt, grid resolution."""
+    return (
+        Sweep("rho0", (CELL, 1.0, 2.5), ("mpc-apfcbf",), " m"),
+        Sweep("tile", (CELL, 2.0, 4.0), ("mpc-dc",), " m"),
+        Sweep("gamma", (0.035, 0.15, 0.35), MPCS),
+        Sweep("dt", (0.05, 0.1, 0.2), ("mpc-fmcbf", "mpc-apfcbf"), " s"),
+        Sweep("resolution", (0.25, 0.5, 1.0), ("mpc-fmcbf", "mpc-apfcbf"), " m",
+              scenario_field=True),
+    )
+
+
+GAMMA_MATCH = Sweep("gamma-match", (0.035, 0.07, 0.15, 0.35), ("mpc-apfcbf",), param="gamma")
+"""APF's gamma grid for the gamma at which it matches FMCBF's default clearance."""
+MOVING_PREDICTION = Sweep("moving_prediction", ("static", "translate"), MPCS)
+
+
+def planner_defaults(planner: str) -> dict[str, Any]:
+    """The planner's documented parameter defaults (what an empty override means)."""
+    import dataclasses
+
+    from planner.planners.base import planner_class
+
+    cls = planner_class(planner).Params
+    return {f.name: f.default for f in dataclasses.fields(cls)
+            if f.default is not dataclasses.MISSING}
+
+
+def supports(planner: str, param: str) -> bool:
+    return param in planner_defaults(planner)
+
+
+def with_resolution(sc: Scenario, resolution: float) -> Scenario:
+    d = json.loads(dumps_scenario(sc))
+    d["map"]["resolution"] = resolution
+    return parse_scenario(d)
+
+
+def with_fields(sc: Scenario, **sections: dict[str, Any]) -> Scenario:
+    """The scenario with some fields of its top-level sections replaced."""
+    d = json.loads(dumps_scenario(sc))
+    for sec, vals in sections.items():
+        d.setdefault(sec, {}).update(vals)
+    return parse_scenario(d)
+
+
+@dataclass
+class Matrix:
+    """Tasks keyed by what they run; `add` returns the key, rows come back by key."""
+
+    tasks: dict[tuple, C.Task] = field(default_factory=dict)
+    rows: dict[tuple, dict[str, Any]] = field(default_factory=dict)
+
+    def add(self, world: str, scenario_json: str, planner: str, params: dict[str, Any],
+            labels: dict[str, Any], keep_trajectory: bool = False) -> tuple:
+        key = (world, planner, json.dumps(params, sort_keys=True))
+        if key not in self.tasks:
+            self.tasks[key] = C.Task(scenario_json, planner, dict(params), dict(labels),
+                                     keep_trajectory)
+        return key
+
+    def run(self, runner: Callable[[list[C.Task]], list[dict[str, Any]]]) -> None:
+        todo = [k for k in self.tasks if k not in self.rows]
+        for i in range(0, len(todo), C.MAX_RUNS):
+            chunk = todo[i:i + C.MAX_RUNS]
+            for k, r in zip(chunk, runner([self.tasks[k] for k in chunk]), strict=True):
+                self.rows[k] = r
+
+    def __getitem__(self, key: tuple) -> dict[str, Any]:
+        return self.rows[key]
+
+
+def _override(planner: str, sweep: Sweep, value: Any, base: dict[str, Any]
+              ) -> dict[str, Any]:
+    """Planner params of one run: a sweep's value for the planners it varies, the
+    empty override for its default."""
+    params = dict(base)
+    if sweep.scenario_field or planner not in sweep.planners:
+        return params
+    if planner_defaults(planner).get(sweep.key) != value:
+        params[sweep.key] = value
+    return params
+
+
+@dataclass
+class GeneratedStudy:
+    """Sweeps over generated worlds of several kinds, keyed for paired comparisons."""
+
+    kinds: Sequence[str]
+    seeds: Sequence[int]
+    sweeps: Sequence[Sweep]
+    base_planners: Sequence[str] = MPCS
+    gen_options: dict[str, Any] = field(default_factory=dict)
+    keys: dict[tuple, tuple] = field(default_factory=dict)  # (kind, sweep, value, planner,
+    # seed) -> matrix key; sweep "base" for the default runs
+
+    def build(self, m: Matrix, generate: Callable[..., Scenario]) -> None:
+        for kind in self.kinds:
+            for seed in self.seeds:
+                base = generate(kind, seed, **self.gen_options)
+                res0 = base.map.resolution
+                worlds = {res0: dumps_scenario(base)}
+                for p in self.base_planners:
+                    self.keys[(kind, "base", None, p, seed)] = m.add(
+                        f"{kind}/{seed}/{res0}", worlds[res0], p, {},
+                        {"kind": kind, "seed": seed})
+                for sw in self.sweeps:
+                    for v in sw.values:
+                        val = sw.resolve(v, res0)
+                        res = val if sw.scenario_field else res0
+                        if res not in worlds:
+                            worlds[res] = dumps_scenario(generate(
+                                kind, seed, **{**self.gen_options, "resolution": res}))
+                        for p in self.base_planners:
+                            params = _override(p, sw, val, {})
+                            self.keys[(kind, sw.name, v, p, seed)] = m.add(
+                                f"{kind}/{seed}/{res}", worlds[res], p, params,
+                                {"kind": kind, "seed": seed})
+
+    def rows(self, m: Matrix, kind: str, sweep: str, value: Any, planner: str
+             ) -> list[dict[str, Any]]:
+        return [m[self.keys[(kind, sweep, value, planner, s)]] for s in self.seeds
+                if (kind, sweep, value, planner, s) in self.keys]
+
+
+@dataclass
+class ScenarioStudy:
+    """The same sweeps on one bundled scenario (one run per setting)."""
+
+    name: str
+    scenario: Scenario
+    planners: Sequence[str]
+    sweeps: Sequence[Sweep]
+    keep_trajectory: bool = True
+    keys: dict[tuple, tuple] = field(default_factory=dict)  # (sweep, value, planner) -> key
+
+    def build(self, m: Matrix) -> None:
+        res0 = self.scenario.map.resolution
+        worlds = {res0: dumps_scenario(self.scenario)}
+        for p in self.planners:
+            self.keys[("base", None, p)] = m.add(f"{self.name}/{res0}", worlds[res0], p, {},
+                                                 {"scenario_key": self.name},
+                                                 self.keep_trajectory)
+        for sw in self.sweeps:
+            for v in sw.values:
+                val = sw.resolve(v, res0)
+                res = val if sw.scenario_field else res0
+                if res not in worlds:
+                    worlds[res] = dumps_scenario(with_resolution(self.scenario, res))
+                for p in self.planners:
+                    if not (sw.scenario_field or p in sw.planners or p in MPCS):
+                        # a geometric planner has no MPC parameters: its base run stands
+                        self.keys[(sw.name, v, p)] = self.keys[("base", None, p)]
+                        continue
+                    self.keys[(sw.name, v, p)] = m.add(
+                        f"{self.name}/{res}", worlds[res], p, _override(p, sw, val, {}),
+                        {"scenario_key": self.name})
+
+    def row(self, m: Matrix, sweep: str, value: Any, planner: str) -> dict[str, Any] | None:
+        k = self.keys.get((sweep, value, planner))
+        return None if k is None else m[k]
+
+
+def sweeps_for(planners: Sequence[str], sweeps: Sequence[Sweep]) -> list[Sweep]:
+    """The sweeps that change at least one of these planners (and that the planners
+    support: a parameter not in this build is left out rather than faked)."""
+    out = []
+    for sw in sweeps:
+        if sw.scenario_field:
+            out.append(sw)
+            continue
+        varied = [p for p in sw.planners if p in planners]
+        if varied and all(supports(p, sw.key) for p in varied):
+            out.append(sw)
+    return out
