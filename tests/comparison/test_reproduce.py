@@ -1,0 +1,116 @@
+"""The reproduction's sensitivity machinery: verdicts from constructed rows, the
+matrix's shared runs, d_clip from the runs, and the report on a reduced matrix."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from planner import compare as C
+from planner.reproduce import Plan, reproduce
+from planner.studies import report as R
+from planner.studies import sensitivity as S
+from planner.studies import verdict as V
+
+
+def _rows(clearances: list[float], reached: bool = True) -> list[dict]:
+    return [{"seed": i, "reached": reached, "collided": False, "min_clearance": c}
+            for i, c in enumerate(clearances)]
+
+
+def test_paired_difference_holds_fails_and_ties():
+    a = _rows([1.0, 1.1, 0.9, 1.05])
+    assert V.paired(a, _rows([0.5, 0.6, 0.4, 0.55]), 1).state == "holds"
+    assert V.paired(a, _rows([1.5, 1.6, 1.4, 1.55]), 1).state == "fails"
+    assert V.paired(a, _rows([1.2, 0.9, 1.1, 0.85]), 1).state == "tie"
+
+
+def test_a_collision_counts_zero_and_a_stalled_run_loses_to_one_that_reached():
+    a = _rows([0.3, 0.3])
+    b = [{"seed": 0, "reached": False, "collided": True, "min_clearance": 0.0},
+         {"seed": 1, "reached": False, "collided": False, "min_clearance": 2.0}]
+    p = V.paired(a, b, "x")
+    assert p.n == 2 and p.diff == pytest.approx(0.3)
+    both_stalled = V.single(_rows([1.0], reached=False)[0], b[1], "x")
+    assert both_stalled.state == "n/a"
+
+
+def test_an_ordering_that_flips_is_reported_with_its_parameter_and_threshold():
+    # FMCBF keeps 1.0 m on every world; APF keeps 0.5 m at rho0 = 0.5, 0.9 at 1.0, 1.6 at 2.5
+    fm = _rows([1.0, 1.02, 0.98, 1.0, 1.01])
+    pts = [V.paired(fm, _rows([c + e for e in (0, 0.01, -0.01, 0.0, 0.005)]), v)
+           for v, c in ((0.5, 0.5), (1.0, 0.9), (2.5, 1.6))]
+    assert [p.state for p in pts] == ["holds", "holds", "fails"]
+    v = V.verdict("rho0", pts, " m")
+    assert v.state == "depends"
+    assert "holds at rho0 = 1 m, fails at 2.5 m" in v.text
+    # the mean difference goes +0.101 -> -0.599 between 1.0 and 2.5: zero at 1.216
+    assert "rho0 ~ 1.22 m" in v.text
+    assert V.overall(pts[0], [v]).startswith("holds at the defaults; depends on rho0")
+
+
+def test_orderings_that_never_flip_hold_or_fail_at_every_value():
+    fm = _rows([1.0, 1.1, 0.9])
+    holds = [V.paired(fm, _rows([0.2, 0.3, 0.1]), g) for g in (0.035, 0.15, 0.35)]
+    fails = [V.paired(fm, _rows([2.0, 2.1, 1.9]), g) for g in (0.035, 0.15, 0.35)]
+    assert V.verdict("gamma", holds).state == "holds"
+    assert V.verdict("gamma", fails).state == "fails"
+    assert V.overall(holds[0], [V.verdict("gamma", holds)]) == "holds"
+    single = [V.single({"reached": True, "collided": False, "min_clearance": 0.3},
+                       {"reached": True, "collided": False, "min_clearance": c}, v)
+              for v, c in (("static", 0.305), ("translate", 0.1))]
+    assert [p.state for p in single] == ["tie", "holds"]
+    assert V.verdict("moving_prediction", single).text == \
+        "depends on moving_prediction: tie at moving_prediction = static, holds at translate"
+
+
+def test_gamma_match_interpolates_and_says_when_there_is_no_crossing():
+    g = (0.035, 0.07, 0.15, 0.35)
+    assert V.interpolate_to(g, [1.2, 1.0, 0.6, 0.4], 0.8) == pytest.approx(0.11)
+    assert "gamma ~ 0.11" in R.gamma_match(0.8, g, [1.2, 1.0, 0.6, 0.4])
+    assert "stays above 0.30 m" in R.gamma_match(0.3, g, [1.2, 1.0, 0.6, 0.4])
+    c0, c1, rms = R.fit_offset([0.035, 0.15, 0.35], [0.17 + 0.011 / x for x in
+                                                     (0.035, 0.15, 0.35)])
+    assert (c0, c1) == (pytest.approx(0.17), pytest.approx(0.011)) and rms < 1e-9
+
+
+def test_a_sweeps_default_value_shares_the_base_run():
+    from planner.generate import generate
+
+    m = S.Matrix()
+    sw = [S.Sweep("rho0", (S.CELL, 1.0, 2.5), ("mpc-apfcbf",), " m")]
+    gs = S.GeneratedStudy(("channels",), (0, 1), sw, gen_options={"size": 24.0,
+                                                                 "resolution": 1.0})
+    gs.build(m, generate)
+    # per world: 3 base runs + APF at 1 cell (= 1 m here) ; 2.5 m is the default
+    assert len(m.tasks) == 2 * 4
+    assert gs.keys[("channels", "rho0", 2.5, "mpc-apfcbf", 0)] == \
+        gs.keys[("channels", "base", None, "mpc-apfcbf", 0)]
+    assert m.tasks[gs.keys[("channels", "rho0", S.CELL, "mpc-apfcbf", 0)]].params == \
+        {"rho0": 1.0}
+
+
+def test_d_clip_comes_from_the_runs_and_shrinks_as_the_sonar_reveals_walls(walled_world):
+    from planner.scenario import dumps_scenario
+
+    row = C.run_task(C.Task(dumps_scenario(walled_world), "mpc-fmcbf"))
+    d = row["planner_stats"]["d_clip"]
+    assert row["planner_stats"]["field_rebuilds"] >= 2
+    assert d["first"] == d["max"] > d["last"] == d["min"]
+
+
+def test_report_on_a_reduced_matrix(tmp_path):
+    sweeps = S.default_sweeps()
+    plan = Plan(seeds=(0, 1), kinds=("channels",), sweeps=[sweeps[0], sweeps[1]],
+                gen_options={"size": 24.0, "resolution": 1.0}, crossing=False,
+                bundled=False, figures=False)
+    text = reproduce(tmp_path, workers=1, plan=plan).read_text()
+    assert "| channels: FMCBF clearance > APF | - |" in text
+    assert "| channels: FMCBF clearance > DC | - |" in text
+    assert "### Sensitivity: rho0" in text and "| channels | 1 cell (1 m) |" in text
+    assert "- channels: " in text  # the gamma match line
+    for sentence in ("why", "Khatib", "overhang"):  # no pre-written explanation
+        assert sentence not in text
+    res = json.loads((tmp_path / "results.json").read_text())
+    assert res["seeds"] == [0, 1] and len(res["runs"]) == 2 * (3 + 2 + 1 + 3)
