@@ -57,8 +57,8 @@ def measure_scenario(o: Ordering, st: ScenarioStudy, m: Matrix,
     d = V.single(st.row(m, "base", None, o.a), st.row(m, "base", None, o.b), "default")
     res0 = st.scenario.map.resolution
     vs = []
-    for sw in sweeps:
-        if not (sw.scenario_field or o.a in sw.planners or o.b in sw.planners):
+    for sw in sweeps:  # a bundled scenario runs a joint sweep on all its MPC planners
+        if not (sw.scenario_field or sw.joint or o.a in sw.planners or o.b in sw.planners):
             continue
         pts = [V.single(st.row(m, sw.name, v, o.a), st.row(m, sw.name, v, o.b),
                         sw.resolve(v, res0)) for v in sw.values]
@@ -73,7 +73,7 @@ def measure_generated(o: Ordering, gs: GeneratedStudy, m: Matrix, sweeps: Sequen
                  "default")
     vs = []
     for sw in sweeps:
-        if not (sw.scenario_field or o.a in sw.planners or o.b in sw.planners):
+        if not sw.covers(o.a, o.b):
             continue
         pts = [V.paired(gs.rows(m, k, sw.name, v, o.a), gs.rows(m, k, sw.name, v, o.b),
                         sw.resolve(v, res0)) for v in sw.values]
@@ -115,7 +115,8 @@ def generated_sweep_table(gs: GeneratedStudy, m: Matrix, sw: Sweep, res0: float
                           ) -> list[str]:
     """One sweep over generated worlds: per kind and value, each planner's success and
     mean clearance with intervals."""
-    planners = list(gs.base_planners)
+    planners = [p for p in gs.base_planners
+                if not (sw.joint or sw.scenario_field) or p in sw.planners]
     head = "| kind | " + sw.name + " | " + " | ".join(
         f"{SHORT[p]} success | {SHORT[p]} clearance (m)" for p in planners) + " |"
     out = [head, "|" + " --- |" * (2 + 2 * len(planners))]

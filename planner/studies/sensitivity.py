@@ -30,6 +30,13 @@ class Sweep:
     unit: str = ""
     scenario_field: bool = False  # True: map.resolution of the scenario, not a planner param
     param: str = ""  # the planner parameter, when it differs from `name`
+    joint: bool = False  # an ordering is measured only if the sweep changes both sides
+
+    def covers(self, a: str, b: str) -> bool:
+        """Whether the ordering a vs b is measured along this sweep on generated worlds."""
+        if self.joint or self.scenario_field:
+            return a in self.planners and b in self.planners
+        return a in self.planners or b in self.planners
 
     @property
     def key(self) -> str:
@@ -49,10 +56,10 @@ def default_sweeps() -> tuple[Sweep, ...]:
     return (
         Sweep("rho0", (CELL, 1.0, 2.5), ("mpc-apfcbf",), " m"),
         Sweep("tile", (CELL, 2.0, 4.0), ("mpc-dc",), " m"),
-        Sweep("gamma", (0.035, 0.15, 0.35), MPCS),
-        Sweep("dt", (0.05, 0.1, 0.2), ("mpc-fmcbf", "mpc-apfcbf"), " s"),
-        Sweep("resolution", (0.25, 0.5, 1.0), ("mpc-fmcbf", "mpc-apfcbf"), " m",
-              scenario_field=True),
+        Sweep("gamma", (0.035, 0.15, 0.35), MPCS, joint=True),
+        Sweep("dt", (0.05, 0.1, 0.2), ("mpc-fmcbf", "mpc-apfcbf"), " s", joint=True),
+        Sweep("resolution", (0.25, 0.5, 1.0), ("mpc-fmcbf", "mpc-apfcbf", "astar", "fmm"),
+              " m", scenario_field=True),
     )
 
 
@@ -116,12 +123,14 @@ class Matrix:
         return self.rows[key]
 
 
-def _override(planner: str, sweep: Sweep, value: Any, base: dict[str, Any]
-              ) -> dict[str, Any]:
-    """Planner params of one run: a sweep's value for the planners it varies, the
-    empty override for its default."""
+def _override(planner: str, sweep: Sweep, value: Any, base: dict[str, Any],
+              every_mpc: bool = False) -> dict[str, Any]:
+    """Planner params of one run: a sweep's value for the planners it varies (with
+    `every_mpc`, a joint sweep varies all MPC planners), the empty override for its
+    default."""
     params = dict(base)
-    if sweep.scenario_field or planner not in sweep.planners:
+    varied = planner in sweep.planners or (every_mpc and sweep.joint and planner in MPCS)
+    if sweep.scenario_field or not varied:
         return params
     if planner_defaults(planner).get(sweep.key) != value:
         params[sweep.key] = value
@@ -154,10 +163,11 @@ class GeneratedStudy:
                     for v in sw.values:
                         val = sw.resolve(v, res0)
                         res = val if sw.scenario_field else res0
-                        if res not in worlds:
-                            worlds[res] = dumps_scenario(generate(
-                                kind, seed, **{**self.gen_options, "resolution": res}))
+                        if res not in worlds:  # the same world on another grid
+                            worlds[res] = dumps_scenario(with_resolution(base, res))
                         for p in self.base_planners:
+                            if (sw.joint or sw.scenario_field) and p not in sw.planners:
+                                continue  # no ordering along this sweep needs the run
                             params = _override(p, sw, val, {})
                             self.keys[(kind, sw.name, v, p, seed)] = m.add(
                                 f"{kind}/{seed}/{res}", worlds[res], p, params,
@@ -199,8 +209,8 @@ class ScenarioStudy:
                         self.keys[(sw.name, v, p)] = self.keys[("base", None, p)]
                         continue
                     self.keys[(sw.name, v, p)] = m.add(
-                        f"{self.name}/{res}", worlds[res], p, _override(p, sw, val, {}),
-                        {"scenario_key": self.name})
+                        f"{self.name}/{res}", worlds[res], p,
+                        _override(p, sw, val, {}, every_mpc=True), {"scenario_key": self.name})
 
     def row(self, m: Matrix, sweep: str, value: Any, planner: str) -> dict[str, Any] | None:
         k = self.keys.get((sweep, value, planner))
