@@ -137,7 +137,7 @@ def _load() -> float | None:
         return None
 
 
-def build(plan: Plan, m: S.Matrix) -> dict[str, Any]:
+def build(plan: Plan, m: S.Matrix, workers: int = 1) -> dict[str, Any]:
     """Every study of the plan, its tasks added to `m` (nothing runs yet)."""
     from planner.generate import KINDS as GEN_KINDS
     from planner.generate import generate
@@ -158,13 +158,13 @@ def build(plan: Plan, m: S.Matrix) -> dict[str, Any]:
     gen = S.GeneratedStudy(plan.kinds, plan.seeds,
                            verdict_sweeps + S.sweeps_for(S.MPCS, [S.GAMMA_MATCH]),
                            gen_options=dict(plan.gen_options))
-    gen.build(m, generate)
+    gen.build(m, generate, workers)
     built["generated"], built["verdict_sweeps"] = gen, verdict_sweeps
     mp = S.sweeps_for(S.MPCS, [S.MOVING_PREDICTION])
     if plan.crossing and "crossing" in GEN_KINDS and mp:
         cross = S.GeneratedStudy(("crossing",), plan.seeds, mp,
                                  gen_options=dict(plan.gen_options))
-        cross.build(m, generate)
+        cross.build(m, generate, workers)
         built["crossing"] = cross
     else:
         built["crossing"] = None
@@ -187,7 +187,7 @@ def reproduce(out: Path, workers: int = 2, seeds: list[int] | None = None,
     out.mkdir(parents=True, exist_ok=True)
     t_start, load0 = time.perf_counter(), _load()
     m = S.Matrix()
-    built = build(plan, m)
+    built = build(plan, m, workers)
     run, bar = _runner(workers, show_progress)
     try:
         m.run(run)

@@ -16,13 +16,12 @@ from planner.studies import report as R
 from planner.studies import verdict as V
 from planner.studies.sensitivity import Matrix, ScenarioStudy, with_fields, with_resolution
 
-GAMMA_FIT = (0.035, 0.07, 0.15, 0.25, 0.35)
+GAMMA_FIT = (0.035, 0.07, 0.15, 0.35)
 PAPER_GAMMAS = (0.035, 0.15, 0.35)
 FIT_VARIANTS = (  # (label, parameter, value, planner params, map resolution)
     ("defaults", "", None, {}, None),
     ("resolution 0.25 m", "resolution", 0.25, {}, 0.25),
     ("resolution 1 m", "resolution", 1.0, {}, 1.0),
-    ("dt 0.05 s", "dt", 0.05, {"dt": 0.05}, None),
     ("dt 0.2 s", "dt", 0.2, {"dt": 0.2}, None),
     ("d_clip fixed 2 m", "d_clip", 2.0, {"d_clip": 2.0}, None),
     ("d_clip fixed 10 m", "d_clip", 10.0, {"d_clip": 10.0}, None),

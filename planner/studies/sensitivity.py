@@ -137,6 +137,23 @@ def _override(planner: str, sweep: Sweep, value: Any, base: dict[str, Any],
     return params
 
 
+def _generate_one(args: tuple) -> Scenario:
+    generate, kind, seed, options = args
+    return generate(kind, seed, **options)
+
+
+def generate_all(generate: Callable[..., Scenario], jobs: Sequence[tuple[str, int]],
+                 options: dict[str, Any], workers: int = 1) -> list[Scenario]:
+    """The generated worlds of (kind, seed) pairs, on a process pool when workers > 1."""
+    args = [(generate, k, s, options) for k, s in jobs]
+    if workers <= 1 or len(args) < 2:
+        return [_generate_one(a) for a in args]
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(max_workers=min(workers, C.MAX_WORKERS)) as pool:
+        return list(pool.map(_generate_one, args, chunksize=4))
+
+
 @dataclass
 class GeneratedStudy:
     """Sweeps over generated worlds of several kinds, keyed for paired comparisons."""
@@ -149,10 +166,13 @@ class GeneratedStudy:
     keys: dict[tuple, tuple] = field(default_factory=dict)  # (kind, sweep, value, planner,
     # seed) -> matrix key; sweep "base" for the default runs
 
-    def build(self, m: Matrix, generate: Callable[..., Scenario]) -> None:
+    def build(self, m: Matrix, generate: Callable[..., Scenario], workers: int = 1) -> None:
+        jobs = [(kind, seed) for kind in self.kinds for seed in self.seeds]
+        worlds_of = dict(zip(jobs, generate_all(generate, jobs, self.gen_options, workers),
+                             strict=True))
         for kind in self.kinds:
             for seed in self.seeds:
-                base = generate(kind, seed, **self.gen_options)
+                base = worlds_of[(kind, seed)]
                 res0 = base.map.resolution
                 worlds = {res0: dumps_scenario(base)}
                 for p in self.base_planners:
