@@ -124,7 +124,7 @@ class Matrix:
 
 
 def _override(planner: str, sweep: Sweep, value: Any, base: dict[str, Any],
-              every_mpc: bool = False) -> dict[str, Any]:
+              every_mpc: bool = False, cell: bool = False) -> dict[str, Any]:
     """Planner params of one run: a sweep's value for the planners it varies (with
     `every_mpc`, a joint sweep varies all MPC planners), the empty override for its
     default."""
@@ -132,8 +132,10 @@ def _override(planner: str, sweep: Sweep, value: Any, base: dict[str, Any],
     varied = planner in sweep.planners or (every_mpc and sweep.joint and planner in MPCS)
     if sweep.scenario_field or not varied:
         return params
-    if planner_defaults(planner).get(sweep.key) != value:
-        params[sweep.key] = value
+    default = planner_defaults(planner).get(sweep.key)
+    if value == default or (cell and default is None):
+        return params  # the default (None for rho0 means one cell)
+    params[sweep.key] = value
     return params
 
 
@@ -188,7 +190,7 @@ class GeneratedStudy:
                         for p in self.base_planners:
                             if (sw.joint or sw.scenario_field) and p not in sw.planners:
                                 continue  # no ordering along this sweep needs the run
-                            params = _override(p, sw, val, {})
+                            params = _override(p, sw, val, {}, cell=v == CELL)
                             self.keys[(kind, sw.name, v, p, seed)] = m.add(
                                 f"{kind}/{seed}/{res}", worlds[res], p, params,
                                 {"kind": kind, "seed": seed})
@@ -230,7 +232,8 @@ class ScenarioStudy:
                         continue
                     self.keys[(sw.name, v, p)] = m.add(
                         f"{self.name}/{res}", worlds[res], p,
-                        _override(p, sw, val, {}, every_mpc=True), {"scenario_key": self.name})
+                        _override(p, sw, val, {}, every_mpc=True, cell=v == CELL),
+                        {"scenario_key": self.name})
 
     def row(self, m: Matrix, sweep: str, value: Any, planner: str) -> dict[str, Any] | None:
         k = self.keys.get((sweep, value, planner))

@@ -83,12 +83,12 @@ def test_a_sweeps_default_value_shares_the_base_run():
     gs = S.GeneratedStudy(("channels",), (0, 1), sw, gen_options={"size": 24.0,
                                                                  "resolution": 1.0})
     gs.build(m, generate)
-    # per world: 3 base runs + APF at 1 cell (= 1 m here) ; 2.5 m is the default
-    assert len(m.tasks) == 2 * 4
-    assert gs.keys[("channels", "rho0", 2.5, "mpc-apfcbf", 0)] == \
+    # per world: 3 base runs, APF at 1 m and 2.5 m; 1 cell is APF's default rho0
+    assert len(m.tasks) == 2 * 5
+    assert gs.keys[("channels", "rho0", S.CELL, "mpc-apfcbf", 0)] == \
         gs.keys[("channels", "base", None, "mpc-apfcbf", 0)]
-    assert m.tasks[gs.keys[("channels", "rho0", S.CELL, "mpc-apfcbf", 0)]].params == \
-        {"rho0": 1.0}
+    assert m.tasks[gs.keys[("channels", "rho0", 2.5, "mpc-apfcbf", 0)]].params == \
+        {"rho0": 2.5}
 
 
 def test_d_clip_comes_from_the_runs_and_shrinks_as_the_sonar_reveals_walls(walled_world):
@@ -113,4 +113,4 @@ def test_report_on_a_reduced_matrix(tmp_path):
     for sentence in ("why", "Khatib", "overhang"):  # no pre-written explanation
         assert sentence not in text
     res = json.loads((tmp_path / "results.json").read_text())
-    assert res["seeds"] == [0, 1] and len(res["runs"]) == 2 * (3 + 2 + 1 + 3)
+    assert res["seeds"] == [0, 1] and len(res["runs"]) == 2 * (3 + 2 + 2 + 3)
