@@ -114,3 +114,15 @@ def test_report_on_a_reduced_matrix(tmp_path):
         assert sentence not in text
     res = json.loads((tmp_path / "results.json").read_text())
     assert res["seeds"] == [0, 1] and len(res["runs"]) == 2 * (3 + 2 + 2 + 3)
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["--seeds", "9..1"], "--seeds"),
+    (["--workers", "0"], "--workers"),
+])
+def test_reproduce_refuses_bad_input_with_exit_2(tmp_path, capsys, argv, needle):
+    from planner.cli import main
+
+    assert main(["reproduce", "--out", str(tmp_path), "--quick", "--no-progress", *argv]) == 2
+    assert needle in capsys.readouterr().err
+    assert not (tmp_path / "report.md").exists()
