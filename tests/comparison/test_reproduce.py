@@ -126,3 +126,49 @@ def test_reproduce_refuses_bad_input_with_exit_2(tmp_path, capsys, argv, needle)
     assert main(["reproduce", "--out", str(tmp_path), "--quick", "--no-progress", *argv]) == 2
     assert needle in capsys.readouterr().err
     assert not (tmp_path / "report.md").exists()
+
+
+def _fake_rows(tasks):
+    """Deterministic stand-in rows: clearance from the task's planner and params, so
+    the whole report (bundled scenarios included) is built without a simulation."""
+    import zlib
+
+    from planner.scenario import loads_scenario
+
+    out = []
+    for t in tasks:
+        sc = loads_scenario(t.scenario_json)
+        h = zlib.crc32(f"{t.planner}{sorted(t.params.items())}{sc.map.resolution}".encode())
+        c = 0.2 + (h % 1000) / 1000
+        out.append({**t.labels, "scenario": sc.name, "planner": t.planner, "params": t.params,
+                    "status": "reached", "reached": True, "collided": False,
+                    "min_clearance": c, "path_length": 100.0 + c, "travel_time": 60.0 + c,
+                    "infeasible_steps": 0, "step_time_ms": {"median": 1.0},
+                    "planner_stats": {"field_rebuilds": 3,
+                                      "d_clip": {"first": 9.0, "last": 4.0, "min": 4.0,
+                                                 "max": 9.0}}})
+    return out
+
+
+def test_the_full_report_is_built_from_its_rows_alone(tmp_path, monkeypatch):
+    import planner.reproduce as rep
+
+    monkeypatch.setattr(rep, "_runner", lambda workers, show: (_fake_rows, None))
+    monkeypatch.setattr(rep, "_convergence", lambda: {
+        "metrics": {"status": "reached", "path_length": 60.7}, "straight": 60.6,
+        "tc_increases": 0, "steps": 300})
+    plan = Plan(seeds=(0, 1), kinds=("channels",), gen_options={"size": 24.0,
+                                                              "resolution": 1.0},
+                crossing=True, figures=False)
+    text = reproduce(tmp_path, workers=1, plan=plan).read_text()
+    for o in ("coastal: FMCBF clearance > APF", "coastal: FMCBF clearance > A*",
+              "narrow-waterway: FMCBF clearance > DC", "moving-obstacles: FMCBF clearance > APF",
+              "narrow-waterway: FMCBF clearance falls as gamma rises",
+              "coastal: FMCBF path at most 10 % longer than A*",
+              "crossing: FMCBF clearance > APF"):
+        assert f"| {o}" in text
+    assert "| coastal: mpc-fmcbf | 3 | 9.00 | 4.00 |" in text  # d_clip from planner_stats
+    assert "## Crossing movers: `moving_prediction`" in text
+    assert "c0 + c1 / gamma" in text and "| paper (MPC-FMCBF) |" in text
+    assert "## Moving obstacles: travel time against the paper's" in text
+    assert "## Robustness: model error in the plant" in text
