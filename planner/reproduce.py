@@ -148,7 +148,9 @@ def build(plan: Plan, m: S.Matrix, workers: int = 1) -> dict[str, Any]:
             sweeps = S.sweeps_for(planners, plan.sweeps)
             if name == "moving-obstacles":
                 sweeps += S.sweeps_for(planners, [S.MOVING_PREDICTION])
-            st = S.ScenarioStudy(name, load_scenario(name), planners, sweeps)
+            needed = {x for o in ORDERINGS if o.where == name for x in (o.a, o.b)}
+            st = S.ScenarioStudy(name, load_scenario(name), planners, sweeps,
+                                 needed=[p for p in planners if p in needed])
             st.build(m)
             built["scenarios"][name] = st
         inv = Investigation(built["scenarios"])

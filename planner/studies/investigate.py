@@ -23,12 +23,10 @@ FIT_VARIANTS = (  # (label, parameter, value, planner params, map resolution)
     ("resolution 0.25 m", "resolution", 0.25, {}, 0.25),
     ("resolution 1 m", "resolution", 1.0, {}, 1.0),
     ("dt 0.2 s", "dt", 0.2, {"dt": 0.2}, None),
-    ("d_clip fixed 2 m", "d_clip", 2.0, {"d_clip": 2.0}, None),
     ("d_clip fixed 10 m", "d_clip", 10.0, {"d_clip": 10.0}, None),
 )
 DEFAULT_OF = {"resolution": 0.5, "dt": 0.1, "d_clip": "alpha_clip max(d)"}
-MODEL_ERROR = ((1.0, 1.0), (0.7, 1.0), (1.3, 1.0), (1.0, 0.7), (1.0, 1.3), (0.7, 0.7),
-               (1.3, 1.3))
+MODEL_ERROR = ((0.7, 0.7), (1.0, 1.0), (1.3, 1.3))  # (mass, damping) factors of the plant
 ROBUST_PLANNERS = ("mpc-fmcbf", "mpc-apfcbf", "mpc-dc")
 U_MAX = 2.0
 
@@ -104,7 +102,7 @@ class Investigation:
                     pts.append(self._falls(m, label, val))
             dflt = self._falls(m, "defaults", DEFAULT_OF[param])
             if param == "d_clip":
-                pts = [pts[0], dflt, pts[1]]
+                pts = [dflt, *pts]
             else:
                 pts = sorted([*pts, dflt], key=lambda p: p.value)
             vs.append(V.verdict(param, pts, {"dt": " s"}.get(param, " m")))

@@ -210,6 +210,8 @@ class ScenarioStudy:
     planners: Sequence[str]
     sweeps: Sequence[Sweep]
     keep_trajectory: bool = True
+    needed: Sequence[str] = ()  # planners some ordering compares (default: all); only
+    # these are re-run along the sweeps
     keys: dict[tuple, tuple] = field(default_factory=dict)  # (sweep, value, planner) -> key
 
     def build(self, m: Matrix) -> None:
@@ -225,7 +227,7 @@ class ScenarioStudy:
                 res = val if sw.scenario_field else res0
                 if res not in worlds:
                     worlds[res] = dumps_scenario(with_resolution(self.scenario, res))
-                for p in self.planners:
+                for p in self.needed or self.planners:
                     if not (sw.scenario_field or p in sw.planners or p in MPCS):
                         # a geometric planner has no MPC parameters: its base run stands
                         self.keys[(sw.name, v, p)] = self.keys[("base", None, p)]
