@@ -257,7 +257,8 @@ def _report(plan: Plan, m: S.Matrix, built: dict[str, Any], conv: dict[str, Any]
         gen_measured += [R.measure_generated(R.Ordering("crossing", "mpc-fmcbf", b), cross, m,
                                              cross.sweeps, res0)
                          for b in ("mpc-apfcbf", "mpc-dc")]
-    L += ["## The orderings", "", *R.orderings_table(measured, extra), ""]
+    L += ["## The orderings", "", *R.orderings_table(measured, extra), "",
+          *R.wall_timeouts(m.rows, C.WALL_LIMIT_S)]
     if gen_measured:
         L += [f"Over generated worlds ({len(plan.seeds)} per kind; not orderings the paper "
               "reports, the same comparison on many maps):", "",

@@ -228,3 +228,14 @@ def fit_offset(gammas: Sequence[float], clearances: Sequence[float | None]
     (c0, c1), *_ = np.linalg.lstsq(A, y, rcond=None)
     rms = float(np.sqrt(np.mean((A @ np.array([c0, c1]) - y) ** 2)))
     return float(c0), float(c1), rms
+
+
+def wall_timeouts(rows: dict[tuple, dict[str, Any]], limit_s: float) -> list[str]:
+    """The sentence listing runs stopped by the wall-clock limit (a loaded machine, not
+    the planner), which the verdicts count as not reached; empty when there are none."""
+    wt = [k for k, r in rows.items() if r.get("status") == "wall-timeout"]
+    if not wt:
+        return []
+    return [f"{len(wt)} of {len(rows)} runs stopped at the {limit_s:g} s wall-clock limit "
+            "(status `wall-timeout`; the verdicts count them as not reached): "
+            + "; ".join(f"{k[0]} {k[1]} {k[2]}" for k in wt) + ".", ""]

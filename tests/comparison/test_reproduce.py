@@ -172,3 +172,12 @@ def test_the_full_report_is_built_from_its_rows_alone(tmp_path, monkeypatch):
     assert "c0 + c1 / gamma" in text and "| paper (MPC-FMCBF) |" in text
     assert "## Moving obstacles: travel time against the paper's" in text
     assert "## Robustness: model error in the plant" in text
+
+
+def test_runs_stopped_by_the_wall_clock_are_named_in_the_report():
+    rows = {("w/0.5", "mpc-dc", "{}"): {"status": "wall-timeout"},
+            ("w/0.5", "mpc-fmcbf", "{}"): {"status": "reached"}}
+    text = R.wall_timeouts(rows, 600.0)[0]
+    assert text.startswith("1 of 2 runs stopped at the 600 s wall-clock limit")
+    assert "w/0.5 mpc-dc {}" in text and "mpc-fmcbf" not in text
+    assert R.wall_timeouts({("w", "a", "{}"): {"status": "reached"}}, 600.0) == []
