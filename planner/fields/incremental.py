@@ -8,7 +8,9 @@ obstacle that can be the nearest of a node in the inner box grown by d_clip lies
 it) and copied back on the inner box. The paper's relative band d_clip = alpha_clip
 max(d) changes with max(d), which new nodes can only lower: while they stay at least
 max(d) from a node where it is attained, that node keeps it and max(d) is unchanged;
-otherwise the exact distance transform is redone. h = clip(d / d_clip) is a multiply
+otherwise the new maximum is found exactly among the nodes whose stored upper bound of
+the distance exceeds that node's new value (`_lower_max`), with a distance transform
+only when the bound lags far behind. h = clip(d / d_clip) is a multiply
 over the stored d. Anything else (a node removed, a new raster, the first obstacles) is a full
 recompute with `fmm_static_barrier`'s arithmetic.
 """
@@ -39,9 +41,11 @@ class _State:
     sd: np.ndarray  # the raster's exact edge distances (identity: a new raster -> full)
     phi: np.ndarray
     top: float  # max(d): the largest distance (m) from a node to the nearest blocked node
-    top_at: tuple[int, int]  # a node where it is attained
+    top_at: int  # a node where it is attained (flat index)
     d: np.ndarray  # signed distance (m), exact up to `band`, +-band beyond
     band: float
+    top_ub: np.ndarray | None = None  # per node, >= its exact distance to the blocked nodes
+    pending: list[np.ndarray] | None = None  # flat new nodes the bound has not seen
 
 
 def _window(rows: np.ndarray, cols: np.ndarray, grow: int, shape) -> tuple[slice, slice]:
@@ -72,13 +76,15 @@ class IncrementalBarrier:
         if not occ.any():
             self._s = None
             return fmm_static_barrier(phi, g, self.alpha_clip, self.d_clip)
-        top, top_at = math.inf, (0, 0)  # max(d) is not needed for a band in metres
+        top, top_at = math.inf, 0  # max(d) is not needed for a band in metres
+        edt = None
         if self.d_clip is None:  # as fmm_static_barrier computes it
-            top, top_at = _max_distance(occ, g.res)
+            edt = _distance_transform(occ, g.res)
+            top, top_at = _argmax(edt)
         d_clip = self.d_clip if self.d_clip is not None else self.alpha_clip * top
         field = fmm_static_barrier(phi, g, self.alpha_clip, d_clip)
         self._s = _State(occ.copy(), sd, phi, top, top_at, field.h * field.d_clip,
-                         field.d_clip)
+                         field.d_clip, edt, [])
         return field
 
     def update(self, occ: np.ndarray, sd: np.ndarray) -> BarrierField:
@@ -95,10 +101,11 @@ class IncrementalBarrier:
         # phi is pointwise in (occ, sd): only the new nodes change
         s.phi[new] = seed_phi(occ[new], sd[new], res)
         if self.d_clip is None:  # max(d) only lowers, and only if a new node is nearer
-            py, px = s.top_at
+            py, px = divmod(s.top_at, occ.shape[1])
             nearest = float(np.sqrt(((rows - py) * res) ** 2 + ((cols - px) * res) ** 2).min())
+            s.pending.append(np.flatnonzero(new))  # every new node, for later bounds
             if nearest < s.top:
-                s.top, s.top_at = _max_distance(occ, res)
+                s.top, s.top_at = _lower_max(s, nearest, occ, res)
         d_clip = self._band_now(s)
         if d_clip > s.band:  # the band grew (only possible with a fixed d_clip change)
             return self._full(occ, sd)
@@ -119,14 +126,52 @@ class IncrementalBarrier:
         return self.alpha_clip * s.top
 
 
-def _max_distance(occ: np.ndarray, res: float) -> tuple[float, tuple[int, int]]:
-    """max(d) over the nodes (m, the exact distance transform of `max_distance`) and a
-    node where it is attained."""
+PENDING_MAX = 50_000  # new nodes the bound may lag behind before a fresh transform
+CANDIDATES_MAX = 200_000  # nodes checked one by one before a fresh transform pays
+
+
+def _distance_transform(occ: np.ndarray, res: float) -> np.ndarray:
+    """The exact distance transform (m) of `max_distance`, flat."""
     from scipy import ndimage  # imported on first use: startup time
 
-    edt = ndimage.distance_transform_edt(~occ, sampling=res)
+    return ndimage.distance_transform_edt(~occ, sampling=res).ravel()
+
+
+def _argmax(edt: np.ndarray) -> tuple[float, int]:
     k = int(np.argmax(edt))
-    return float(edt.ravel()[k]), (k // occ.shape[1], k % occ.shape[1])
+    return float(edt[k]), k
+
+
+def _lower_max(s: _State, at_top: float, occ: np.ndarray, res: float
+               ) -> tuple[float, int]:
+    """The exact max(d) after the `s.pending` nodes became blocked, without a distance
+    transform of the map: the old maximiser's new value `at_top` is a lower bound L,
+    only nodes whose stored upper bound exceeds L can beat it, and their exact distance
+    is min(bound, distance to the nodes added since the bound was exact) (a k-d tree
+    over those). The bound is tightened at the nodes checked; a fresh transform when the
+    lag or the candidates grow large."""
+    lag = np.concatenate(s.pending)
+    lower = min(s.top, at_top)
+    cand = np.flatnonzero(s.top_ub > lower)
+    if lag.size > PENDING_MAX or cand.size > CANDIDATES_MAX:
+        s.top_ub = _distance_transform(occ, res)
+        s.pending = []
+        return _argmax(s.top_ub)
+    if not cand.size:
+        return lower, s.top_at
+    from scipy.spatial import cKDTree  # imported on first use: startup time
+
+    nx = occ.shape[1]
+    pts = np.column_stack([lag // nx, lag % nx])
+    _, j = cKDTree(pts).query(np.column_stack([cand // nx, cand % nx]))
+    dy = (cand // nx - pts[j, 0]) * res
+    dx = (cand % nx - pts[j, 1]) * res
+    exact = np.minimum(s.top_ub[cand], np.sqrt(dy * dy + dx * dx))
+    s.top_ub[cand] = exact
+    k = int(np.argmax(exact))
+    if exact[k] > lower:
+        return float(exact[k]), int(cand[k])
+    return lower, s.top_at
 
 
 class IncrementalArrival:
