@@ -150,6 +150,7 @@ class Simulation:
         self.params = overrides
         self.planner = self._make_planner()
         self._field_planner = None  # fields shown for planners that have none
+        self._known_count: tuple = (None, 0)  # (the KnownMap counted, its obstacle nodes)
         self.sim_dt = scenario.simulation.dt
         self.sonar = self._make_sonar()
         me = scenario.simulation.model_error  # the plant differs; the tracker keeps nominal
@@ -217,6 +218,12 @@ class Simulation:
     def done(self) -> bool:
         return self.status != "running"
 
+    def _known_cells(self, known) -> int:
+        """Known obstacle nodes, counted once per known map (not an O(map) sum a step)."""
+        if self._known_count[0] is not known:
+            self._known_count = (known, int(known.occ.sum()))
+        return self._known_count[1]
+
     def _distance_to_goal(self, s: VehicleState) -> float:
         g = self.scenario.goal
         return math.hypot(s.x - g.x, s.y - g.y)
@@ -254,7 +261,7 @@ class Simulation:
         clearance, hit = self.world.clearance(np.asarray(pts), np.asarray(times))
         self.min_clearance = min(self.min_clearance, clearance)
         rec = StepRecord(self.k, times[0], obs.x, obs.y, obs.psi, obs.u, obs.r, dec,
-                         planner_ms, clearance, int(obs.known.occ.sum()),
+                         planner_ms, clearance, self._known_cells(obs.known),
                          [m.index for m in obs.tracks])
         self.records.append(rec)
         self.state = s
