@@ -69,7 +69,7 @@ def test_candidate_scores_are_bit_identical(horizon):
     planner, obs = _mid_run_observation("moving-obstacles", 150)
     assert planner.barrier.movers, "the check needs tracked movers"
     planner.params = MPCParams(horizon=horizon)
-    u, r = planner._grid_candidates(planner.box(obs), 9)
+    u, r = planner.grid_candidates(planner.box(obs), 9)
     ref = planner.evaluate_numpy(obs, u, r)
     got = planner.evaluate_compiled(obs, u, r)
     for f in ("X", "Y", "psi_end", "cost", "cbf_margin", "nr_margin"):
@@ -81,7 +81,7 @@ def test_static_mover_clock_sees_movers_where_they_are_at_the_step_start():
     from planner.planners import _kernel
 
     planner, obs = _mid_run_observation("moving-obstacles", 150)
-    u, r = planner._grid_candidates(planner.box(obs), 9)
+    u, r = planner.grid_candidates(planner.box(obs), 9)
     p = planner.params
     cfg = _kernel.config(obs.x, obs.y, obs.psi, dt=p.dt, horizon=p.horizon, grid=planner.grid,
                          t0=obs.t, mover_time_scale=0.0, Q=p.Q, Qp=p.Qp, R=p.R,
@@ -98,7 +98,7 @@ def test_current_is_added_to_every_predicted_step():
     from planner.planners import _kernel
 
     planner, obs = _mid_run_observation("convergence", 50)
-    u, r = planner._grid_candidates(planner.box(obs), 9)
+    u, r = planner.grid_candidates(planner.box(obs), 9)
     p = planner.params
     cur = (0.3, -0.2)
     cfg = _kernel.config(obs.x, obs.y, obs.psi, dt=p.dt, horizon=p.horizon, grid=planner.grid,
