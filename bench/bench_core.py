@@ -194,7 +194,7 @@ def compile_cost() -> dict:
 
 def large_world(spec: str) -> Scenario:
     if spec == "islands":
-        from planner.generate import generate
+        from planner.worlds.generate import generate
 
         return generate("islands", 7, size=500.0, sensing="local", count=400)
     return load_scenario(spec)

@@ -15,8 +15,8 @@ import os
 import statistics
 import time
 
-from planner.compare import deterministic, run_tasks, sweep_tasks
-from planner.generate import generate
+from planner.studies.compare import deterministic, run_tasks, sweep_tasks
+from planner.worlds.generate import generate
 
 
 def _burn(n: int = 5_000_000) -> float:

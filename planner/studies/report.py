@@ -13,7 +13,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from planner import compare as C
+from planner.studies import compare as C
 from planner.studies import verdict as V
 from planner.studies.sensitivity import GeneratedStudy, Matrix, ScenarioStudy, Sweep
 

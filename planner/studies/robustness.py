@@ -68,7 +68,7 @@ def settings() -> list[Setting]:
 
 def world(seed: int, s: Setting) -> dict[str, Any]:
     """The generated crossing world `seed` under setting `s`, as a scenario dict."""
-    from planner.generate import generate
+    from planner.worlds.generate import generate
 
     data = generate("crossing", seed).model_dump(mode="json")
     sx, sy = data["start"]["x"], data["start"]["y"]
@@ -106,7 +106,7 @@ def tasks(n_worlds: int) -> list:
 
 def summarise(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """Per (setting, planner): n, success, collisions (Wilson) and clearance (mean CI)."""
-    from planner.compare import mean_ci, wilson
+    from planner.studies.compare import mean_ci, wilson
 
     groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
     for r in rows:
@@ -206,7 +206,7 @@ def run_study(n_worlds: int, out: Path, workers: int, progress: bool = True) -> 
 
 
 def cmd_study(args: argparse.Namespace) -> int:
-    from planner.cli_common import UsageError
+    from planner.cli.common import UsageError
     from planner.run import default_workers
 
     n = 5 if args.quick else args.worlds

@@ -4,7 +4,7 @@ generated worlds (paired over seeds) and on the bundled scenarios (single runs).
 
 A `Sweep` names one parameter, its values and the planners whose runs it changes; the
 other planner of an ordering keeps its defaults on the same world. Every run is a
-`planner.compare.Task`; identical tasks (a sweep's default value is the base run) are
+`planner.studies.compare.Task`; identical tasks (a sweep's default value is the base run) are
 run once and shared.
 """
 
@@ -15,8 +15,8 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from planner import compare as C
 from planner.scenario import Scenario, dumps_scenario, parse_scenario
+from planner.studies import compare as C
 
 MPCS = ("mpc-fmcbf", "mpc-apfcbf", "mpc-dc")
 CELL = "cell"  # a value meaning "one cell of the world's grid", in metres

@@ -18,7 +18,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from planner.compare import mean_ci
+from planner.studies.compare import mean_ci
 
 TIE_M = 0.01  # single runs: a clearance difference below 1 cm is a tie
 

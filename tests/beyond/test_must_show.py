@@ -6,10 +6,10 @@ import math
 
 import pytest
 
-from planner.generate import generate
 from planner.scenario import Simulation as SimulationSpec
 from planner.scenario import load_scenario
 from planner.sim import Simulation
+from planner.worlds.generate import generate
 
 NOISE = {"range_sigma": 0.2, "bearing_sigma": 0.01, "miss_rate": 0.05, "false_rate": 0.001}
 C = 0.3 / math.sqrt(2)  # 0.3 m/s across the diagonal route (4.8, 4.8) -> (55.2, 55.2)

@@ -8,9 +8,9 @@ import json
 import pytest
 
 from planner.cli import main
-from planner.compare import Task, deterministic, run_tasks
-from planner.generate import has_path
 from planner.scenario import dumps_scenario, load_scenario, save_scenario
+from planner.studies.compare import Task, deterministic, run_tasks
+from planner.worlds.generate import has_path
 
 from .conftest import WALLS, small
 
@@ -97,13 +97,13 @@ def test_generate_is_seeded_and_always_solvable(kind, tmp_path, capsys):
 
 
 def _json_meta(kind: str) -> dict:
-    from planner.generate import generate
+    from planner.worlds.generate import generate
 
     return generate(kind, 6).metadata
 
 
 def test_generated_channels_have_the_requested_gap():
-    from planner.generate import channels
+    from planner.worlds.generate import channels
 
     sc = channels(seed=2, gap=2.5, size=40.0, resolution=0.5)
     walls = sorted((o.points for o in sc.obstacles), key=lambda p: (p[0][1], p[0][0]))

@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from planner.generate import NOMINAL_SPEED, GenerateError, generate, has_path
 from planner.geometry import moving_obstacles, static_union
 from planner.scenario import dumps_scenario
+from planner.worlds.generate import NOMINAL_SPEED, GenerateError, generate, has_path
 
 
 def test_crossing_is_deterministic_per_seed_and_differs_between_seeds():

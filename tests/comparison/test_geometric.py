@@ -9,10 +9,10 @@ import pytest
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from planner.generate import maze
 from planner.planners.astar import astar
 from planner.planners.geometric import MOVES, path_length
 from planner.sim import Simulation, World
+from planner.worlds.generate import maze
 
 from .conftest import small
 

@@ -7,11 +7,11 @@ import json
 
 import pytest
 
-from planner import compare as C
-from planner.reproduce import Plan, reproduce
+from planner.studies import compare as C
 from planner.studies import report as R
 from planner.studies import sensitivity as S
 from planner.studies import verdict as V
+from planner.studies.reproduce import Plan, reproduce
 
 
 def _rows(clearances: list[float], reached: bool = True) -> list[dict]:
@@ -76,7 +76,7 @@ def test_gamma_match_interpolates_and_says_when_there_is_no_crossing():
 
 
 def test_a_sweeps_default_value_shares_the_base_run():
-    from planner.generate import generate
+    from planner.worlds.generate import generate
 
     m = S.Matrix()
     sw = [S.Sweep("rho0", (S.CELL, 1.0, 2.5), ("mpc-apfcbf",), " m")]
@@ -151,7 +151,7 @@ def _fake_rows(tasks):
 
 
 def test_the_full_report_is_built_from_its_rows_alone(tmp_path, monkeypatch):
-    import planner.reproduce as rep
+    import planner.studies.reproduce as rep
 
     monkeypatch.setattr(rep, "_runner", lambda workers, show: (_fake_rows, None))
     monkeypatch.setattr(rep, "_convergence", lambda: {

@@ -17,7 +17,7 @@ from typing import Any
 # The library (numpy, scipy, shapely, pydantic, the planners) is imported inside the
 # commands that use it, so `--help` and argument errors answer at once.
 from planner.bounds import WALL_LIMIT_S
-from planner.cli_common import EXIT_BAD_INPUT, UsageError, load
+from planner.cli.common import EXIT_BAD_INPUT, UsageError, load
 
 __all__ = ["EXIT_BAD_INPUT", "UsageError", "build_parser", "main", "parse_param_args"]
 
@@ -90,7 +90,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         out.mkdir(parents=True, exist_ok=True)
         (out / "trajectory.json").write_text(json.dumps(trajectory) + "\n")
         (out / "metrics.json").write_text(json.dumps(row, indent=2) + "\n")
-        from planner.plot import run_figure
+        from planner.studies.plot import run_figure
 
         run_figure(sim, out / "run.png")
     if args.json:
@@ -179,10 +179,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_schema)
 
     # The comparison commands (compare, sweep, generate, import-map, reproduce).
-    from planner.comparison_cli import add_commands
+    from planner.cli.comparison import add_commands
 
     add_commands(sub)
-    from planner.worlds.coast_cli import add_commands as add_coast_commands
+    from planner.cli.coast import add_commands as add_coast_commands
 
     add_coast_commands(sub)  # import-coast
 

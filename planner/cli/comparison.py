@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from planner import bounds
-from planner.cli_common import UsageError, load
+from planner.cli.common import UsageError, load
 
 
 class _OnFirstUse:
@@ -27,7 +27,7 @@ class _OnFirstUse:
         return getattr(importlib.import_module(self._name), attr)
 
 
-C = _OnFirstUse("planner.compare")
+C = _OnFirstUse("planner.studies.compare")
 
 
 def _usage_error() -> type[UsageError]:
@@ -108,7 +108,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     if args.out:
         out = Path(args.out)
         csv_path, json_path = C.write_rows(rows, out, "compare")
-        from planner.compare_plot import overlay_figure
+        from planner.studies.compare_plot import overlay_figure
 
         overlay_figure(scenario, rows, out / "paths.png")
     if args.json:
@@ -152,7 +152,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     if args.out:
         out = Path(args.out)
         C.write_rows(rows, out, "sweep")
-        from planner.compare_plot import sweep_figure
+        from planner.studies.compare_plot import sweep_figure
 
         sweep_figure(rows, names, out / "sweep.png", f"{scenario.name}: {planner}")
     if args.json:
@@ -166,7 +166,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def _seed_sweep(args: argparse.Namespace, grid: dict[str, list[Any]]) -> int:
-    from planner.generate import GenerateError, generate
+    from planner.worlds.generate import GenerateError, generate
 
     if args.generator is None:
         raise UsageError("--seeds: needs --generator KIND (islands, channels or maze)")
@@ -219,7 +219,7 @@ def _write_scenario(sc, out: str | None) -> None:
 
 
 def cmd_generate(args: argparse.Namespace) -> int:
-    from planner.generate import GenerateError, generate
+    from planner.worlds.generate import GenerateError, generate
 
     try:
         sc = generate(args.kind, args.seed, gap=args.gap, size=args.size,
@@ -241,8 +241,8 @@ def _xy(spec: str | None, flag: str) -> tuple[float, float] | None:
 
 
 def cmd_import_map(args: argparse.Namespace) -> int:
-    from planner.movingai import MapFormatError, import_map
     from planner.scenario import ScenarioError
+    from planner.worlds.movingai import MapFormatError, import_map
 
     if not args.cell > 0:
         raise UsageError(f"--cell: must be > 0, got {args.cell}")
@@ -260,7 +260,7 @@ def cmd_import_map(args: argparse.Namespace) -> int:
 
 # -- reproduce ---------------------------------------------------------------------------
 def cmd_reproduce(args: argparse.Namespace) -> int:
-    from planner.reproduce import reproduce
+    from planner.studies.reproduce import reproduce
 
     try:
         seeds = C.parse_seeds(args.seeds)
@@ -275,7 +275,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
 def add_commands(sub) -> None:
     """Add the comparison commands to `auv-sandbox`'s subparsers."""
-    from planner.generate import KINDS
+    from planner.worlds.generate import KINDS
 
     def common(p, workers: bool = True) -> None:
         if workers:

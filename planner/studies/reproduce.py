@@ -5,7 +5,7 @@ scenarios and over generated worlds (docs/comparison.md, "reproduce").
 
 Nothing here is tuned: every planner runs with its documented defaults except for the
 one parameter a sweep changes. Every figure and sentence of the report comes from the
-runs it describes (planner.studies.report); the runs are `planner.compare.Task`s on
+runs it describes (planner.studies.report); the runs are `planner.studies.compare.Task`s on
 the process pool.
 """
 
@@ -24,8 +24,8 @@ from typing import Any
 
 import numpy as np
 
-from planner import compare as C
 from planner.scenario import load_scenario
+from planner.studies import compare as C
 from planner.studies import report as R
 from planner.studies import sensitivity as S
 from planner.studies.investigate import Investigation
@@ -139,8 +139,8 @@ def _load() -> float | None:
 
 def build(plan: Plan, m: S.Matrix, workers: int = 1) -> dict[str, Any]:
     """Every study of the plan, its tasks added to `m` (nothing runs yet)."""
-    from planner.generate import KINDS as GEN_KINDS
-    from planner.generate import generate
+    from planner.worlds.generate import KINDS as GEN_KINDS
+    from planner.worlds.generate import generate
 
     built: dict[str, Any] = {"scenarios": {}, "investigation": None}
     if plan.bundled:
@@ -210,7 +210,7 @@ def reproduce(out: Path, workers: int = 2, seeds: list[int] | None = None,
 
 def _report(plan: Plan, m: S.Matrix, built: dict[str, Any], conv: dict[str, Any] | None,
             out: Path, elapsed: float, workers: int, loads: tuple) -> list[str]:
-    from planner.comparison_cli import summary_markdown
+    from planner.studies.compare import summary_markdown
 
     gen: S.GeneratedStudy = built["generated"]
     res0 = float(plan.gen_options.get("resolution", 0.5))
@@ -269,7 +269,7 @@ def _report(plan: Plan, m: S.Matrix, built: dict[str, Any], conv: dict[str, Any]
         L += _scenario_sections(m, sts, conv, out, plan.figures)
         L += inv.sections(m, PAPER)
         if plan.figures and inv.gamma_rows:
-            from planner.compare_plot import sweep_figure
+            from planner.studies.compare_plot import sweep_figure
 
             sweep_figure(inv.gamma_rows, ["gamma"], out / "gamma-sweep.png",
                          "narrow waterway: MPC-FMCBF, gamma sweep", DPI)
@@ -283,7 +283,7 @@ def _report(plan: Plan, m: S.Matrix, built: dict[str, Any], conv: dict[str, Any]
 
 def _scenario_sections(m: S.Matrix, sts: dict[str, S.ScenarioStudy], conv, out: Path,
                        figures: bool) -> list[str]:
-    from planner.compare_plot import overlay_figure
+    from planner.studies.compare_plot import overlay_figure
 
     base = {k: [st.row(m, "base", None, p) for p in st.planners] for k, st in sts.items()}
     if figures:

@@ -45,7 +45,7 @@ class StageProgress:
 
 
 def _xy(spec: str | None, flag: str) -> tuple[float, float] | None:
-    from planner.cli_common import UsageError
+    from planner.cli.common import UsageError
 
     if spec is None:
         return None
@@ -57,8 +57,8 @@ def _xy(spec: str | None, flag: str) -> tuple[float, float] | None:
 
 
 def cmd_import_coast(args: argparse.Namespace) -> int:
-    from planner.cli_common import UsageError
-    from planner.comparison_cli import _write_scenario
+    from planner.cli.common import UsageError
+    from planner.cli.comparison import _write_scenario
     from planner.worlds.coast import CoastError, import_coast
 
     start, goal = _xy(args.start, "--start"), _xy(args.goal, "--goal")

@@ -12,8 +12,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from planner.plot import _draw_geom  # noqa: E402
 from planner.scenario import Scenario  # noqa: E402
+from planner.studies.plot import _draw_geom  # noqa: E402
 
 COLOURS = {"astar": "#1f77b4", "fmm": "#17becf", "qlearning": "#9467bd",
            "mpc-apfcbf": "#ff7f0e", "mpc-dc": "#8c564b", "mpc-fmcbf": "#d62728"}
