@@ -101,7 +101,7 @@ def test_a_planner_without_a_step_length_is_refused_at_registration():
 
 
 @pytest.mark.parametrize(("name", "fields", "inspect", "stats"), [
-    ("mpc-fmcbf", True, True, False), ("mpc-dc", True, True, False),
+    ("mpc-fmcbf", True, True, True), ("mpc-dc", True, True, True),
     ("astar", False, False, True), ("qlearning", False, False, True),
 ])
 def test_capabilities_are_typed_protocols(name, fields, inspect, stats):

@@ -26,7 +26,10 @@ def test_a_run_to_the_end_reaches_the_goal_and_leads_with_its_labels():
     assert list(row)[:5] == ["group", "scenario", "seed", "planner", "params"]
     assert row["status"] == "reached" and row["reached"] and not row["collided"]
     assert row["params"] == {"gamma": 0.1} and row["scenario"] == "test"
-    assert "trajectory" not in row and "planner_stats" not in row  # MPC has no stats
+    assert "trajectory" not in row
+    # the MPC's stats: the barrier band over its field rebuilds (global sensing: one)
+    assert row["planner_stats"]["field_rebuilds"] == 1
+    assert row["planner_stats"]["d_clip"]["first"] == row["planner_stats"]["d_clip"]["last"] > 0
 
 
 def test_every_metric_reaches_the_row_through_metrics_to_dict(monkeypatch):
