@@ -57,3 +57,12 @@ def json_value_errors(value: Any, where: str = "", max_depth: int = MAX_JSON_DEP
         elif isinstance(v, float) and not math.isfinite(v):
             out.append(f"{path or '(root)'}: {v} is not a finite number")
     return out
+
+
+def plain_json(data: Any) -> Any:
+    """`data` unchanged when it is plain JSON, else ValueError naming the first problem: the
+    body of the models' before-validators (the scenario file and the REST job body)."""
+    problems = json_value_errors(data)
+    if problems:
+        raise ValueError(problems[0])
+    return data

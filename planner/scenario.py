@@ -22,7 +22,7 @@ from pydantic import (
     model_validator,
 )
 
-from planner.jsonvalue import json_value_errors, path_join
+from planner.jsonvalue import path_join, plain_json
 from planner.scenario_base import (  # noqa: F401  (re-exported: the contract's names)
     MAX_COORD,
     MAX_SUBSTEPS,
@@ -242,10 +242,7 @@ class Scenario(_Model):
     @model_validator(mode="before")
     @classmethod
     def _plain_json(cls, data: Any) -> Any:
-        problems = json_value_errors(data)
-        if problems:
-            raise ValueError(problems[0])
-        return data
+        return plain_json(data)
 
     @model_validator(mode="after")
     def _placement(self) -> Scenario:

@@ -9,7 +9,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from planner.jsonvalue import json_value_errors
+from planner.jsonvalue import plain_json
 from planner.scenario import Scenario
 from server.problems import FieldError
 
@@ -51,11 +51,7 @@ class JobCreate(BaseModel):
     @model_validator(mode="before")
     @classmethod
     def _plain_json(cls, data: Any) -> Any:
-        # in-process callers (the live view) get the checks a REST body gets
-        problems = json_value_errors(data)
-        if problems:
-            raise ValueError(problems[0])
-        return data
+        return plain_json(data)  # in-process callers (the live view) get a REST body's checks
 
     @model_validator(mode="after")
     def _one_form(self) -> JobCreate:
