@@ -244,6 +244,9 @@ GENERATORS: dict[str, Callable[..., Scenario]] = {
 def generate(kind: str, seed: int, **options: Any) -> Scenario:
     if kind not in GENERATORS:
         raise GenerateError(f"KIND: unknown generator '{kind}' (available: {', '.join(KINDS)})")
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed <= 2**32 - 1:
+        raise GenerateError(f"--seed: must be an integer in 0..{2**32 - 1} (as "
+                            f"simulation.seed), got {seed!r}")
     options = {k: v for k, v in options.items() if v is not None}
     for k in ("size", "resolution", "gap"):
         if k in options and not options[k] > 0:

@@ -178,3 +178,11 @@ def test_existing_commands_still_work(capsys):
     assert "coastal" in capsys.readouterr().out
     assert main(["run", "convergence", "--planner", "astar", "--json", "--no-progress"]) == 0
     assert _json(capsys)["reached"] is True
+
+
+@pytest.mark.parametrize("seed", ["-3", "4294967296"])
+def test_generate_refuses_a_seed_out_of_range(seed, tmp_path, capsys):
+    assert main(["generate", "crossing", "--seed", seed, "--out", str(tmp_path / "w.json")]) == 2
+    err = capsys.readouterr().err
+    assert "--seed: must be an integer in 0..4294967295" in err and "Traceback" not in err
+    assert not (tmp_path / "w.json").exists()
