@@ -193,6 +193,12 @@ class MoverTracker:
                        self._version)
         return replace(shape, shape0=g, velocity=(vx, vy), circle=circ, estimate=est)
 
+    def estimates(self) -> list[tuple[int, float, np.ndarray, np.ndarray]]:
+        """Each track's obstacle index, the time (s) and its state [x, vx, y, vy] and
+        covariance P (4 x 4) then, as copies; a read that changes nothing (for display)."""
+        return [(tr.source, self.t, np.array(tr.kf.x, float).ravel(),
+                 np.array(tr.kf.P, float)) for tr in self._tracks]
+
     def velocity_errors(self, truth: dict[int, tuple[float, float]]) -> list[float]:
         """|estimated - true velocity| (m/s) of each track older than the warm-up."""
         out = []

@@ -16,6 +16,33 @@ from planner.sim import FieldSnapshot
 
 
 @dataclass(frozen=True)
+class TrackFrame:
+    """One tracked mover (`sensing.track_movers`): the estimate beside the truth."""
+
+    source: int  # obstacles[source], the obstacle the track follows
+    x: float  # estimated reference point (a circle's centre, a polygon's centroid), m
+    y: float
+    vx: float  # estimated velocity, m/s
+    vy: float
+    cov: np.ndarray  # (2, 2) covariance of the estimated position, m^2
+    true_x: float  # the obstacle's true reference point and velocity at the same time
+    true_y: float
+    true_vx: float
+    true_vy: float
+
+
+@dataclass(frozen=True)
+class SensingFrame:
+    """What a run's noisy sonar and mover tracker hold (`sensing.noise`, `track_movers`)."""
+
+    scan: int  # bumped at every noisy scan; `echoes` and `evidence` are that scan's
+    echoes: np.ndarray  # (n, 2) world points of the last scan's echoes, false ones included
+    evidence: np.ndarray | None  # (ny, nx) log-odds of the evidence map (node grid), or None
+    threshold: float  # log-odds above which a node counts as a known obstacle
+    tracks: tuple[TrackFrame, ...] = ()
+
+
+@dataclass(frozen=True)
 class RunFrame:
     """One run's state at the frame."""
 
@@ -31,6 +58,7 @@ class RunFrame:
     trail: np.ndarray  # (n, 2) the path so far (one point per planner step)
     edited: bool  # the world was edited while this run was going
     error: str | None = None
+    sensing: SensingFrame | None = None  # with sensing.noise (local) or track_movers
 
 
 @dataclass(frozen=True)
@@ -66,3 +94,25 @@ class Frame:
     @property
     def main(self) -> RunFrame:
         return self.runs[0]
+
+    @property
+    def current_arrows(self) -> np.ndarray | None:
+        """The world's current on a coarse lattice, None in still water."""
+        return current_lattice(self.scenario)
+
+
+def current_lattice(sc: Scenario, n: int = 12) -> np.ndarray | None:
+    """(m, 4) rows x, y, vx, vy (m, m/s): `environment.current` sampled at the centres of
+    an n x n lattice over the map (fewer along a short side); None in still water."""
+    from planner.currents import make_current
+
+    cur = make_current(sc.environment.current)
+    if cur is None:
+        return None
+    W, H = sc.map.width, sc.map.height
+    step = max(W, H) / n
+    xs = np.arange(step / 2, W, step)
+    ys = np.arange(step / 2, H, step)
+    X, Y = np.meshgrid(xs, ys)
+    vx, vy = cur.velocity(X.ravel(), Y.ravel())
+    return np.column_stack([X.ravel(), Y.ravel(), np.ravel(vx), np.ravel(vy)])

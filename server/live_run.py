@@ -16,6 +16,7 @@ import numpy as np
 from planner.planners.base import Observation, ParamError
 from planner.sim import Simulation, StepRecord
 from server.frame import RunFrame
+from server.sensing_frame import SensingRecorder
 
 MAX_HISTORY = 4000  # points kept per run for the live plot; older ones are thinned
 
@@ -31,6 +32,7 @@ class Run:
     infeasible_steps: int = 0
     edited: bool = False  # the world changed while this run was going
     error: str | None = None  # an exception raised by the planner stops this run
+    sensing: SensingRecorder = field(default_factory=SensingRecorder)
 
     @property
     def status(self) -> str:
@@ -70,7 +72,8 @@ class Run:
         pred = self.last.decision.predicted if self.last is not None else None
         return RunFrame(self.planner, s.x, s.y, s.psi, s.u, self.sim.t, self.sim.k,
                         self.status, None if pred is None else np.array(pred[:, :2]),
-                        np.column_stack([tr.x, tr.y]), self.edited, self.error)
+                        np.column_stack([tr.x, tr.y]), self.edited, self.error,
+                        self.sensing.frame(self.sim))
 
 
 def readouts(run: Run, goal) -> dict[str, Any]:

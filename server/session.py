@@ -216,6 +216,7 @@ class Session:
                 return False
             self._apply_world(sc)
             return True
+    edit = _edit  # public: apply a pure edit of server.world_edit, undoable (set_current ...)
 
     def undo(self) -> bool:
         """Undo the last edit of the world; False when there is nothing to undo."""

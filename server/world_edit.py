@@ -146,6 +146,78 @@ def set_sensing(sc: Scenario, mode: str | None = None,
     return edit(sc, sensing=s)
 
 
+# The current's direction offered in the World tab, relative to the start -> goal line.
+CURRENT_DIRECTIONS = {"across the route, to the right": -math.pi / 2,
+                      "across the route, to the left": math.pi / 2,
+                      "with the route": 0.0, "against the route": math.pi}
+
+
+def noise_presets() -> dict[str, dict[str, float] | None]:
+    """Sonar noise levels of the World tab: the robustness study's own (one place)."""
+    from planner.studies.robustness import HIGH, MODERATE
+
+    return {"off": None, "moderate": dict(MODERATE), "high": dict(HIGH)}
+
+
+def current_speed(sc: Scenario) -> float:
+    """The current's largest speed, m/s: uniform |v|, a vortex's peak (at its core's
+    edge), a grid's fastest sample; 0 in still water."""
+    c = sc.environment.current
+    if c is None:
+        return 0.0
+    if c.kind == "uniform":
+        return math.hypot(*c.velocity)
+    if c.kind == "vortex":
+        return abs(c.circulation) / (2 * math.pi * c.core_radius)
+    return float(np.hypot(np.asarray(c.u, float), np.asarray(c.v, float)).max())
+
+
+def set_current(sc: Scenario, speed: float, direction: str | None = None) -> Scenario:
+    """The current at `speed` m/s (0: still water). Still water or a uniform current
+    becomes uniform along `direction` (a CURRENT_DIRECTIONS key, relative to the
+    start -> goal line; default across the route, to the right); a vortex or a grid keeps
+    its shape, scaled so its largest speed is `speed`."""
+    if speed < 0:
+        raise ScenarioError([f"environment.current: speed {speed} m/s is negative"])
+    c = sc.environment.current
+    if speed == 0:
+        return edit(sc, environment={"current": None})
+    if c is not None and c.kind != "uniform":
+        f = speed / max(current_speed(sc), 1e-12)
+        d = c.model_dump(mode="json")
+        if c.kind == "vortex":
+            d["circulation"] = c.circulation * f
+        else:
+            d["u"] = [[round(x * f, 9) for x in row] for row in c.u]
+            d["v"] = [[round(x * f, 9) for x in row] for row in c.v]
+        return edit(sc, environment={"current": d})
+    turn = CURRENT_DIRECTIONS.get(direction or "across the route, to the right")
+    if turn is None:
+        raise ScenarioError([f"environment.current: unknown direction '{direction}'"])
+    a = math.atan2(sc.goal.y - sc.start.y, sc.goal.x - sc.start.x) + turn
+    v = [round(speed * math.cos(a), 9), round(speed * math.sin(a), 9)]
+    return edit(sc, environment={"current": {"kind": "uniform", "velocity": v}})
+
+
+def set_noise(sc: Scenario, noise: dict[str, float] | None) -> Scenario:
+    """`sensing.noise` (None: a perfect sonar); out-of-range values name the field."""
+    s = sc.sensing.model_dump(mode="json")
+    s["noise"] = None if noise is None else dict(noise)
+    return edit(sc, sensing=s)
+
+
+def set_track_movers(sc: Scenario, on: bool) -> Scenario:
+    s = sc.sensing.model_dump(mode="json")
+    s["track_movers"] = bool(on)
+    return edit(sc, sensing=s)
+
+
+def set_hull(sc: Scenario, radius: float) -> Scenario:
+    """`vehicle.radius` in m (0: the paper's point vehicle); a hull that would overlap an
+    obstacle at the start is refused, naming it."""
+    return edit(sc, vehicle={"radius": float(radius)})
+
+
 def set_planner(sc: Scenario, name: str, params: dict[str, Any]) -> Scenario:
     """The file's planner section; a planner outside the file contract's list keeps the
     file as it was (the live run still uses it)."""

@@ -173,9 +173,20 @@ def live_router(live: Live) -> APIRouter:
                 "trail_len": len(fr.main.trail), "playing": fr.playing,
                 "world_version": fr.world_version, "barrier_steps": list(fr.barrier_steps),
                 "runs": [{"planner": x.planner, "status": x.status, "x": x.x, "y": x.y,
-                          "k": x.k, "edited": x.edited} for x in fr.runs]}
+                          "k": x.k, "edited": x.edited} for x in fr.runs],
+                "sensing": sensing_state(fr.main.sensing)}
 
     return router
+
+
+def sensing_state(sf) -> dict[str, Any] | None:
+    """The main run's echoes and tracks in plain JSON (None without noise or tracking)."""
+    if sf is None:
+        return None
+    return {"scan": sf.scan, "echoes": len(sf.echoes),
+            "tracks": [{"source": t.source, "x": t.x, "y": t.y, "vx": t.vx, "vy": t.vy,
+                        "cov": t.cov.tolist(), "true_x": t.true_x, "true_y": t.true_y}
+                       for t in sf.tracks]}
 
 
 def mount_static(app: FastAPI) -> None:

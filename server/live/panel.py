@@ -18,6 +18,7 @@ from planner.planners.base import ParamError, available, planner_class
 from planner.scenario import bundled_names
 from server.frame import Frame
 from server.live import render
+from server.live.beyond_panel import BeyondControls
 from server.live.layers import SPEEDS, FieldKind
 from server.live.tools import Tool
 
@@ -83,6 +84,7 @@ class Panel:
         gui.add_html(CSS)
         self.play_btns = gui.add_button_group("Run", ("Play", "Pause", "Step", "Reset"))
         self.status_md = gui.add_markdown("")
+        self.beyond = BeyondControls(view)
         tabs = gui.add_tab_group()
         with tabs.add_tab("World", icon=viser.Icon.PENCIL):
             self._world_tab(fr)
@@ -126,6 +128,7 @@ class Panel:
                                                  round(math.degrees(sc.start.heading), 1))
             self.tol_in = gui.add_number("Goal tolerance (m)", sc.goal.tolerance, min=0.1,
                                          max=20.0, step=0.1)
+        self.beyond.world_section(fr)
         with gui.add_folder("World file"):
             self.undo_btn = gui.add_button("Undo last edit", icon=viser.Icon.ARROW_BACK_UP)
             names = bundled_names()
@@ -194,6 +197,7 @@ class Panel:
         self.sonar_cb = gui.add_checkbox("Sonar disk", True)
         self.trail_cb = gui.add_checkbox("Trail", True)
         self.numbers_cb = gui.add_checkbox("Obstacle numbers", True)
+        self.beyond.view_section()
         gui.add_markdown(
             "**Map key.** Orange cells: obstacles the sonar has found. Dark cells: obstacles "
             "not yet seen. Dimmed water: not yet seen. Grey shapes: true obstacle outlines, "
@@ -261,6 +265,7 @@ class Panel:
         if plot and len(fr.history[0]) >= 2:
             self.plot.data = fr.history
         self._set(self.cmp_md, "table", metrics_markdown(fr.table))
+        self.beyond.update(fr)
         if self.view.state.show_candidates:
             shown = self.view.cand_layer.shown
             self._set(self.cand_md, "cand", candidates_text(

@@ -31,6 +31,7 @@ from server.frame import Frame
 from server.live import render
 from server.live.layers import Z_MARK, ViewState
 from server.live.layers.candidates import CandidatesLayer
+from server.live.layers.current import beyond_layers
 from server.live.layers.field import FieldLayer
 from server.live.layers.runs import RunsLayer
 from server.live.layers.sonar import SonarLayer
@@ -126,6 +127,7 @@ class ClientView:
             RunsLayer(self.scene, self.state),
             SonarLayer(self.scene, self.state),
             CandidatesLayer(self.scene, self.state),
+            *beyond_layers(self.scene, self.panel.beyond),
         ]
         self.field_layer, self.cand_layer = self.layers[0], self.layers[4]
         session.subscribe(self._on_session_event)
