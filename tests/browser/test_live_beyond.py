@@ -225,6 +225,9 @@ def test_all_layers_together(live, tmp_path):
     for name, pred, n in (("current", _cyan, 300), ("echoes", _lime, 200),
                           ("tracks", _pink, 20), ("hull", _yellow, 15)):
         assert _count(live, pred, img) > n, name
+    live.tab("World")  # the picture shows the sliders beside the map
+    live.page.get_by_text("Current, noise, hull").first.scroll_into_view_if_needed()
+    _settle(live, 600)
     live.shot("beyond")
     if os.environ.get("AUV_DOCS_SCREENSHOTS") == "1":
         dest = ROOT / "docs" / "screenshots"
