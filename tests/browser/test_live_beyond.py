@@ -134,6 +134,36 @@ def test_noisy_sonar_shows_its_echoes_and_the_evidence_map(live):
     live.poll(lambda: _count(live, _lime) > 0.8 * echoes, what="the echoes back")
 
 
+def test_direction_noise_sliders_and_tracking_are_undoable_world_edits(live):
+    live.open()
+    live.tab("World")
+    _set_number(live, "Current speed (m/s)", 0.5)
+    live.poll(lambda: abs(_speed(live.scenario()) - 0.5) < 1e-6, what="a 0.5 m/s current")
+    live.select("Current direction", "with the route")
+    sc = live.poll(lambda: (s := live.scenario()) and
+                   (v := s["environment"]["current"]["velocity"]) and
+                   v[0] * (s["goal"]["x"] - s["start"]["x"]) > 0 and s,
+                   what="the current along the route")
+    v, st, g = sc["environment"]["current"]["velocity"], sc["start"], sc["goal"]
+    cross = v[0] * (g["y"] - st["y"]) - v[1] * (g["x"] - st["x"])
+    assert abs(cross) < 1e-6 and abs(math.hypot(*v) - 0.5) < 1e-6
+    _set_number(live, "Range sigma (m)", 0.3)
+    live.poll(lambda: (live.scenario()["sensing"].get("noise") or {}).get("range_sigma")
+              == 0.3, what="range sigma 0.3 m")
+    _set_number(live, "Miss rate", 0.1)
+    live.poll(lambda: (live.scenario()["sensing"].get("noise") or {}).get("miss_rate")
+              == 0.1, what="a 10 % miss rate")
+    live.page.get_by_label("Track movers", exact=True).check()
+    live.poll(lambda: live.scenario()["sensing"]["track_movers"], what="tracking on")
+    for _ in range(3):  # tracking, miss rate, range sigma, one undo each
+        live.page.get_by_role("button", name="Undo last edit").click()
+    live.poll(lambda: live.scenario()["sensing"].get("noise") is None
+              and not live.scenario()["sensing"]["track_movers"], what="all three undone")
+    live.poll(lambda: not live.page.get_by_label("Track movers", exact=True).is_checked(),
+              what="the checkbox back with the world")
+    assert live.scenario()["environment"]["current"]["velocity"] == v
+
+
 def _sectors(live, img, cx, cy, r_lo, r_hi, pred):
     """How many of 8 angular sectors around world (cx, cy) hold `pred` pixels between
     r_lo and r_hi metres (an ellipse fills all 8; an arrow or a cross a few)."""
