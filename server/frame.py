@@ -29,6 +29,8 @@ class TrackFrame:
     true_y: float
     true_vx: float
     true_vy: float
+    horizon_s: float = 0.0  # the planner's horizon, s
+    cov_horizon: np.ndarray | None = None  # (2, 2) at the horizon's end, at x + v horizon_s
 
 
 @dataclass(frozen=True)

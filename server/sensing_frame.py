@@ -30,12 +30,15 @@ def predicted_cov(P: np.ndarray, dt: float, q: float) -> np.ndarray:
 
 def tracks(sim: Simulation) -> tuple[TrackFrame, ...]:
     """The run's tracks at its time now: each estimate predicted from the tracker's last
-    update to `sim.t`, beside its obstacle's true reference point and velocity."""
+    update to `sim.t`, beside its obstacle's true reference point and velocity, and its
+    covariance at the end of the planner's horizon (what the k_sigma margin grows to)."""
     trk = sim.mover_tracker
     if trk is None:
         return ()
     truth = {m.index: m for m in sim.world.movers}
     q = trk.params.accel_sigma**2
+    p = getattr(sim.planner, "params", None)
+    horizon = float(getattr(p, "horizon", 0) * getattr(p, "dt", 0.0))
     out = []
     for src, t, x, P in trk.estimates():
         dt = max(sim.t - t, 0.0)
@@ -46,7 +49,8 @@ def tracks(sim: Simulation) -> tuple[TrackFrame, ...]:
         ox, oy = m.offset(sim.t)
         out.append(TrackFrame(src, float(x[0] + x[1] * dt), float(x[2] + x[3] * dt),
                               float(x[1]), float(x[3]), predicted_cov(P, dt, q),
-                              rx + float(ox), ry + float(oy), *map(float, m.velocity)))
+                              rx + float(ox), ry + float(oy), *map(float, m.velocity),
+                              horizon, predicted_cov(P, dt + horizon, q)))
     return tuple(out)
 
 

@@ -170,6 +170,9 @@ def test_noisy_scans_reach_the_frame_and_reading_it_changes_no_trajectory():
     for t in sf.tracks:
         assert math.dist((t.x, t.y), (t.true_x, t.true_y)) < 1.0
         assert np.all(np.linalg.eigvalsh(t.cov) > 0)
+        assert t.horizon_s == pytest.approx(2.0)  # the MPC's 20 steps of 0.1 s
+        # the uncertainty grows over the horizon: the margin the barrier is inflated by
+        assert np.linalg.eigvalsh(t.cov_horizon).max() > np.linalg.eigvalsh(t.cov).max()
     sim = Simulation(sc)
     for _ in range(120):
         sim.step()

@@ -1,8 +1,10 @@
 """The tracks layer (`sensing.track_movers`): for each track of the main run, a cross at
 its estimated position, its estimated velocity as an arrow (5 s of motion, as the true
 obstacle's blue arrow beside it) and the k-sigma ellipse of its position covariance
-(k = the planner's `k_sigma`, 2 when it has none or it is 0), all in one node, sent
-once per planner step. The true obstacles stay drawn by the world layer.
+(k = the planner's `k_sigma`, 2 when it has none or it is 0), all in one node, and, in
+a thinner second node, that ellipse at the end of the planner's horizon where the track
+is predicted to be then (the widest margin the barrier is inflated by); sent once per
+planner step. The true obstacles stay drawn by the world layer.
 
 The hull layer (`vehicle.radius`): a ring of the hull's radius around every run's
 vehicle, at its drawn pose, moved when the vehicle moved about a pixel.
@@ -53,6 +55,15 @@ def track_segments(tracks: tuple[TrackFrame, ...], k: float, cross: float) -> np
                                                                           np.float32)
 
 
+def horizon_segments(tracks: tuple[TrackFrame, ...], k: float) -> np.ndarray:
+    """The k-sigma ellipses at the end of the planner's horizon, where each track is
+    predicted to be then: the widest margin the barrier is inflated by."""
+    segs = [render.polyline_segments(ellipse_points(
+        t.x + t.vx * t.horizon_s, t.y + t.vy * t.horizon_s, t.cov_horizon, k), Z_TRACK)
+        for t in tracks if t.cov_horizon is not None and t.horizon_s > 0]
+    return np.concatenate(segs) if segs else np.zeros((0, 2, 3), np.float32)
+
+
 def k_sigma(fr: Frame) -> float:
     k = fr.params.get("k_sigma", 0.0) or 0.0
     return float(k) if k > 0 else 2.0
@@ -61,7 +72,7 @@ def k_sigma(fr: Frame) -> float:
 class TracksLayer:
     def __init__(self, scene, overlays: Overlays):
         self.scene, self.overlays = scene, overlays
-        self._node = None
+        self._node = self._far = None
         self._key: tuple | None = None
 
     def update(self, fr: Frame) -> bool:
@@ -73,17 +84,24 @@ class TracksLayer:
             return False
         self._key = key
         if not tracks:
-            if self._node is not None and self._node.visible:
-                self._node.visible = False
-                return True
-            return False
-        segs = track_segments(tracks, k_sigma(fr), 0.4 * map_size(fr.scenario))
+            shown = [h for h in (self._node, self._far) if h is not None and h.visible]
+            for h in shown:
+                h.visible = False
+            return bool(shown)
+        k = k_sigma(fr)
+        near = track_segments(tracks, k, 0.4 * map_size(fr.scenario))
+        far = horizon_segments(tracks, k)
         if self._node is None:
             self._node = self.scene.add_line_segments(
-                "/tracks", segs, TRACK, thickness=3.0, thickness_units="screen")
+                "/tracks", near, TRACK, thickness=3.0, thickness_units="screen")
         else:
-            self._node.points = segs
-            self._node.visible = True
+            self._node.points, self._node.visible = near, True
+        if len(far) and self._far is None:
+            self._far = self.scene.add_line_segments(
+                "/tracks_horizon", far, TRACK, thickness=1.2, thickness_units="screen")
+        elif self._far is not None:
+            self._far.points = far if len(far) else near[:1]
+            self._far.visible = bool(len(far))
         return True
 
 
