@@ -1,7 +1,7 @@
 """The beyond-the-paper layers (issue 12) in what a person sees: each layer's colour
 counted in a region of the map, ticked and unticked; the World tab's sliders change the
-world (undoable) and what is drawn. With AUV_DOCS_SCREENSHOTS=1 the last test also
-writes docs/screenshots/beyond.png (the user guide's picture)."""
+world (undoable) and what is drawn. With AUV_DOCS_SCREENSHOTS=1 two of them also write
+docs/screenshots/beyond.png and beyond-tracks.png (the user guide's pictures)."""
 
 from __future__ import annotations
 
@@ -53,6 +53,15 @@ def _count(live, pred, img=None):
 def _settle(live, ms=1200):
     _dismiss(live)
     live.page.wait_for_timeout(ms)
+
+
+def _keep(live, name):
+    """A screenshot in artifacts/, and with AUV_DOCS_SCREENSHOTS=1 in docs/screenshots/."""
+    live.shot(name)
+    if os.environ.get("AUV_DOCS_SCREENSHOTS") == "1":
+        dest = ROOT / "docs" / "screenshots"
+        dest.mkdir(parents=True, exist_ok=True)
+        shutil.copy(SHOTS / f"{name}.png", dest / f"{name}.png")
 
 
 def _set_number(live, label, value):
@@ -194,8 +203,8 @@ def test_tracked_movers_show_ellipses_and_velocities_beside_the_truth(live, tmp_
     st = live.poll(lambda: (s := live.state())["sensing"] and s["sensing"]["tracks"] and s,
                    what="tracks")
     _settle(live)
+    _keep(live, "beyond-tracks")
     img = live.pixels()
-    live.shot("beyond-tracks")
     seen = 0
     for t in st["sensing"]["tracks"]:
         w = np.linalg.eigvalsh(np.asarray(t["cov"]))
@@ -258,8 +267,4 @@ def test_all_layers_together(live, tmp_path):
     live.tab("World")  # the picture shows the sliders beside the map
     live.page.get_by_text("Current, noise, hull").first.scroll_into_view_if_needed()
     _settle(live, 600)
-    live.shot("beyond")
-    if os.environ.get("AUV_DOCS_SCREENSHOTS") == "1":
-        dest = ROOT / "docs" / "screenshots"
-        dest.mkdir(parents=True, exist_ok=True)
-        shutil.copy(SHOTS / "beyond.png", dest / "beyond.png")
+    _keep(live, "beyond")
