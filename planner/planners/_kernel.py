@@ -122,19 +122,27 @@ def _evaluate(cfg, u, r, k0, k1, h, T, m_h, m_off, m_shape, m_origin, m_vel,
     tc0 = _bilinear(tf, 0, ny, nx, x0, y0, res, x, y)
     H = np.empty(p + 1)
     tc = np.empty(p)
+    cs = np.empty(p)  # cos and sin of the predicted headings, kept while r repeats
+    sn = np.empty(p)
+    r_trig = math.nan  # the r they belong to (the grids hold runs of one r)
     h0 = 0.0
     e = res
     for k in range(k0, k1):
         uk = u[k]
         rk = r[k]
+        if not rk == r_trig:  # the same expression per r: identical bits
+            for i in range(p):
+                psi_i = psi + rk * dt * i
+                cs[i] = math.cos(psi_i)
+                sn[i] = math.sin(psi_i)
+            r_trig = rk
         ax = 0.0
         ay = 0.0
         X[k, 0] = x
         Y[k, 0] = y
         for i in range(p):
-            psi_i = psi + rk * dt * i
-            ax += (uk * math.cos(psi_i) + cx) * dt  # + 0.0 changes no bit of a sum
-            ay += (uk * math.sin(psi_i) + cy) * dt
+            ax += (uk * cs[i] + cx) * dt  # + 0.0 changes no bit of a sum
+            ay += (uk * sn[i] + cy) * dt
             X[k, i + 1] = ax + x
             Y[k, i + 1] = ay + y
         for i in range(p + 1):
