@@ -12,9 +12,10 @@ path (`MPCParams.kernel`).
 Inputs, all float64 unless said: the pose (x, y, psi) in m, m, rad; candidates u (m/s)
 and r (rad/s), shape (n,); the static grids h and T (ny, nx) with origin (x0, y0) and
 spacing res (m); the movers packed as one flat array `m_h` with per-mover offset, shape,
-origin, spacing and velocity; `t0` the step's time (s) and `m_time_scale` the multiplier
-of the predicted step offsets in the movers' look-ups (1 = translate, 0 = static); the
-water current (cx, cy) in m/s added to every predicted step's velocity.
+origin, spacing and velocity, and their k_sigma inflation `m_mu` (movers, p + 1) for
+estimated movers (`MPCParams.k_sigma`); `t0` the step's time (s) and `m_time_scale` the
+multiplier of the predicted step offsets in the movers' look-ups (1 = translate,
+0 = static); the water current (cx, cy) in m/s added to every predicted step's velocity.
 """
 
 from __future__ import annotations
@@ -106,10 +107,12 @@ def _bilinear(flat, off, ny, nx, x0, y0, res, x, y):  # = planner.fields.interp.
 _X, _Y, _PSI, _DT, _P, _CX, _CY, _X0, _Y0, _RES, _T0, _MTS, _Q, _QP, _R, _GAMMA, _W = range(17)
 
 
-def _evaluate(cfg, u, r, k0, k1, h, T, m_h, m_off, m_shape, m_origin, m_vel,
+def _evaluate(cfg, u, r, k0, k1, h, T, m_h, m_off, m_shape, m_origin, m_vel, m_mu,
               X, Y, psi_end, cost, cbf, nr):
     """Fill rows k0..k1 of X, Y (n, p + 1), psi_end, cost, cbf margin and no-reversing
-    margin (n,) for candidates u[k], r[k]; return (h at the pose, t_c at the pose)."""
+    margin (n,) for candidates u[k], r[k]; return (h at the pose, t_c at the pose).
+    `m_mu` (movers, p + 1) is each mover's k_sigma inflation at each predicted step
+    (shape (0, 0): none), applied as MPCPlanner.evaluate_numpy does."""
     x, y, psi, dt = cfg[_X], cfg[_Y], cfg[_PSI], cfg[_DT]
     p = int(cfg[_P])
     cx, cy, x0, y0, res = cfg[_CX], cfg[_CY], cfg[_X0], cfg[_Y0], cfg[_RES]
@@ -119,6 +122,7 @@ def _evaluate(cfg, u, r, k0, k1, h, T, m_h, m_off, m_shape, m_origin, m_vel,
     hf = h.ravel()
     tf = T.ravel()
     n_m = m_off.shape[0]
+    inflate = m_mu.shape[0] > 0
     tc0 = _bilinear(tf, 0, ny, nx, x0, y0, res, x, y)
     H = np.empty(p + 1)
     tc = np.empty(p)
@@ -155,6 +159,9 @@ def _evaluate(cfg, u, r, k0, k1, h, T, m_h, m_off, m_shape, m_origin, m_vel,
                     mv = _bilinear(m_h, m_off[j], m_shape[j, 0], m_shape[j, 1],
                                    m_origin[j, 0], m_origin[j, 1], m_origin[j, 2],
                                    xi - m_vel[j, 0] * t, yi - m_vel[j, 1] * t)
+                    if inflate:  # = (Hm - mu[j]) / (1.0 - mu[j]) in the reference
+                        mj = m_mu[j, i]
+                        mv = (mv - mj) / (1.0 - mj)
                     hv = min(hv, mv)
             H[i] = hv
             if i > 0:
@@ -227,13 +234,13 @@ def _choose(cost, cbf, nr, n, no_reversing, tol):
 
 
 def _sampled(cfg, box, num, num_fine, no_reversing, tol, h, T, m_h, m_off, m_shape,
-             m_origin, m_vel, u, r, X, Y, psi_end, cost, cbf, nr):
+             m_origin, m_vel, m_mu, u, r, X, Y, psi_end, cost, cbf, nr):
     """= MPCPlanner.sampled_numpy: the box searched on a num x num grid, then on a
     num_fine x num_fine grid one coarse step around the best; returns (candidates
     used, chosen index, fallback code, iterations, h0, tc0)."""
     n = num * num
     _candidates(box, num, u, r, 0)
-    h0, tc0 = _evaluate(cfg, u, r, 0, n, h, T, m_h, m_off, m_shape, m_origin, m_vel,
+    h0, tc0 = _evaluate(cfg, u, r, 0, n, h, T, m_h, m_off, m_shape, m_origin, m_vel, m_mu,
                         X, Y, psi_end, cost, cbf, nr)
     k, fb = _choose(cost, cbf, nr, n, no_reversing, tol)
     du = (box[1] - box[0]) / (num - 1)
@@ -247,7 +254,7 @@ def _sampled(cfg, box, num, num_fine, no_reversing, tol, h, T, m_h, m_off, m_sha
     fine[3] = min(box[3], r[k] + dr)
     _candidates(fine, num_fine, u, r, n)
     m = n + num_fine * num_fine
-    _evaluate(cfg, u, r, n, m, h, T, m_h, m_off, m_shape, m_origin, m_vel,
+    _evaluate(cfg, u, r, n, m, h, T, m_h, m_off, m_shape, m_origin, m_vel, m_mu,
               X, Y, psi_end, cost, cbf, nr)
     k, fb = _choose(cost, cbf, nr, m, no_reversing, tol)
     return m, k, fb, 2, h0, tc0
@@ -267,6 +274,11 @@ FALLBACKS = (None, "relax-no-reversing", "least-violation")
 
 _NO_MOVERS = (np.zeros(0), np.zeros(0, np.int64), np.zeros((0, 2), np.int64),
               np.zeros((0, 3)), np.zeros((0, 2)))
+_NO_INFLATION = np.zeros((0, 0))
+
+
+def _margins(mu: np.ndarray | None) -> np.ndarray:
+    return _NO_INFLATION if mu is None else np.ascontiguousarray(mu, float)
 
 
 def pack_movers(movers: list) -> tuple[np.ndarray, ...]:
@@ -297,28 +309,31 @@ def _outputs(n: int, horizon: int) -> tuple[np.ndarray, ...]:
 
 
 def evaluate(cfg: np.ndarray, u: np.ndarray, r: np.ndarray, h: np.ndarray, T: np.ndarray,
-             movers: tuple) -> tuple:
+             movers: tuple, mu: np.ndarray | None = None) -> tuple:
     """Roll out and score candidates (u, r) (n,); returns (X, Y, psi_end, cost,
-    cbf_margin, nr_margin, h0, tc0) as `MPCPlanner.evaluate_numpy` defines them."""
+    cbf_margin, nr_margin, h0, tc0) as `MPCPlanner.evaluate_numpy` defines them. `mu`
+    (movers, p + 1): the movers' k_sigma inflation (`MPCPlanner.mover_margins`), or None."""
     u = np.ascontiguousarray(u, float)
     r = np.ascontiguousarray(r, float)
     out = _outputs(u.shape[0], int(cfg[_P]))
     h0, tc0 = _evaluate(cfg, u, r, 0, u.shape[0], np.ascontiguousarray(h, float),
-                        np.ascontiguousarray(T, float), *movers, *out)
+                        np.ascontiguousarray(T, float), *movers, _margins(mu), *out)
     return (*out, h0, tc0)
 
 
 def sampled(cfg: np.ndarray, box: tuple[float, float, float, float], num: int,
             num_fine: int, no_reversing: bool, tol: float, h: np.ndarray, T: np.ndarray,
-            movers: tuple) -> tuple:
+            movers: tuple, mu: np.ndarray | None = None) -> tuple:
     """The whole sampled search in the kernel: returns (u, r, X, Y, psi_end, cost,
-    cbf_margin, nr_margin, h0, tc0, k, fallback, iterations) over the candidates used."""
+    cbf_margin, nr_margin, h0, tc0, k, fallback, iterations) over the candidates used
+    (`mu` as in `evaluate`)."""
     n = num * num + num_fine * num_fine
     u, r = np.empty(n), np.empty(n)
     out = _outputs(n, int(cfg[_P]))
     m, k, fb, iters, h0, tc0 = _sampled(cfg, np.asarray(box, float), num, num_fine,
                                         no_reversing, tol, np.ascontiguousarray(h, float),
-                                        np.ascontiguousarray(T, float), *movers, u, r, *out)
+                                        np.ascontiguousarray(T, float), *movers,
+                                        _margins(mu), u, r, *out)
     cut = (u[:m], r[:m]) + tuple(a[:m] for a in out)
     return (*cut, h0, tc0, k, FALLBACKS[fb], iters)
 

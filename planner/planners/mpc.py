@@ -303,14 +303,9 @@ class MPCPlanner:
     def evaluate(self, obs: Observation, u: np.ndarray, r: np.ndarray) -> Evaluation:
         """Roll every candidate out over the horizon and score cost and constraints
         (the compiled kernel or the numpy reference, `MPCParams.kernel`)."""
-        if self._compiled(obs):
+        if self.params.kernel == "numba":
             return self.evaluate_compiled(obs, u, r)
         return self.evaluate_numpy(obs, u, r)
-
-    def _compiled(self, obs: Observation) -> bool:
-        """Whether the compiled kernel evaluates this step: asked for, and no k_sigma
-        inflation of estimated movers (which only the numpy reference applies)."""
-        return self.params.kernel == "numba" and self.mover_margins(obs.t) is None
 
     def mover_time_scale(self) -> float:
         """Multiplier of the predicted steps' time offsets in the movers' look-ups
@@ -318,7 +313,8 @@ class MPCPlanner:
         return self.params.prediction_time_factor
 
     def _kernel_inputs(self, obs: Observation):
-        """The compiled kernel's module, its scalar inputs and the packed movers."""
+        """The compiled kernel's module, its scalar inputs, the packed movers and their
+        k_sigma inflation (None when nothing is inflated)."""
         from planner.planners import _kernel
 
         p = self.params
@@ -330,14 +326,14 @@ class MPCPlanner:
             gamma=p.gamma, heading_weight=p.heading_weight,
             current=obs.current if p.current_aware else (0.0, 0.0),
         )
-        return _kernel, cfg, self._packed[1]
+        return _kernel, cfg, self._packed[1], self.mover_margins(obs.t)
 
     def evaluate_compiled(self, obs: Observation, u: np.ndarray, r: np.ndarray
                           ) -> Evaluation:
         """`evaluate_numpy` in one compiled kernel (identical results)."""
-        kernel, cfg, movers = self._kernel_inputs(obs)
+        kernel, cfg, movers, mu = self._kernel_inputs(obs)
         X, Y, psi_end, cost, cbf, nr, h0, tc0 = kernel.evaluate(
-            cfg, u, r, self.barrier.h, self.arrival.T, movers)
+            cfg, u, r, self.barrier.h, self.arrival.T, movers, mu)
         return Evaluation(np.asarray(u, float), np.asarray(r, float), X, Y, psi_end, cost,
                           cbf, nr, h0, tc0)
 
@@ -390,12 +386,12 @@ class MPCPlanner:
     def sampled(self, obs: Observation, box) -> tuple[Evaluation, int, str | None, int]:
         """Exhaustive search of the box, then a finer search around the best (the whole
         search in the compiled kernel, or the numpy reference, `MPCParams.kernel`)."""
-        if not self._compiled(obs):
+        if self.params.kernel != "numba":
             return self.sampled_numpy(obs, box)
-        kernel, cfg, movers = self._kernel_inputs(obs)
+        kernel, cfg, movers, mu = self._kernel_inputs(obs)
         u, r, X, Y, psi_end, cost, cbf, nr, h0, tc0, k, fb, iters = kernel.sampled(
             cfg, box, self.params.samples, FINE_SAMPLES, self.params.no_reversing, FEAS_TOL,
-            self.barrier.h, self.arrival.T, movers)
+            self.barrier.h, self.arrival.T, movers, mu)
         return Evaluation(u, r, X, Y, psi_end, cost, cbf, nr, h0, tc0), k, fb, iters
 
     def sampled_numpy(self, obs: Observation, box

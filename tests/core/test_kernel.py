@@ -2,6 +2,8 @@
 the same trajectory on every bundled scenario, bit-identical candidate scores, the
 movers' clock, currents, and determinism."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -17,14 +19,21 @@ pytest.importorskip("numba")
 LARGE_NODES = 250_000  # beyond this (a 1,001 x 1,001 coast) the runs are cut at 200 steps
 
 
-def _run(name, planner=None, kernel="numba"):
-    sim = Simulation(load_scenario(name), planner=planner, params={"kernel": kernel})
+def _run(name, planner=None, kernel="numba", scenario=None, **params):
+    sim = Simulation(scenario or load_scenario(name), planner=planner,
+                     params={"kernel": kernel, **params})
     ny, nx = sim.planner.grid.shape
     cap = 200 if ny * nx > LARGE_NODES else None
     recs = []
     while not sim.done and (cap is None or len(recs) < cap):
         recs.append(sim.step())
     return sim, recs
+
+
+def _tracked(name="moving-obstacles"):
+    """A bundled world with the movers' velocities estimated (`sensing.track_movers`)."""
+    sc = load_scenario(name)
+    return sc.with_changes(sensing={**sc.sensing.model_dump(), "track_movers": True})
 
 
 def _assert_same_runs(a, b):
@@ -51,6 +60,44 @@ def test_compiled_kernel_matches_on_the_other_barriers_with_movers(planner):
 
 def test_compiled_kernel_is_deterministic():
     _assert_same_runs(_run("moving-obstacles"), _run("moving-obstacles"))
+
+
+def test_compiled_kernel_inflates_estimated_movers_as_numpy_does():
+    """k_sigma > 0 with tracked movers: the compiled kernel applies the inflation (no
+    fall-back to numpy) and both kernels choose the same (u, r) at every step."""
+    sc = _tracked()
+    ref, got = _run("", kernel="numpy", scenario=sc), _run("", kernel="numba", scenario=sc)
+    _assert_same_runs(ref, got)
+    sim = got[0]
+    assert sim.status == "reached"
+    # the inflation was live on the way: steps with an estimate's margin applied ...
+    inflated = [rec for rec in got[1] if rec.tracked]
+    assert len(inflated) > 50
+    # ... and it changed what was chosen (the same world without it chooses otherwise)
+    plain = _run("", kernel="numba", scenario=sc, k_sigma=0.0)
+    assert [(r.decision.u, r.decision.r) for r in plain[1]] != \
+        [(r.decision.u, r.decision.r) for r in got[1]]
+
+
+def test_inflated_candidate_scores_are_bit_identical():
+    sim = Simulation(_tracked(), params={"kernel": "numpy"})
+    for _ in range(250):
+        sim.step()
+    s = sim.state
+    obs = Observation(sim.t, s.x, s.y, s.psi, s.u, s.r, sim.sonar.known,
+                      sim.tracked_movers(), *sim.command)
+    planner = sim.planner
+    planner.update_fields(obs)
+    mu = planner.mover_margins(obs.t)
+    assert mu is not None and mu.max() > 0, "the check needs an inflated mover"
+    u, r = planner.grid_candidates(planner.box(obs), 9)
+    ref = planner.evaluate_numpy(obs, u, r)
+    got = planner.evaluate_compiled(obs, u, r)
+    for f in ("X", "Y", "psi_end", "cost", "cbf_margin", "nr_margin"):
+        np.testing.assert_array_equal(getattr(got, f), getattr(ref, f), err_msg=f)
+    planner.params = replace(planner.params, k_sigma=0.0)
+    assert not np.array_equal(planner.evaluate_compiled(obs, u, r).cbf_margin,
+                              ref.cbf_margin), "the inflation changed no margin"
 
 
 def _mid_run_observation(name, steps):
