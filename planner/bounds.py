@@ -10,6 +10,7 @@ WALL_LIMIT_S = 600.0  # a single run stops (status "wall-timeout") after this lo
 MAX_RUNS = 2000  # a sweep larger than this is refused
 MAX_WORKERS = 8
 COMPARISON_PLANNERS = ("astar", "fmm", "qlearning", "mpc-apfcbf", "mpc-dc", "mpc-fmcbf")
+GENERATOR_KINDS = ("islands", "channels", "maze", "crossing")  # planner.worlds.generate
 
 
 def default_workers() -> int:

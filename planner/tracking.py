@@ -20,13 +20,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 import shapely.affinity
-from filterpy.common import Q_discrete_white_noise
-from filterpy.kalman import KalmanFilter
 
 from planner.geometry import MovingObstacle
+
+if TYPE_CHECKING:  # filterpy (and the scipy.stats it loads, ~0.9 s) on the first track only
+    from filterpy.kalman import KalmanFilter
 
 
 @dataclass(frozen=True)
@@ -119,7 +121,9 @@ class MoverTracker:
 
     def _predict_to(self, t: float) -> None:
         dt = t - self.t
-        if dt > 0:
+        if dt > 0 and self._tracks:
+            from filterpy.common import Q_discrete_white_noise
+
             F = _transition(dt)
             Q = Q_discrete_white_noise(2, dt, self.params.accel_sigma**2, block_size=2)
             for tr in self._tracks:
@@ -151,6 +155,8 @@ class MoverTracker:
         self._tracks = [tr for tr in self._tracks if t - tr.t_last <= p.max_coast]
 
     def _start(self, det: Detection) -> _Track:
+        from filterpy.kalman import KalmanFilter
+
         kf = KalmanFilter(dim_x=4, dim_z=2)
         kf.x = np.array([det.z[0], 0.0, det.z[1], 0.0])
         v0 = self.params.velocity_sigma0**2

@@ -275,7 +275,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
 def add_commands(sub) -> None:
     """Add the comparison commands to `auv-sandbox`'s subparsers."""
-    from planner.worlds.generate import KINDS
+    KINDS = bounds.GENERATOR_KINDS  # noqa: N806 (not the generators' module: startup time)
 
     def common(p, workers: bool = True) -> None:
         if workers:

@@ -17,9 +17,9 @@ from typing import Any
 import numpy as np
 from shapely.geometry import LineString, Point, Polygon
 
+from planner.bounds import GENERATOR_KINDS as KINDS  # named there for the CLI's help
 from planner.scenario import Scenario, parse_scenario
 
-KINDS = ("islands", "channels", "maze", "crossing")
 NOMINAL_SPEED = 2.0  # m/s: the MPC's u_max, the speed of a vehicle that ignores the movers
 MAX_ATTEMPTS = 50
 

@@ -104,3 +104,38 @@ def test_cli_wall_limit_default_is_the_library_s():
     from planner import cli, run
 
     assert cli.WALL_LIMIT_S == run.WALL_LIMIT_S
+
+
+HEAVY = ("numpy", "pydantic", "shapely", "scipy", "casadi", "matplotlib", "numba",
+         "planner.worlds.generate", "planner.scenario")
+
+
+def _loaded_after(code: str) -> set[str]:
+    out = subprocess.run([sys.executable, "-c", code + "; import sys; print(' '.join("
+                          "sorted(sys.modules)))"], capture_output=True, text=True, check=True,
+                         timeout=60)
+    return set(out.stdout.split()) & set(HEAVY)
+
+
+def test_help_builds_its_parser_without_the_library():
+    """`auv-sandbox --help` (every command's help: generate's kinds, sweep's generators)
+    answers without importing numpy, pydantic, the generators or any solver."""
+    assert _loaded_after("from planner.cli import build_parser; build_parser()") == set()
+
+
+def test_run_loads_no_solver_plot_or_statistics_library_before_its_first_step():
+    """`auv-sandbox run` up to its first step: no casadi, matplotlib, scipy (filterpy's
+    scipy.stats is loaded by the first tracked mover only) or numba (the first
+    compiled step)."""
+    got = _loaded_after(
+        "from planner.run import RunTask, open_run; from planner.scenario import "
+        "load_scenario, dumps_scenario; open_run(RunTask(dumps_scenario("
+        "load_scenario('moving-obstacles')), None, {}))")
+    assert got == {"numpy", "pydantic", "shapely", "planner.scenario"}
+
+
+def test_generator_kinds_named_for_the_help_are_the_generators():
+    from planner.bounds import GENERATOR_KINDS
+    from planner.worlds.generate import GENERATORS
+
+    assert tuple(GENERATORS) == GENERATOR_KINDS
