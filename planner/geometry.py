@@ -182,7 +182,9 @@ class MovingObstacle:
 
     def signed_distance(self, x: np.ndarray, y: np.ndarray, t: np.ndarray) -> np.ndarray:
         """Exact signed distance to this obstacle at times t (one per point)."""
-        x, y, t = np.broadcast_arrays(*(np.asarray(a, float) for a in (x, y, t)))
+        x, y, t = (np.asarray(a, float) for a in (x, y, t))
+        if not x.shape == y.shape == t.shape:
+            x, y, t = np.broadcast_arrays(x, y, t)
         ox, oy = self.offset(t)
         px, py = x - ox, y - oy  # the point in the obstacle's t = 0 frame
         if self.circle is not None:

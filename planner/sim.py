@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from planner.clearance import static_clearance
 from planner.currents import at as current_at
 from planner.currents import make_current
 from planner.geometry import (
@@ -96,6 +97,7 @@ class World:
             self.cspace = self.raster
         if self.cspace_movers is None:
             self.cspace_movers = self.movers
+        self._static = static_clearance(self.geometry)  # None: shapely per call
 
     @classmethod
     def build(cls, scenario: Scenario) -> World:
@@ -118,7 +120,9 @@ class World:
         g = self.geometry
         best = math.inf
         hit = False
-        if not g.empty:
+        if self._static is not None:
+            best, hit = self._static.polyline(xy)
+        elif not g.empty:
             hit = bool(g.inside(xy[:, 0], xy[:, 1]).any())
             best = g.polyline_distance(xy)
         for m in self.movers:

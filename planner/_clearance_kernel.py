@@ -1,0 +1,75 @@
+"""Compiled exact distance from a short polyline to a few boundary segments (numba,
+`cache=True`), in GEOS's arithmetic: `Distance::segmentToSegment` over every pair, each
+a minimum of `Distance::pointToSegment` unless the segments cross (distance 0). So the
+value equals shapely's `distance` of the same linestrings (tests/core/test_clearance.py
+checks it to 1e-12 m over whole runs). Imported on first use by planner/clearance.py.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+
+def _point_segment(px, py, ax, ay, bx, by):  # GEOS Distance::pointToSegment
+    if ax == bx and ay == by:
+        return math.sqrt((px - ax) * (px - ax) + (py - ay) * (py - ay))
+    len2 = (bx - ax) * (bx - ax) + (by - ay) * (by - ay)
+    r = ((px - ax) * (bx - ax) + (py - ay) * (by - ay)) / len2
+    if r <= 0.0:
+        return math.sqrt((px - ax) * (px - ax) + (py - ay) * (py - ay))
+    if r >= 1.0:
+        return math.sqrt((px - bx) * (px - bx) + (py - by) * (py - by))
+    s = ((ay - py) * (bx - ax) - (ax - px) * (by - ay)) / len2
+    return abs(s) * math.sqrt(len2)
+
+
+def _segment_segment(ax, ay, bx, by, cx, cy, dx, dy):  # GEOS Distance::segmentToSegment
+    if ax == bx and ay == by:
+        return _point_segment(ax, ay, cx, cy, dx, dy)
+    if cx == dx and cy == dy:
+        return _point_segment(dx, dy, ax, ay, bx, by)
+    crossing = False
+    if not (max(ax, bx) < min(cx, dx) or min(ax, bx) > max(cx, dx)
+            or max(ay, by) < min(cy, dy) or min(ay, by) > max(cy, dy)):
+        denom = (bx - ax) * (dy - cy) - (by - ay) * (dx - cx)
+        if denom != 0:
+            r = ((ay - cy) * (dx - cx) - (ax - cx) * (dy - cy)) / denom
+            s = ((ay - cy) * (bx - ax) - (ax - cx) * (by - ay)) / denom
+            crossing = not (r < 0 or r > 1 or s < 0 or s > 1)
+    if crossing:
+        return 0.0
+    return min(_point_segment(ax, ay, cx, cy, dx, dy),
+               min(_point_segment(bx, by, cx, cy, dx, dy),
+                   min(_point_segment(cx, cy, ax, ay, bx, by),
+                       _point_segment(dx, dy, ax, ay, bx, by))))
+
+
+def polyline_distance(xy, segs, idx):
+    """min over the polyline's segments (points, for one point) and segs[idx] (k, 4)."""
+    best = math.inf
+    m = xy.shape[0]
+    for j in range(idx.shape[0]):
+        s = segs[idx[j]]
+        if m == 1:
+            d = _point_segment(xy[0, 0], xy[0, 1], s[0], s[1], s[2], s[3])
+            best = min(best, d)
+            continue
+        for i in range(m - 1):
+            d = _segment_segment(xy[i, 0], xy[i, 1], xy[i + 1, 0], xy[i + 1, 1],
+                                 s[0], s[1], s[2], s[3])
+            best = min(best, d)
+    return best
+
+
+_point_segment = njit(cache=True, inline="always")(_point_segment)
+_segment_segment = njit(cache=True, inline="always")(_segment_segment)
+polyline_distance = njit(cache=True)(polyline_distance)
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) the kernel on a tiny problem."""
+    polyline_distance(np.zeros((2, 2)), np.array([[0.0, 1.0, 1.0, 1.0]]),
+                      np.zeros(1, np.int64))
