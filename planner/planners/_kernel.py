@@ -339,12 +339,13 @@ def sampled(cfg: np.ndarray, box: tuple[float, float, float, float], num: int,
 
 
 def warm_up() -> float:
-    """Compile both entry points (or load them from numba's cache) on a tiny problem;
-    returns the seconds it took. `python -m planner.planners._kernel` runs it, so an
-    install (`.ci/setup`) and `auv-sandbox serve` pay the first-use compile before a user
-    presses Play."""
+    """Compile both entry points and the simulator's clearance kernel (or load them from
+    numba's cache) on a tiny problem; returns the seconds it took.
+    `python -m planner.planners._kernel` runs it, so an install (`.ci/setup`) and
+    `auv-sandbox serve` pay the first-use compile before a user presses Play."""
     import time
 
+    from planner import _clearance_kernel  # the simulator's clearance (planner/clearance.py)
     from planner.grid import Grid
 
     t0 = time.perf_counter()
@@ -355,6 +356,7 @@ def warm_up() -> float:
                  Q=1.0, Qp=1.0, R=0.1, gamma=0.1, heading_weight=0.0)
     evaluate(cfg, np.zeros(2), np.zeros(2), h, T, _NO_MOVERS)
     sampled(cfg, (0.0, 1.0, -0.1, 0.1), 3, 3, True, 1e-9, h, T, _NO_MOVERS)
+    _clearance_kernel.warm_up()
     return time.perf_counter() - t0
 
 

@@ -202,6 +202,7 @@ class MPCPlanner:
         self._phi_goal, _ = goal_phi(self.grid, world.goal)
         self._version: int | None = None
         self._tracks: tuple[tuple[int, int], ...] = ()
+        self._tracks_d_clip: float | None = None  # the band the moving terms were built for
         self._estimates: list = []  # per moving term: its tracking.Estimate, or None
         self._mover_cache: dict = {}
         self.arrival: ArrivalTime | None = None
@@ -245,15 +246,16 @@ class MPCPlanner:
             self.barrier.movers = movers
             self._d_clips.append(float(self.barrier.d_clip))
             self._version = obs.known.version
-            self._tracks = ()  # d_clip may have changed: rebuild the moving terms
             changed = True
         ids = tuple((m.index, m.estimate.version if m.estimate else 0) for m in obs.tracks)
-        if ids != self._tracks:
+        if ids != self._tracks or self.barrier.d_clip != self._tracks_d_clip:
+            # a track or estimate changed, or the band d_clip did (a scan can change it)
             if any(m.estimate for m in obs.tracks):
                 self._mover_cache.clear()  # an estimate moved: its cached march is stale
             self.barrier.movers = self.build_moving_terms(obs.tracks, self.barrier.d_clip)
             self._estimates = [m.estimate for m in obs.tracks]
             self._tracks = ids
+            self._tracks_d_clip = self.barrier.d_clip
             changed = True
         if changed:
             self.fields_version += 1
