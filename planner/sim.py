@@ -301,25 +301,10 @@ class Simulation:
         self.command = (dec.u, dec.r)
         pts = [(s.x, s.y)]
         times = [self.t]
-        g = self.scenario.goal
-        reached = False
         if dec.path is not None:
             s, reached = self._follow_path(s, dec, pts, times)
-        for _ in range(self.n_sub if dec.path is None else 0):
-            fx, tz = self.tracker(dec.u, dec.r, s.u, s.r, self.sim_dt)
-            nxt = integrate(s, fx, tz, self.dyn, self.sim_dt)
-            if self.current is not None:  # (u, r) are relative to the water: drift with it
-                cx, cy = current_at(self.current, s.x, s.y)
-                nxt = dataclasses.replace(nxt, x=nxt.x + cx * self.sim_dt,
-                                          y=nxt.y + cy * self.sim_dt)
-            self.path_length += math.hypot(nxt.x - s.x, nxt.y - s.y)
-            s = nxt
-            self.t += self.sim_dt
-            pts.append((s.x, s.y))
-            times.append(self.t)
-            if math.hypot(s.x - g.x, s.y - g.y) <= g.tolerance:
-                reached = True
-                break
+        else:
+            s, reached = self._track(s, dec.u, dec.r, pts, times)
         self.t = round(self.t, 9)
         clearance, hit = self.world.clearance(np.asarray(pts), np.asarray(times))
         self.min_clearance = min(self.min_clearance, clearance)
@@ -337,6 +322,34 @@ class Simulation:
         elif self.t >= self.scenario.simulation.max_time - 1e-9:
             self.status = "timeout"
         return rec
+
+    def _track(self, s: VehicleState, u_ref: float, r_ref: float, pts: list, times: list
+               ) -> tuple[VehicleState, bool]:
+        """The PI tracker and the dynamics at simulation.dt for one planner step (n_sub
+        sim steps, fewer at the goal), drifting with the current; every pose in `pts`,
+        `times`. Returns (state, reached). Locals, not attributes, in the loop: it runs
+        ten times a planner step."""
+        tracker, dyn, dt, current = self.tracker, self.dyn, self.sim_dt, self.current
+        g = self.scenario.goal
+        gx, gy, tol = g.x, g.y, g.tolerance
+        t, length = self.t, self.path_length
+        reached = False
+        for _ in range(self.n_sub):
+            fx, tz = tracker(u_ref, r_ref, s.u, s.r, dt)
+            nxt = integrate(s, fx, tz, dyn, dt)
+            if current is not None:  # (u, r) are relative to the water: drift with it
+                cx, cy = current_at(current, s.x, s.y)
+                nxt = dataclasses.replace(nxt, x=nxt.x + cx * dt, y=nxt.y + cy * dt)
+            length += math.hypot(nxt.x - s.x, nxt.y - s.y)
+            s = nxt
+            t += dt
+            pts.append((s.x, s.y))
+            times.append(t)
+            if math.hypot(s.x - gx, s.y - gy) <= tol:
+                reached = True
+                break
+        self.t, self.path_length = t, length
+        return s, reached
 
     def _follow_path(self, s: VehicleState, dec: Decision, pts: list, times: list
                      ) -> tuple[VehicleState, bool]:
