@@ -1,6 +1,6 @@
 """Benchmark of the planner core (run on demand, not in the test suite).
 
-    python bench/bench_core.py [--json] [--large islands|FILE] [--large-time 60]
+    python bench/bench_core.py [--json] [--scenarios A,B] [--large islands|FILE] [--large-time 60]
 
 One run of each bundled scenario (the defaults: compiled kernel, incremental h), and on
 the same run:
@@ -9,7 +9,11 @@ the same run:
   2. bare_fmm_ms: the two bare full-grid scikit-fmm calls (T_C's travel_time and h's
      narrow-band distance) on the known map of each of those updates, timed after the
      run; field_update / bare is our update's cost as a share of those calls;
-  3. realtime_factor: simulated time over the run's own wall time.
+  3. realtime_factor: simulated time over the run's own wall time (and over its CPU time,
+     `realtime_factor_cpu`, which the machine's load inflates less); the run split into
+     `update_fields_ms` (the planner's field updates, every call) and `rest_ms` (planner
+     step, sonar, tracker and dynamics, clearance, records: everything else), with
+     `realtime_factor_without_fields`, what the run would reach if fields were free.
 Then ratios measured interleaved in one process (load-independent): the compiled
 kernel against the numpy reference on the same observations, the incremental h against
 the full recompute on the same scan sequence; the kernel's first-use compile cost with
@@ -76,6 +80,8 @@ def one_run(scenario: Scenario, max_time: float | None = None,
     """Run to the end (or `max_time` s simulated); figures from this one run."""
     sim = Simulation(scenario, params=params)
     steps, updates, maps, obs = [], [], [], []
+    fields_ms = 0.0
+    c0 = time.process_time()
     t0 = time.perf_counter()
     k = 0
     while not sim.done and (max_time is None or sim.t < max_time):
@@ -86,6 +92,7 @@ def one_run(scenario: Scenario, max_time: float | None = None,
                             list(sim.sonar.tracked), *sim.command)
         rec = sim.step()
         k += 1
+        fields_ms += rec.decision.field_ms
         if rec.decision.field_updated:
             updates.append(rec.planner_ms)
             maps.append(np.packbits(sim.sonar.known.occ))  # 1 bit a node
@@ -94,6 +101,7 @@ def one_run(scenario: Scenario, max_time: float | None = None,
             if o is not None:
                 obs.append(o)
     wall = time.perf_counter() - t0
+    cpu = time.process_time() - c0
     pl = sim.planner
     shape = pl.grid.shape
     known = [unpack(m, shape) for m in maps[:60]]
@@ -102,6 +110,9 @@ def one_run(scenario: Scenario, max_time: float | None = None,
     return {
         "grid": list(shape), "status": sim.status, "sim_time_s": round(sim.t, 2),
         "wall_s": round(wall, 3), "realtime_factor": round(sim.t / wall, 1),
+        "cpu_s": round(cpu, 3), "realtime_factor_cpu": round(sim.t / cpu, 1),
+        "update_fields_ms": round(fields_ms, 1), "rest_ms": round(wall * 1e3 - fields_ms, 1),
+        "realtime_factor_without_fields": round(sim.t / max(wall - fields_ms / 1e3, 1e-9), 1),
         "steps": len(steps) + len(updates), "step_ms": summary(steps),
         "field_updates": len(updates), "field_update_ms": fu,
         "bare_fmm_ms": bm, "update_over_bare": round(fu["median"] / bm["median"], 3)
@@ -211,6 +222,8 @@ def main() -> None:
     ap.add_argument("--large-time", type=float, default=60.0,
                     help="simulated seconds of the large world (default 60)")
     ap.add_argument("--no-compile", action="store_true", help="skip the compile-cost runs")
+    ap.add_argument("--scenarios", metavar="A,B,...",
+                    help="only these bundled scenarios (default: every one)")
     ap.add_argument("--reference", action="store_true",
                     help="also run each scenario on the numpy kernel with full field "
                          "recomputes, right after the default run (the speed-up, one load)")
@@ -221,14 +234,20 @@ def main() -> None:
     # warm-up: scipy's import and the kernels' cache load happen once per process, not
     # in the first scenario's figures (the first-use cost is measured on its own below)
     Simulation(load_scenario("narrow-waterway")).run()
-    for name in bundled_names():
+    names = args.scenarios.split(",") if args.scenarios else bundled_names()
+    unknown = sorted(set(names) - set(bundled_names()))
+    if unknown:
+        ap.error(f"--scenarios: not bundled: {', '.join(unknown)}")
+    for name in names:
         r = one_run(load_scenario(name))
         runs[name] = r
         out["scenarios"][name] = public(r)
         print(f"{name:17s} {r['status']:8s} step {r['step_ms']['median']:.3f} / "
               f"{r['step_ms']['p95']:.3f} ms   field update {r['field_update_ms']['median']:7.2f}"
               f" ms (bare fmm {r['bare_fmm_ms']['median']:7.2f} ms, {r['field_updates']} "
-              f"updates)   {r['realtime_factor']:7.1f}x real time", flush=True)
+              f"updates)   {r['realtime_factor']:7.1f}x real time ({r['realtime_factor_cpu']:.1f}x"
+              f" by CPU; fields {r['update_fields_ms']:.0f} ms, the rest {r['rest_ms']:.0f} ms)",
+              flush=True)
         if args.reference:
             ref = one_run(load_scenario(name), params=REFERENCE)
             same = ref["status"] == r["status"]
@@ -242,7 +261,8 @@ def main() -> None:
                   f"{ref['wall_s'] / r['wall_s']:.2f}x{'' if same else ' (other outcome)'}",
                   flush=True)
     local = [n for n in runs if runs[n]["field_updates"] > 1]
-    out["kernel_vs_numpy"] = kernel_ratio(runs["narrow-waterway"])
+    ref_run = runs.get("narrow-waterway") or next(iter(runs.values()))
+    out["kernel_vs_numpy"] = kernel_ratio(ref_run)
     print("compiled kernel vs numpy:", out["kernel_vs_numpy"], flush=True)
     out["incremental_vs_full"] = {n: incremental_ratio(runs[n]) for n in local}
     print("incremental vs full fields:", out["incremental_vs_full"], flush=True)
