@@ -70,6 +70,16 @@ class Sonar:
         self._hx = g.x0 + g.res * (self._hidden % nx)
         self._hy = g.y0 + g.res * (self._hidden // nx)
 
+    def _rows_in_range(self, y: float) -> tuple[int, int]:
+        """The slice of `_hidden` (flat indices, ascending: row by row) on the rows that
+        can lie within `sonar_range` of height y (one row of slack each side)."""
+        g = self.raster.grid
+        nx = g.shape[1]
+        r0 = max(math.floor((y - self.sonar_range - g.y0) / g.res) - 1, 0)
+        r1 = max(math.ceil((y + self.sonar_range - g.y0) / g.res) + 2, 0)
+        lo, hi = np.searchsorted(self._hidden, (r0 * nx, r1 * nx))
+        return int(lo), int(hi)
+
     def reveal(self, occ: np.ndarray) -> None:
         """Mark the blocked nodes in `occ` known (an edited world keeps what was seen)."""
         if self.mode == "global" or not occ.any():
@@ -93,11 +103,14 @@ class Sonar:
         if self.evidence is not None:
             changed = self._noisy_scan(x, y)
         elif self._hidden.size:
-            seen = (self._hx - x) ** 2 + (self._hy - y) ** 2 <= self.sonar_range**2
+            lo, hi = self._rows_in_range(y)  # the hidden nodes of the rows within range
+            hx, hy = self._hx[lo:hi], self._hy[lo:hi]
+            seen = (hx - x) ** 2 + (hy - y) ** 2 <= self.sonar_range**2
             if seen.any():
                 occ = self.known.occ.copy()  # a new array: older views stay valid
-                occ.ravel()[self._hidden[seen]] = True
-                keep = ~seen
+                occ.ravel()[self._hidden[lo:hi][seen]] = True
+                keep = np.ones(self._hidden.size, bool)
+                keep[lo:hi] = ~seen
                 self._hidden, self._hx, self._hy = (
                     self._hidden[keep], self._hx[keep], self._hy[keep]
                 )

@@ -124,6 +124,24 @@ def test_local_sonar_reveals_only_what_is_in_range():
     assert (known == (sim.world.raster.occ & (d <= 30.0))).all()
 
 
+def test_known_map_is_every_blocked_node_ever_in_range_at_every_scan():
+    """The sonar checks only the rows within range of the vehicle; over a whole run the
+    known map stays exactly the blocked nodes within 30 m of some scan position."""
+    sim = Simulation(load_scenario("narrow-waterway"))
+    X, Y = sim.world.grid.mesh()
+    ever = np.zeros(X.shape, bool)
+    scans = 0
+    while not sim.done:
+        s, t = sim.state, sim.t
+        due = t >= sim.sonar._next_scan - 1e-9
+        sim.step()
+        if due:
+            ever |= np.hypot(X - s.x, Y - s.y) <= 30.0
+            scans += 1
+            assert (sim.sonar.known.occ == (sim.world.raster.occ & ever)).all(), t
+    assert scans > 100 and sim.status == "reached"
+
+
 def test_tracker_follows_a_velocity_reference():
     dyn = Dynamics()
     pid = VelocityTracker(dyn)
