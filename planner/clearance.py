@@ -1,8 +1,9 @@
 """Exact clearance of a short polyline from the static obstacles, without a shapely
 call per step.
 
-The plane is cut into square buckets of `BUCKET` metres, each filled on its first visit
-(two shapely calls) with:
+The plane is cut into square buckets of `BUCKET` metres (4 m: fewer first-visit fills
+than 2 m for a few more candidates, measured), each filled on its first visit (two
+shapely calls) with:
   - `d_c`, the exact distance from its centre to the obstacle boundary, and the
     candidate segments: those within d_c + 2 r of the centre (r the half-diagonal).
     For any point p of the bucket the nearest boundary segment s* has
@@ -28,7 +29,7 @@ import shapely
 
 from planner.geometry import StaticGeometry
 
-BUCKET = 2.0  # m: a planner step (u_max dt = 0.2 m) mostly stays in one bucket
+BUCKET = 4.0  # m: a planner step (u_max dt = 0.2 m) mostly stays in one bucket
 WATER, SOLID, MIXED = 0, 1, 2
 
 
@@ -64,6 +65,10 @@ class StaticClearance:
     def polyline(self, xy: np.ndarray) -> tuple[float, bool]:
         """Exact distance (m) from the polyline (n, 2) to the obstacle boundary, and
         whether a point of it lies strictly inside an obstacle."""
+        if len(xy) == 1:  # the start's clearance: shapely, so numba loads at the first step
+            g = self.geometry
+            return (float(g.boundary_distance(xy[:, 0], xy[:, 1])[0]),
+                    bool(g.inside(xy[:, 0], xy[:, 1])[0]))
         if self._kernel is None:
             from planner import _clearance_kernel
 

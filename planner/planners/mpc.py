@@ -452,9 +452,10 @@ class MPCPlanner:
                   field_ms: float = 0.0) -> Decision:
         p = self.params
         u, r = float(ev.u[k]), float(ev.r[k])
-        pred = np.column_stack(
-            [ev.X[k], ev.Y[k], obs.psi + r * p.dt * np.arange(p.horizon + 1)]
-        )
+        pred = np.empty((p.horizon + 1, 3))  # columns x, y, psi
+        pred[:, 0] = ev.X[k]
+        pred[:, 1] = ev.Y[k]
+        pred[:, 2] = obs.psi + r * p.dt * np.arange(p.horizon + 1)
         cand = None
         if record:
             cand = {
