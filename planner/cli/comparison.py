@@ -275,7 +275,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
 def add_commands(sub) -> None:
     """Add the comparison commands to `auv-sandbox`'s subparsers."""
-    KINDS = bounds.GENERATOR_KINDS  # noqa: N806 (not the generators' module: startup time)
+    kinds = bounds.GENERATOR_KINDS  # named there: importing the generators takes 0.3 s
 
     def common(p, workers: bool = True) -> None:
         if workers:
@@ -298,7 +298,7 @@ def add_commands(sub) -> None:
                    help="values of one parameter (repeatable: the cartesian product)")
     p.add_argument("--planner", help="planner of a scenario sweep (default: the scenario's)")
     p.add_argument("--seeds", metavar="A..B", help="generated worlds, e.g. 0..49")
-    p.add_argument("--generator", choices=KINDS, help="the world generator for --seeds")
+    p.add_argument("--generator", choices=kinds, help="the world generator for --seeds")
     p.add_argument("--planners", metavar="A,B,...",
                    help="planners of a --seeds sweep (default: mpc-fmcbf,mpc-apfcbf,mpc-dc)")
     p.add_argument("--gap", type=float, help="channels: gap width, m (default 3)")
@@ -310,7 +310,7 @@ def add_commands(sub) -> None:
     p.set_defaults(func=cmd_sweep)
 
     p = sub.add_parser("generate", help="write a seeded random scenario")
-    p.add_argument("kind", metavar="KIND", help=f"one of {', '.join(KINDS)}")
+    p.add_argument("kind", metavar="KIND", help=f"one of {', '.join(kinds)}")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", metavar="FILE", help="write here (default: print)")
     p.add_argument("--gap", type=float, help="channels: gap width, m (default 3)")
