@@ -202,6 +202,7 @@ class MPCPlanner:
         self._phi_goal, _ = goal_phi(self.grid, world.goal)
         self._version: int | None = None
         self._tracks: tuple[tuple[int, int], ...] = ()
+        self._tracks_d_clip: float | None = None  # the band the moving terms were built for
         self._estimates: list = []  # per moving term: its tracking.Estimate, or None
         self._mover_cache: dict = {}
         self.arrival: ArrivalTime | None = None
@@ -245,15 +246,16 @@ class MPCPlanner:
             self.barrier.movers = movers
             self._d_clips.append(float(self.barrier.d_clip))
             self._version = obs.known.version
-            self._tracks = ()  # d_clip may have changed: rebuild the moving terms
             changed = True
         ids = tuple((m.index, m.estimate.version if m.estimate else 0) for m in obs.tracks)
-        if ids != self._tracks:
+        if ids != self._tracks or self.barrier.d_clip != self._tracks_d_clip:
+            # a track or estimate changed, or the band d_clip did (a scan can change it)
             if any(m.estimate for m in obs.tracks):
                 self._mover_cache.clear()  # an estimate moved: its cached march is stale
             self.barrier.movers = self.build_moving_terms(obs.tracks, self.barrier.d_clip)
             self._estimates = [m.estimate for m in obs.tracks]
             self._tracks = ids
+            self._tracks_d_clip = self.barrier.d_clip
             changed = True
         if changed:
             self.fields_version += 1
@@ -303,14 +305,9 @@ class MPCPlanner:
     def evaluate(self, obs: Observation, u: np.ndarray, r: np.ndarray) -> Evaluation:
         """Roll every candidate out over the horizon and score cost and constraints
         (the compiled kernel or the numpy reference, `MPCParams.kernel`)."""
-        if self._compiled(obs):
+        if self.params.kernel == "numba":
             return self.evaluate_compiled(obs, u, r)
         return self.evaluate_numpy(obs, u, r)
-
-    def _compiled(self, obs: Observation) -> bool:
-        """Whether the compiled kernel evaluates this step: asked for, and no k_sigma
-        inflation of estimated movers (which only the numpy reference applies)."""
-        return self.params.kernel == "numba" and self.mover_margins(obs.t) is None
 
     def mover_time_scale(self) -> float:
         """Multiplier of the predicted steps' time offsets in the movers' look-ups
@@ -318,7 +315,8 @@ class MPCPlanner:
         return self.params.prediction_time_factor
 
     def _kernel_inputs(self, obs: Observation):
-        """The compiled kernel's module, its scalar inputs and the packed movers."""
+        """The compiled kernel's module, its scalar inputs, the packed movers and their
+        k_sigma inflation (None when nothing is inflated)."""
         from planner.planners import _kernel
 
         p = self.params
@@ -330,14 +328,14 @@ class MPCPlanner:
             gamma=p.gamma, heading_weight=p.heading_weight,
             current=obs.current if p.current_aware else (0.0, 0.0),
         )
-        return _kernel, cfg, self._packed[1]
+        return _kernel, cfg, self._packed[1], self.mover_margins(obs.t)
 
     def evaluate_compiled(self, obs: Observation, u: np.ndarray, r: np.ndarray
                           ) -> Evaluation:
         """`evaluate_numpy` in one compiled kernel (identical results)."""
-        kernel, cfg, movers = self._kernel_inputs(obs)
+        kernel, cfg, movers, mu = self._kernel_inputs(obs)
         X, Y, psi_end, cost, cbf, nr, h0, tc0 = kernel.evaluate(
-            cfg, u, r, self.barrier.h, self.arrival.T, movers)
+            cfg, u, r, self.barrier.h, self.arrival.T, movers, mu)
         return Evaluation(np.asarray(u, float), np.asarray(r, float), X, Y, psi_end, cost,
                           cbf, nr, h0, tc0)
 
@@ -390,12 +388,12 @@ class MPCPlanner:
     def sampled(self, obs: Observation, box) -> tuple[Evaluation, int, str | None, int]:
         """Exhaustive search of the box, then a finer search around the best (the whole
         search in the compiled kernel, or the numpy reference, `MPCParams.kernel`)."""
-        if not self._compiled(obs):
+        if self.params.kernel != "numba":
             return self.sampled_numpy(obs, box)
-        kernel, cfg, movers = self._kernel_inputs(obs)
+        kernel, cfg, movers, mu = self._kernel_inputs(obs)
         u, r, X, Y, psi_end, cost, cbf, nr, h0, tc0, k, fb, iters = kernel.sampled(
             cfg, box, self.params.samples, FINE_SAMPLES, self.params.no_reversing, FEAS_TOL,
-            self.barrier.h, self.arrival.T, movers)
+            self.barrier.h, self.arrival.T, movers, mu)
         return Evaluation(u, r, X, Y, psi_end, cost, cbf, nr, h0, tc0), k, fb, iters
 
     def sampled_numpy(self, obs: Observation, box
@@ -454,9 +452,10 @@ class MPCPlanner:
                   field_ms: float = 0.0) -> Decision:
         p = self.params
         u, r = float(ev.u[k]), float(ev.r[k])
-        pred = np.column_stack(
-            [ev.X[k], ev.Y[k], obs.psi + r * p.dt * np.arange(p.horizon + 1)]
-        )
+        pred = np.empty((p.horizon + 1, 3))  # columns x, y, psi
+        pred[:, 0] = ev.X[k]
+        pred[:, 1] = ev.Y[k]
+        pred[:, 2] = obs.psi + r * p.dt * np.arange(p.horizon + 1)
         cand = None
         if record:
             cand = {
