@@ -119,15 +119,40 @@ def obstacle_ellipses(occ: np.ndarray, grid: Grid, tile: float = 0.0) -> np.ndar
     return np.column_stack([cx, cy, ratio * beta, beta, theta])
 
 
-def circle_distance(circles: np.ndarray, grid: Grid, chunk: int = 64) -> np.ndarray:
-    """min over circles of (distance to centre - radius) at every node (m)."""
+def circle_distance(circles: np.ndarray, grid: Grid, band: float | None = None,
+                    compiled: bool = False, chunk: int = 64) -> np.ndarray:
+    """min over circles of (distance to centre - radius) at every node (m); with `band`,
+    exact where it is below `band` and at least `band` elsewhere (each circle touches only
+    the nodes within radius + band of its centre: what h = clip(d / d_clip) needs).
+    `compiled`: the same band field from the numba loop (_dc_kernel.py), bit for bit."""
+    if band is not None and compiled and len(circles):
+        from planner.planners._dc_kernel import circle_min
+
+        return circle_min(np.ascontiguousarray(circles, float), grid.shape[0], grid.shape[1],
+                          float(grid.x0), float(grid.y0), float(grid.res), float(band))
     X, Y = grid.mesh()
     out = np.full(grid.shape, np.inf)
-    for k in range(0, len(circles), chunk):
-        c = circles[k:k + chunk]
-        d = np.hypot(X[..., None] - c[:, 0], Y[..., None] - c[:, 1]) - c[:, 2]
-        out = np.minimum(out, d.min(axis=-1))
+    if band is None:
+        for k in range(0, len(circles), chunk):
+            c = circles[k:k + chunk]
+            d = np.hypot(X[..., None] - c[:, 0], Y[..., None] - c[:, 1]) - c[:, 2]
+            out = np.minimum(out, d.min(axis=-1))
+        return out
+    for cx, cy, r in circles:
+        i0, i1, j0, j1 = _window(grid, cx, cy, r + band + grid.res)
+        if i0 < i1 and j0 < j1:
+            d = np.hypot(X[i0:i1, j0:j1] - cx, Y[i0:i1, j0:j1] - cy) - r
+            np.minimum(out[i0:i1, j0:j1], d, out=out[i0:i1, j0:j1])
     return out
+
+
+def _window(grid: Grid, cx: float, cy: float, reach: float) -> tuple[int, int, int, int]:
+    """Row and column ranges of the nodes within `reach` of (cx, cy) along each axis."""
+    i0 = max(0, int(np.floor((cy - reach - grid.y0) / grid.res)))
+    i1 = min(grid.shape[0], int(np.ceil((cy + reach - grid.y0) / grid.res)) + 1)
+    j0 = max(0, int(np.floor((cx - reach - grid.x0) / grid.res)))
+    j1 = min(grid.shape[1], int(np.ceil((cx + reach - grid.x0) / grid.res)) + 1)
+    return i0, i1, j0, j1
 
 
 def ellipse_distance(px: np.ndarray, py: np.ndarray, a: float, b: float) -> np.ndarray:
@@ -157,11 +182,7 @@ def ellipses_distance(ellipses: np.ndarray, grid: Grid, band: float) -> np.ndarr
     X, Y = grid.mesh()
     out = np.full(grid.shape, np.inf)
     for cx, cy, a, b, th in ellipses:
-        reach = a + band + grid.res
-        i0 = max(0, int(np.floor((cy - reach - grid.y0) / grid.res)))
-        i1 = min(grid.shape[0], int(np.ceil((cy + reach - grid.y0) / grid.res)) + 1)
-        j0 = max(0, int(np.floor((cx - reach - grid.x0) / grid.res)))
-        j1 = min(grid.shape[1], int(np.ceil((cx + reach - grid.x0) / grid.res)) + 1)
+        i0, i1, j0, j1 = _window(grid, cx, cy, a + band + grid.res)
         if i0 >= i1 or j0 >= j1:
             continue
         ox, oy = X[i0:i1, j0:j1] - cx, Y[i0:i1, j0:j1] - cy
@@ -193,7 +214,7 @@ class DCPlanner(MPCPlanner):
         if ellipse:
             d = ellipses_distance(self.circles, g, d_clip)
         else:
-            d = circle_distance(self.circles, g)
+            d = circle_distance(self.circles, g, d_clip, compiled=p.kernel == "numba")
         return BarrierField(g, np.clip(d / d_clip, -1.0, 1.0), d_clip)
 
     def build_moving_terms(self, tracks: list, d_clip: float) -> list:

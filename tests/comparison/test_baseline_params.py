@@ -6,9 +6,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from planner.grid import Grid
 from planner.planners.apfcbf import apf_barrier
 from planner.planners.base import ParamError
-from planner.planners.dc import ellipse_distance, obstacle_circles, obstacle_ellipses
+from planner.planners.dc import (
+    circle_distance,
+    ellipse_distance,
+    obstacle_circles,
+    obstacle_ellipses,
+)
 from planner.sim import Simulation, World
 
 from .conftest import WALLS, small
@@ -85,6 +91,24 @@ def test_dc_tile_bounds_each_piece_and_shape_ellipse_hugs_a_wall():
     assert circ.barrier.static_at(*beside) < 0  # inside the enclosing circle
     assert 0.3 < ell.barrier.static_at(*beside) <= 1.0
     assert ell.barrier.static_at(20.0, 20.0) < 0
+
+
+def test_dc_circle_field_in_a_band_equals_the_every_circle_minimum():
+    """The banded field (numpy and compiled) is the brute-force minimum bit for bit
+    wherever it is below the band, and at least the band elsewhere: so MPC-DC's
+    h = clip(d / d_clip) is unchanged by only visiting nodes near each circle."""
+    rng = np.random.default_rng(3)
+    g = Grid((81, 121), 0.25, -3.0, 2.0)
+    circles = np.column_stack([rng.uniform(-5, 30, 300), rng.uniform(0, 25, 300),
+                               rng.uniform(0.2, 2.0, 300)])
+    full = circle_distance(circles, g)
+    for band in (0.5, 3.0, 40.0):
+        near = full < band
+        for compiled in (False, True):
+            d = circle_distance(circles, g, band, compiled=compiled)
+            assert np.array_equal(d[near], full[near])
+            assert (d[~near] >= band).all()
+            assert np.array_equal(np.clip(d / band, -1, 1), np.clip(full / band, -1, 1))
 
 
 def test_ellipse_distance_is_exact_outside():
