@@ -9,8 +9,9 @@ study. So a run gives the same row everywhere (docs/results.md):
 
 `status` (from `Metrics`) is `reached`, `collided`, `timeout` (simulated `max_time`
 spent), `wall-timeout` (the task's wall-clock limit), `step-limit` (the bound on planner
-steps that `max_time` implies, a guard against a planner that does not advance time) or
-`cancelled` (`should_stop` answered true). Only the wall-clock keys (`TIMING_KEYS`)
+steps that `max_time` implies, a guard against a planner that does not advance time),
+`stalled` (the task's progress bound `stall_s`: `StallWatch`) or `cancelled`
+(`should_stop` answered true). Only the wall-clock keys (`TIMING_KEYS`)
 differ between repeats of a task.
 """
 
@@ -60,6 +61,38 @@ class RunTask:
     labels: Mapping[str, Any] = field(default_factory=dict)
     keep_trajectory: bool = False
     wall_limit_s: float = WALL_LIMIT_S
+    stall_s: float | None = None  # the progress bound (StallWatch); None: none
+
+
+STALL_PROGRESS_S = 1.0
+"""The least fall of T_C at the pose (s) that counts as progress toward the goal."""
+
+
+class StallWatch:
+    """The progress bound: a run stalls when T_C at the pose (the planner's `t_c`, the
+    arrival time to the goal) has not fallen by `STALL_PROGRESS_S` below its best for
+    `stall_s` seconds of simulated time. A field update that raises T_C above the best
+    (the sonar revealed a wall: the goal is farther than it looked) starts a new
+    reference and restarts the clock. Steps without a finite `t_c` (a path planner) are
+    not watched."""
+
+    def __init__(self, stall_s: float):
+        if not stall_s > 0:
+            raise ValueError(f"stall_s: must be > 0, got {stall_s!r}")
+        self.stall_s = float(stall_s)
+        self.best: float | None = None
+        self.since = 0.0
+
+    def stalled(self, t: float, t_c: float, field_updated: bool) -> bool:
+        """Feed one step (its start time, t_c, whether its fields were rebuilt); true
+        once the run has made no progress for `stall_s`."""
+        if not math.isfinite(t_c):
+            return False
+        if (self.best is None or t_c <= self.best - STALL_PROGRESS_S
+                or (field_updated and t_c > self.best)):
+            self.best, self.since = t_c, t
+            return False
+        return t - self.since >= self.stall_s
 
 
 Progress = Callable[["Simulation", "StepRecord"], None]
@@ -84,8 +117,16 @@ def finish(sim: Simulation, task: RunTask, progress: Progress | None = None,
            should_stop: Callable[[], bool] | None = None) -> dict[str, Any]:
     """`run_to_end` on a simulation already opened with `open_run(task)` (for callers
     that also want the simulation itself, e.g. to draw it)."""
-    res = sim.run(None if progress is None else (lambda rec: progress(sim, rec)),
-                  should_stop, task.wall_limit_s)
+    watch = None if task.stall_s is None else StallWatch(task.stall_s)
+
+    def step_done(rec: StepRecord) -> None:
+        if progress is not None:
+            progress(sim, rec)
+        if watch is not None and watch.stalled(rec.t, rec.decision.t_c,
+                                               rec.decision.field_updated):
+            sim.stop("stalled")
+
+    res = sim.run(step_done, should_stop, task.wall_limit_s)
     sc = sim.scenario
     row: dict[str, Any] = {**task.labels, "scenario": sc.name, "seed": sc.simulation.seed,
                            "planner": sim.planner_name, "params": dict(task.params),

@@ -230,12 +230,52 @@ def fit_offset(gammas: Sequence[float], clearances: Sequence[float | None]
     return float(c0), float(c1), rms
 
 
-def wall_timeouts(rows: dict[tuple, dict[str, Any]], limit_s: float) -> list[str]:
-    """The sentence listing runs stopped by the wall-clock limit (a loaded machine, not
-    the planner), which the verdicts count as not reached; empty when there are none."""
+def stopped_early(rows: dict[tuple, dict[str, Any]], limit_s: float, stall_s: float
+                  ) -> list[str]:
+    """Sentences listing the runs stopped by the wall-clock limit (a loaded machine, not
+    the planner) and those stopped by the progress bound (`stalled`), which the verdicts
+    count as not reached; empty when there are none."""
+    out = []
     wt = [k for k, r in rows.items() if r.get("status") == "wall-timeout"]
-    if not wt:
-        return []
-    return [f"{len(wt)} of {len(rows)} runs stopped at the {limit_s:g} s wall-clock limit "
-            "(status `wall-timeout`; the verdicts count them as not reached): "
-            + "; ".join(f"{k[0]} {k[1]} {k[2]}" for k in wt) + ".", ""]
+    if wt:
+        out += [f"{len(wt)} of {len(rows)} runs stopped at the {limit_s:g} s wall-clock "
+                "limit (status `wall-timeout`; the verdicts count them as not reached): "
+                + "; ".join(f"{k[0]} {k[1]} {k[2]}" for k in wt) + ".", ""]
+    st = [k for k, r in rows.items() if r.get("status") == "stalled"]
+    if st:
+        by: dict[str, int] = {}
+        for k in st:
+            where = k[0].split("/")[0]
+            by[f"{where} {k[1]}"] = by.get(f"{where} {k[1]}", 0) + 1
+        out += [f"{len(st)} of {len(rows)} runs stalled (status `stalled`: T_C at the pose "
+                f"did not fall by 1 s in {stall_s:g} s of simulated time, docs/results.md; "
+                "the verdicts count them as not reached): "
+                + "; ".join(f"{w} {n}" for w, n in sorted(by.items())) + ".", ""]
+    return out
+
+
+def study_cost(rows: dict[tuple, dict[str, Any]], cpu_s: float | None) -> str:
+    """The sentence on what the study cost: CPU (load does not inflate it much) and the
+    runs' summed wall time."""
+    wall = sum(r.get("wall_time_s") or 0.0 for r in rows.values())
+    head = (f"Total CPU {cpu_s / 60:.1f} min (this process and its workers, user + "
+            f"system; {cpu_s / 120:.1f} min on 2 cores); " if cpu_s is not None else "")
+    return head + f"the runs' own wall times sum to {wall / 60:.1f} min."
+
+
+def cost_table(rows: dict[tuple, dict[str, Any]]) -> list[str]:
+    """Per planner: runs, simulated time, summed wall time and their ratio (the
+    real-time factor on this machine at its load), and the runs not reached."""
+    by: dict[str, list[dict[str, Any]]] = {}
+    for r in rows.values():
+        by.setdefault(r["planner"], []).append(r)
+    out = ["| planner | runs | simulated (s) | wall (s) | real-time factor | not reached "
+           "| of which stalled |", "| --- | --- | --- | --- | --- | --- | --- |"]
+    for p, rs in sorted(by.items()):
+        sim = sum(r.get("travel_time") or 0.0 for r in rs)
+        wall = sum(r.get("wall_time_s") or 0.0 for r in rs)
+        out.append(f"| {p} | {len(rs)} | {sim:.0f} | {wall:.0f} | "
+                   f"{f(sim / wall, 0) if wall else '-'} | "
+                   f"{sum(not r.get('reached') for r in rs)} | "
+                   f"{sum(r.get('status') == 'stalled' for r in rs)} |")
+    return out

@@ -11,6 +11,7 @@ run once and shared.
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -20,6 +21,9 @@ from planner.studies import compare as C
 
 MPCS = ("mpc-fmcbf", "mpc-apfcbf", "mpc-dc")
 CELL = "cell"  # a value meaning "one cell of the world's grid", in metres
+STALL_S = 60.0
+"""The study's progress bound (`RunTask.stall_s`, docs/results.md `stalled`): a run whose
+T_C at the pose has not fallen for 60 s of simulated time ends as not reached."""
 
 
 @dataclass(frozen=True)
@@ -109,18 +113,44 @@ class Matrix:
         key = (world, planner, json.dumps(params, sort_keys=True))
         if key not in self.tasks:
             self.tasks[key] = C.Task(scenario_json, planner, dict(params), dict(labels),
-                                     keep_trajectory)
+                                     keep_trajectory, stall_s=STALL_S)
         return key
 
     def run(self, runner: Callable[[list[C.Task]], list[dict[str, Any]]]) -> None:
-        todo = [k for k in self.tasks if k not in self.rows]
-        for i in range(0, len(todo), C.MAX_RUNS):
-            chunk = todo[i:i + C.MAX_RUNS]
+        """Run the tasks without a row, longest first (`expected_cost`), so the pool's
+        tail is short runs; batches of at most MAX_RUNS dealt round-robin, so each
+        batch is longest-first too."""
+        for chunk in self.order():
             for k, r in zip(chunk, runner([self.tasks[k] for k in chunk]), strict=True):
                 self.rows[k] = r
 
+    def order(self) -> list[list[tuple]]:
+        """The batches `run` submits, each in the order the pool takes them."""
+        todo = sorted((k for k in self.tasks if k not in self.rows),
+                      key=lambda k: -expected_cost(self.tasks[k]))
+        n = math.ceil(len(todo) / C.MAX_RUNS)
+        return [todo[i::n] for i in range(n)]
+
     def __getitem__(self, key: tuple) -> dict[str, Any]:
         return self.rows[key]
+
+
+def expected_cost(task: C.Task) -> float:
+    """A rough rank of a run's CPU cost, to start the long runs first: the planner steps
+    to cover the straight start-goal distance at 1 m/s, each costing one unit plus the
+    grid's nodes per 10,000 (a field update's march), three times that with local
+    sensing (rebuilds as the sonar reveals), and Q-learning's training as 20 units a
+    step. Only the order of runs depends on it, never a row."""
+    d = json.loads(task.scenario_json)
+    mp, a, b = d["map"], d["start"], d["goal"]
+    nodes = (mp["width"] / mp["resolution"] + 1) * (mp["height"] / mp["resolution"] + 1)
+    dt = float(task.params.get("dt", d.get("planner", {}).get("params", {}).get("dt", 0.1)))
+    steps = math.hypot(b["x"] - a["x"], b["y"] - a["y"]) / dt
+    local = d.get("sensing", {}).get("mode", "global") == "local"
+    per_step = 1.0 + nodes / 1e4 * (3.0 if local else 1.0)
+    if (task.planner or d.get("planner", {}).get("name")) == "qlearning":
+        per_step *= 20.0
+    return steps * per_step
 
 
 def _override(planner: str, sweep: Sweep, value: Any, base: dict[str, Any],

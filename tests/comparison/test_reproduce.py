@@ -174,10 +174,44 @@ def test_the_full_report_is_built_from_its_rows_alone(tmp_path, monkeypatch):
     assert "## Robustness: model error in the plant" in text
 
 
-def test_runs_stopped_by_the_wall_clock_are_named_in_the_report():
+def test_runs_stopped_early_are_named_in_the_report():
     rows = {("w/0.5", "mpc-dc", "{}"): {"status": "wall-timeout"},
-            ("w/0.5", "mpc-fmcbf", "{}"): {"status": "reached"}}
-    text = R.wall_timeouts(rows, 600.0)[0]
-    assert text.startswith("1 of 2 runs stopped at the 600 s wall-clock limit")
-    assert "w/0.5 mpc-dc {}" in text and "mpc-fmcbf" not in text
-    assert R.wall_timeouts({("w", "a", "{}"): {"status": "reached"}}, 600.0) == []
+            ("w/0.5", "mpc-fmcbf", "{}"): {"status": "reached"},
+            ("maze/3/0.5", "mpc-dc", '{"tile": 4.0}'): {"status": "stalled"},
+            ("maze/4/0.5", "mpc-dc", "{}"): {"status": "stalled"}}
+    wall, _, stalled, _ = R.stopped_early(rows, 600.0, 60.0)
+    assert wall.startswith("1 of 4 runs stopped at the 600 s wall-clock limit")
+    assert "w/0.5 mpc-dc {}" in wall and "mpc-fmcbf" not in wall
+    assert stalled.startswith("2 of 4 runs stalled") and "in 60 s of simulated time" in stalled
+    assert "maze mpc-dc 2" in stalled
+    assert R.stopped_early({("w", "a", "{}"): {"status": "reached"}}, 600.0, 60.0) == []
+
+
+def test_the_study_runs_longest_first_on_two_workers_by_default(monkeypatch):
+    import inspect
+
+    from planner import bounds
+    from planner.scenario import dumps_scenario
+    from planner.studies.reproduce import reproduce as rep
+
+    monkeypatch.setattr("os.cpu_count", lambda: 2)
+    assert bounds.default_workers() == 2
+    assert inspect.signature(rep).parameters["workers"].default == 2
+    from .conftest import small
+
+    m = S.Matrix()
+    big, tiny = small([], size=80.0, res=0.5, goal=(70.0, 70.0)), small([], size=20.0,
+                                                                         goal=(15.0, 15.0))
+    keys = [m.add("tiny", dumps_scenario(tiny), "mpc-fmcbf", {}, {}),
+            m.add("big", dumps_scenario(big), "mpc-fmcbf", {"dt": 0.2}, {}),
+            m.add("big", dumps_scenario(big), "mpc-fmcbf", {}, {}),
+            m.add("big", dumps_scenario(big), "qlearning", {}, {})]
+    assert m.order() == [[keys[3], keys[2], keys[1], keys[0]]]
+    monkeypatch.setattr(C, "MAX_RUNS", 2)  # batches dealt round-robin: each longest-first
+    assert m.order() == [[keys[3], keys[1]], [keys[2], keys[0]]]
+    monkeypatch.undo()
+    assert all(t.stall_s == S.STALL_S for t in m.tasks.values())
+    seen = []
+    m.run(lambda tasks: [seen.append(t.planner) or {"planner": t.planner} for t in tasks])
+    assert seen == ["qlearning", "mpc-fmcbf", "mpc-fmcbf", "mpc-fmcbf"]
+    assert m[keys[0]] == {"planner": "mpc-fmcbf"}
