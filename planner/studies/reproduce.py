@@ -210,10 +210,43 @@ def reproduce(out: Path, workers: int = 2, seeds: list[int] | None = None,
     cpu = round(_cpu() - cpu0, 1)
     (out / "results.json").write_text(json.dumps({  # first: the runs survive a report bug
         "seeds": list(plan.seeds), "kinds": list(plan.kinds), "wall_time_s": round(elapsed, 1),
-        "cpu_s": cpu, "workers": workers, "runs": [
+        "cpu_s": cpu, "workers": workers, "loads": [load0, load1], "runs": [
             {"key": list(k), **{a: b for a, b in r.items() if a != "trajectory"}}
             for k, r in m.rows.items()]}, indent=1) + "\n")
     L = _report(plan, m, built, conv, out, elapsed, workers, (load0, load1), cpu)
+    (out / "report.md").write_text("\n".join(L) + "\n")
+    return out / "report.md"
+
+
+def rerender(out: Path, results: Path, workers: int = 2,
+             loads: tuple[float | None, float | None] | None = None,
+             plan: Plan | None = None) -> Path:
+    """report.md again from a full study's results.json: the same rows, by key (the text
+    changes, not the runs). Only the runs a figure draws are re-run, for their
+    trajectories; a re-run whose row differs from the stored one beyond the wall-clock
+    keys raises RuntimeError (the simulation is deterministic)."""
+    from planner.run import deterministic
+
+    data = json.loads(Path(results).read_text())
+    plan = plan or Plan(seeds=tuple(data["seeds"]), kinds=tuple(data["kinds"]))
+    m = S.Matrix()
+    built = build(plan, m, workers)
+    rows = {tuple(r["key"]): {a: b for a, b in r.items() if a != "key"} for r in data["runs"]}
+    missing = [k for k in m.tasks if k not in rows]
+    if missing:
+        raise ValueError(f"{results}: {len(missing)} runs of the study are missing, "
+                         f"e.g. {missing[0]}")
+    m.rows.update({k: rows[k] for k in m.tasks})
+    redo = [k for k, t in m.tasks.items() if t.keep_trajectory]
+    for k, r in zip(redo, C.run_tasks([m.tasks[k] for k in redo], workers), strict=True):
+        if deterministic({a: b for a, b in r.items() if a != "trajectory"}) != \
+                deterministic(m.rows[k]):
+            raise RuntimeError(f"re-run of {k} differs from {results}")
+        m.rows[k] = {**m.rows[k], "trajectory": r["trajectory"]}
+    conv = _convergence() if plan.bundled else None
+    out.mkdir(parents=True, exist_ok=True)
+    L = _report(plan, m, built, conv, out, data["wall_time_s"], data["workers"],
+                tuple(loads or data.get("loads") or ()), data.get("cpu_s"))
     (out / "report.md").write_text("\n".join(L) + "\n")
     return out / "report.md"
 
@@ -323,10 +356,15 @@ def _scenario_sections(m: S.Matrix, sts: dict[str, S.ScenarioStudy], conv, out: 
              if r["planner"] in S.MPCS]
     table = R.d_clip_table(items)
     if table:
+        local = [(lab, R.d_clip_of(r)) for lab, r in items
+                 if sts[lab.split(":")[0]].scenario.sensing.mode == "local" and R.d_clip_of(r)]
+        shrank = [lab for lab, d in local if d["last"] < d["first"]]
         L += ["## The barrier band d_clip the runs used", "",
-              "From each run's field rebuilds (`planner_stats.d_clip`): with local sonar "
-              "the band alpha_clip max(d) is computed on the known map, so it starts wide "
-              "and shrinks as walls are revealed.", "", *table, ""]
+              "From each run's field rebuilds (`planner_stats.d_clip`). "
+              + (f"With local sonar the band alpha_clip max(d) is computed on the known map: "
+                 f"it shrank between the first and the last rebuild in {len(shrank)} of the "
+                 f"{len(local)} local-sonar runs with a band." if local else ""),
+              "", *table, ""]
     if conv is not None:
         cm = conv["metrics"]
         if figures:

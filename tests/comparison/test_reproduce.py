@@ -11,7 +11,7 @@ from planner.studies import compare as C
 from planner.studies import report as R
 from planner.studies import sensitivity as S
 from planner.studies import verdict as V
-from planner.studies.reproduce import Plan, reproduce
+from planner.studies.reproduce import Plan, reproduce, rerender
 
 
 def _rows(clearances: list[float], reached: bool = True) -> list[dict]:
@@ -114,6 +114,11 @@ def test_report_on_a_reduced_matrix(tmp_path):
         assert sentence not in text
     res = json.loads((tmp_path / "results.json").read_text())
     assert res["seeds"] == [0, 1] and len(res["runs"]) == 2 * (3 + 2 + 2 + 3)
+    assert res["cpu_s"] > 0 and res["workers"] == 1
+    assert "Total CPU" in text and "## What the study cost" in text
+    # the report again from results.json alone: the same text, byte for byte
+    again = rerender(tmp_path / "again", tmp_path / "results.json", workers=1, plan=plan)
+    assert again.read_text() == text
 
 
 @pytest.mark.parametrize("argv, needle", [
