@@ -11,7 +11,7 @@ from planner.studies import compare as C
 from planner.studies import report as R
 from planner.studies import sensitivity as S
 from planner.studies import verdict as V
-from planner.studies.reproduce import Plan, reproduce
+from planner.studies.reproduce import Plan, reproduce, rerender
 
 
 def _rows(clearances: list[float], reached: bool = True) -> list[dict]:
@@ -114,6 +114,11 @@ def test_report_on_a_reduced_matrix(tmp_path):
         assert sentence not in text
     res = json.loads((tmp_path / "results.json").read_text())
     assert res["seeds"] == [0, 1] and len(res["runs"]) == 2 * (3 + 2 + 2 + 3)
+    assert res["cpu_s"] > 0 and res["workers"] == 1
+    assert "Total CPU" in text and "## What the study cost" in text
+    # the report again from results.json alone: the same text, byte for byte
+    again = rerender(tmp_path / "again", tmp_path / "results.json", workers=1, plan=plan)
+    assert again.read_text() == text
 
 
 @pytest.mark.parametrize("argv, needle", [
@@ -174,10 +179,44 @@ def test_the_full_report_is_built_from_its_rows_alone(tmp_path, monkeypatch):
     assert "## Robustness: model error in the plant" in text
 
 
-def test_runs_stopped_by_the_wall_clock_are_named_in_the_report():
+def test_runs_stopped_early_are_named_in_the_report():
     rows = {("w/0.5", "mpc-dc", "{}"): {"status": "wall-timeout"},
-            ("w/0.5", "mpc-fmcbf", "{}"): {"status": "reached"}}
-    text = R.wall_timeouts(rows, 600.0)[0]
-    assert text.startswith("1 of 2 runs stopped at the 600 s wall-clock limit")
-    assert "w/0.5 mpc-dc {}" in text and "mpc-fmcbf" not in text
-    assert R.wall_timeouts({("w", "a", "{}"): {"status": "reached"}}, 600.0) == []
+            ("w/0.5", "mpc-fmcbf", "{}"): {"status": "reached"},
+            ("maze/3/0.5", "mpc-dc", '{"tile": 4.0}'): {"status": "stalled"},
+            ("maze/4/0.5", "mpc-dc", "{}"): {"status": "stalled"}}
+    wall, _, stalled, _ = R.stopped_early(rows, 600.0, 60.0)
+    assert wall.startswith("1 of 4 runs stopped at the 600 s wall-clock limit")
+    assert "w/0.5 mpc-dc {}" in wall and "mpc-fmcbf" not in wall
+    assert stalled.startswith("2 of 4 runs stalled") and "in 60 s of simulated time" in stalled
+    assert "maze mpc-dc 2" in stalled
+    assert R.stopped_early({("w", "a", "{}"): {"status": "reached"}}, 600.0, 60.0) == []
+
+
+def test_the_study_runs_longest_first_on_two_workers_by_default(monkeypatch):
+    import inspect
+
+    from planner import bounds
+    from planner.scenario import dumps_scenario
+    from planner.studies.reproduce import reproduce as rep
+
+    monkeypatch.setattr("os.cpu_count", lambda: 2)
+    assert bounds.default_workers() == 2
+    assert inspect.signature(rep).parameters["workers"].default == 2
+    from .conftest import small
+
+    m = S.Matrix()
+    big, tiny = small([], size=80.0, res=0.5, goal=(70.0, 70.0)), small([], size=20.0,
+                                                                         goal=(15.0, 15.0))
+    keys = [m.add("tiny", dumps_scenario(tiny), "mpc-fmcbf", {}, {}),
+            m.add("big", dumps_scenario(big), "mpc-fmcbf", {"dt": 0.2}, {}),
+            m.add("big", dumps_scenario(big), "mpc-fmcbf", {}, {}),
+            m.add("big", dumps_scenario(big), "qlearning", {}, {})]
+    assert m.order() == [[keys[3], keys[2], keys[1], keys[0]]]
+    monkeypatch.setattr(C, "MAX_RUNS", 2)  # batches dealt round-robin: each longest-first
+    assert m.order() == [[keys[3], keys[1]], [keys[2], keys[0]]]
+    monkeypatch.undo()
+    assert all(t.stall_s == S.STALL_S for t in m.tasks.values())
+    seen = []
+    m.run(lambda tasks: [seen.append(t.planner) or {"planner": t.planner} for t in tasks])
+    assert seen == ["qlearning", "mpc-fmcbf", "mpc-fmcbf", "mpc-fmcbf"]
+    assert m[keys[0]] == {"planner": "mpc-fmcbf"}
