@@ -7,7 +7,6 @@ import json
 import math
 
 import numpy as np
-import pytest
 
 # colours as Chromium's software WebGL renders them (measured on screenshots)
 SONAR_WHITE = (226, 226, 226)  # the white ring
@@ -244,10 +243,6 @@ def test_compare_mode_shows_every_path_and_marks_a_collision(live):
     del st
 
 
-@pytest.mark.xfail(strict=False, reason="intermittent (1 of 3 runs on an idle machine, "
-                   "2026-12-16): after the untick the map's near-white pixel count stays "
-                   "above its baseline for 20 s; not yet told apart from a test artefact "
-                   "(the zoom-out after a seek) or a stroke really left behind")
 def test_candidates_jump_to_a_barrier_break_and_the_stroke_goes_on_untick(live):
     live.open()
     live.tab("View")
@@ -259,17 +254,26 @@ def test_candidates_jump_to_a_barrier_break_and_the_stroke_goes_on_untick(live):
     live.poll(lambda: live.state()["readouts"]["k"] >= 1, what="a step")
     live.page.wait_for_timeout(800)
     _dismiss(live)
-    box0 = live.canvas_box()
-    whole = live.pixels()[int(box0["y"]):int(box0["y"] + box0["height"]),
-                          int(box0["x"]):int(box0["x"] + box0["width"]) - 400]
-    white0 = _near(whole, CHOSEN, 20).sum()
+    panel = live.page.get_by_role("tab", name="World").bounding_box()["x"] - 10
+    sc = live.scenario()
+    (x0, y1), (x1, y0) = live.to_px(1.0, 1.0), live.to_px(sc["map"]["width"] - 1.0,
+                                                          sc["map"]["height"] - 1.0)
+
+    def whites():
+        """Near-white pixels inside the map (at the default camera), left of the panel.
+        Not the map's border: its anti-aliased edge is this grey too, and by hundreds of
+        pixels more or less with the renderer's resolution (viser lowers it while
+        frames are slow) and the camera's sub-pixel position after a zoom."""
+        inner = live.pixels()[int(y0):int(y1), int(x0):int(min(x1, panel))]
+        return int(_near(inner, CHOSEN, 20).sum())
+
+    white0 = whites()
     live.page.get_by_label("Show candidate rollouts").check()
     live.poll(lambda: "candidate (u, r) rollouts" in live.page.inner_text("body"),
               what="the candidates' summary")
     live.page.wait_for_timeout(1000)
     _dismiss(live)
     box = live.canvas_box()
-    panel = live.page.get_by_role("tab", name="World").bounding_box()["x"] - 10
 
     def map_area():
         """The map left of the panel, without the vehicle (red too) at the view's centre:
@@ -294,11 +298,6 @@ def test_candidates_jump_to_a_barrier_break_and_the_stroke_goes_on_untick(live):
     live.shot("barrier-break")
     live.page.get_by_label("Show candidate rollouts").uncheck()
     _dismiss(live)
-
-    def whites():
-        whole = live.pixels()[int(box0["y"]):int(box0["y"] + box0["height"]),
-                              int(box0["x"]):int(box0["x"] + box0["width"]) - 400]
-        return _near(whole, CHOSEN, 20).sum()
     try:
         live.poll(lambda: whites() < white0 + 60, timeout=20,
                   what="no chosen stroke left behind")
