@@ -1,15 +1,24 @@
-"""Benchmark of the live view while `moving-obstacles` plays with the barrier field layer
-on, as a person sees it in headless Chromium:
+"""Benchmark of the live view while a scenario (`moving-obstacles` by default) plays with
+the barrier field layer on, as a person sees it in headless Chromium:
 
 - page frames/s: `requestAnimationFrame` callbacks counted inside the page (target >= 20),
   with the Run tab (plot and readouts) open and with the World tab open;
 - pointer latency: from a `pointerdown` on the map (Select tool: an obstacle, then open
   water, alternately) to the page showing the server's answer (the selection text);
   target < 150 ms;
-- frames sent by the server per second, the latency of GET /api/scenarios meanwhile,
-  and (with --sessions N > 1) the server's memory with N live sessions open.
+- frames sent by the server per second and the wall and CPU time of one tick of its
+  render loop, the simulated seconds per wall second the run kept, the latency of
+  GET /api/scenarios meanwhile, and (with --sessions N > 1) the server's memory with N
+  live sessions open;
+- where the page's time goes (Chrome's own counters, CDP `Performance.getMetrics`): the
+  share of the page's main thread that was busy, and that spent in JavaScript.
 
-    python bench/bench_live.py [--seconds 10] [--clicks 12] [--sessions 10]
+    python bench/bench_live.py [--seconds 10] [--clicks 12] [--sessions 10] [--fps F]
+        [--scenario NAME|FILE] [--speed 1x]
+
+A scenario without a static polygon or circle to click (a raster coast) is measured
+without pointer answers. A world over the REST API's default grid limit is served with
+AUV_MAX_GRID_CELLS raised to fit it.
 
 Starts `auv-sandbox serve` on free loopback ports and drives it with Debian's headless
 Chromium (Playwright); prints the figures and a JSON line.
@@ -54,29 +63,63 @@ WATCH_ANSWER = """(want) => { window.__answer = null; let t0 = null;
   requestAnimationFrame(poll); }"""
 
 
-def page_fps(page, seconds: float) -> float:
+def page_metrics(cdp) -> dict[str, float]:
+    return {m["name"]: m["value"] for m in cdp.send("Performance.getMetrics")["metrics"]}
+
+
+def page_fps(page, seconds: float, cdp=None, out=None, tag: str = "") -> float:
+    """requestAnimationFrame callbacks a second; with `cdp`, also the share of the
+    page's main thread busy (TaskDuration) and in JavaScript (ScriptDuration) into
+    out[f"page_busy_{tag}"], out[f"page_script_{tag}"]."""
     page.evaluate(COUNT_FRAMES)
+    m0 = page_metrics(cdp) if cdp is not None else None
     t0 = time.perf_counter()
     page.wait_for_timeout(seconds * 1000)
     n = page.evaluate("() => window.__frames")
-    return n / (time.perf_counter() - t0)
+    dt = time.perf_counter() - t0
+    if cdp is not None:
+        m1 = page_metrics(cdp)
+        out[f"page_busy_{tag}"] = (m1["TaskDuration"] - m0["TaskDuration"]) / dt
+        out[f"page_script_{tag}"] = (m1["ScriptDuration"] - m0["ScriptDuration"]) / dt
+    return n / dt
 
 
-def to_px(page, x: float, y: float, W: float = 100.0, H: float = 100.0):
+def to_px(page, x: float, y: float, W: float, H: float):
     box = page.locator("canvas").first.bounding_box()
     k = box["height"] / (max(H, W / 1.25) * 1.06)
     return (box["x"] + box["width"] / 2 + (x - W / 2) * k,
             box["y"] + box["height"] / 2 - (y - H / 2) * k)
 
 
-def pointer_latencies(page, clicks: int) -> list[float]:
-    # moving-obstacles: obstacles[1] is the static box (30..42, 12..20)
-    targets = [((36.0, 16.0), "obstacles[1]"), ((10.0, 60.0), "Nothing selected")]
-    out = []
-    for k in range(clicks):
+def click_targets(sc) -> list[tuple[tuple[float, float], str]] | None:
+    """An obstacle to select (the largest static polygon or circle, at an inner point) and
+    open water (the sampled point furthest from every obstacle), clicked in turn; None
+    when the world has nothing the Select tool picks."""
+    from shapely.geometry import Point
+    from shapely.ops import unary_union
+
+    from planner.geometry import obstacle_geometry
+
+    shapes = [(i, obstacle_geometry(o)) for i, o in enumerate(sc.obstacles)
+              if o.kind != "raster" and not getattr(o, "moving", False)]
+    if not shapes:
+        return None
+    i, g = max(shapes, key=lambda ig: ig[1].area)
+    p = g.representative_point()
+    every = unary_union([obstacle_geometry(o) for o in sc.obstacles])
+    W, H = sc.map.width, sc.map.height
+    water = max(((W * a / 10, H * b / 10) for a in range(1, 10) for b in range(1, 10)),
+                key=lambda q: every.distance(Point(q)))
+    return [((p.x, p.y), f"obstacles[{i}]"), (water, "Nothing selected")]
+
+
+def pointer_latencies(page, clicks: int, sc) -> list[float]:
+    targets = click_targets(sc)
+    out: list[float] = []
+    for k in range(clicks if targets else 0):
         (x, y), want = targets[k % 2]
         page.evaluate(WATCH_ANSWER, want)
-        page.mouse.click(*to_px(page, x, y))
+        page.mouse.click(*to_px(page, x, y, sc.map.width, sc.map.height))
         page.wait_for_function("() => window.__answer !== null", timeout=10_000)
         ms = page.evaluate("() => window.__answer")
         if ms >= 0:
@@ -93,14 +136,25 @@ def main() -> int:
                     help="serve --fps (map updates per second; default: serve's)")
     ap.add_argument("--sessions", type=int, default=10,
                     help="open this many tabs to measure memory (1: skip)")
+    ap.add_argument("--scenario", default="moving-obstacles",
+                    help="bundled name or scenario file played (default moving-obstacles)")
+    ap.add_argument("--speed", default="1x (real time)",
+                    help="the Run tab's Speed choice while playing (default 1x)")
     args = ap.parse_args()
     from playwright.sync_api import sync_playwright
+
+    from planner.scenario import load_scenario
+
+    sc = load_scenario(args.scenario)
+    nodes = sc.map.shape[0] * sc.map.shape[1]
 
     port, vport = free_port(), free_port()
     data = tempfile.mkdtemp(prefix="auv-bench-")
     env = {**os.environ, "AUV_DATA_DIR": data, "AUV_WORKERS": "1"}
+    if nodes > int(env.get("AUV_MAX_GRID_CELLS", "250000")):
+        env["AUV_MAX_GRID_CELLS"] = str(nodes)
     proc = subprocess.Popen([sys.executable, "-m", "planner", "serve", "--scenario",
-                             "moving-obstacles", "--port", str(port), "--viser-port",
+                             args.scenario, "--port", str(port), "--viser-port",
                              str(vport), "--max-sessions", str(args.sessions + 2)]
                             + ([] if args.fps is None else ["--fps", str(args.fps)]),
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
@@ -120,13 +174,19 @@ def main() -> int:
             base_rss = api.get("/live/stats").json()["rss_mb"]
             ctx = browser.new_context(viewport=VIEWPORT)
             page = ctx.new_page()
+            cdp = ctx.new_cdp_session(page)
+            cdp.send("Performance.enable")
             page.goto(viser_url)
             page.wait_for_selector("canvas", timeout=30_000)
             while api.get("/live/stats").json()["sessions"] < 1:
                 time.sleep(0.2)
-            page.wait_for_timeout(3000)  # past the first render (software WebGL)
-            out["page_fps_paused"] = page_fps(page, 3.0)
+            # the panel (a large world's first fields take a while), then the first render
+            page.get_by_role("tab", name="Run").wait_for(timeout=180_000)
+            page.wait_for_timeout(3000)
+            out["page_fps_paused"] = page_fps(page, 3.0, cdp, out, "paused")
             page.get_by_role("tab", name="Run").click()  # field layer: barrier h (default)
+            page.get_by_role("combobox", name="Speed").click()
+            page.get_by_role("option", name=args.speed, exact=True).click()
             page.get_by_role("button", name="Play").click()
             page.wait_for_timeout(2000)  # past the first field computation
             lat: list[float] = []
@@ -140,19 +200,26 @@ def main() -> int:
                     time.sleep(0.05)
 
             th = threading.Thread(target=poll_api)
+            sim0 = api.get("/live/sessions").json()[0]["t"]
             f0, t0 = api.get("/live/stats").json()["frames_sent"], time.perf_counter()
             th.start()
-            out["page_fps_playing_run_tab"] = page_fps(page, args.seconds)
-            f1, t1 = api.get("/live/stats").json()["frames_sent"], time.perf_counter()
+            out["page_fps_playing_run_tab"] = page_fps(page, args.seconds, cdp, out,
+                                                       "playing")
+            st = api.get("/live/stats").json()
+            f1, t1 = st["frames_sent"], time.perf_counter()
+            sim1 = api.get("/live/sessions").json()[0]["t"]
             stop.set()
             th.join()
             out["fps"] = (f1 - f0) / (t1 - t0)
+            out["render_tick_ms"] = st["render_tick_ms"]
+            out["render_tick_cpu_ms"] = st["render_tick_cpu_ms"]
+            out["sim_speed"] = (sim1 - sim0) / (t1 - t0)
             lat.sort()
             out["api_latency_ms_median"] = statistics.median(lat)
             out["api_latency_ms_p95"] = lat[int(0.95 * (len(lat) - 1))]
             page.get_by_role("tab", name="World").click()
             out["page_fps_playing_world_tab"] = page_fps(page, args.seconds / 2)
-            ms = sorted(pointer_latencies(page, args.clicks))
+            ms = sorted(pointer_latencies(page, args.clicks, sc))
             out["pointer_answers"] = len(ms)
             out["pointer_ms_median"] = statistics.median(ms) if ms else float("nan")
             out["pointer_ms_p90"] = ms[int(0.9 * (len(ms) - 1))] if ms else float("nan")
@@ -183,16 +250,26 @@ def main() -> int:
             proc.wait(timeout=15)
         except subprocess.TimeoutExpired:
             proc.kill()
-    print(f"page frames/s (requestAnimationFrame), moving-obstacles playing at 1x with the "
-          f"field layer h: {out['page_fps_playing_run_tab']:.1f} with the Run tab open, "
+    out["load_average"] = os.getloadavg()[0]
+    print(f"page frames/s (requestAnimationFrame), {sc.name} playing at {args.speed} with "
+          f"the field layer h: {out['page_fps_playing_run_tab']:.1f} with the Run tab open, "
           f"{out['page_fps_playing_world_tab']:.1f} with the World tab open, "
-          f"{out['page_fps_paused']:.1f} paused (target >= 20)")
-    print(f"pointer answers while playing: median {out['pointer_ms_median']:.0f} ms, "
-          f"p90 {out['pointer_ms_p90']:.0f} ms over {out['pointer_answers']} of "
-          f"{args.clicks} clicks (target < 150)")
-    print(f"frames sent by the server per second: {out['fps']:.1f}; GET /api/scenarios "
+          f"{out['page_fps_paused']:.1f} paused (target >= 20); the page's main thread "
+          f"busy {100 * out['page_busy_playing']:.0f} % while playing "
+          f"({100 * out['page_script_playing']:.0f} % in JavaScript), "
+          f"{100 * out['page_busy_paused']:.0f} % paused")
+    if out["pointer_answers"]:
+        print(f"pointer answers while playing: median {out['pointer_ms_median']:.0f} ms, "
+              f"p90 {out['pointer_ms_p90']:.0f} ms over {out['pointer_answers']} of "
+              f"{args.clicks} clicks (target < 150)")
+    else:
+        print("pointer answers: not measured (nothing in this world for Select to pick)")
+    print(f"frames sent by the server per second: {out['fps']:.1f} (a render tick: "
+          f"{out['render_tick_ms']:.1f} ms wall, {out['render_tick_cpu_ms']:.1f} ms CPU); "
+          f"the run kept {out['sim_speed']:.2f} simulated s per wall s; GET /api/scenarios "
           f"meanwhile: median {out['api_latency_ms_median']:.1f} ms, "
-          f"p95 {out['api_latency_ms_p95']:.1f} ms")
+          f"p95 {out['api_latency_ms_p95']:.1f} ms; load average "
+          f"{out['load_average']:.1f}")
     if "sessions" in out:
         print(f"server RSS: {out['rss_mb_no_session']:.0f} MB idle, "
               f"{out['rss_mb_with_sessions']:.0f} MB with {out['sessions']} sessions = "

@@ -117,7 +117,8 @@ def live_router(live: Live) -> APIRouter:
 
     @router.get("/live/stats")
     def stats() -> dict[str, Any]:
-        """Frames sent to the browsers so far and this process's memory (benchmarks)."""
+        """Frames sent to the browsers so far, the render loops' median tick (wall and CPU
+        ms over the last 200 ticks of each tab) and this process's memory (benchmarks)."""
         rss = 0.0
         try:
             with open("/proc/self/status") as f:
@@ -127,9 +128,11 @@ def live_router(live: Live) -> APIRouter:
         except OSError:
             pass
         views = live.server.views if live.server else {}
+        tick = live.server.tick_ms() if live.server else {"wall": 0.0, "cpu": 0.0}
         return {"views": len(views), "sessions": len(live.manager.list()) if live.manager
                 else 0, "frames_sent": live.server.frames_sent() if live.server else 0,
-                "rss_mb": rss}
+                "rss_mb": rss, "render_tick_ms": tick["wall"],
+                "render_tick_cpu_ms": tick["cpu"]}
 
     def _manager() -> SessionManager:
         if live.manager is None:

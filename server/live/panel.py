@@ -30,6 +30,12 @@ CSS = ("<style>.mantine-Notification-root:has(.tabler-icon-check){display:none!i
        "</style>")
 
 
+def heading_deg(heading: float) -> float:
+    """A heading in radians as the slider shows it: degrees in [-180, 180] (a file may
+    give any angle, e.g. 5.629 rad = 322.5 deg = -37.5 deg)."""
+    return round((math.degrees(heading) + 180.0) % 360.0 - 180.0, 1)
+
+
 def param_range(cls: type, name: str) -> tuple[float, float, float]:
     """(min, max, step) of a parameter, found from the dataclass's own validation: the
     extreme values its constructor accepts (e.g. MPCParams.horizon: 1 to 500)."""
@@ -123,7 +129,7 @@ class Panel:
                                           icon=viser.Icon.TRASH)
         with gui.add_folder("Start and goal"):
             self.heading_slider = gui.add_slider("Start heading (deg)", -180.0, 180.0, 1.0,
-                                                 round(math.degrees(sc.start.heading), 1))
+                                                 heading_deg(sc.start.heading))
             self.tol_in = gui.add_number("Goal tolerance (m)", sc.goal.tolerance, min=0.1,
                                          max=20.0, step=0.1)
         with gui.add_folder("World file"):
@@ -230,7 +236,7 @@ class Panel:
         if self.planner_dd.value != fr.planner:
             self.planner_dd.value = fr.planner
         sc = fr.scenario
-        self.heading_slider.value = round(math.degrees(sc.start.heading), 1)
+        self.heading_slider.value = heading_deg(sc.start.heading)
         self.tol_in.value = sc.goal.tolerance
         self.sonar_in.value = sc.sensing.sonar_range
         self.sensing_dd.value = sc.sensing.mode

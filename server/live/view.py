@@ -18,6 +18,7 @@ import queue
 import re
 import threading
 import time
+from collections import deque
 from collections.abc import Callable
 from typing import Any
 
@@ -104,6 +105,14 @@ class LiveServer:
     def frames_sent(self) -> int:
         return sum(v.frames_sent for v in self.views.values())
 
+    def tick_ms(self) -> dict[str, float]:
+        """Median wall and CPU (thread) time of the render loops' recent ticks, ms."""
+        wall = sorted(w for v in list(self.views.values()) for w, _ in list(v.ticks))
+        cpu = sorted(c for v in list(self.views.values()) for _, c in list(v.ticks))
+        if not wall:
+            return {"wall": 0.0, "cpu": 0.0}
+        return {"wall": wall[len(wall) // 2], "cpu": cpu[len(cpu) // 2]}
+
 
 class ClientView:
     """The map, the editor and the panel of one browser tab, on one session."""
@@ -113,6 +122,7 @@ class ClientView:
         self.scene = client.scene
         self.closed = False
         self.frames_sent = 0
+        self.ticks: deque[tuple[float, float]] = deque(maxlen=200)  # (wall, cpu) ms
         self.state = ViewState()
         self._jobs: queue.Queue[Callable[[], None] | None] = queue.Queue()
         self._frame = session.frame()
@@ -382,7 +392,7 @@ class ClientView:
         period = 1.0 / self.live.fps
         tick, plot_time, panel_time = 0, 0.0, 0.0
         while not self.closed:
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.thread_time()
             s = self.session
             if s.closed:
                 self.panel.status_md.content = "**This session has ended (idle). Reload the page.**"
@@ -400,6 +410,8 @@ class ClientView:
                         self.panel.update(fr, plot)
                 if any(sent):
                     self.frames_sent += 1
+                self.ticks.append(((time.perf_counter() - t0) * 1e3,
+                                   (time.thread_time() - c0) * 1e3))
             except Exception as exc:  # keep rendering; a broken frame must not kill the tab
                 if self.closed or s.closed:
                     return

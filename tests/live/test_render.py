@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from shapely.geometry import Polygon
@@ -72,3 +74,92 @@ def test_a_large_map_is_sent_no_larger_than_the_screen_needs():
     h = np.ones((1001, 1001))
     h[10, 10] = 0.0  # the barrier's low values are kept (min)
     assert render.pool(h, 2, "min").min() == 0.0
+
+
+class _Node:
+    def __init__(self, name, image, **kw):
+        self.name, self.image, self.kw, self.removed = name, image, kw, False
+
+    def on_drag(self, _button):
+        return lambda fn: fn
+
+    def remove(self):
+        self.removed = True
+
+
+class _Scene:
+    """Records the image nodes a layer adds and the images it sets on them."""
+
+    def __init__(self):
+        self.nodes = []
+
+    def add_image(self, name, image, **kw):
+        self.nodes.append(_Node(name, image, **kw))
+        return self.nodes[-1]
+
+
+def test_a_large_field_is_sent_as_tiles_and_only_the_changed_ones_again():
+    from planner.scenario import loads_scenario
+    from server.live.layers import ViewState
+    from server.live.layers.field import FieldLayer
+    from server.session import Session, SessionLimits
+
+    sc = loads_scenario(
+        '{"format": 1, "map": {"width": 300, "height": 300, "resolution": 0.5},'
+        ' "start": {"x": 40, "y": 40, "heading": 0.8},'
+        ' "goal": {"x": 260, "y": 260, "tolerance": 1.0},'
+        ' "sensing": {"mode": "local", "sonar_range": 30},'
+        ' "obstacles": [{"kind": "circle", "center": [150, 150], "radius": 20}],'
+        ' "planner": {"name": "mpc-fmcbf", "params": {}},'
+        ' "simulation": {"dt": 0.01, "max_time": 200.0, "seed": 0}}')
+    s = Session(sc, SessionLimits(max_grid_nodes=400_000))
+    try:
+        scene = _Scene()
+        layer = FieldLayer(scene, ViewState(), None, lambda kind, vr: None)
+        fr = s.frame(field=True)
+        assert layer.update(fr)
+        # 601 x 601 nodes -> 301 x 301 pixels (<= 512 a side) in 3 x 3 tiles
+        assert len(scene.nodes) == 9 and layer.tiles_sent == 9
+        px = 300.0 / 301
+        whole = np.zeros((301, 301, 3), np.uint8)
+        for rows, cols, node in layer.tiles:
+            h, w = node.image.shape[:2]
+            assert h <= render.TILE_PX and w <= render.TILE_PX
+            # placed where its pixels lie on the map
+            assert node.kw["position"][0] == pytest.approx((cols.start + cols.stop) / 2 * px)
+            assert node.kw["position"][1] == pytest.approx((rows.start + rows.stop) / 2 * px)
+            assert node.kw["render_width"] == pytest.approx(w * px)
+            whole[rows, cols] = node.image
+        seen = render.pool(layer._seen, 2, "any")
+        full = render.ground_image(render.pool(fr.occ, 2, "any"),
+                                   render.pool(fr.field.known, 2, "any"), seen,
+                                   render.pool(fr.field.barrier, 2, "min"),
+                                   render.field_range("h", render.pool(fr.field.barrier, 2,
+                                                                       "min")))
+        assert np.array_equal(whole, full)  # the tiles make up the whole image
+        for _ in range(10):  # the vehicle moves ~1 m: its sonar disk sweeps new water
+            s.step_once()
+        layer._time = 0.0  # past the layer's rate limit
+        assert layer.update(s.frame(field=True))
+        # only the tiles around the vehicle (at 40, 40: the corner tile) were re-sent
+        assert 9 < layer.tiles_sent < 9 + 9
+    finally:
+        s.close()
+
+
+def test_pooling_keeps_minimum_and_any_and_ignores_nan():
+    a = np.array([[1.0, np.nan, 3.0], [4.0, 0.5, np.nan], [np.nan, np.nan, 2.0]])
+    assert np.array_equal(render.pool(a, 2, "min"), np.array([[0.5, 3.0], [np.nan, 2.0]]),
+                          equal_nan=True)
+    m = np.zeros((5, 5), bool)
+    m[4, 4] = True
+    assert render.pool(m, 2, "any").tolist() == [[False] * 3, [False] * 3,
+                                                 [False, False, True]]
+
+
+def test_any_start_heading_fits_the_slider():
+    from server.live.panel import heading_deg
+
+    # archipelago-500m starts at 5.629 rad: the view could not open it (slider refused)
+    assert heading_deg(5.629) == pytest.approx(-37.5, abs=0.1)
+    assert heading_deg(math.pi / 2) == 90.0 and heading_deg(-3 * math.pi) == -180.0

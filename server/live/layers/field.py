@@ -2,9 +2,12 @@
 (or plain water) with the obstacle cells, the cells the sonar found and, in local
 sensing, unseen water dimmed.
 
-The image is no larger than the screen needs (`render.image_stride`: a 1,001 x 1,001 grid
-is sent as 501 x 501) and is sent only when what it shows changed, at most
-`1 / PERIOD_S` times a second.
+The image is at most `render.MAX_IMAGE_PX` a side (`render.image_stride`: a 1,001 x 1,001
+grid is sent as 501 x 501; blocks keep their minimum h and any obstacle cell) and is
+redrawn only when what it shows changed, at most `1 / PERIOD_S` times a second. A large
+image is split into tiles of `render.TILE_PX` (501 x 501: 4 x 4), and only the tiles whose
+pixels changed are sent: while a run plays on a large map, that is the few tiles the
+sonar's disk swept, until the fields change.
 """
 
 from __future__ import annotations
@@ -26,7 +29,10 @@ class FieldLayer:
     def __init__(self, scene, state: ViewState, on_drag: Callable, on_legend: Callable):
         self.scene, self.state = scene, state
         self._on_drag, self._on_legend = on_drag, on_legend
-        self.ground = None
+        self.tiles: list[tuple[slice, slice, object]] = []  # (rows, cols, image node)
+        self._sent: list[np.ndarray | None] = []  # the pixels each tile shows
+        self.tiles_sent = 0  # tile images sent so far (benchmarks, tests)
+        self._legend: tuple | None = None
         self._map_key: tuple | None = None
         self._key: tuple | None = None
         self._time = 0.0
@@ -58,13 +64,8 @@ class FieldLayer:
         stride = render.image_stride(m.shape)
         if self._map_key != (m.width, m.height, m.resolution):
             self._map_key = (m.width, m.height, m.resolution)
-            ny, nx = -(-m.shape[0] // stride), -(-m.shape[1] // stride)
-            self.ground = self.scene.add_image(
-                "/ground", np.zeros((ny, nx, 3), np.uint8), render_width=m.width,
-                render_height=m.height, position=(m.width / 2, m.height / 2, 0.0),
-                format="jpeg", jpeg_quality=90, cast_shadow=False, receive_shadow=False)
-            self.ground.on_drag("left")(self._on_drag)
-            self._key = None
+            self._build_tiles(m, stride)
+            self._key = self._legend = None
         key = self.key(fr)
         if key == self._key or (self._key is not None and
                                 time.perf_counter() - self._time < PERIOD_S):
@@ -84,9 +85,43 @@ class FieldLayer:
             vals = render.pool(fr.field.arrival_time, stride, "first")
         vr = render.field_range("h" if kind is FieldKind.BARRIER else "t_c", vals) \
             if vals is not None else None
-        self.ground.image = render.ground_image(occ, known, seen, vals, vr)
-        self._on_legend(kind, vr)
-        return True
+        rgb = render.ground_image(occ, known, seen, vals, vr)
+        sent = False
+        for k, (rows, cols, node) in enumerate(self.tiles):
+            tile = rgb[rows, cols]
+            if self._sent[k] is None or not np.array_equal(tile, self._sent[k]):
+                node.image = np.ascontiguousarray(tile)
+                self._sent[k] = tile.copy()
+                self.tiles_sent += 1
+                sent = True
+        if (kind, vr) != self._legend:
+            self._legend = (kind, vr)
+            self._on_legend(kind, vr)
+            sent = True
+        return sent
+
+    def _build_tiles(self, m, stride: int) -> None:
+        """The ground as tiles of the (ny, nx) image, each an image node placed where its
+        pixels lie on the map (one node for a small map)."""
+        for _, _, node in self.tiles:
+            node.remove()
+        ny, nx = -(-m.shape[0] // stride), -(-m.shape[1] // stride)
+        px_w, px_h = m.width / nx, m.height / ny  # metres per image pixel
+        ey, ex = render.tile_edges(ny), render.tile_edges(nx)
+        one = len(ey) == 2 and len(ex) == 2
+        self.tiles, self._sent = [], []
+        for y0, y1 in zip(ey[:-1], ey[1:], strict=True):
+            for x0, x1 in zip(ex[:-1], ex[1:], strict=True):
+                node = self.scene.add_image(
+                    "/ground" if one else f"/ground_{y0 // render.TILE_PX}_"
+                    f"{x0 // render.TILE_PX}", np.zeros((y1 - y0, x1 - x0, 3), np.uint8),
+                    render_width=(x1 - x0) * px_w, render_height=(y1 - y0) * px_h,
+                    position=((x0 + x1) / 2 * px_w, (y0 + y1) / 2 * px_h, 0.0),
+                    format="jpeg", jpeg_quality=90, cast_shadow=False,
+                    receive_shadow=False)
+                node.on_drag("left")(self._on_drag)
+                self.tiles.append((slice(y0, y1), slice(x0, x1), node))
+                self._sent.append(None)
 
     def _update_seen(self, fr: Frame) -> np.ndarray:
         """Water the sonar has swept: disks along the main run's trail, added up."""

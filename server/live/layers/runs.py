@@ -35,7 +35,7 @@ def drawn_pose(fr: Frame, r: RunFrame) -> tuple[float, float, float]:
 
 def pixel_m(fr: Frame) -> float:
     """About one screen pixel in metres at the default camera."""
-    return max(fr.scenario.map.width, fr.scenario.map.height) / render.MAX_IMAGE_PX
+    return max(fr.scenario.map.width, fr.scenario.map.height) / render.SCREEN_PX
 
 
 class RunsLayer:

@@ -73,7 +73,7 @@ class WorldLayer:
             m.status == "running" else 0.0
         t = m.t + ahead
         vmax = max(math.hypot(*v) for _, _, v in self._movers.values())
-        px = max(fr.scenario.map.width, fr.scenario.map.height) / render.MAX_IMAGE_PX
+        px = max(fr.scenario.map.width, fr.scenario.map.height) / render.SCREEN_PX
         if abs(t - self._mover_t) * vmax < px and self._mover_t >= 0:
             return False
         self._mover_t = t
