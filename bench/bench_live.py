@@ -140,6 +140,10 @@ def main() -> int:
                     help="bundled name or scenario file played (default moving-obstacles)")
     ap.add_argument("--speed", default="1x (real time)",
                     help="the Run tab's Speed choice while playing (default 1x)")
+    ap.add_argument("--page", choices=("landing", "full"), default="landing",
+                    help="landing: the live view as the landing page opens it for this "
+                    "browser (software WebGL: half resolution); full: viser's page at "
+                    "full resolution")
     args = ap.parse_args()
     from playwright.sync_api import sync_playwright
 
@@ -167,7 +171,7 @@ def main() -> int:
     vp = re.search(r"live view on port (\d+)", line).group(1)
     viser_url = f"http://127.0.0.1:{vp}/"
     api = httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=10.0)
-    out: dict[str, float] = {}
+    out: dict[str, object] = {}
     try:
         with sync_playwright() as p:
             browser = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
@@ -176,7 +180,17 @@ def main() -> int:
             page = ctx.new_page()
             cdp = ctx.new_cdp_session(page)
             cdp.send("Performance.enable")
-            page.goto(viser_url)
+            url = viser_url
+            if args.page == "landing":  # the address the landing page's frame opens
+                probe = browser.new_context(viewport=VIEWPORT)
+                probe.route(f"http://127.0.0.1:{vp}/**", lambda route: route.abort())
+                lp = probe.new_page()  # its frame is not loaded: no session of its own
+                lp.goto(f"http://127.0.0.1:{port}/")
+                lp.wait_for_function("() => document.getElementById('live').src")
+                url = lp.get_attribute("#live", "src")
+                probe.close()
+            out["url"] = url
+            page.goto(url)
             page.wait_for_selector("canvas", timeout=30_000)
             while api.get("/live/stats").json()["sessions"] < 1:
                 time.sleep(0.2)
@@ -201,7 +215,8 @@ def main() -> int:
 
             th = threading.Thread(target=poll_api)
             sim0 = api.get("/live/sessions").json()[0]["t"]
-            f0, t0 = api.get("/live/stats").json()["frames_sent"], time.perf_counter()
+            st = api.get("/live/stats").json()
+            f0, k0, t0 = st["frames_sent"], st["ticks"], time.perf_counter()
             th.start()
             out["page_fps_playing_run_tab"] = page_fps(page, args.seconds, cdp, out,
                                                        "playing")
@@ -211,7 +226,10 @@ def main() -> int:
             stop.set()
             th.join()
             out["fps"] = (f1 - f0) / (t1 - t0)
+            out["ticks_per_s"] = (st["ticks"] - k0) / (t1 - t0)
             out["render_tick_ms"] = st["render_tick_ms"]
+            out["render_tick_p95_ms"] = st["render_tick_p95_ms"]
+            out["render_tick_max_ms"] = st["render_tick_max_ms"]
             out["render_tick_cpu_ms"] = st["render_tick_cpu_ms"]
             out["sim_speed"] = (sim1 - sim0) / (t1 - t0)
             lat.sort()
@@ -251,6 +269,7 @@ def main() -> int:
         except subprocess.TimeoutExpired:
             proc.kill()
     out["load_average"] = os.getloadavg()[0]
+    print(f"live view opened at {out['url']}")
     print(f"page frames/s (requestAnimationFrame), {sc.name} playing at {args.speed} with "
           f"the field layer h: {out['page_fps_playing_run_tab']:.1f} with the Run tab open, "
           f"{out['page_fps_playing_world_tab']:.1f} with the World tab open, "
@@ -264,8 +283,10 @@ def main() -> int:
               f"{args.clicks} clicks (target < 150)")
     else:
         print("pointer answers: not measured (nothing in this world for Select to pick)")
-    print(f"frames sent by the server per second: {out['fps']:.1f} (a render tick: "
-          f"{out['render_tick_ms']:.1f} ms wall, {out['render_tick_cpu_ms']:.1f} ms CPU); "
+    print(f"frames sent by the server per second: {out['fps']:.1f} of "
+          f"{out['ticks_per_s']:.1f} render ticks/s (a tick: median "
+          f"{out['render_tick_ms']:.1f} ms wall, {out['render_tick_cpu_ms']:.1f} ms CPU; "
+          f"p95 {out['render_tick_p95_ms']:.1f} ms, max {out['render_tick_max_ms']:.0f} ms); "
           f"the run kept {out['sim_speed']:.2f} simulated s per wall s; GET /api/scenarios "
           f"meanwhile: median {out['api_latency_ms_median']:.1f} ms, "
           f"p95 {out['api_latency_ms_p95']:.1f} ms; load average "

@@ -117,8 +117,9 @@ def live_router(live: Live) -> APIRouter:
 
     @router.get("/live/stats")
     def stats() -> dict[str, Any]:
-        """Frames sent to the browsers so far, the render loops' median tick (wall and CPU
-        ms over the last 200 ticks of each tab) and this process's memory (benchmarks)."""
+        """Frames sent to the browsers so far (render ticks that sent something), render
+        ticks run, the ticks' wall time (median, p95, max) and CPU time (median) over the
+        last 200 of each tab, and this process's memory (benchmarks)."""
         rss = 0.0
         try:
             with open("/proc/self/status") as f:
@@ -128,11 +129,14 @@ def live_router(live: Live) -> APIRouter:
         except OSError:
             pass
         views = live.server.views if live.server else {}
-        tick = live.server.tick_ms() if live.server else {"wall": 0.0, "cpu": 0.0}
+        tick = live.server.tick_ms() if live.server else {}
         return {"views": len(views), "sessions": len(live.manager.list()) if live.manager
                 else 0, "frames_sent": live.server.frames_sent() if live.server else 0,
-                "rss_mb": rss, "render_tick_ms": tick["wall"],
-                "render_tick_cpu_ms": tick["cpu"]}
+                "ticks": live.server.ticks() if live.server else 0, "rss_mb": rss,
+                "render_tick_ms": tick.get("wall", 0.0),
+                "render_tick_p95_ms": tick.get("wall_p95", 0.0),
+                "render_tick_max_ms": tick.get("wall_max", 0.0),
+                "render_tick_cpu_ms": tick.get("cpu", 0.0)}
 
     def _manager() -> SessionManager:
         if live.manager is None:

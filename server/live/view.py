@@ -105,13 +105,18 @@ class LiveServer:
     def frames_sent(self) -> int:
         return sum(v.frames_sent for v in self.views.values())
 
+    def ticks(self) -> int:
+        return sum(v.tick_count for v in self.views.values())
+
     def tick_ms(self) -> dict[str, float]:
-        """Median wall and CPU (thread) time of the render loops' recent ticks, ms."""
+        """Wall time (median, p95, max) and CPU (thread) time (median) of the render
+        loops' last 200 ticks of each tab, ms."""
         wall = sorted(w for v in list(self.views.values()) for w, _ in list(v.ticks))
         cpu = sorted(c for v in list(self.views.values()) for _, c in list(v.ticks))
         if not wall:
-            return {"wall": 0.0, "cpu": 0.0}
-        return {"wall": wall[len(wall) // 2], "cpu": cpu[len(cpu) // 2]}
+            return {"wall": 0.0, "wall_p95": 0.0, "wall_max": 0.0, "cpu": 0.0}
+        return {"wall": wall[len(wall) // 2], "wall_p95": wall[int(0.95 * (len(wall) - 1))],
+                "wall_max": wall[-1], "cpu": cpu[len(cpu) // 2]}
 
 
 class ClientView:
@@ -123,6 +128,7 @@ class ClientView:
         self.closed = False
         self.frames_sent = 0
         self.ticks: deque[tuple[float, float]] = deque(maxlen=200)  # (wall, cpu) ms
+        self.tick_count = 0
         self.state = ViewState()
         self._jobs: queue.Queue[Callable[[], None] | None] = queue.Queue()
         self._frame = session.frame()
@@ -412,6 +418,7 @@ class ClientView:
                     self.frames_sent += 1
                 self.ticks.append(((time.perf_counter() - t0) * 1e3,
                                    (time.thread_time() - c0) * 1e3))
+                self.tick_count += 1
             except Exception as exc:  # keep rendering; a broken frame must not kill the tab
                 if self.closed or s.closed:
                     return
