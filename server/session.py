@@ -443,11 +443,16 @@ class Session:
                 self._table = (key, tuple(run.table_row() for run in self.runs))
             return [dict(r) for r in self._table[1]]
 
-    def frame(self, field: bool = False, candidates: bool = False) -> Frame:
+    def frame(self, field: bool = False, candidates: bool = False,
+              wait: float | None = None) -> Frame | None:
         """One consistent, frozen snapshot of everything the view shows. `field` adds the
         main run's fields now; `candidates` the candidate rollouts at the current state
-        (only while paused)."""
-        with self._lock:
+        (only while paused). With `wait`, None if a planner step still holds the session
+        after `wait` seconds (a large map's field update can take a second: the view
+        keeps drawing meanwhile)."""
+        if not self._lock.acquire(timeout=-1 if wait is None else wait):
+            return None
+        try:
             main = self.main
             p = getattr(main.sim.planner, "params", None)
             cands, cand_err = None, None
@@ -474,6 +479,8 @@ class Session:
                 field=main.sim.field_snapshot() if field else None,
                 candidates=cands, candidates_error=cand_err,
                 barrier_steps=tuple(self.barrier_steps))
+        finally:
+            self._lock.release()
 
     def job_request(self) -> dict[str, Any]:
         """The body of `POST /api/jobs` that runs this world with this session's planners."""

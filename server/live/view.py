@@ -13,6 +13,7 @@ second and the plot once a second.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import queue
 import re
@@ -43,6 +44,7 @@ from server.sessions import SessionLimitError, SessionManager
 
 PANEL_PERIOD_S = 0.25  # the panel's texts are refreshed at most this often
 PLOT_PERIOD_S = 1.0
+LOCK_WAIT_S = 0.01  # a render tick waits this long for a planner step to end, then draws on
 
 
 class LiveServer:
@@ -131,7 +133,7 @@ class ClientView:
         self.tick_count = 0
         self.state = ViewState()
         self._jobs: queue.Queue[Callable[[], None] | None] = queue.Queue()
-        self._frame = session.frame()
+        self._frame, self._frame_t = session.frame(), time.perf_counter()
         self.tool = TOOLS[Tool.SELECT](self)
         self._drag: dict[str, Any] = {}
         self._camera_updates = 0
@@ -173,10 +175,19 @@ class ClientView:
     def submit(self, fn: Callable[[], None]) -> None:
         self._jobs.put(fn)
 
-    def frame(self, field: bool = False, candidates: bool = False) -> Frame:
-        """A fresh snapshot of the session (the only read of its live state)."""
-        self._frame = self.session.frame(field=field, candidates=candidates)
-        return self._frame
+    def frame(self, field: bool = False, candidates: bool = False,
+              wait: float | None = None) -> Frame:
+        """A fresh snapshot of the session (the only read of its live state). With `wait`
+        (the render loop), if a planner step holds the session longer than that, the last
+        snapshot moved on in time instead (poses are extrapolated from it)."""
+        now = time.perf_counter()
+        fr = self.session.frame(field=field, candidates=candidates, wait=wait)
+        if fr is None:
+            prev = self._frame
+            fr = dataclasses.replace(prev, since_step=prev.since_step + now - self._frame_t,
+                                     field=None, candidates=None)
+        self._frame, self._frame_t = fr, now
+        return fr
 
     @property
     def scenario(self) -> Scenario:
@@ -406,7 +417,8 @@ class ClientView:
             try:
                 prev = self._frame
                 fr = self.frame(field=self.field_layer.wants_field(prev),
-                                candidates=self.cand_layer.wants_candidates(prev))
+                                candidates=self.cand_layer.wants_candidates(prev),
+                                wait=LOCK_WAIT_S)
                 with self.client.atomic():
                     sent = [layer.update(fr) for layer in self.layers]
                     if t0 - panel_time >= PANEL_PERIOD_S:

@@ -360,3 +360,29 @@ def test_the_coast_form_loads_import_coast_s_world(session, monkeypatch):
         session.import_coast("bad", 80.0)
     assert exc.value.errors == ["coast: bbox: expected four numbers"]
     assert session.scenario.name == "convergence"
+
+
+def test_a_render_frame_does_not_wait_out_a_long_planner_step(session):
+    """A large map's field update holds the session for up to a second; the view's
+    render loop asks with a short `wait` and draws on from its last frame meanwhile."""
+    import threading
+
+    held, release = threading.Event(), threading.Event()
+
+    def long_step() -> None:
+        with session._lock:  # what a planner step does while it runs
+            held.set()
+            release.wait(5.0)
+
+    th = threading.Thread(target=long_step)
+    th.start()
+    try:
+        assert held.wait(5.0)
+        t0 = time.perf_counter()
+        assert session.frame(wait=0.01) is None
+        assert time.perf_counter() - t0 < 0.5
+    finally:
+        release.set()
+        th.join()
+    fr = session.frame(wait=0.01)
+    assert fr is not None and fr.main.k == session.main.sim.k
