@@ -49,6 +49,9 @@ def field_range(kind: str, values: np.ndarray) -> tuple[float, float]:
     return 0.0, float(reach.max() if reach.size else hi)
 
 
+DIM = (np.arange(256, dtype=np.uint16) * 5 // 9 + 40).astype(np.uint8)  # unseen water
+
+
 def ground_image(occ: np.ndarray, known: np.ndarray | None = None,
                  seen: np.ndarray | None = None, field: np.ndarray | None = None,
                  vrange: tuple[float, float] | None = None) -> np.ndarray:
@@ -61,12 +64,12 @@ def ground_image(occ: np.ndarray, known: np.ndarray | None = None,
     else:
         rgb = np.empty(occ.shape + (3,), np.uint8)
         rgb[:] = WATER
+    # whole-array selects: faster than boolean-mask assignment on a 501 x 501 image
     if seen is not None:
-        dim = ~seen
-        rgb[dim] = (rgb[dim].astype(np.uint16) * 5 // 9 + 40).astype(np.uint8)
-    rgb[occ] = OBSTACLE
+        rgb = np.where(seen[..., None], rgb, DIM[rgb])
+    rgb = np.where(occ[..., None], np.array(OBSTACLE, np.uint8), rgb)
     if known is not None:
-        rgb[known & occ] = KNOWN
+        rgb = np.where((known & occ)[..., None], np.array(KNOWN, np.uint8), rgb)
     return rgb
 
 
@@ -213,15 +216,15 @@ def pool(a: np.ndarray, stride: int, how: str = "any") -> np.ndarray:
         return a
     if how == "first":
         return a[::stride, ::stride]
-    ny, nx = a.shape
-    py, px = -ny % stride, -nx % stride
-    pad = np.pad(a, ((0, py), (0, px)), mode="edge")
     # stride^2 strided slices combined elementwise: far faster than a reduction over
-    # small axes (10 ms instead of 87 ms for the four arrays of a 1,001 x 1,001 grid)
+    # small axes (~10 ms instead of 87 ms for the four arrays of a 1,001 x 1,001 grid);
+    # a slice shorter at the far edge leaves those blocks to the nodes they do have
     op = np.logical_or if how == "any" else np.fmin  # fmin: NaN only where all are NaN
-    out = pad[::stride, ::stride].copy()
+    out = a[::stride, ::stride].copy()
     for i in range(stride):
         for j in range(stride):
             if i or j:
-                op(out, pad[i::stride, j::stride], out=out)
+                part = a[i::stride, j::stride]
+                view = out[:part.shape[0], :part.shape[1]]
+                op(view, part, out=view)
     return out
