@@ -121,7 +121,6 @@ def test_a_large_field_is_sent_as_tiles_and_only_the_changed_ones_again():
         # 601 x 601 nodes -> 301 x 301 pixels (<= 512 a side) in 3 x 3 tiles
         assert len(scene.nodes) == 9 and layer.tiles_sent == 9
         px = 300.0 / 301
-        whole = np.zeros((301, 301, 3), np.uint8)
         for rows, cols, node in layer.tiles:
             h, w = node.image.shape[:2]
             assert h <= render.TILE_PX and w <= render.TILE_PX
@@ -129,20 +128,31 @@ def test_a_large_field_is_sent_as_tiles_and_only_the_changed_ones_again():
             assert node.kw["position"][0] == pytest.approx((cols.start + cols.stop) / 2 * px)
             assert node.kw["position"][1] == pytest.approx((rows.start + rows.stop) / 2 * px)
             assert node.kw["render_width"] == pytest.approx(w * px)
-            whole[rows, cols] = node.image
-        seen = render.pool(layer._seen, 2, "any")
-        full = render.ground_image(render.pool(fr.occ, 2, "any"),
-                                   render.pool(fr.field.known, 2, "any"), seen,
-                                   render.pool(fr.field.barrier, 2, "min"),
-                                   render.field_range("h", render.pool(fr.field.barrier, 2,
-                                                                       "min")))
-        assert np.array_equal(whole, full)  # the tiles make up the whole image
-        for _ in range(10):  # the vehicle moves ~1 m: its sonar disk sweeps new water
-            s.step_once()
-        layer._time = 0.0  # past the layer's rate limit
-        assert layer.update(s.frame(field=True))
-        # only the tiles around the vehicle (at 40, 40: the corner tile) were re-sent
-        assert 9 < layer.tiles_sent < 9 + 9
+
+        def tiles_make_the_whole_image(fr) -> None:
+            whole = np.zeros((301, 301, 3), np.uint8)
+            for rows, cols, node in layer.tiles:
+                whole[rows, cols] = node.image
+            h = render.pool(fr.field.barrier, 2, "min")
+            full = render.ground_image(render.pool(fr.occ, 2, "any"),
+                                       render.pool(fr.field.known, 2, "any"),
+                                       render.pool(layer._seen, 2, "any"), h,
+                                       render.field_range("h", h))
+            assert np.array_equal(whole, full)
+
+        tiles_make_the_whole_image(fr)
+        sent = [layer.tiles_sent]
+        for _ in range(6):  # the vehicle moves: its sonar disk sweeps new water
+            for _ in range(3):
+                s.step_once()
+            layer._time = 0.0  # past the layer's rate limit
+            fr = s.frame(field=True)
+            layer.update(fr)
+            tiles_make_the_whole_image(fr)  # whether all tiles or a few were redrawn
+            sent.append(layer.tiles_sent)
+        # only the tiles around the vehicle (at 40, 40: the corner tiles) were re-sent
+        assert all(0 <= b - a < 9 for a, b in zip(sent[:-1], sent[1:], strict=True))
+        assert sent[-1] > 9
     finally:
         s.close()
 

@@ -33,6 +33,9 @@ class FieldLayer:
         self._sent: list[np.ndarray | None] = []  # the pixels each tile shows
         self.tiles_sent = 0  # tile images sent so far (benchmarks, tests)
         self._legend: tuple | None = None
+        self._fkey: tuple | None = None  # what the whole image was last computed from
+        self._vr: tuple | None = None
+        self._seen_box: tuple | None = None
         self._map_key: tuple | None = None
         self._key: tuple | None = None
         self._time = 0.0
@@ -65,7 +68,7 @@ class FieldLayer:
         if self._map_key != (m.width, m.height, m.resolution):
             self._map_key = (m.width, m.height, m.resolution)
             self._build_tiles(m, stride)
-            self._key = self._legend = None
+            self._key = self._legend = self._fkey = None
         key = self.key(fr)
         if key == self._key or (self._key is not None and
                                 time.perf_counter() - self._time < PERIOD_S):
@@ -75,20 +78,26 @@ class FieldLayer:
             return False  # the fields come with a later frame
         self._key, self._time = key, time.perf_counter()
         local = fr.scenario.sensing.mode == "local"
-        seen = render.pool(self._update_seen(fr), stride, "any") if local else None
-        occ = render.pool(fr.occ, stride, "any")
-        known = render.pool(fr.field.known, stride, "any") if local and fr.field else None
-        vals = None
-        if kind is FieldKind.BARRIER:
-            vals = render.pool(fr.field.barrier, stride, "min")
-        elif kind is FieldKind.ARRIVAL:
-            vals = render.pool(fr.field.arrival_time, stride, "first")
-        vr = render.field_range("h" if kind is FieldKind.BARRIER else "t_c", vals) \
-            if vals is not None else None
-        rgb = render.ground_image(occ, known, seen, vals, vr)
+        seen = self._update_seen(fr) if local else None
+        fkey = self._fields_key(fr)
+        partial = fkey == self._fkey and local  # only the swept water changed
+        if partial:  # redraw only the tiles the new sonar disks meet
+            box, vr, rgb = self._seen_box, self._vr, None
+            todo = [k for k, (rows, cols, _) in enumerate(self.tiles)
+                    if box is not None and _meets(box, rows, cols, stride)]
+        else:
+            rgb, vr = self._image(fr, seen, stride, slice(None), slice(None), None)
+            self._fkey, self._vr = fkey, vr
+            todo = list(range(len(self.tiles)))
         sent = False
-        for k, (rows, cols, node) in enumerate(self.tiles):
-            tile = rgb[rows, cols]
+        for k in todo:
+            rows, cols, node = self.tiles[k]
+            if rgb is None:
+                tile = self._image(fr, seen, stride, slice(rows.start * stride,
+                                                           rows.stop * stride),
+                                   slice(cols.start * stride, cols.stop * stride), vr)[0]
+            else:
+                tile = rgb[rows, cols]
             if self._sent[k] is None or not np.array_equal(tile, self._sent[k]):
                 node.image = np.ascontiguousarray(tile)
                 self._sent[k] = tile.copy()
@@ -99,6 +108,33 @@ class FieldLayer:
             self._on_legend(kind, vr)
             sent = True
         return sent
+
+    def _fields_key(self, fr: Frame) -> tuple:
+        """What the image shows apart from the swept water (which `_update_seen` tracks):
+        the fields (the planner and its parameters make them) and the obstacle cells
+        (moving obstacles move them every step)."""
+        moving = any(getattr(o, "moving", False) for o in fr.scenario.obstacles)
+        return (self.state.field, fr.world_version, fr.run_version, fr.known_version,
+                fr.steps if moving else 0, fr.planner, repr(sorted(fr.params.items())))
+
+    def _image(self, fr: Frame, seen: np.ndarray | None, stride: int, rows: slice,
+               cols: slice, vr: tuple | None) -> tuple[np.ndarray, tuple | None]:
+        """The ground image of the nodes [rows, cols] (block-aligned), and the field's
+        colour range (`vr`, or found from these nodes when None)."""
+        kind = self.state.field
+        local = fr.scenario.sensing.mode == "local"
+        occ = render.pool(fr.occ[rows, cols], stride, "any")
+        known = render.pool(fr.field.known[rows, cols], stride, "any") \
+            if local and fr.field else None
+        vals = None
+        if kind is FieldKind.BARRIER:
+            vals = render.pool(fr.field.barrier[rows, cols], stride, "min")
+        elif kind is FieldKind.ARRIVAL:
+            vals = render.pool(fr.field.arrival_time[rows, cols], stride, "first")
+        if vals is not None and vr is None:
+            vr = render.field_range("h" if kind is FieldKind.BARRIER else "t_c", vals)
+        sw = render.pool(seen[rows, cols], stride, "any") if seen is not None else None
+        return render.ground_image(occ, known, sw, vals, vr), vr
 
     def _build_tiles(self, m, stride: int) -> None:
         """The ground as tiles of the (ny, nx) image, each an image node placed where its
@@ -134,11 +170,26 @@ class FieldLayer:
         xy = fr.main.trail
         rng, res = sc.sensing.sonar_range, sc.map.resolution
         last = None
-        for px, py in xy[max(0, self._seen_upto - 1):]:
+        swept = list(xy[max(0, self._seen_upto - 1):])
+        for px, py in swept:
             if last is None or math.dist(last, (px, py)) > 0.1 * rng:
                 render.disk_mask(shape, res, px, py, rng, self._seen)
                 last = (px, py)
         if len(xy):
             render.disk_mask(shape, res, xy[-1][0], xy[-1][1], rng, self._seen)
+            swept.append(xy[-1])
+        # the nodes these disks may have changed: (row0, row1, col0, col1)
+        self._seen_box = None if not swept else (
+            int((min(p[1] for p in swept) - rng) / res) - 1,
+            int((max(p[1] for p in swept) + rng) / res) + 2,
+            int((min(p[0] for p in swept) - rng) / res) - 1,
+            int((max(p[0] for p in swept) + rng) / res) + 2)
         self._seen_upto = len(xy)
         return self._seen
+
+
+def _meets(box: tuple[int, int, int, int], rows: slice, cols: slice, stride: int) -> bool:
+    """Whether the node box (row0, row1, col0, col1) meets the tile's pixels [rows, cols]."""
+    r0, r1, c0, c1 = box
+    return (r0 < rows.stop * stride and r1 > rows.start * stride
+            and c0 < cols.stop * stride and c1 > cols.start * stride)
