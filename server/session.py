@@ -445,11 +445,8 @@ class Session:
 
     def frame(self, field: bool = False, candidates: bool = False,
               wait: float | None = None) -> Frame | None:
-        """One consistent, frozen snapshot of everything the view shows. `field` adds the
-        main run's fields now; `candidates` the candidate rollouts at the current state
-        (only while paused). With `wait`, None if a planner step still holds the session
-        after `wait` seconds (a large map's field update can take a second: the view
-        keeps drawing meanwhile)."""
+        """A frozen snapshot of all the view shows (`field`: the main run's fields too;
+        `candidates`: its rollouts, paused); `wait`: None if a step holds it that long."""
         if not self._lock.acquire(timeout=-1 if wait is None else wait):
             return None
         try:
@@ -461,19 +458,17 @@ class Session:
                     cands = self._candidates()
                 except ParamError as exc:
                     cand_err = str(exc)
-            hist = tuple(np.asarray(lst, float) for lst in main.hist)
             return Frame(
                 scenario=self.scenario, world_version=self.world_version,
                 run_version=self.run_version, steps=self.steps_taken,
-                playing=self.player.playing, smooth=self.player.smooth,
-                speed=self.player.speed,
+                playing=self.player.playing, smooth=self.player.smooth, speed=self.player.speed,
                 since_step=time.perf_counter() - self.last_step_wall,
                 planner_dt=float(main.sim.planner_dt),
                 horizon_s=float(getattr(p, "horizon", 20) * getattr(p, "dt", 0.1)),
                 message=self.message, can_undo=bool(self._history), planner=self.planner,
                 params=dict(vars(p)) if p is not None and hasattr(p, "__dict__") else {},
-                runs=tuple(r.frame() for r in self.runs),
-                readouts=self._readouts(), history=hist,
+                runs=tuple(r.frame() for r in self.runs), readouts=self._readouts(),
+                history=tuple(np.asarray(v, float) for v in main.hist),
                 table=tuple(self.metrics_table()),
                 occ=main.sim.world.raster.occ, known_version=main.sim.sonar.known.version,
                 field=main.sim.field_snapshot() if field else None,
@@ -497,9 +492,8 @@ class Session:
         return candidates(self.main.sim)
 
     def peek_candidates(self, index: int = 0) -> dict[str, Any]:
-        """Every candidate rollout the main planner would weigh at the current state, with
-        whether it meets the barrier (CBF) and no-reversing constraints. The run is not
-        advanced. Raises ParamError for planners that sample no candidates."""
+        """Every candidate rollout the main planner would weigh here, with whether it meets
+        the barrier (CBF) and no-reversing constraints (not advanced; ParamError if none)."""
         if index != 0:
             raise ParamError("candidates: only the main run's are shown")
         with self._lock:

@@ -8,7 +8,9 @@ render thread per tab takes a `Session.frame()` `fps` times a second (12.5 by de
 a software-rendered browser redraws the whole map for every batch, so fewer batches
 leave it time to answer the pointer) and lets every layer (field, world, runs, sonar,
 candidates) send what changed, in one batch; the panel's texts are refreshed 4 times a
-second and the plot once a second.
+second and the plot once a second. A tick waits at most `LOCK_WAIT_S` for a planner step
+to release the session (a large map's field update can hold it for a second) and
+otherwise draws on from its last snapshot, poses extrapolated.
 """
 
 from __future__ import annotations
