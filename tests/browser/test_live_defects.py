@@ -320,3 +320,27 @@ def test_a_run_edited_midway_is_marked_in_the_table(live):
     live.poll(lambda: live.state()["runs"][0]["edited"], what="the run marked edited")
     live.tab("Compare")
     live.poll(lambda: "edited mid-run" in live.page.inner_text("body"), what="the mark")
+
+
+def test_a_browser_without_a_gpu_gets_the_map_at_half_resolution(live, server):
+    """Issue 9, live item 2: a software-rendered page redraws the whole canvas for every
+    update; at half resolution it keeps up ~2x better (bench/bench_live.py)."""
+    page = live.page
+    page.goto(server["base"] + "/")
+    page.wait_for_function("() => document.getElementById('live').src")
+    assert page.get_attribute("#live", "src").endswith("/?fixedDpr=0.5")
+    assert "draws WebGL in software" in page.inner_text("body")
+    frame = page.frame_locator("iframe#live")
+    frame.locator("canvas").first.wait_for(timeout=30_000)
+    body = frame.locator("body")
+
+    def map_canvas():  # the map's WebGL canvas: drawing-buffer and on-screen widths
+        return body.evaluate("""b => Array.from(b.querySelectorAll('canvas'))
+            .filter(c => c.dataset.engine)  /* three.js marks its canvas */
+            .map(c => [c.width, c.getBoundingClientRect().width])[0]""")
+    w, css = live.poll(lambda: (c := map_canvas()) and c[0] > 0 and c, what="the map")
+    assert css > 300 and abs(w - css / 2) <= 2, (w, css)  # half the pixels a side
+    page.get_by_role("link", name="Full resolution").click()
+    page.wait_for_function("() => document.getElementById('live').src")
+    assert "fixedDpr" not in page.get_attribute("#live", "src")
+    assert "draws WebGL in software" not in page.inner_text("body")
