@@ -8,16 +8,20 @@ render thread per tab takes a `Session.frame()` `fps` times a second (12.5 by de
 a software-rendered browser redraws the whole map for every batch, so fewer batches
 leave it time to answer the pointer) and lets every layer (field, world, runs, sonar,
 candidates) send what changed, in one batch; the panel's texts are refreshed 4 times a
-second and the plot once a second.
+second and the plot once a second. A tick waits at most `LOCK_WAIT_S` for a planner step
+to release the session (a large map's field update can hold it for a second) and
+otherwise draws on from its last snapshot, poses extrapolated.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import queue
 import re
 import threading
 import time
+from collections import deque
 from collections.abc import Callable
 from typing import Any
 
@@ -43,6 +47,7 @@ from server.sessions import SessionLimitError, SessionManager
 
 PANEL_PERIOD_S = 0.25  # the panel's texts are refreshed at most this often
 PLOT_PERIOD_S = 1.0
+LOCK_WAIT_S = 0.01  # a render tick waits this long for a planner step to end, then draws on
 
 
 class LiveServer:
@@ -105,6 +110,19 @@ class LiveServer:
     def frames_sent(self) -> int:
         return sum(v.frames_sent for v in self.views.values())
 
+    def ticks(self) -> int:
+        return sum(v.tick_count for v in self.views.values())
+
+    def tick_ms(self) -> dict[str, float]:
+        """Wall time (median, p95, max) and CPU (thread) time (median) of the render
+        loops' last 200 ticks of each tab, ms."""
+        wall = sorted(w for v in list(self.views.values()) for w, _ in list(v.ticks))
+        cpu = sorted(c for v in list(self.views.values()) for _, c in list(v.ticks))
+        if not wall:
+            return {"wall": 0.0, "wall_p95": 0.0, "wall_max": 0.0, "cpu": 0.0}
+        return {"wall": wall[len(wall) // 2], "wall_p95": wall[int(0.95 * (len(wall) - 1))],
+                "wall_max": wall[-1], "cpu": cpu[len(cpu) // 2]}
+
 
 class ClientView:
     """The map, the editor and the panel of one browser tab, on one session."""
@@ -114,9 +132,11 @@ class ClientView:
         self.scene = client.scene
         self.closed = False
         self.frames_sent = 0
+        self.ticks: deque[tuple[float, float]] = deque(maxlen=200)  # (wall, cpu) ms
+        self.tick_count = 0
         self.state = ViewState()
         self._jobs: queue.Queue[Callable[[], None] | None] = queue.Queue()
-        self._frame = session.frame()
+        self._frame, self._frame_t = session.frame(), time.perf_counter()
         self.tool = TOOLS[Tool.SELECT](self)
         self._drag: dict[str, Any] = {}
         self._camera_updates = 0
@@ -159,10 +179,19 @@ class ClientView:
     def submit(self, fn: Callable[[], None]) -> None:
         self._jobs.put(fn)
 
-    def frame(self, field: bool = False, candidates: bool = False) -> Frame:
-        """A fresh snapshot of the session (the only read of its live state)."""
-        self._frame = self.session.frame(field=field, candidates=candidates)
-        return self._frame
+    def frame(self, field: bool = False, candidates: bool = False,
+              wait: float | None = None) -> Frame:
+        """A fresh snapshot of the session (the only read of its live state). With `wait`
+        (the render loop), if a planner step holds the session longer than that, the last
+        snapshot moved on in time instead (poses are extrapolated from it)."""
+        now = time.perf_counter()
+        fr = self.session.frame(field=field, candidates=candidates, wait=wait)
+        if fr is None:
+            prev = self._frame
+            fr = dataclasses.replace(prev, since_step=prev.since_step + now - self._frame_t,
+                                     field=None, candidates=None)
+        self._frame, self._frame_t = fr, now
+        return fr
 
     @property
     def scenario(self) -> Scenario:
@@ -384,7 +413,7 @@ class ClientView:
         period = 1.0 / self.live.fps
         tick, plot_time, panel_time = 0, 0.0, 0.0
         while not self.closed:
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.thread_time()
             s = self.session
             if s.closed:
                 self.panel.status_md.content = "**This session has ended (idle). Reload the page.**"
@@ -392,7 +421,8 @@ class ClientView:
             try:
                 prev = self._frame
                 fr = self.frame(field=self.field_layer.wants_field(prev),
-                                candidates=self.cand_layer.wants_candidates(prev))
+                                candidates=self.cand_layer.wants_candidates(prev),
+                                wait=LOCK_WAIT_S)
                 with self.client.atomic():
                     sent = [layer.update(fr) for layer in self.layers]
                     if t0 - panel_time >= PANEL_PERIOD_S:
@@ -402,6 +432,9 @@ class ClientView:
                         self.panel.update(fr, plot)
                 if any(sent):
                     self.frames_sent += 1
+                self.ticks.append(((time.perf_counter() - t0) * 1e3,
+                                   (time.thread_time() - c0) * 1e3))
+                self.tick_count += 1
             except Exception as exc:  # keep rendering; a broken frame must not kill the tab
                 if self.closed or s.closed:
                     return
