@@ -208,7 +208,7 @@ class Session:
                     run.sim.set_scenario(scenario)  # from the next step, fields recomputed
                     run.edited = True
 
-    def _edit(self, fn: Callable[..., Scenario | None], *args: Any, **kw: Any) -> bool:
+    def edit(self, fn: Callable[..., Scenario | None], *args: Any, **kw: Any) -> bool:
         """Apply the pure edit `fn(world, ...)`; False when it changed nothing."""
         with self._lock:
             sc = fn(self.scenario, *args, **kw)  # ScenarioError names the field
@@ -216,7 +216,6 @@ class Session:
                 return False
             self._apply_world(sc)
             return True
-    edit = _edit  # public: apply a pure edit of server.world_edit, undoable (set_current ...)
 
     def undo(self) -> bool:
         """Undo the last edit of the world; False when there is nothing to undo."""
@@ -284,31 +283,31 @@ class Session:
             n = len(self.scenario.obstacles)
             if n + 1 > self.limits.max_obstacles:
                 raise ScenarioError([f"obstacles: more than {self.limits.max_obstacles}"])
-            self._edit(we.add_obstacle, obstacle)
+            self.edit(we.add_obstacle, obstacle)
             return n
 
     def remove_obstacle(self, index: int) -> None:
-        self._edit(we.remove_obstacle, index)
+        self.edit(we.remove_obstacle, index)
 
     def move_obstacle(self, index: int, dx: float, dy: float) -> None:
-        self._edit(we.move_obstacle, index, dx, dy)
+        self.edit(we.move_obstacle, index, dx, dy)
 
     def set_velocity(self, index: int, vx: float, vy: float) -> None:
-        self._edit(we.set_velocity, index, vx, vy)
+        self.edit(we.set_velocity, index, vx, vy)
 
     def set_start(self, x: float, y: float, heading: float | None = None) -> None:
-        self._edit(we.set_start, x, y, heading)
+        self.edit(we.set_start, x, y, heading)
 
     def set_goal(self, x: float, y: float, tolerance: float | None = None) -> None:
-        self._edit(we.set_goal, x, y, tolerance)
+        self.edit(we.set_goal, x, y, tolerance)
 
     def set_sensing(self, mode: str | None = None, sonar_range: float | None = None) -> None:
-        self._edit(we.set_sensing, mode, sonar_range)
+        self.edit(we.set_sensing, mode, sonar_range)
 
     def paint(self, points: list[tuple[float, float]], radius: float,
               erase: bool = False) -> bool:
         """Brush (or erase) raster cells near a stroke; one stroke is one undoable edit."""
-        return self._edit(we.paint, points, radius, erase)
+        return self.edit(we.paint, points, radius, erase)
 
     def describe_obstacle(self, index: int) -> str:
         with self._lock:
