@@ -1,52 +1,114 @@
 """Re-marching the bare arrival time after nodes become blocked (numba, `cache=True`).
 
 New obstacle nodes can only raise the travel time T, and only at nodes whose upwind
-chain passes through them: a node q depends on its neighbour p along an axis when p is
-the smaller of q's two neighbours on that axis and T(p) < T(q). `remarch` marks every
-node reached from the new nodes through that relation (the shadow they cast, away from
-the goal), forgets their T and marches them again from the unchanged nodes around them,
-with the second-order upwind update (first order where the second node is missing or
-not upwind), as scikit-fmm's travel_time does. Nodes it cannot reach stay +inf.
+inputs rose. `remarch` finds those nodes lazily, in the order of their old T: a node is
+checked when it is the downwind neighbour of a node that was re-opened, and re-opened
+(its T forgotten and marched again) only if one of its upwind inputs (a 4-neighbour
+with a smaller old T, or the second node of a second-order stencil) is blocked now, still
+open, or was re-marched to a value more than `STOP_TOL` away from its old one. A re-marched
+node that came back to its old value stops the wave there, so the work follows the nodes
+whose T really changes, not the whole shadow the new nodes cast away from the goal.
+The re-opened nodes are marched from the unchanged nodes around them with the
+second-order upwind update (first order where the second node is missing or not upwind),
+as scikit-fmm's travel_time does. Nodes the march cannot reach again stay +inf.
+
+Why checks in old-T order are enough: a node's value depends only on neighbours with a
+smaller value, and every value only rises, so by the time the check of a node with old
+value v is due (heap key v, checks before marches at equal keys) every input it had is
+either untouched, open (it rose above v: the node is re-opened) or final. A re-opened
+node's open neighbours are re-solved, so no tentative value keeps a forgotten input.
 
 T is the flat (ny * nx) bare travel time (metres, +inf where not reached); `blocked` the
-flat mask after the scan; `new` the flat indices of the newly blocked nodes.
+flat mask after the scan; `new` the flat indices of the newly blocked nodes. The work
+arrays (`Work`) are kept between calls and only the touched nodes reset.
 """
 
 from __future__ import annotations
 
-import heapq
 import math
 
 import numpy as np
 from numba import njit
 
+STOP_TOL = 1e-6  # m: a re-marched node this close to its old T is unchanged (the wave stops)
+
+# a node's state in one re-march: _QUEUED is valid with its check due, _CHECKED valid and
+# checked (never queued again, so `touched` holds every node at most once)
+_VALID, _OPEN, _FINAL, _BLOCKED, _QUEUED, _CHECKED = 0, 1, 2, 3, 4, 5
+
+_KIND = np.int64(1) << np.int64(40)  # a march event's payload: node + _KIND (after checks)
+
 
 @njit(cache=True)
-def _axis(T, acc, k, step, lo_ok, hi_ok, lo2_ok, hi2_ok, h, order2):
-    """(a, t) of one axis's upwind term a (T - t)^2, or (0, 0) when it has none."""
+def _push(hk, hp, n, key, payload):
+    """Push (key, payload) on the binary heap hk/hp of n entries; returns n + 1, or -1
+    when the heap is full. Entries order by key, then payload."""
+    if n < 0 or n == hk.size:
+        return -1
+    i = n
+    while i > 0:
+        j = (i - 1) >> 1
+        if hk[j] < key or (hk[j] == key and hp[j] <= payload):
+            break
+        hk[i] = hk[j]
+        hp[i] = hp[j]
+        i = j
+    hk[i] = key
+    hp[i] = payload
+    return n + 1
+
+
+@njit(cache=True)
+def _pop(hk, hp, n):
+    """Remove the smallest entry of the heap (n > 0); returns (key, payload, n - 1)."""
+    key, payload = hk[0], hp[0]
+    n -= 1
+    lk, lp = hk[n], hp[n]
+    i = 0
+    while True:
+        c = 2 * i + 1
+        if c >= n:
+            break
+        if c + 1 < n and (hk[c + 1] < hk[c] or (hk[c + 1] == hk[c] and hp[c + 1] < hp[c])):
+            c += 1
+        if lk < hk[c] or (lk == hk[c] and lp <= hp[c]):
+            break
+        hk[i] = hk[c]
+        hp[i] = hp[c]
+        i = c
+    if n > 0:
+        hk[i] = lk
+        hp[i] = lp
+    return key, payload, n
+
+
+@njit(cache=True)
+def _axis(T, k, step, lo_ok, hi_ok, lo2_ok, hi2_ok, h, order2):
+    """(a, t) of one axis's upwind term a (T - t)^2, or (0, 0) when it has none.
+    A node takes part when its T is finite (open and blocked nodes are +inf)."""
     t1 = math.inf
     s = 0
-    if lo_ok and acc[k - step] and T[k - step] < t1:
+    if lo_ok and T[k - step] < t1:
         t1 = T[k - step]
         s = -1
-    if hi_ok and acc[k + step] and T[k + step] < t1:
+    if hi_ok and T[k + step] < t1:
         t1 = T[k + step]
         s = 1
     if s == 0:
         return 0.0, 0.0
     if order2 and ((s < 0 and lo2_ok) or (s > 0 and hi2_ok)):
         k2 = k + 2 * s * step
-        if acc[k2] and T[k2] <= t1:
+        if T[k2] <= t1:
             return 9.0 / (4.0 * h * h), (4.0 * t1 - T[k2]) / 3.0
     return 1.0 / (h * h), t1
 
 
 @njit(cache=True)
-def _solve(T, acc, k, ny, nx, h, order2):
+def _solve(T, k, ny, nx, h, order2):
     iy = k // nx
     ix = k - iy * nx
-    ay, ty = _axis(T, acc, k, nx, iy > 0, iy < ny - 1, iy > 1, iy < ny - 2, h, order2)
-    ax, tx = _axis(T, acc, k, 1, ix > 0, ix < nx - 1, ix > 1, ix < nx - 2, h, order2)
+    ay, ty = _axis(T, k, nx, iy > 0, iy < ny - 1, iy > 1, iy < ny - 2, h, order2)
+    ax, tx = _axis(T, k, 1, ix > 0, ix < nx - 1, ix > 1, ix < nx - 2, h, order2)
     best = math.inf
     if ay > 0:
         best = ty + 1.0 / math.sqrt(ay)
@@ -65,84 +127,171 @@ def _solve(T, acc, k, ny, nx, h, order2):
 
 
 @njit(cache=True)
-def remarch(T, blocked, new, ny, nx, h, order2):
-    """Update T in place after `new` nodes became blocked; returns how many nodes were
-    marched again and the bounding box (row0, row1, col0, col1) of the forgotten ones."""
-    n = ny * nx
-    inv = np.zeros(n, np.bool_)
-    stack = np.empty(n, np.int64)
-    top = 0
+def _neighbour(k, d, ny, nx):
+    """The node `d` steps away (d in 0..7: -y, +y, -x, +x, then the same two steps), or -1."""
+    iy = k // nx
+    ix = k - iy * nx
+    n = 1 if d < 4 else 2
+    a = d % 4
+    if a == 0:
+        return k - n * nx if iy >= n else -1
+    if a == 1:
+        return k + n * nx if iy < ny - n else -1
+    if a == 2:
+        return k - n if ix >= n else -1
+    return k + n if ix < nx - n else -1
+
+
+@njit(cache=True)
+def _old(T, told, st, k):
+    return T[k] if st[k] == _VALID or st[k] >= _QUEUED else told[k]
+
+
+@njit(cache=True)
+def _rose(T, told, st, m, tol):
+    """Whether input m no longer holds its old value (blocked, open, or re-marched away)."""
+    s = st[m]
+    if s == _OPEN or s == _BLOCKED:
+        return True
+    return s == _FINAL and abs(T[m] - told[m]) > tol
+
+
+@njit(cache=True)
+def _depends(T, told, st, s, ny, nx, tol):
+    """Whether one of s's upwind inputs rose (conservative: both 4-neighbours of an axis
+    when smaller, and the far node of each second-order stencil)."""
+    v = T[s]
+    for d in range(4):
+        m = _neighbour(s, d, ny, nx)
+        if m < 0:
+            continue
+        om = _old(T, told, st, m)
+        if not om < v:
+            continue
+        if _rose(T, told, st, m, tol):
+            return True
+        m2 = _neighbour(s, d + 4, ny, nx)
+        if m2 >= 0 and _old(T, told, st, m2) <= om and _rose(T, told, st, m2, tol):
+            return True
+    return False
+
+
+@njit(cache=True)
+def _open(T, told, st, tent, touched, nt, hk, hp, hn, k, state, ny, nx, h, order2):
+    """Forget k's value (state _OPEN or _BLOCKED): queue the checks of its downwind
+    neighbours, re-solve its open neighbours, queue its own march. Returns (nt, hn)."""
+    v = T[k]
+    if st[k] == _VALID:  # a queued node is in `touched` already
+        touched[nt] = k
+        nt += 1
+    told[k] = v
+    st[k] = state
+    T[k] = math.inf
+    for d in range(8):
+        q = _neighbour(k, d, ny, nx)
+        if q < 0:
+            continue
+        if st[q] == _VALID and T[q] > v and T[q] < math.inf:
+            st[q] = _QUEUED
+            touched[nt] = q
+            nt += 1
+            hn = _push(hk, hp, hn, T[q], q)
+        elif st[q] == _OPEN:
+            t = _solve(T, q, ny, nx, h, order2)
+            if t != tent[q]:
+                tent[q] = t
+                if t < math.inf:
+                    hn = _push(hk, hp, hn, t, q + _KIND)
+    if state == _OPEN:
+        t = _solve(T, k, ny, nx, h, order2)
+        tent[k] = t
+        if t < math.inf:
+            hn = _push(hk, hp, hn, t, k + _KIND)
+    return nt, hn
+
+
+@njit(cache=True)
+def remarch_work(T, blocked, new, ny, nx, h, order2, st, told, tent, touched, hk, hp,
+                 tol):
+    """Update T in place after `new` nodes became blocked, with the work arrays `st`
+    (uint8, all 0 on entry and on return), `told`, `tent` (float) and `touched` (int64),
+    each of ny * nx, and the heap's `hk` (float) and `hp` (int64). Returns (nodes marched
+    again, row0, row1, col0, col1): the bounding box of the nodes whose T changed (by
+    more than `tol`, or became blocked or +inf); marched is -1 when the heap ran full
+    (T is then part-updated: march it afresh)."""
+    hn = 0
+    nt = 0
     for k in new:
-        if not inv[k]:
-            inv[k] = True
-            stack[top] = k
-            top += 1
-    while top > 0:
-        top -= 1
-        p = stack[top]
-        tp = T[p]
-        iy = p // nx
-        ix = p - iy * nx
-        for d in range(4):
-            if d == 0:
-                ok, step, ok2 = iy > 0, -nx, iy > 1
-            elif d == 1:
-                ok, step, ok2 = iy < ny - 1, nx, iy < ny - 2
-            elif d == 2:
-                ok, step, ok2 = ix > 0, -1, ix > 1
+        if st[k] == _VALID or st[k] == _QUEUED:  # queued by a new node next to it
+            if T[k] < math.inf:
+                nt, hn = _open(T, told, st, tent, touched, nt, hk, hp, hn, k, _BLOCKED,
+                               ny, nx, h, order2)
             else:
-                ok, step, ok2 = ix < nx - 1, 1, ix < nx - 2
-            if not ok:
-                continue
-            q = p + step
-            if inv[q] or blocked[q] or not T[q] > tp or not math.isfinite(T[q]):
-                continue
-            other = T[q + step] if ok2 else math.inf  # q's neighbour on the far side
-            if tp <= other:
-                inv[q] = True
-                stack[top] = q
-                top += 1
-    acc = np.empty(n, np.bool_)
+                told[k] = math.inf
+                st[k] = _BLOCKED
+                touched[nt] = k
+                nt += 1
+    marched = 0
+    while hn > 0:
+        key, p, hn = _pop(hk, hp, hn)
+        if p < _KIND:  # a check at p's old value
+            if st[p] == _QUEUED:
+                if _depends(T, told, st, p, ny, nx, tol):
+                    nt, hn = _open(T, told, st, tent, touched, nt, hk, hp, hn, p, _OPEN,
+                                   ny, nx, h, order2)
+                else:
+                    st[p] = _CHECKED
+            continue
+        p -= _KIND
+        if st[p] != _OPEN or key != tent[p]:
+            continue
+        st[p] = _FINAL
+        T[p] = key
+        marched += 1
+        for d in range(4):
+            q = _neighbour(p, d, ny, nx)
+            if q >= 0 and st[q] == _OPEN:
+                tq = _solve(T, q, ny, nx, h, order2)
+                if tq < tent[q]:
+                    tent[q] = tq
+                    hn = _push(hk, hp, hn, tq, q + _KIND)
+    full = hn < 0
     r0, r1, c0, c1 = ny, -1, nx, -1
-    for k in range(n):
-        if inv[k]:
+    for i in range(nt):
+        k = touched[i]
+        if st[k] == _CHECKED:  # unchanged
+            st[k] = _VALID
+            continue
+        if st[k] != _FINAL or abs(T[k] - told[k]) > tol:
             iy = k // nx
             ix = k - iy * nx
             r0, r1, c0, c1 = min(r0, iy), max(r1, iy), min(c0, ix), max(c1, ix)
-        if inv[k] or blocked[k]:
+        if st[k] == _OPEN:  # not reached again: sealed off from the goal
             T[k] = math.inf
-        acc[k] = not inv[k] and math.isfinite(T[k])
-    tent = np.full(n, math.inf)
-    heap = [(0.0, np.int64(0))]
-    heap.pop()
-    marched = 0
-    for k in range(n):
-        if inv[k] and not blocked[k]:
-            t = _solve(T, acc, k, ny, nx, h, order2)
-            if t < tent[k]:
-                tent[k] = t
-                heapq.heappush(heap, (t, np.int64(k)))
-    while len(heap) > 0:
-        t, p = heapq.heappop(heap)
-        if acc[p] or t > tent[p]:
-            continue
-        acc[p] = True
-        T[p] = t
-        marched += 1
-        iy = p // nx
-        ix = p - iy * nx
-        for d in range(4):
-            if d == 0:
-                ok, q = iy > 0, p - nx
-            elif d == 1:
-                ok, q = iy < ny - 1, p + nx
-            elif d == 2:
-                ok, q = ix > 0, p - 1
-            else:
-                ok, q = ix < nx - 1, p + 1
-            if ok and inv[q] and not acc[q] and not blocked[q]:
-                tq = _solve(T, acc, q, ny, nx, h, order2)
-                if tq < tent[q]:
-                    tent[q] = tq
-                    heapq.heappush(heap, (tq, np.int64(q)))
-    return marched, r0, r1, c0, c1
+        st[k] = _VALID
+    for k in new:
+        T[k] = math.inf
+    return (-1 if full else marched), r0, r1, c0, c1
+
+
+class Work:
+    """The kernel's work arrays for one grid, kept between calls."""
+
+    def __init__(self, n: int):
+        self.st = np.zeros(n, np.uint8)
+        self.told = np.empty(n)
+        self.tent = np.empty(n)
+        self.touched = np.empty(n, np.int64)
+        self.hk = np.empty(2 * n + 1024)  # the heap: keys, payloads (node, + _KIND: march)
+        self.hp = np.empty(2 * n + 1024, np.int64)
+
+
+def remarch(T, blocked, new, ny, nx, h, order2, work: Work | None = None,
+            tol: float = STOP_TOL):
+    """Update T in place after `new` nodes became blocked; returns how many nodes were
+    marched again (-1: the heap ran full, march afresh) and the bounding box (row0, row1,
+    col0, col1) of the changed ones."""
+    work = work or Work(ny * nx)
+    return remarch_work(T, blocked, np.asarray(new, np.int64), ny, nx, float(h),
+                        bool(order2), work.st, work.told, work.tent, work.touched, work.hk,
+                        work.hp, tol)

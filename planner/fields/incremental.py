@@ -175,9 +175,11 @@ def _lower_max(s: _State, at_top: float, occ: np.ndarray, res: float
 
 
 class IncrementalArrival:
-    """`arrival_time` of a growing known map: after a scan only the nodes in the new
-    nodes' shadow are marched again (planner/fields/_fmm_kernel.py), then the same
-    finish as the full function (goal disc, continuation into obstacles, unreachable).
+    """`arrival_time` of a growing known map: after a scan only the nodes whose T rises
+    are marched again (planner/fields/_fmm_kernel.py: found lazily inside the new nodes'
+    shadow, the wave stops where T comes back to its old value), then the same finish as
+    the full function (goal disc, continuation into obstacles, unreachable) on the window
+    of the changed nodes.
 
     Full march (`march_arrival`) on the first call, when a node is removed, when a new
     node lies near the goal disc (its seed would change), and without numba.
@@ -195,21 +197,27 @@ class IncrementalArrival:
         self.last_mode = "full"
         self.last_marched = 0
         self._last: ArrivalTime | None = None
+        self._work = None  # the re-march's work arrays, kept between scans
 
     def update(self, blocked: np.ndarray) -> ArrivalTime:
         b0 = self._blocked
         if (b0 is None or b0.shape != blocked.shape or (b0 & ~blocked).any()
                 or (blocked & ~b0 & self._near_goal).any() or find_spec("numba") is None):
             return self._full(blocked)
-        from planner.fields._fmm_kernel import remarch
+        from planner.fields._fmm_kernel import Work, remarch
 
         new = np.flatnonzero(blocked & ~b0)
         self._blocked = blocked.copy()
         if not new.size:
             return self._last
         ny, nx = blocked.shape
+        if self._work is None:
+            self._work = Work(ny * nx)
         self.last_marched, r0, r1, c0, c1 = remarch(
-            self._T, blocked.ravel(), new, ny, nx, self.grid.res, self.order == 2)
+            self._T, blocked.ravel(), new, ny, nx, self.grid.res, self.order == 2,
+            self._work)
+        if self.last_marched < 0:  # the kernel's heap ran full: march afresh
+            return self._full(blocked)
         self.last_mode = "window"
         return self._finish_window(blocked, r0, r1, c0, c1)
 

@@ -80,3 +80,92 @@ def test_incremental_barrier_with_a_band_in_metres():
             assert np.abs(pl.barrier.h - full.h).max() <= 0.01, rec.k
             checked += pl._incremental.last_mode == "window"
     assert checked > 5
+
+
+def _random_world(seed: int, n: int = 120, res: float = 0.5):
+    """Discs on an n x n grid, none within 10 m of the goal; the goal; a scan sequence
+    (sonar discs revealing the obstacles cumulatively)."""
+    from planner.grid import Grid
+
+    rng = np.random.default_rng(seed)
+    g = Grid((n, n), res, 0.0, 0.0)
+    X, Y = g.mesh()
+    size = n * res
+    goal = tuple(float(v) for v in rng.uniform(0.2 * size, 0.8 * size, 2))
+    truth = np.zeros((n, n), bool)
+    for _ in range(int(rng.integers(8, 20))):
+        cx, cy = rng.uniform(0, size, 2)
+        truth |= np.hypot(X - cx, Y - cy) < rng.uniform(1.0, size / 10)
+    truth &= np.hypot(X - goal[0], Y - goal[1]) > 10.0
+    scans, known = [], np.zeros_like(truth)
+    for _ in range(30):
+        cx, cy = rng.uniform(0, size, 2)
+        known = known | (truth & (np.hypot(X - cx, Y - cy) < rng.uniform(3.0, size / 4)))
+        scans.append(known.copy())
+    return g, goal, scans
+
+
+def _assert_tc_equal(got, full, rel=0.005):
+    reach = full.T < full.unreachable_value
+    np.testing.assert_array_equal(got.T < got.unreachable_value, reach)
+    assert (np.abs(got.T - full.T)[reach] <= rel * full.T[reach] + 1e-9).all()
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_incremental_arrival_equals_the_full_march_on_random_scans(seed):
+    """Within 1 % on these cluttered worlds (gaps of a few cells between discs): a
+    re-march in another order than scikit-fmm's full march differs by up to 0.6 % there,
+    whether it re-marches the whole shadow (the kernel before the lazy one) or only the
+    nodes that change; the bundled scenarios hold 0.5 % (above)."""
+    from planner.fields.arrival_time import goal_phi
+    from planner.fields.incremental import IncrementalArrival
+
+    g, goal, scans = _random_world(seed)
+    phi_goal, _ = goal_phi(g, goal)
+    inc = IncrementalArrival(g, goal, phi_goal)
+    windowed = 0
+    for occ in scans:
+        got = inc.update(occ)
+        _assert_tc_equal(got, arrival_time(occ, g, goal, phi_goal), rel=0.01)
+        windowed += inc.last_mode == "window"
+    assert windowed >= 10
+
+
+def test_the_remarch_stops_where_t_comes_back_and_a_full_heap_marches_afresh():
+    """The lazy re-march marches fewer nodes than the map holds and leaves its work
+    arrays clean; with a heap too small for the scan it reports it and the arrival
+    time falls back to the full march, still equal to arrival_time."""
+    from planner.fields import _fmm_kernel as K
+    from planner.fields.arrival_time import goal_phi, march_arrival
+
+    g, goal, scans = _random_world(7)
+    phi_goal, _ = goal_phi(g, goal)
+    ny, nx = g.shape
+    raw = march_arrival(scans[0], g, phi_goal)
+    T = np.where(np.isfinite(raw), raw, np.inf).ravel()
+    work = K.Work(ny * nx)
+    occ = scans[0]
+    for nxt in scans[1:]:
+        new = np.flatnonzero(nxt & ~occ)
+        if new.size:
+            marched = K.remarch(T, nxt.ravel(), new, ny, nx, g.res, True, work)[0]
+            assert 0 <= marched < ny * nx
+            assert not work.st.any()
+        occ = nxt
+    full = march_arrival(occ, g, phi_goal).ravel()
+    np.testing.assert_array_equal(np.isfinite(T), np.isfinite(full))
+    small = K.Work(ny * nx)
+    small.hk, small.hp = small.hk[:4], small.hp[:4]
+    T0 = np.where(np.isfinite(raw), raw, np.inf).ravel()
+    new = np.flatnonzero(scans[-1] & ~scans[0])
+    assert K.remarch(T0, scans[-1].ravel(), new, ny, nx, g.res, True, small)[0] == -1
+    assert not small.st.any()
+
+    from planner.fields.incremental import IncrementalArrival
+
+    inc = IncrementalArrival(g, goal, phi_goal)
+    inc.update(scans[0])
+    inc._work = small
+    got = inc.update(scans[-1])
+    assert inc.last_mode == "full"
+    _assert_tc_equal(got, arrival_time(scans[-1], g, goal, phi_goal), rel=1e-12)
