@@ -127,12 +127,11 @@ def _solve(T, k, ny, nx, h, order2):
 
 
 @njit(cache=True)
-def _neighbour(k, d, ny, nx):
-    """The node `d` steps away (d in 0..7: -y, +y, -x, +x, then the same two steps), or -1."""
-    iy = k // nx
-    ix = k - iy * nx
+def _neighbour(k, iy, ix, d, ny, nx):
+    """The node `d` steps away from k = (iy, ix) (d in 0..7: -y, +y, -x, +x, then the
+    same two steps), or -1."""
     n = 1 if d < 4 else 2
-    a = d % 4
+    a = d & 3
     if a == 0:
         return k - n * nx if iy >= n else -1
     if a == 1:
@@ -161,8 +160,10 @@ def _depends(T, told, st, s, ny, nx, tol):
     """Whether one of s's upwind inputs rose (conservative: both 4-neighbours of an axis
     when smaller, and the far node of each second-order stencil)."""
     v = T[s]
+    iy = s // nx
+    ix = s - iy * nx
     for d in range(4):
-        m = _neighbour(s, d, ny, nx)
+        m = _neighbour(s, iy, ix, d, ny, nx)
         if m < 0:
             continue
         om = _old(T, told, st, m)
@@ -170,7 +171,7 @@ def _depends(T, told, st, s, ny, nx, tol):
             continue
         if _rose(T, told, st, m, tol):
             return True
-        m2 = _neighbour(s, d + 4, ny, nx)
+        m2 = _neighbour(s, iy, ix, d + 4, ny, nx)
         if m2 >= 0 and _old(T, told, st, m2) <= om and _rose(T, told, st, m2, tol):
             return True
     return False
@@ -187,8 +188,10 @@ def _open(T, told, st, tent, touched, nt, hk, hp, hn, k, state, ny, nx, h, order
     told[k] = v
     st[k] = state
     T[k] = math.inf
+    iy = k // nx
+    ix = k - iy * nx
     for d in range(8):
-        q = _neighbour(k, d, ny, nx)
+        q = _neighbour(k, iy, ix, d, ny, nx)
         if q < 0:
             continue
         if st[q] == _VALID and T[q] > v and T[q] < math.inf:
@@ -248,8 +251,10 @@ def remarch_work(T, blocked, new, ny, nx, h, order2, st, told, tent, touched, hk
         st[p] = _FINAL
         T[p] = key
         marched += 1
+        iy = p // nx
+        ix = p - iy * nx
         for d in range(4):
-            q = _neighbour(p, d, ny, nx)
+            q = _neighbour(p, iy, ix, d, ny, nx)
             if q >= 0 and st[q] == _OPEN:
                 tq = _solve(T, q, ny, nx, h, order2)
                 if tq < tent[q]:
