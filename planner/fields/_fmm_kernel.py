@@ -219,9 +219,9 @@ def remarch_work(T, blocked, new, ny, nx, h, order2, st, told, tent, touched, hk
     """Update T in place after `new` nodes became blocked, with the work arrays `st`
     (uint8, all 0 on entry and on return), `told`, `tent` (float) and `touched` (int64),
     each of ny * nx, and the heap's `hk` (float) and `hp` (int64). Returns (nodes marched
-    again, row0, row1, col0, col1): the bounding box of the nodes whose T changed (by
-    more than `tol`, or became blocked or +inf); marched is -1 when the heap ran full
-    (T is then part-updated: march it afresh)."""
+    again, nc, row0, row1, col0, col1): the nc nodes whose T changed (re-marched to
+    another value, blocked, or +inf) are then touched[:nc], and their bounding box; marched is
+    -1 when the heap ran full (T is then part-updated: march it afresh)."""
     hn = 0
     nt = 0
     for k in new:
@@ -262,21 +262,24 @@ def remarch_work(T, blocked, new, ny, nx, h, order2, st, told, tent, touched, hk
                     hn = _push(hk, hp, hn, tq, q + _KIND)
     full = hn < 0
     r0, r1, c0, c1 = ny, -1, nx, -1
+    nc = 0
     for i in range(nt):
         k = touched[i]
         if st[k] == _CHECKED:  # unchanged
             st[k] = _VALID
             continue
-        if st[k] != _FINAL or abs(T[k] - told[k]) > tol:
+        if st[k] != _FINAL or T[k] != told[k]:  # any change: the finish copies T
             iy = k // nx
             ix = k - iy * nx
             r0, r1, c0, c1 = min(r0, iy), max(r1, iy), min(c0, ix), max(c1, ix)
+            touched[nc] = k  # the changed nodes, first in `touched` (nc <= i)
+            nc += 1
         if st[k] == _OPEN:  # not reached again: sealed off from the goal
             T[k] = math.inf
         st[k] = _VALID
     for k in new:
         T[k] = math.inf
-    return (-1 if full else marched), r0, r1, c0, c1
+    return (-1 if full else marched), nc, r0, r1, c0, c1
 
 
 class Work:
@@ -289,14 +292,128 @@ class Work:
         self.touched = np.empty(n, np.int64)
         self.hk = np.empty(2 * n + 1024)  # the heap: keys, payloads (node, + _KIND: march)
         self.hp = np.empty(2 * n + 1024, np.int64)
+        self.mark = np.zeros(n, np.bool_)  # finish_changed's scratch
 
 
 def remarch(T, blocked, new, ny, nx, h, order2, work: Work | None = None,
             tol: float = STOP_TOL):
     """Update T in place after `new` nodes became blocked; returns how many nodes were
-    marched again (-1: the heap ran full, march afresh) and the bounding box (row0, row1,
-    col0, col1) of the changed ones."""
+    marched again (-1: the heap ran full, march afresh), how many changed (the first of
+    `work.touched`) and their bounding box (row0, row1, col0, col1)."""
     work = work or Work(ny * nx)
     return remarch_work(T, blocked, np.asarray(new, np.int64), ny, nx, float(h),
                         bool(order2), work.st, work.told, work.tent, work.touched, work.hk,
                         work.hp, tol)
+
+
+@njit(cache=True)
+def _reached(T, blocked, phi_goal, k):
+    """Whether finish_arrival counts node k as reached (marched, or in the goal disc)."""
+    return T[k] < math.inf or (phi_goal[k] < 0 and not blocked[k])
+
+
+@njit(cache=True)
+def _v1(T, blocked, phi_goal, out, k, ny, nx, res):
+    """continue_into's first layer at the unreached node k: one cell above the largest
+    T_C of its reached 4-neighbours; -inf when it has none (k is deeper)."""
+    iy = k // nx
+    ix = k - iy * nx
+    best = -math.inf
+    for d in range(4):
+        m = _neighbour(k, iy, ix, d, ny, nx)
+        if m >= 0 and _reached(T, blocked, phi_goal, m):
+            best = max(best, out[m])
+    return best + res
+
+
+@njit(cache=True)
+def _v2(T, blocked, phi_goal, out, k, ny, nx, res):
+    """The second layer: one cell above the largest first-layer neighbour, -inf when k is
+    in the first layer or has no first-layer neighbour."""
+    if _v1(T, blocked, phi_goal, out, k, ny, nx, res) > -math.inf:
+        return -math.inf
+    iy = k // nx
+    ix = k - iy * nx
+    best = -math.inf
+    for d in range(4):
+        m = _neighbour(k, iy, ix, d, ny, nx)
+        if m >= 0 and not _reached(T, blocked, phi_goal, m):
+            best = max(best, _v1(T, blocked, phi_goal, out, m, ny, nx, res))
+    return best + res
+
+
+@njit(cache=True)
+def _v3(T, blocked, phi_goal, out, k, ny, nx, res):
+    """The third layer (EXTEND_CELLS = 3), likewise from the second."""
+    if (_v1(T, blocked, phi_goal, out, k, ny, nx, res) > -math.inf
+            or _v2(T, blocked, phi_goal, out, k, ny, nx, res) > -math.inf):
+        return -math.inf
+    iy = k // nx
+    ix = k - iy * nx
+    best = -math.inf
+    for d in range(4):
+        m = _neighbour(k, iy, ix, d, ny, nx)
+        if m >= 0 and not _reached(T, blocked, phi_goal, m):
+            best = max(best, _v2(T, blocked, phi_goal, out, m, ny, nx, res))
+    return best + res
+
+
+@njit(cache=True)
+def finish_changed(T, blocked, phi_goal, out, changed, r0, res, unreachable, mark, ny, nx):
+    """finish_arrival's T_C written into `out` (the last T_C, flat) at the nodes the
+    re-march changed and at every unreached node within three steps of them (as far as
+    a change reaches through continue_into's three layers): reached nodes T + r0,
+    obstacle nodes continued (the same layers and values as continue_into), the rest
+    `unreachable`. `mark` (bool, all False, left so) is scratch."""
+    for k in changed:
+        if T[k] < math.inf:
+            out[k] = T[k] + r0
+    region = [np.int64(0)]
+    region.pop()
+    for k in changed:
+        if not mark[k]:
+            mark[k] = True
+            region.append(k)
+    start = 0
+    for _ in range(3):
+        stop = len(region)
+        for i in range(start, stop):
+            k = region[i]
+            iy = k // nx
+            ix = k - iy * nx
+            for d in range(4):
+                m = _neighbour(k, iy, ix, d, ny, nx)
+                if m >= 0 and not mark[m]:
+                    mark[m] = True
+                    region.append(m)
+        start = stop
+    for k in region:
+        mark[k] = False
+        if _reached(T, blocked, phi_goal, k):
+            continue
+        v = -math.inf
+        if blocked[k]:
+            v = _v1(T, blocked, phi_goal, out, k, ny, nx, res)
+            if v == -math.inf:
+                v = _v2(T, blocked, phi_goal, out, k, ny, nx, res)
+            if v == -math.inf:
+                v = _v3(T, blocked, phi_goal, out, k, ny, nx, res)
+        out[k] = v if v > -math.inf else unreachable
+
+
+@njit(cache=True)
+def finite_max(T):
+    """The largest finite value of T (0 when none)."""
+    best = -math.inf
+    for v in T:
+        if v < math.inf and v > best:
+            best = v
+    return best if best > -math.inf else 0.0
+
+
+@njit(cache=True)
+def replace_value(a, old, new):
+    """a[a == old] = new, in place."""
+    for i in range(a.size):
+        if a[i] == old:
+            a[i] = new

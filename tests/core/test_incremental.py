@@ -6,7 +6,7 @@ unreachable."""
 import numpy as np
 import pytest
 
-from planner.fields.arrival_time import arrival_time
+from planner.fields.arrival_time import arrival_time, finish_arrival
 from planner.fields.barrier import fmm_static_barrier
 from planner.fields.incremental import IncrementalBarrier
 from planner.grid import seed_phi
@@ -128,6 +128,11 @@ def test_incremental_arrival_equals_the_full_march_on_random_scans(seed):
         got = inc.update(occ)
         _assert_tc_equal(got, arrival_time(occ, g, goal, phi_goal), rel=0.01)
         windowed += inc.last_mode == "window"
+        # the finish on the changed nodes only is finish_arrival's, to the bit
+        bare = np.where(np.isfinite(inc._T), inc._T, np.nan).reshape(occ.shape)
+        whole = finish_arrival(bare, occ, g, goal, phi_goal)
+        np.testing.assert_array_equal(got.T, whole.T)
+        assert got.unreachable_value == whole.unreachable_value
     assert windowed >= 10
 
 
