@@ -292,7 +292,6 @@ class Work:
         self.touched = np.empty(n, np.int64)
         self.hk = np.empty(2 * n + 1024)  # the heap: keys, payloads (node, + _KIND: march)
         self.hp = np.empty(2 * n + 1024, np.int64)
-        self.mark = np.zeros(n, np.bool_)  # finish_changed's scratch
 
 
 def remarch(T, blocked, new, ny, nx, h, order2, work: Work | None = None,
@@ -304,101 +303,6 @@ def remarch(T, blocked, new, ny, nx, h, order2, work: Work | None = None,
     return remarch_work(T, blocked, np.asarray(new, np.int64), ny, nx, float(h),
                         bool(order2), work.st, work.told, work.tent, work.touched, work.hk,
                         work.hp, tol)
-
-
-@njit(cache=True)
-def _reached(T, blocked, phi_goal, k):
-    """Whether finish_arrival counts node k as reached (marched, or in the goal disc)."""
-    return T[k] < math.inf or (phi_goal[k] < 0 and not blocked[k])
-
-
-@njit(cache=True)
-def _v1(T, blocked, phi_goal, out, k, ny, nx, res):
-    """continue_into's first layer at the unreached node k: one cell above the largest
-    T_C of its reached 4-neighbours; -inf when it has none (k is deeper)."""
-    iy = k // nx
-    ix = k - iy * nx
-    best = -math.inf
-    for d in range(4):
-        m = _neighbour(k, iy, ix, d, ny, nx)
-        if m >= 0 and _reached(T, blocked, phi_goal, m):
-            best = max(best, out[m])
-    return best + res
-
-
-@njit(cache=True)
-def _v2(T, blocked, phi_goal, out, k, ny, nx, res):
-    """The second layer: one cell above the largest first-layer neighbour, -inf when k is
-    in the first layer or has no first-layer neighbour."""
-    if _v1(T, blocked, phi_goal, out, k, ny, nx, res) > -math.inf:
-        return -math.inf
-    iy = k // nx
-    ix = k - iy * nx
-    best = -math.inf
-    for d in range(4):
-        m = _neighbour(k, iy, ix, d, ny, nx)
-        if m >= 0 and not _reached(T, blocked, phi_goal, m):
-            best = max(best, _v1(T, blocked, phi_goal, out, m, ny, nx, res))
-    return best + res
-
-
-@njit(cache=True)
-def _v3(T, blocked, phi_goal, out, k, ny, nx, res):
-    """The third layer (EXTEND_CELLS = 3), likewise from the second."""
-    if (_v1(T, blocked, phi_goal, out, k, ny, nx, res) > -math.inf
-            or _v2(T, blocked, phi_goal, out, k, ny, nx, res) > -math.inf):
-        return -math.inf
-    iy = k // nx
-    ix = k - iy * nx
-    best = -math.inf
-    for d in range(4):
-        m = _neighbour(k, iy, ix, d, ny, nx)
-        if m >= 0 and not _reached(T, blocked, phi_goal, m):
-            best = max(best, _v2(T, blocked, phi_goal, out, m, ny, nx, res))
-    return best + res
-
-
-@njit(cache=True)
-def finish_changed(T, blocked, phi_goal, out, changed, r0, res, unreachable, mark, ny, nx):
-    """finish_arrival's T_C written into `out` (the last T_C, flat) at the nodes the
-    re-march changed and at every unreached node within three steps of them (as far as
-    a change reaches through continue_into's three layers): reached nodes T + r0,
-    obstacle nodes continued (the same layers and values as continue_into), the rest
-    `unreachable`. `mark` (bool, all False, left so) is scratch."""
-    for k in changed:
-        if T[k] < math.inf:
-            out[k] = T[k] + r0
-    region = [np.int64(0)]
-    region.pop()
-    for k in changed:
-        if not mark[k]:
-            mark[k] = True
-            region.append(k)
-    start = 0
-    for _ in range(3):
-        stop = len(region)
-        for i in range(start, stop):
-            k = region[i]
-            iy = k // nx
-            ix = k - iy * nx
-            for d in range(4):
-                m = _neighbour(k, iy, ix, d, ny, nx)
-                if m >= 0 and not mark[m]:
-                    mark[m] = True
-                    region.append(m)
-        start = stop
-    for k in region:
-        mark[k] = False
-        if _reached(T, blocked, phi_goal, k):
-            continue
-        v = -math.inf
-        if blocked[k]:
-            v = _v1(T, blocked, phi_goal, out, k, ny, nx, res)
-            if v == -math.inf:
-                v = _v2(T, blocked, phi_goal, out, k, ny, nx, res)
-            if v == -math.inf:
-                v = _v3(T, blocked, phi_goal, out, k, ny, nx, res)
-        out[k] = v if v > -math.inf else unreachable
 
 
 @njit(cache=True)

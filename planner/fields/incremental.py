@@ -213,13 +213,13 @@ class IncrementalArrival:
         ny, nx = blocked.shape
         if self._work is None:
             self._work = Work(ny * nx)
-        self.last_marched, changed, *_ = remarch(
+        self.last_marched, _, r0, r1, c0, c1 = remarch(
             self._T, blocked.ravel(), new, ny, nx, self.grid.res, self.order == 2,
             self._work)
         if self.last_marched < 0:  # the kernel's heap ran full: march afresh
             return self._full(blocked)
         self.last_mode = "window"
-        return self._finish_changed(blocked, changed)
+        return self._finish_window(blocked, r0, r1, c0, c1)
 
     def _full(self, blocked: np.ndarray) -> ArrivalTime:
         raw = march_arrival(blocked, self.grid, self.phi_goal, self.order)
@@ -230,27 +230,37 @@ class IncrementalArrival:
         self._last = finish_arrival(raw, blocked, self.grid, self.goal, self.phi_goal)
         return self._last
 
-    def _finish_changed(self, blocked: np.ndarray, changed: int) -> ArrivalTime:
-        """`finish_arrival` where the march changed (the kernel's changed nodes and the
-        obstacle nodes its continuation reaches from them, `_fmm_kernel.finish_changed`),
-        with the map-wide unreachable value; the full finish where that cannot say."""
-        from planner.fields._fmm_kernel import finish_changed, finite_max, replace_value
+    def _finish_window(self, blocked: np.ndarray, r0: int, r1: int, c0: int, c1: int
+                       ) -> ArrivalTime:
+        """`finish_arrival` where the march changed: on a window around the re-marched
+        nodes (its continuation into obstacles reaches EXTEND_CELLS), with the map-wide
+        unreachable value; the full finish where a window cannot say."""
+        from planner.fields._fmm_kernel import finite_max, replace_value
 
         g = self.grid
+        T = self._T.reshape(blocked.shape)
         r_goal = 2 * g.res
         top = finite_max(self._T)
-        # the largest time may be the goal disc's own; the kernel continues three layers
-        if top <= 2 * r_goal or EXTEND_CELLS != 3:
+        if top <= 2 * r_goal:  # the largest time may be the goal disc's own: full finish
             return self._finish_full(blocked)
         ny, nx = blocked.shape
         unreachable = top + r_goal + 2.0 * (ny + nx) * g.res  # as finish_arrival's
-        out = self._last.T.copy().ravel()
+        rows, cols = np.array([r0, r1]), np.array([c0, c1])
+        iy, ix = _window(rows, cols, EXTEND_CELLS + 1, blocked.shape)
+        wy, wx = _window(rows, cols, 2 * EXTEND_CELLS + 1, blocked.shape)
+        raw = np.where(np.isfinite(T[wy, wx]), T[wy, wx], np.nan)
+        if not np.isfinite(raw).any():
+            return self._finish_full(blocked)
+        sub_grid = Grid(raw.shape, g.res, g.x0 + wx.start * g.res, g.y0 + wy.start * g.res)
+        part = finish_arrival(raw, blocked[wy, wx], sub_grid, self.goal,
+                              self.phi_goal[wy, wx])
+        inner = part.T[iy.start - wy.start:iy.stop - wy.start,
+                       ix.start - wx.start:ix.stop - wx.start]
+        out = self._last.T.copy()
         if self._last.unreachable_value != unreachable:
-            replace_value(out, self._last.unreachable_value, unreachable)
-        finish_changed(self._T, blocked.ravel(), self.phi_goal.ravel(), out,
-                       self._work.touched[:changed], r_goal, g.res, unreachable,
-                       self._work.mark, ny, nx)
-        self._last = ArrivalTime(g, out.reshape(blocked.shape), float(unreachable))
+            replace_value(out.ravel(), self._last.unreachable_value, unreachable)
+        out[iy, ix] = np.where(inner == part.unreachable_value, unreachable, inner)
+        self._last = ArrivalTime(g, out, float(unreachable))
         return self._last
 
     def _finish_full(self, blocked: np.ndarray) -> ArrivalTime:
