@@ -9,7 +9,8 @@ the same run:
   2. bare_fmm_ms: the two bare full-grid scikit-fmm calls (T_C's travel_time and h's
      narrow-band distance) on the known map of each of those updates, timed after the
      run; field_update / bare is our update's cost as a share of those calls;
-  3. realtime_factor: simulated time over the run's own wall time.
+  3. realtime_factor: simulated time over the run's own wall time (realtime_factor_cpu:
+     over its CPU time, cpu_s, which a loaded machine inflates less).
 Then ratios measured interleaved in one process (load-independent): the compiled
 kernel against the numpy reference on the same observations, the incremental h against
 the full recompute on the same scan sequence; the kernel's first-use compile cost with
@@ -77,6 +78,7 @@ def one_run(scenario: Scenario, max_time: float | None = None,
     sim = Simulation(scenario, params=params)
     steps, updates, maps, obs = [], [], [], []
     t0 = time.perf_counter()
+    c0 = time.process_time()  # CPU time: what load inflates less than wall time
     k = 0
     while not sim.done and (max_time is None or sim.t < max_time):
         o = None
@@ -94,6 +96,7 @@ def one_run(scenario: Scenario, max_time: float | None = None,
             if o is not None:
                 obs.append(o)
     wall = time.perf_counter() - t0
+    cpu = time.process_time() - c0
     pl = sim.planner
     shape = pl.grid.shape
     known = [unpack(m, shape) for m in maps[:60]]
@@ -102,6 +105,7 @@ def one_run(scenario: Scenario, max_time: float | None = None,
     return {
         "grid": list(shape), "status": sim.status, "sim_time_s": round(sim.t, 2),
         "wall_s": round(wall, 3), "realtime_factor": round(sim.t / wall, 1),
+        "cpu_s": round(cpu, 3), "realtime_factor_cpu": round(sim.t / cpu, 1),
         "steps": len(steps) + len(updates), "step_ms": summary(steps),
         "field_updates": len(updates), "field_update_ms": fu,
         "bare_fmm_ms": bm, "update_over_bare": round(fu["median"] / bm["median"], 3)

@@ -142,23 +142,12 @@ def _neighbour(k, iy, ix, d, ny, nx):
 
 
 @njit(cache=True)
-def _old(T, told, st, k):
-    return T[k] if st[k] == _VALID or st[k] >= _QUEUED else told[k]
-
-
-@njit(cache=True)
-def _rose(T, told, st, m, tol):
-    """Whether input m no longer holds its old value (blocked, open, or re-marched away)."""
-    s = st[m]
-    if s == _OPEN or s == _BLOCKED:
-        return True
-    return s == _FINAL and abs(T[m] - told[m]) > tol
-
-
-@njit(cache=True)
 def _depends(T, told, st, s, ny, nx, tol):
     """Whether one of s's upwind inputs rose (conservative: both 4-neighbours of an axis
-    when smaller, and the far node of each second-order stencil)."""
+    when smaller, and the far node of each second-order stencil): an input rose when it
+    is blocked or open now, or was re-marched more than `tol` away from its old value.
+    (Old values and the test written out here: a helper taking the three arrays costs
+    tens of ns a call, numba does not inline it.)"""
     v = T[s]
     iy = s // nx
     ix = s - iy * nx
@@ -166,13 +155,19 @@ def _depends(T, told, st, s, ny, nx, tol):
         m = _neighbour(s, iy, ix, d, ny, nx)
         if m < 0:
             continue
-        om = _old(T, told, st, m)
+        sm = st[m]
+        om = T[m] if sm == _VALID or sm >= _QUEUED else told[m]
         if not om < v:
             continue
-        if _rose(T, told, st, m, tol):
+        if sm == _OPEN or sm == _BLOCKED or (sm == _FINAL and abs(T[m] - told[m]) > tol):
             return True
         m2 = _neighbour(s, iy, ix, d + 4, ny, nx)
-        if m2 >= 0 and _old(T, told, st, m2) <= om and _rose(T, told, st, m2, tol):
+        if m2 < 0:
+            continue
+        s2 = st[m2]
+        o2 = T[m2] if s2 == _VALID or s2 >= _QUEUED else told[m2]
+        if o2 <= om and (s2 == _OPEN or s2 == _BLOCKED
+                         or (s2 == _FINAL and abs(T[m2] - told[m2]) > tol)):
             return True
     return False
 
