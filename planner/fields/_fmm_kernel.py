@@ -18,8 +18,9 @@ value v is due (heap key v, checks before marches at equal keys) every input it 
 either untouched, open (it rose above v: the node is re-opened) or final. A re-opened
 node's open neighbours are re-solved, so no tentative value keeps a forgotten input.
 
-T is the flat (ny * nx) bare travel time (metres, +inf where not reached); `blocked` the
-flat mask after the scan; `new` the flat indices of the newly blocked nodes. The work
+T is the flat (ny * nx) bare travel time (metres, +inf where not reached, so at every
+blocked node); `blocked` the flat mask after the scan (the kernel reads the blocked nodes
+from T's +inf and `new`); `new` the flat indices of the newly blocked nodes. The work
 arrays (`Work`) are kept between calls and only the touched nodes reset.
 """
 
