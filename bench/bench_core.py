@@ -83,6 +83,7 @@ def one_run(scenario: Scenario, max_time: float | None = None,
     fields_ms = 0.0
     c0 = time.process_time()
     t0 = time.perf_counter()
+    c0 = time.process_time()  # CPU time: what load inflates less than wall time
     k = 0
     while not sim.done and (max_time is None or sim.t < max_time):
         o = None
