@@ -94,4 +94,4 @@ def _error_summary(errors: list[float]) -> dict[str, float] | None:
     if not errors:
         return None
     a = np.asarray(errors)
-    return {"median": round(float(np.median(a)), 4), "max": round(float(a.max()), 4)}
+    return {"median": float(f"{np.median(a):.3g}"), "max": float(f"{a.max():.3g}")}

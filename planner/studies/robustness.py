@@ -6,8 +6,10 @@ velocities given, the nominal plant), and all of them at once:
 
     current     0.2 / 0.4 / 0.6 m/s across the start-goal line, current_aware true and false
     noise       moderate (range 0.2 m, bearing 0.01 rad, 5 % misses, 0.1 % false echoes)
-                and high (0.5 m, 0.03 rad, 15 %, 0.5 %)
-    tracking    movers' velocities estimated (sensing.track_movers), k_sigma = 2
+                and high (0.5 m, 0.03 rad, 15 %, 0.5 %); movers' trajectories given, so
+                the noise acts on the static map (the evidence map) only
+    tracking    movers' velocities estimated (sensing.track_movers), k_sigma = 2, from
+                exact detections and from the moderate and high noisy ones
     model error plant inertia x damping 0.7 x 1.3 and 1.3 x 0.7 (simulation.model_error)
     combined    0.4 m/s current, moderate noise, tracking and 1.3 x 0.7, aware true / false
 
@@ -27,6 +29,8 @@ import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 PLANNERS = ("mpc-fmcbf", "mpc-apfcbf")
 MODERATE = {"range_sigma": 0.2, "bearing_sigma": 0.01, "miss_rate": 0.05, "false_rate": 0.001}
@@ -56,7 +60,10 @@ def settings() -> list[Setting]:
                                current=c, params={"current_aware": aware}))
     out += [Setting("noise moderate", "noise", "moderate", noise=MODERATE),
             Setting("noise high", "noise", "high", noise=HIGH),
-            Setting("tracking", "tracking", "on", track=True),
+            Setting("tracking", "tracking", "exact", track=True),
+            Setting("tracking noise moderate", "tracking", "moderate", noise=MODERATE,
+                    track=True),
+            Setting("tracking noise high", "tracking", "high", noise=HIGH, track=True),
             Setting("model 0.7 x 1.3", "model error", "0.7/1.3", model_error=(0.7, 1.3)),
             Setting("model 1.3 x 0.7", "model error", "1.3/0.7", model_error=(1.3, 0.7))]
     for aware in (True, False):
@@ -87,13 +94,15 @@ def world(seed: int, s: Setting) -> dict[str, Any]:
     return data
 
 
-def tasks(n_worlds: int) -> list:
+def tasks(n_worlds: int, first: int = 0) -> list:
+    """The runs of worlds first .. n_worlds - 1, world by world (every setting and
+    planner of world k before world k + 1), so a study cut short has whole worlds."""
     from planner.run import RunTask
     from planner.scenario import dumps_scenario, parse_scenario
 
     out = []
-    for s in settings():
-        for seed in range(n_worlds):
+    for seed in range(first, n_worlds):
+        for s in settings():
             text = dumps_scenario(parse_scenario(world(seed, s)))
             for planner in PLANNERS:
                 labels = {"setting": s.name, "factor": s.factor, "level": s.level,
@@ -126,7 +135,7 @@ def summarise(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
             "success": wilson(ok, n), "collisions": wilson(hit, n),
             "clearance": mean_ci(clear),
             "timeouts": sum(1 for r in rs if r["status"] in ("timeout", "wall-timeout")),
-            "velocity_error_median": round(sorted(errs)[len(errs) // 2], 4) if errs else None,
+            "velocity_error_median": float(np.median(errs)) if errs else None,
         })
     return out
 
@@ -145,7 +154,7 @@ def markdown(summary: list[dict[str, Any]], n_worlds: int) -> str:
              "| setting | planner | success | collisions | clearance m | timeouts | "
              "velocity error m/s |", "| --- | --- | --- | --- | --- | --- | --- |"]
     for s in summary:
-        ve = "-" if s["velocity_error_median"] is None else f"{s['velocity_error_median']:.3f}"
+        ve = "-" if s["velocity_error_median"] is None else f"{s['velocity_error_median']:.2g}"
         lines.append(f"| {s['setting']} | {s['planner']} | {_ci(s['success'], True)} | "
                      f"{_ci(s['collisions'], True)} | {_ci(s['clearance'])} | "
                      f"{s['timeouts']} | {ve} |")
@@ -184,25 +193,91 @@ def figure(summary: list[dict[str, Any]], path: Path) -> None:
     plt.close(fig)
 
 
-def run_study(n_worlds: int, out: Path, workers: int, progress: bool = True) -> list:
-    from planner.run import deterministic, run_tasks
+def _complete_worlds(rows: list[dict[str, Any]]) -> int:
+    """How many worlds 0, 1, ... have every one of their runs in `rows`."""
+    per = len(settings()) * len(PLANNERS)
+    count: dict[int, int] = {}
+    for r in rows:
+        count[r["world"]] = count.get(r["world"], 0) + 1
+    k = 0
+    while count.get(k, 0) >= per:
+        k += 1
+    return k
 
-    ts = tasks(n_worlds)
 
-    def report(done: int, total: int) -> None:
-        print(f"\r{done}/{total} runs", end="", file=sys.stderr, flush=True)
-
-    rows = run_tasks(ts, workers, report if progress else None)
-    if progress:
-        print(file=sys.stderr)
+def write_outputs(rows: list[dict[str, Any]], out: Path) -> tuple[list, int]:
+    """results.json, summary.json, summary.md and robustness.png from the rows of the
+    whole worlds among `rows`; returns the summary and that number of worlds."""
+    n = _complete_worlds(rows)
+    rows = sorted((r for r in rows if r["world"] < n),
+                  key=lambda r: (r["world"], r["setting"], r["planner"]))
     summary = summarise(rows)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "results.json").write_text(json.dumps([deterministic(r) for r in rows],
+    (out / "results.json").write_text(json.dumps(rows, indent=1) + "\n")
+    (out / "summary.json").write_text(json.dumps({"worlds": n, "settings": summary},
                                                  indent=1) + "\n")
-    (out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
-    (out / "summary.md").write_text(markdown(summary, n_worlds))
-    figure(summary, out / "robustness.png")
-    return summary
+    (out / "summary.md").write_text(markdown(summary, n))
+    if summary:
+        figure(summary, out / "robustness.png")
+    return summary, n
+
+
+def run_study(n_worlds: int, out: Path, workers: int, progress: bool = True,
+              budget_s: float | None = None, resume: bool = False) -> tuple[list, int]:
+    """Run the study world by world, rewriting the outputs after each whole world (so a
+    study stopped at any point leaves whole worlds, labelled with their number). With
+    `budget_s`, no run starts after that many seconds; with `resume`, the worlds already
+    whole in out/results.json are kept and not run again."""
+    import concurrent.futures as cf
+    import time
+
+    from planner.run import WorkerPool, deterministic, run_to_end
+
+    rows: list[dict[str, Any]] = []
+    if resume and (out / "results.json").exists():
+        rows = json.loads((out / "results.json").read_text())
+        rows = [r for r in rows if r["world"] < _complete_worlds(rows)]
+    first = _complete_worlds(rows)
+    todo = tasks(n_worlds, first)
+    t0 = time.monotonic()
+    whole = first
+
+    def over() -> bool:
+        return budget_s is not None and time.monotonic() - t0 > budget_s
+
+    def done(row: dict[str, Any], k: int) -> None:
+        nonlocal whole
+        rows.append(deterministic(row))
+        if progress:
+            print(f"\r{k}/{len(todo)} runs, {time.monotonic() - t0:.0f} s", end="",
+                  file=sys.stderr, flush=True)
+        if _complete_worlds(rows) > whole:
+            whole = _complete_worlds(rows)
+            write_outputs(rows, out)
+
+    if workers <= 1:
+        for k, t in enumerate(todo, 1):
+            if over():
+                break
+            done(run_to_end(t), k)
+    else:
+        with WorkerPool(workers) as pool:
+            it, live, k = iter(todo), set(), 0
+            while True:
+                while len(live) < 2 * workers and not over():
+                    t = next(it, None)
+                    if t is None:
+                        break
+                    live.add(pool.submit(run_to_end, t))
+                if not live:
+                    break
+                finished, live = cf.wait(live, return_when=cf.FIRST_COMPLETED)
+                for f in finished:
+                    k += 1
+                    done(f.result(), k)
+    if progress:
+        print(file=sys.stderr)
+    return write_outputs(rows, out)
 
 
 def cmd_study(args: argparse.Namespace) -> int:
@@ -212,9 +287,14 @@ def cmd_study(args: argparse.Namespace) -> int:
     n = 5 if args.quick else args.worlds
     if not 1 <= n <= 200:
         raise UsageError(f"--worlds: must be in [1, 200], got {n}")
-    summary = run_study(n, Path(args.out), args.workers or default_workers(),
-                        not args.no_progress)
-    print(markdown(summary, n), end="")
+    if args.budget_min is not None and not 0 < args.budget_min <= 24 * 60:
+        raise UsageError(f"--budget-min: must be in (0, 1440], got {args.budget_min}")
+    budget = None if args.budget_min is None else 60.0 * args.budget_min
+    summary, whole = run_study(n, Path(args.out), args.workers or default_workers(),
+                               not args.no_progress, budget, args.resume)
+    print(markdown(summary, whole), end="")
+    if whole < n:
+        print(f"stopped by --budget-min after {whole} of {n} worlds")
     print(f"wrote {Path(args.out) / 'summary.md'}, summary.json, results.json, robustness.png")
     return 0
 
@@ -227,4 +307,8 @@ def add_command(sub) -> None:
     p.add_argument("--out", default="robustness-out", metavar="DIR")
     p.add_argument("--workers", type=int, default=None)
     p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--budget-min", type=float, default=None, metavar="MIN",
+                   help="start no run after MIN minutes; the outputs hold the whole worlds")
+    p.add_argument("--resume", action="store_true",
+                   help="keep the whole worlds of DIR/results.json and run the rest")
     p.set_defaults(func=cmd_study)

@@ -1,13 +1,22 @@
 """The robustness study's worlds, settings and summary (the study itself runs in
 docs/robustness/, `auv-sandbox study robustness --quick`)."""
 
+import json
 import math
 
 import pytest
 
 from planner.cli import main
 from planner.scenario import parse_scenario
-from planner.studies.robustness import Setting, settings, summarise, world
+from planner.studies.robustness import (
+    MODERATE,
+    Setting,
+    settings,
+    summarise,
+    tasks,
+    world,
+    write_outputs,
+)
 
 
 def test_the_current_runs_across_the_route_at_the_setting_speed():
@@ -44,3 +53,43 @@ def test_summary_counts_collisions_as_zero_clearance():
 def test_a_bad_world_count_exits_2(capsys):
     assert main(["study", "robustness", "--worlds", "0"]) == 2
     assert "--worlds" in capsys.readouterr().err
+
+
+def _row(name: str, seed: int = 0, planner: str = "mpc-fmcbf") -> dict:
+    from planner.run import run_to_end
+
+    (task,) = [t for t in tasks(seed + 1, seed)
+               if t.labels["setting"] == name and t.planner == planner]
+    return run_to_end(task)
+
+
+def test_a_noisy_setting_reaches_the_run_and_changes_its_map_and_its_path():
+    """The study's noise is applied (the generated worlds sense locally, so the known
+    map is the evidence map): more field updates and a different path than the paper's
+    setting on the same world, though the closest approach (to a mover) may be equal."""
+    paper, noisy = _row("paper"), _row("noise moderate")
+    assert parse_scenario(world(0, Setting("n", "noise", "m", noise=MODERATE))).sensing.mode \
+        == "local"
+    assert noisy["field_updates"] > paper["field_updates"]
+    assert noisy["path_length"] != paper["path_length"]
+    assert paper["mover_velocity_error"] is None and noisy["mover_velocity_error"] is None
+
+
+def test_the_tracking_error_is_measured_and_grows_with_the_noise():
+    exact, noisy = _row("tracking"), _row("tracking noise moderate")
+    e0, e1 = exact["mover_velocity_error"], noisy["mover_velocity_error"]
+    assert 0 < e0["median"] < 1e-3  # exact detections: the filter's own lag only
+    assert 1e-3 < e1["median"] < 0.05 and e1["max"] >= e1["median"]
+    assert noisy["path_length"] != exact["path_length"]
+
+
+def test_a_study_cut_short_writes_whole_worlds_labelled_with_their_number(tmp_path):
+    rows = [{"setting": s.name, "factor": s.factor, "level": s.level,
+             "current_aware": True, "planner": p, "world": w, "reached": True,
+             "collided": False, "min_clearance": 1.0, "status": "reached",
+             "mover_velocity_error": None}
+            for w in (0, 1) for s in settings() for p in ("mpc-fmcbf", "mpc-apfcbf")]
+    summary, n = write_outputs(rows[:-1], tmp_path)  # world 1 lacks its last run
+    assert n == 1 and {s["n"] for s in summary} == {1}
+    assert (tmp_path / "summary.md").read_text().startswith("Robustness study, 1 generated")
+    assert len(json.loads((tmp_path / "results.json").read_text())) == len(rows) // 2
