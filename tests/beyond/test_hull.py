@@ -52,10 +52,19 @@ def test_a_start_whose_hull_overlaps_an_obstacle_is_refused():
     assert exc.value.errors == ["start: the hull (vehicle.radius 0.5 m) overlaps obstacles[0]"]
 
 
+FINER = {"name": "mpc-fmcbf", "params": {"samples": 25}}
+
+
+def half_metre(planner: dict | None = None):
+    sc = load_scenario("moving-obstacles").with_changes(vehicle={"radius": 0.5})
+    return sc if planner is None else sc.with_changes(planner=planner)
+
+
 @pytest.fixture(scope="module")
 def hull_run():
-    sc = load_scenario("moving-obstacles").with_changes(vehicle={"radius": 0.5})
-    sim = Simulation(sc)
+    """The 0.5 m hull with the sampled search on a 25 x 25 grid (`samples`): it reaches.
+    The default 9 x 9 grid is cornered (test_the_default_search_is_cornered_...)."""
+    sim = Simulation(half_metre(FINER))
     return sim, sim.run()
 
 
@@ -66,12 +75,10 @@ def test_hull_clearance_of_a_run_is_its_centre_clearance_minus_half_a_metre(hull
     xy, t = np.column_stack([tr.x, tr.y]), np.asarray(tr.t)
     c_hull, hit = sim.world.clearance(xy, t)
     c_centre, _ = point.clearance(xy, t)
-    if not hit:
-        assert c_hull == pytest.approx(c_centre - 0.5, abs=1e-9)
-        # the run's metric is the same measure over the finer sub-step polyline
-        assert c_hull - 0.05 <= res.metrics.min_clearance <= c_hull + 1e-9
-    else:
-        assert c_centre < 0.5 and res.metrics.min_clearance == 0.0
+    assert not hit and c_hull > 0
+    assert c_hull == pytest.approx(c_centre - 0.5, abs=1e-9)
+    # the run's metric is the same measure over the finer sub-step polyline
+    assert c_hull - 0.05 <= res.metrics.min_clearance <= c_hull + 1e-9
 
 
 @pytest.mark.parametrize("radius", [0.25, 0.45, 0.55, 1.0])
@@ -81,9 +88,55 @@ def test_hulls_through_the_bundled_moving_obstacles(radius):
     assert m.reached and not m.collided, m
 
 
-@pytest.mark.xfail(strict=True, reason="measured: at exactly 0.5 m the vehicle passes ahead "
-                   "of mover 7 and is cornered against polygon 3 at t = 53.8 s (0.45 and "
-                   "0.55 m reach); see docs/beyond.md")
 def test_half_metre_hull_through_the_bundled_moving_obstacles(hull_run):
     _, res = hull_run
     assert res.metrics.reached and not res.metrics.collided, res.metrics
+
+
+def test_half_metre_hull_with_the_casadi_solver():
+    m = Simulation(half_metre({"name": "mpc-fmcbf", "params": {"solver": "casadi"}})).run().metrics
+    assert m.reached and not m.collided, m
+
+
+def _until_collision(sc, switch_at: float | None = None, params: dict | None = None):
+    sim = Simulation(sc)
+    recs = []
+    for rec in sim.steps():
+        recs.append(rec)
+        if switch_at is not None and rec.t >= switch_at and params:
+            sim.set_params(params)
+            params = None
+        if rec.t > 70.0:
+            break
+    return sim, recs
+
+
+def test_the_default_search_is_cornered_at_half_a_metre_not_blind_to_the_hull():
+    """The cause of the default's collision at 0.5 m. The hull is in every field: at the
+    contact the barrier term of mover 7 (grown by the hull) is at its zero level, with
+    the exact distance from the hull, where the point vehicle's term still gives 0.3 m
+    (0.51 m from the true disc, shortened by the field's stretch ahead of the mover). The planner saw it coming: its CBF had no feasible candidate for the last
+    3 s (least-violation), pressed between mover 7 and polygon 3. The escape existed
+    at 48 s: the same run switched to a 25 x 25 search there reaches the goal area. Not
+    a one-cell edge: 0.4999 m (less than the 0.5 m cell) is cornered the same way."""
+    from planner.fields.barrier import moving_term
+
+    sim, recs = _until_collision(half_metre())
+    assert sim.status == "collided" and recs[-1].t == pytest.approx(53.8, abs=0.3)
+    last, b = recs[-1], sim.planner.barrier
+    x, y, t = np.array([last.x]), np.array([last.y]), last.t
+    (true7,) = [m for m in sim.world.movers if m.index == 7]
+    (term7,) = [m for m in b.movers if m.index == 7]
+    exact = float(true7.signed_distance(x, y, np.array([t]))[0]) - 0.5
+    assert 0 <= exact < 0.05
+    assert float(term7.evaluate(x, y, t)[0]) * b.d_clip == pytest.approx(exact, abs=0.03)
+    point = moving_term(true7, sim.world.grid.res, b.d_clip, sim.planner.params.k_v)
+    assert float(point.evaluate(x, y, t)[0]) * b.d_clip > 0.25
+    assert all(r.decision.fallback == "least-violation" for r in recs if r.t >= t - 3.0)
+
+    escaped, _ = _until_collision(half_metre(), 48.0, {"samples": 25})
+    assert escaped.status != "collided" and escaped.min_clearance > 0.3
+
+    below_a_cell, _ = _until_collision(load_scenario("moving-obstacles").with_changes(
+        vehicle={"radius": 0.4999}))
+    assert below_a_cell.status == "collided"
