@@ -61,3 +61,35 @@ def test_http_accepts_the_additions_and_plans_with_them(client):
     r = client.post("/api/scenarios/validate", json=sc)
     assert r.status_code == 200 and r.json()["valid"] is True, r.json()
     assert r.json()["scenario"]["vehicle"] == {"radius": 0.3}
+
+
+@pytest.mark.parametrize(("change", "field"), BAD)
+def test_cli_run_refuses_a_bad_value_with_exit_2(tmp_path, capsys, change, field):
+    path = tmp_path / "bad.json"
+    path.write_text(json.dumps(tiny(**change)))
+    assert main(["run", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert f"{field}:" in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize(("change", "field"), BAD)
+def test_jobs_refuse_a_bad_value_with_422_naming_the_field(client, change, field):
+    before = client.get("/api/jobs").json()
+    for body, prefix in (({"scenario": tiny(**change)}, "scenario."),
+                         ({"runs": [tiny(), tiny(**change)]}, "runs[1].")):
+        r = client.post("/api/jobs", json=body)
+        assert r.status_code == 422, r.text
+        assert r.headers["content-type"].startswith("application/problem+json")
+        assert prefix + field in [e["field"] for e in r.json()["errors"]]
+    assert client.get("/api/jobs").json() == before  # nothing was queued
+
+
+@pytest.mark.parametrize(("path", "value"), [("sensing.noise.miss_rate", 1.5),
+                                             ("sensing.noise.range_sigma", -0.2),
+                                             ("vehicle.radius", -0.5)])
+def test_a_job_sweeping_a_bad_value_is_refused_naming_the_swept_field(client, path, value):
+    body = {"scenario": tiny(sensing={"mode": "local"}), "sweep": {path: [0.0, value]}}
+    r = client.post("/api/jobs", json=body)
+    assert r.status_code == 422
+    (err,) = r.json()["errors"]
+    assert err["field"] == f"sweep.{path}" and f"{path}:" in err["message"]

@@ -115,10 +115,11 @@ def test_the_default_search_is_cornered_at_half_a_metre_not_blind_to_the_hull():
     """The cause of the default's collision at 0.5 m. The hull is in every field: at the
     contact the barrier term of mover 7 (grown by the hull) is at its zero level, with
     the exact distance from the hull, where the point vehicle's term still gives 0.3 m
-    (0.51 m from the true disc, shortened by the field's stretch ahead of the mover). The planner saw it coming: its CBF had no feasible candidate for the last
-    3 s (least-violation), pressed between mover 7 and polygon 3. The escape existed
-    at 48 s: the same run switched to a 25 x 25 search there reaches the goal area. Not
-    a one-cell edge: 0.4999 m (less than the 0.5 m cell) is cornered the same way."""
+    (0.51 m from the true disc, shortened by the field's stretch ahead of the mover).
+    The planner saw it coming: its CBF had no feasible candidate for the last 3 s
+    (least-violation), pressed between mover 7 and polygon 3. The escape existed at
+    48 s: the same run switched to a 25 x 25 search there does not collide. Not a
+    one-cell edge: 0.4999 m (less than the 0.5 m cell) is cornered the same way."""
     from planner.fields.barrier import moving_term
 
     sim, recs = _until_collision(half_metre())
