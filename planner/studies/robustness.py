@@ -176,8 +176,9 @@ def figure(summary: list[dict[str, Any]], path: Path) -> None:
         for ax, key, scale in ((axes[0], "success", 100.0), (axes[1], "clearance", 1.0)):
             vals = [rows[n][key] for n in names if n in rows]
             mid = [scale * (v[0] if v else math.nan) for v in vals]
-            lo = [scale * (v[0] - v[1]) if v else 0.0 for v in vals]
-            hi = [scale * (v[2] - v[0]) if v else 0.0 for v in vals]
+            # max(0, ...): Wilson's and the t interval's ends round to a hair inside p
+            lo = [max(0.0, scale * (v[0] - v[1])) if v else 0.0 for v in vals]
+            hi = [max(0.0, scale * (v[2] - v[0])) if v else 0.0 for v in vals]
             ax.errorbar(xs, mid, yerr=[lo, hi], fmt="o" if k == 0 else "s", capsize=3,
                         label=planner)
     axes[0].set_ylabel("success, %")

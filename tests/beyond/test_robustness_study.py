@@ -11,6 +11,7 @@ from planner.scenario import parse_scenario
 from planner.studies.robustness import (
     MODERATE,
     Setting,
+    figure,
     settings,
     summarise,
     tasks,
@@ -93,3 +94,15 @@ def test_a_study_cut_short_writes_whole_worlds_labelled_with_their_number(tmp_pa
     assert n == 1 and {s["n"] for s in summary} == {1}
     assert (tmp_path / "summary.md").read_text().startswith("Robustness study, 1 generated")
     assert len(json.loads((tmp_path / "results.json").read_text())) == len(rows) // 2
+
+
+def test_the_figure_takes_a_rate_whose_interval_rounds_inside_it(tmp_path):
+    """Wilson's upper end for 4 of 4 is 0.9999999999999999: a study stopped here once."""
+    rows = [{"setting": "paper", "factor": "baseline", "level": "paper",
+             "current_aware": True, "planner": "mpc-fmcbf", "world": w, "reached": True,
+             "collided": False, "min_clearance": 1.0 + w, "status": "reached",
+             "mover_velocity_error": None} for w in range(4)]
+    summary = summarise(rows)
+    assert summary[0]["success"][2] < summary[0]["success"][0]
+    figure(summary, tmp_path / "f.png")
+    assert (tmp_path / "f.png").stat().st_size > 10_000
