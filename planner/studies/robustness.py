@@ -114,12 +114,16 @@ def tasks(n_worlds: int, first: int = 0) -> list:
 
 
 def summarise(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Per (setting, planner): n, success, collisions (Wilson) and clearance (mean CI)."""
+    """Per (setting, planner): n, success, collisions (Wilson) and clearance (mean CI);
+    against the paper's setting on the same worlds: the paired clearance difference
+    (mean CI) and how many worlds' paths differ (so a setting that changes nothing shows
+    as 0 of n); the median number of field updates and of the tracked velocity error."""
     from planner.studies.compare import mean_ci, wilson
 
     groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
     for r in rows:
         groups.setdefault((r["setting"], r["planner"]), []).append(r)
+    paper = {(r["planner"], r["world"]): r for r in rows if r["setting"] == "paper"}
     order = [s.name for s in settings()]
     out = []
     for (name, planner), rs in sorted(groups.items(),
@@ -127,17 +131,27 @@ def summarise(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
         n = len(rs)
         ok = sum(1 for r in rs if r["reached"] and not r["collided"])
         hit = sum(1 for r in rs if r["collided"])
-        clear = [0.0 if r["collided"] else (r["min_clearance"] or 0.0) for r in rs]
         errs = [r["mover_velocity_error"]["median"] for r in rs if r.get("mover_velocity_error")]
+        pairs = [(r, paper[planner, r["world"]]) for r in rs
+                 if (planner, r.get("world")) in paper]
         out.append({
             "setting": name, "factor": rs[0]["factor"], "level": rs[0]["level"],
             "current_aware": rs[0]["current_aware"], "planner": planner, "n": n,
             "success": wilson(ok, n), "collisions": wilson(hit, n),
-            "clearance": mean_ci(clear),
+            "clearance": mean_ci([_clearance(r) for r in rs]),
+            "clearance_vs_paper": (mean_ci([_clearance(a) - _clearance(b) for a, b in pairs])
+                                   if name != "paper" else None),
+            "paths_changed": sum(1 for a, b in pairs
+                                 if abs(a["path_length"] - b["path_length"]) > 1e-3),
             "timeouts": sum(1 for r in rs if r["status"] in ("timeout", "wall-timeout")),
+            "field_updates_median": float(np.median([r["field_updates"] for r in rs])),
             "velocity_error_median": float(np.median(errs)) if errs else None,
         })
     return out
+
+
+def _clearance(r: dict[str, Any]) -> float:
+    return 0.0 if r["collided"] else (r["min_clearance"] or 0.0)
 
 
 def _ci(v, pct: bool = False) -> str:
@@ -150,14 +164,20 @@ def _ci(v, pct: bool = False) -> str:
 
 def markdown(summary: list[dict[str, Any]], n_worlds: int) -> str:
     lines = [f"Robustness study, {n_worlds} generated crossing worlds per setting "
-             "(95 % intervals: Wilson for rates, Student-t for the mean clearance).", "",
-             "| setting | planner | success | collisions | clearance m | timeouts | "
-             "velocity error m/s |", "| --- | --- | --- | --- | --- | --- | --- |"]
+             "(95 % intervals: Wilson for rates, Student-t for the mean clearance and for "
+             "the mean paired difference from the paper's setting on the same worlds; a "
+             "collision counts as clearance 0). Changed paths: worlds whose path differs "
+             "from the paper setting's by more than 1 mm.", "",
+             "| setting | planner | success | collisions | clearance m | vs paper m | "
+             "timeouts | changed paths | field updates | velocity error m/s |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for s in summary:
         ve = "-" if s["velocity_error_median"] is None else f"{s['velocity_error_median']:.2g}"
+        changed = "-" if s["setting"] == "paper" else f"{s['paths_changed']} of {s['n']}"
         lines.append(f"| {s['setting']} | {s['planner']} | {_ci(s['success'], True)} | "
                      f"{_ci(s['collisions'], True)} | {_ci(s['clearance'])} | "
-                     f"{s['timeouts']} | {ve} |")
+                     f"{_ci(s.get('clearance_vs_paper'))} | {s['timeouts']} | {changed} | "
+                     f"{s['field_updates_median']:.0f} | {ve} |")
     return "\n".join(lines) + "\n"
 
 

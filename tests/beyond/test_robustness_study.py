@@ -12,6 +12,7 @@ from planner.studies.robustness import (
     MODERATE,
     Setting,
     figure,
+    markdown,
     settings,
     summarise,
     tasks,
@@ -39,16 +40,32 @@ def test_each_factor_is_moved_alone_and_the_combined_setting_moves_all():
     assert plain.sensing.noise is None and plain.environment.current is None
 
 
-def test_summary_counts_collisions_as_zero_clearance():
-    rows = [{"setting": "paper", "factor": "baseline", "level": "paper",
-             "current_aware": True, "planner": "mpc-fmcbf", "reached": r, "collided": c,
+def _rows(setting: str, runs) -> list[dict]:
+    return [{"setting": setting, "factor": "f", "level": "l", "current_aware": True,
+             "planner": "mpc-fmcbf", "world": w, "reached": r, "collided": c,
              "min_clearance": m, "status": "reached" if r else "collided",
-             "mover_velocity_error": None}
-            for r, c, m in ((True, False, 1.0), (True, False, 2.0), (False, True, 0.0))]
-    (s,) = summarise(rows)
+             "path_length": length, "field_updates": 10, "mover_velocity_error": None}
+            for w, (r, c, m, length) in enumerate(runs)]
+
+
+def test_summary_counts_collisions_as_zero_clearance():
+    (s,) = summarise(_rows("paper", [(True, False, 1.0, 70.0), (True, False, 2.0, 71.0),
+                                     (False, True, 0.0, 40.0)]))
     assert s["n"] == 3 and s["success"][0] == pytest.approx(2 / 3)
     assert s["collisions"][0] == pytest.approx(1 / 3)
     assert s["clearance"][0] == pytest.approx(1.0)
+
+
+def test_summary_pairs_each_setting_with_the_paper_on_the_same_worlds():
+    paper = _rows("paper", [(True, False, 1.0, 70.0), (True, False, 2.0, 71.0),
+                            (True, False, 3.0, 72.0)])
+    noisy = _rows("noise moderate", [(True, False, 1.0, 70.0), (True, False, 2.5, 71.2),
+                                     (False, True, 0.0, 40.0)])
+    _, s = summarise(paper + noisy)
+    assert s["setting"] == "noise moderate" and s["paths_changed"] == 2
+    assert s["clearance_vs_paper"][0] == pytest.approx((0 + 0.5 - 3.0) / 3)
+    md = markdown([s], 3)
+    assert "| 2 of 3 |" in md
 
 
 def test_a_bad_world_count_exits_2(capsys):
@@ -88,7 +105,7 @@ def test_a_study_cut_short_writes_whole_worlds_labelled_with_their_number(tmp_pa
     rows = [{"setting": s.name, "factor": s.factor, "level": s.level,
              "current_aware": True, "planner": p, "world": w, "reached": True,
              "collided": False, "min_clearance": 1.0, "status": "reached",
-             "mover_velocity_error": None}
+             "path_length": 70.0, "field_updates": 10, "mover_velocity_error": None}
             for w in (0, 1) for s in settings() for p in ("mpc-fmcbf", "mpc-apfcbf")]
     summary, n = write_outputs(rows[:-1], tmp_path)  # world 1 lacks its last run
     assert n == 1 and {s["n"] for s in summary} == {1}
@@ -101,7 +118,8 @@ def test_the_figure_takes_a_rate_whose_interval_rounds_inside_it(tmp_path):
     rows = [{"setting": "paper", "factor": "baseline", "level": "paper",
              "current_aware": True, "planner": "mpc-fmcbf", "world": w, "reached": True,
              "collided": False, "min_clearance": 1.0 + w, "status": "reached",
-             "mover_velocity_error": None} for w in range(4)]
+             "path_length": 70.0, "field_updates": 10, "mover_velocity_error": None}
+            for w in range(4)]
     summary = summarise(rows)
     assert summary[0]["success"][2] < summary[0]["success"][0]
     figure(summary, tmp_path / "f.png")
