@@ -51,12 +51,22 @@ class TrackerParams:
 
 @dataclass(frozen=True, eq=False)
 class Estimate:
-    """A track's state covariance P (4 x 4, order x, vx, y, vy) at time t, seconds."""
+    """A track's state covariance P (4 x 4, order x, vx, y, vy) at time t, seconds: the
+    filter's current one, refreshed every step (a new object, the same `version`) while
+    the published outline stays. `offset` (m) and `drift` (m/s) bound how far that
+    outline's prediction is from the current estimate (under the publish thresholds)."""
 
     t: float
     P: np.ndarray
     q: float  # acceleration variance, (m/s^2)^2
     version: int
+    offset: float = 0.0
+    drift: float = 0.0
+
+    def bias(self, tau: np.ndarray) -> np.ndarray:
+        """How far (m) the published outline's prediction tau seconds after t may be from
+        the current estimate's: offset + drift * tau."""
+        return self.offset + self.drift * np.maximum(np.asarray(tau, float), 0.0)
 
     def position_sigma(self, tau: np.ndarray) -> np.ndarray:
         """Largest standard deviation (m) of the predicted position tau seconds after t."""
@@ -169,10 +179,15 @@ class MoverTracker:
             if tr.published is not None:
                 dt = self.t - tr.pub_t
                 px, py = tr.pub_x[0] + tr.pub_x[1] * dt, tr.pub_x[2] + tr.pub_x[3] * dt
-                moved = math.hypot(x[0] - px, x[2] - py) > p.publish_position
-                turned = math.hypot(x[1] - tr.pub_x[1], x[3] - tr.pub_x[3]) > p.publish_velocity
-                if not (moved or turned):
-                    out.append(tr.published)
+                offset = math.hypot(x[0] - px, x[2] - py)
+                drift = math.hypot(x[1] - tr.pub_x[1], x[3] - tr.pub_x[3])
+                if offset <= p.publish_position and drift <= p.publish_velocity:
+                    # the outline stands; its uncertainty is the filter's now, not the
+                    # publication's propagated since (which grew as tau^3 while the
+                    # track kept being observed)
+                    est = replace(tr.published.estimate, t=self.t,
+                                  P=np.array(tr.kf.P, float), offset=offset, drift=drift)
+                    out.append(replace(tr.published, estimate=est))
                     continue
             self._version += 1
             tr.published = self._as_obstacle(tr, x)

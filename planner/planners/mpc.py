@@ -252,19 +252,21 @@ class MPCPlanner:
             if any(m.estimate for m in obs.tracks):
                 self._mover_cache.clear()  # an estimate moved: its cached march is stale
             self.barrier.movers = self.build_moving_terms(obs.tracks, self.barrier.d_clip)
-            self._estimates = [m.estimate for m in obs.tracks]
             self._tracks = ids
             changed = True
+        self._estimates = [m.estimate for m in obs.tracks]  # the trackers' covariances now
         if changed:
             self.fields_version += 1
         return changed
 
     def mover_margins(self, t: float) -> np.ndarray | None:
         """The k_sigma inflation of each moving term at each predicted step, in units of
-        h: mu[j, i] = min(k_sigma sigma_j(t + i dt) / d_clip, 0.9), with sigma_j the
-        largest standard deviation of track j's predicted position (0 for movers whose
-        velocity is given). A term's h becomes (h - mu) / (1 - mu): its zero level moves
-        out by k_sigma sigma and h = 1 stays 1. None when nothing is inflated."""
+        h: mu[j, i] = min((k_sigma sigma_j(t + i dt) + b_j) / d_clip, 0.9), with sigma_j
+        the largest standard deviation of track j's predicted position from the filter's
+        current covariance and b_j how far its published outline may be from the current
+        estimate (`Estimate.bias`; 0 for movers whose velocity is given). A term's h
+        becomes (h - mu) / (1 - mu): its zero level moves out by k_sigma sigma + b and
+        h = 1 stays 1. None when nothing is inflated."""
         p = self.params
         if p.k_sigma <= 0 or not any(e is not None for e in self._estimates):
             return None
@@ -272,7 +274,8 @@ class MPCPlanner:
         mu = np.zeros((len(self._estimates), p.horizon + 1))
         for j, est in enumerate(self._estimates):
             if est is not None:
-                mu[j] = np.minimum(p.k_sigma * est.position_sigma(ahead - est.t)
+                tau = ahead - est.t
+                mu[j] = np.minimum((p.k_sigma * est.position_sigma(tau) + est.bias(tau))
                                    / self.barrier.d_clip, 0.9)
         return mu
 

@@ -101,3 +101,25 @@ def test_a_run_with_tracked_movers_reports_the_velocity_error():
     assert m.mover_velocity_error["median"] < 0.05
     plain = Simulation(crossing(0).with_changes(sensing={"mode": "local"})).run().metrics
     assert plain.mover_velocity_error is None
+
+
+def test_the_margin_follows_the_filter_now_not_the_age_of_the_published_outline():
+    """A track observed every step keeps its k_sigma margin at what its current
+    covariance says (2 sigma of 2 s of white-noise acceleration: 0.17 m at the horizon)
+    plus how far the standing outline may be from the estimate (under the publish
+    thresholds, 0.1 m + 0.02 m/s x 2 s), however long the outline stands. It once grew
+    as (time since the outline was published)^3, to 0.9 d_clip, walling off the exactly
+    tracked movers."""
+    sim = Simulation(crossing(0, start={"x": 45.0, "y": 30.0, "heading": 0.0}))
+    horizon, versions = [], set()
+    while not sim.done and sim.t < 30.0:
+        t = sim.step().t  # the planner's step time
+        mu = sim.planner.mover_margins(t)
+        if mu is not None:
+            horizon.append(float(mu[0, -1] * sim.planner.barrier.d_clip))
+            (track,) = sim.tracked_movers()
+            versions.add(track.estimate.version)
+            (est,) = [e for e in sim.planner._estimates if e is not None]
+            assert est.t == pytest.approx(t) and est.version == track.estimate.version
+    assert len(horizon) > 150 and max(horizon[50:]) < 0.17 + 0.14, max(horizon[50:])
+    assert len(versions) < len(horizon) / 5  # the outline stood; only its covariance moved
