@@ -94,7 +94,12 @@ def world(seed: int, s: Setting) -> dict[str, Any]:
     return data
 
 
-def tasks(n_worlds: int, first: int = 0) -> list:
+def chosen(factors: frozenset[str] | None = None) -> list[Setting]:
+    """The settings of these factors (all without), in the study's order."""
+    return [s for s in settings() if factors is None or s.factor in factors]
+
+
+def tasks(n_worlds: int, first: int = 0, factors: frozenset[str] | None = None) -> list:
     """The runs of worlds first .. n_worlds - 1, world by world (every setting and
     planner of world k before world k + 1), so a study cut short has whole worlds."""
     from planner.run import RunTask
@@ -102,7 +107,7 @@ def tasks(n_worlds: int, first: int = 0) -> list:
 
     out = []
     for seed in range(first, n_worlds):
-        for s in settings():
+        for s in chosen(factors):
             text = dumps_scenario(parse_scenario(world(seed, s)))
             for planner in PLANNERS:
                 labels = {"setting": s.name, "factor": s.factor, "level": s.level,
@@ -214,9 +219,9 @@ def figure(summary: list[dict[str, Any]], path: Path) -> None:
     plt.close(fig)
 
 
-def _complete_worlds(rows: list[dict[str, Any]]) -> int:
+def _complete_worlds(rows: list[dict[str, Any]], factors: frozenset[str] | None = None) -> int:
     """How many worlds 0, 1, ... have every one of their runs in `rows`."""
-    per = len(settings()) * len(PLANNERS)
+    per = len(chosen(factors)) * len(PLANNERS)
     count: dict[int, int] = {}
     for r in rows:
         count[r["world"]] = count.get(r["world"], 0) + 1
@@ -226,10 +231,11 @@ def _complete_worlds(rows: list[dict[str, Any]]) -> int:
     return k
 
 
-def write_outputs(rows: list[dict[str, Any]], out: Path) -> tuple[list, int]:
+def write_outputs(rows: list[dict[str, Any]], out: Path,
+                  factors: frozenset[str] | None = None) -> tuple[list, int]:
     """results.json, summary.json, summary.md and robustness.png from the rows of the
     whole worlds among `rows`; returns the summary and that number of worlds."""
-    n = _complete_worlds(rows)
+    n = _complete_worlds(rows, factors)
     rows = sorted((r for r in rows if r["world"] < n),
                   key=lambda r: (r["world"], r["setting"], r["planner"]))
     summary = summarise(rows)
@@ -244,7 +250,8 @@ def write_outputs(rows: list[dict[str, Any]], out: Path) -> tuple[list, int]:
 
 
 def run_study(n_worlds: int, out: Path, workers: int, progress: bool = True,
-              budget_s: float | None = None, resume: bool = False) -> tuple[list, int]:
+              budget_s: float | None = None, resume: bool = False,
+              factors: frozenset[str] | None = None) -> tuple[list, int]:
     """Run the study world by world, rewriting the outputs after each whole world (so a
     study stopped at any point leaves whole worlds, labelled with their number). With
     `budget_s`, no run starts after that many seconds; with `resume`, the worlds already
@@ -257,9 +264,9 @@ def run_study(n_worlds: int, out: Path, workers: int, progress: bool = True,
     rows: list[dict[str, Any]] = []
     if resume and (out / "results.json").exists():
         rows = json.loads((out / "results.json").read_text())
-        rows = [r for r in rows if r["world"] < _complete_worlds(rows)]
-    first = _complete_worlds(rows)
-    todo = tasks(n_worlds, first)
+        rows = [r for r in rows if r["world"] < _complete_worlds(rows, factors)]
+    first = _complete_worlds(rows, factors)
+    todo = tasks(n_worlds, first, factors)
     t0 = time.monotonic()
     whole = first
 
@@ -272,9 +279,9 @@ def run_study(n_worlds: int, out: Path, workers: int, progress: bool = True,
         if progress:
             print(f"\r{k}/{len(todo)} runs, {time.monotonic() - t0:.0f} s", end="",
                   file=sys.stderr, flush=True)
-        if _complete_worlds(rows) > whole:
-            whole = _complete_worlds(rows)
-            write_outputs(rows, out)
+        if _complete_worlds(rows, factors) > whole:
+            whole = _complete_worlds(rows, factors)
+            write_outputs(rows, out, factors)
 
     if workers <= 1:
         for k, t in enumerate(todo, 1):
@@ -298,7 +305,7 @@ def run_study(n_worlds: int, out: Path, workers: int, progress: bool = True,
                     done(f.result(), k)
     if progress:
         print(file=sys.stderr)
-    return write_outputs(rows, out)
+    return write_outputs(rows, out, factors)
 
 
 def cmd_study(args: argparse.Namespace) -> int:
@@ -311,8 +318,15 @@ def cmd_study(args: argparse.Namespace) -> int:
     if args.budget_min is not None and not 0 < args.budget_min <= 24 * 60:
         raise UsageError(f"--budget-min: must be in (0, 1440], got {args.budget_min}")
     budget = None if args.budget_min is None else 60.0 * args.budget_min
+    factors = None
+    if args.factors:
+        factors = frozenset(f.strip() for f in args.factors.split(","))
+        known = {s.factor for s in settings()}
+        if not factors <= known:
+            raise UsageError(f"--factors: unknown {sorted(factors - known)}; "
+                             f"one of {sorted(known)}")
     summary, whole = run_study(n, Path(args.out), args.workers or default_workers(),
-                               not args.no_progress, budget, args.resume)
+                               not args.no_progress, budget, args.resume, factors)
     print(markdown(summary, whole), end="")
     if whole < n:
         print(f"stopped by --budget-min after {whole} of {n} worlds")
@@ -330,6 +344,9 @@ def add_command(sub) -> None:
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--budget-min", type=float, default=None, metavar="MIN",
                    help="start no run after MIN minutes; the outputs hold the whole worlds")
+    p.add_argument("--factors", default=None, metavar="F,G",
+                   help="only these factors' settings (baseline, current, noise, tracking, "
+                        "model error, combined)")
     p.add_argument("--resume", action="store_true",
                    help="keep the whole worlds of DIR/results.json and run the rest")
     p.set_defaults(func=cmd_study)
