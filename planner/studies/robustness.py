@@ -168,18 +168,21 @@ def _ci(v, pct: bool = False) -> str:
 
 
 def markdown(summary: list[dict[str, Any]], n_worlds: int) -> str:
-    lines = [f"Robustness study, {n_worlds} generated crossing worlds per setting "
+    counts = sorted({s["n"] for s in summary}) or [n_worlds]
+    worlds = str(counts[0]) if len(counts) == 1 else f"{counts[0]} to {counts[-1]} (column n)"
+    lines = [f"Robustness study, {worlds} generated crossing worlds per setting "
              "(95 % intervals: Wilson for rates, Student-t for the mean clearance and for "
              "the mean paired difference from the paper's setting on the same worlds; a "
              "collision counts as clearance 0). Changed paths: worlds whose path differs "
              "from the paper setting's by more than 1 mm.", "",
-             "| setting | planner | success | collisions | clearance m | vs paper m | "
+             "| setting | planner | n | success | collisions | clearance m | vs paper m | "
              "timeouts | changed paths | field updates | velocity error m/s |",
-             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for s in summary:
         ve = "-" if s["velocity_error_median"] is None else f"{s['velocity_error_median']:.2g}"
         changed = "-" if s["setting"] == "paper" else f"{s['paths_changed']} of {s['n']}"
-        lines.append(f"| {s['setting']} | {s['planner']} | {_ci(s['success'], True)} | "
+        lines.append(f"| {s['setting']} | {s['planner']} | {s['n']} | "
+                     f"{_ci(s['success'], True)} | "
                      f"{_ci(s['collisions'], True)} | {_ci(s['clearance'])} | "
                      f"{_ci(s.get('clearance_vs_paper'))} | {s['timeouts']} | {changed} | "
                      f"{s['field_updates_median']:.0f} | {ve} |")
@@ -231,13 +234,29 @@ def _complete_worlds(rows: list[dict[str, Any]], factors: frozenset[str] | None 
     return k
 
 
+def whole_worlds(rows: list[dict[str, Any]]) -> dict[str, int]:
+    """Per setting: how many worlds 0, 1, ... have both planners' runs."""
+    have: dict[str, set] = {}
+    for r in rows:
+        have.setdefault(r["setting"], set()).add((r["world"], r["planner"]))
+    out = {}
+    for name, runs in have.items():
+        k = 0
+        while all((k, p) in runs for p in PLANNERS):
+            k += 1
+        out[name] = k
+    return out
+
+
 def write_outputs(rows: list[dict[str, Any]], out: Path,
                   factors: frozenset[str] | None = None) -> tuple[list, int]:
     """results.json, summary.json, summary.md and robustness.png from the rows of the
-    whole worlds among `rows`; returns the summary and that number of worlds."""
-    n = _complete_worlds(rows, factors)
-    rows = sorted((r for r in rows if r["world"] < n),
+    whole worlds among `rows` (per setting: rows merged from two runs may hold more
+    worlds of some settings); returns the summary and the fewest worlds of a setting."""
+    whole = whole_worlds(rows)
+    rows = sorted((r for r in rows if r["world"] < whole[r["setting"]]),
                   key=lambda r: (r["world"], r["setting"], r["planner"]))
+    n = min([v for v in whole.values() if v] or [0])
     summary = summarise(rows)
     out.mkdir(parents=True, exist_ok=True)
     (out / "results.json").write_text(json.dumps(rows, indent=1) + "\n")

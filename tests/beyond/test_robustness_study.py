@@ -108,9 +108,15 @@ def test_a_study_cut_short_writes_whole_worlds_labelled_with_their_number(tmp_pa
              "path_length": 70.0, "field_updates": 10, "mover_velocity_error": None}
             for w in (0, 1) for s in settings() for p in ("mpc-fmcbf", "mpc-apfcbf")]
     summary, n = write_outputs(rows[:-1], tmp_path)  # world 1 lacks its last run
+    last = settings()[-1].name
+    assert n == 1 and {s["setting"]: s["n"] for s in summary}[last] == 1
+    assert {s["n"] for s in summary if s["setting"] != last} == {2}
+    md = (tmp_path / "summary.md").read_text()
+    assert md.startswith("Robustness study, 1 to 2 (column n) generated")
+    assert len(json.loads((tmp_path / "results.json").read_text())) == len(rows) - 2
+    summary, n = write_outputs(rows[: len(rows) // 2], tmp_path)  # one whole world
     assert n == 1 and {s["n"] for s in summary} == {1}
     assert (tmp_path / "summary.md").read_text().startswith("Robustness study, 1 generated")
-    assert len(json.loads((tmp_path / "results.json").read_text())) == len(rows) // 2
 
 
 def test_the_figure_takes_a_rate_whose_interval_rounds_inside_it(tmp_path):
