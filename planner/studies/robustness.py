@@ -6,8 +6,10 @@ velocities given, the nominal plant), and all of them at once:
 
     current     0.2 / 0.4 / 0.6 m/s across the start-goal line, current_aware true and false
     noise       moderate (range 0.2 m, bearing 0.01 rad, 5 % misses, 0.1 % false echoes)
-                and high (0.5 m, 0.03 rad, 15 %, 0.5 %)
-    tracking    movers' velocities estimated (sensing.track_movers), k_sigma = 2
+                and high (0.5 m, 0.03 rad, 15 %, 0.5 %); movers' trajectories given, so
+                the noise acts on the static map (the evidence map) only
+    tracking    movers' velocities estimated (sensing.track_movers), k_sigma = 2, from
+                exact detections and from the moderate and high noisy ones
     model error plant inertia x damping 0.7 x 1.3 and 1.3 x 0.7 (simulation.model_error)
     combined    0.4 m/s current, moderate noise, tracking and 1.3 x 0.7, aware true / false
 
@@ -27,6 +29,8 @@ import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 PLANNERS = ("mpc-fmcbf", "mpc-apfcbf")
 MODERATE = {"range_sigma": 0.2, "bearing_sigma": 0.01, "miss_rate": 0.05, "false_rate": 0.001}
@@ -56,7 +60,10 @@ def settings() -> list[Setting]:
                                current=c, params={"current_aware": aware}))
     out += [Setting("noise moderate", "noise", "moderate", noise=MODERATE),
             Setting("noise high", "noise", "high", noise=HIGH),
-            Setting("tracking", "tracking", "on", track=True),
+            Setting("tracking", "tracking", "exact", track=True),
+            Setting("tracking noise moderate", "tracking", "moderate", noise=MODERATE,
+                    track=True),
+            Setting("tracking noise high", "tracking", "high", noise=HIGH, track=True),
             Setting("model 0.7 x 1.3", "model error", "0.7/1.3", model_error=(0.7, 1.3)),
             Setting("model 1.3 x 0.7", "model error", "1.3/0.7", model_error=(1.3, 0.7))]
     for aware in (True, False):
@@ -87,13 +94,20 @@ def world(seed: int, s: Setting) -> dict[str, Any]:
     return data
 
 
-def tasks(n_worlds: int) -> list:
+def chosen(factors: frozenset[str] | None = None) -> list[Setting]:
+    """The settings of these factors (all without), in the study's order."""
+    return [s for s in settings() if factors is None or s.factor in factors]
+
+
+def tasks(n_worlds: int, first: int = 0, factors: frozenset[str] | None = None) -> list:
+    """The runs of worlds first .. n_worlds - 1, world by world (every setting and
+    planner of world k before world k + 1), so a study cut short has whole worlds."""
     from planner.run import RunTask
     from planner.scenario import dumps_scenario, parse_scenario
 
     out = []
-    for s in settings():
-        for seed in range(n_worlds):
+    for seed in range(first, n_worlds):
+        for s in chosen(factors):
             text = dumps_scenario(parse_scenario(world(seed, s)))
             for planner in PLANNERS:
                 labels = {"setting": s.name, "factor": s.factor, "level": s.level,
@@ -105,12 +119,16 @@ def tasks(n_worlds: int) -> list:
 
 
 def summarise(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Per (setting, planner): n, success, collisions (Wilson) and clearance (mean CI)."""
+    """Per (setting, planner): n, success, collisions (Wilson) and clearance (mean CI);
+    against the paper's setting on the same worlds: the paired clearance difference
+    (mean CI) and how many worlds' paths differ (so a setting that changes nothing shows
+    as 0 of n); the median number of field updates and of the tracked velocity error."""
     from planner.studies.compare import mean_ci, wilson
 
     groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
     for r in rows:
         groups.setdefault((r["setting"], r["planner"]), []).append(r)
+    paper = {(r["planner"], r["world"]): r for r in rows if r["setting"] == "paper"}
     order = [s.name for s in settings()]
     out = []
     for (name, planner), rs in sorted(groups.items(),
@@ -118,17 +136,27 @@ def summarise(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
         n = len(rs)
         ok = sum(1 for r in rs if r["reached"] and not r["collided"])
         hit = sum(1 for r in rs if r["collided"])
-        clear = [0.0 if r["collided"] else (r["min_clearance"] or 0.0) for r in rs]
         errs = [r["mover_velocity_error"]["median"] for r in rs if r.get("mover_velocity_error")]
+        pairs = [(r, paper[planner, r["world"]]) for r in rs
+                 if (planner, r.get("world")) in paper]
         out.append({
             "setting": name, "factor": rs[0]["factor"], "level": rs[0]["level"],
             "current_aware": rs[0]["current_aware"], "planner": planner, "n": n,
             "success": wilson(ok, n), "collisions": wilson(hit, n),
-            "clearance": mean_ci(clear),
+            "clearance": mean_ci([_clearance(r) for r in rs]),
+            "clearance_vs_paper": (mean_ci([_clearance(a) - _clearance(b) for a, b in pairs])
+                                   if name != "paper" else None),
+            "paths_changed": sum(1 for a, b in pairs
+                                 if abs(a["path_length"] - b["path_length"]) > 1e-3),
             "timeouts": sum(1 for r in rs if r["status"] in ("timeout", "wall-timeout")),
-            "velocity_error_median": round(sorted(errs)[len(errs) // 2], 4) if errs else None,
+            "field_updates_median": float(np.median([r["field_updates"] for r in rs])),
+            "velocity_error_median": float(np.median(errs)) if errs else None,
         })
     return out
+
+
+def _clearance(r: dict[str, Any]) -> float:
+    return 0.0 if r["collided"] else (r["min_clearance"] or 0.0)
 
 
 def _ci(v, pct: bool = False) -> str:
@@ -140,15 +168,24 @@ def _ci(v, pct: bool = False) -> str:
 
 
 def markdown(summary: list[dict[str, Any]], n_worlds: int) -> str:
-    lines = [f"Robustness study, {n_worlds} generated crossing worlds per setting "
-             "(95 % intervals: Wilson for rates, Student-t for the mean clearance).", "",
-             "| setting | planner | success | collisions | clearance m | timeouts | "
-             "velocity error m/s |", "| --- | --- | --- | --- | --- | --- | --- |"]
+    counts = sorted({s["n"] for s in summary}) or [n_worlds]
+    worlds = str(counts[0]) if len(counts) == 1 else f"{counts[0]} to {counts[-1]} (column n)"
+    lines = [f"Robustness study, {worlds} generated crossing worlds per setting "
+             "(95 % intervals: Wilson for rates, Student-t for the mean clearance and for "
+             "the mean paired difference from the paper's setting on the same worlds; a "
+             "collision counts as clearance 0). Changed paths: worlds whose path differs "
+             "from the paper setting's by more than 1 mm.", "",
+             "| setting | planner | n | success | collisions | clearance m | vs paper m | "
+             "timeouts | changed paths | field updates | velocity error m/s |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for s in summary:
-        ve = "-" if s["velocity_error_median"] is None else f"{s['velocity_error_median']:.3f}"
-        lines.append(f"| {s['setting']} | {s['planner']} | {_ci(s['success'], True)} | "
+        ve = "-" if s["velocity_error_median"] is None else f"{s['velocity_error_median']:.2g}"
+        changed = "-" if s["setting"] == "paper" else f"{s['paths_changed']} of {s['n']}"
+        lines.append(f"| {s['setting']} | {s['planner']} | {s['n']} | "
+                     f"{_ci(s['success'], True)} | "
                      f"{_ci(s['collisions'], True)} | {_ci(s['clearance'])} | "
-                     f"{s['timeouts']} | {ve} |")
+                     f"{_ci(s.get('clearance_vs_paper'))} | {s['timeouts']} | {changed} | "
+                     f"{s['field_updates_median']:.0f} | {ve} |")
     return "\n".join(lines) + "\n"
 
 
@@ -167,8 +204,9 @@ def figure(summary: list[dict[str, Any]], path: Path) -> None:
         for ax, key, scale in ((axes[0], "success", 100.0), (axes[1], "clearance", 1.0)):
             vals = [rows[n][key] for n in names if n in rows]
             mid = [scale * (v[0] if v else math.nan) for v in vals]
-            lo = [scale * (v[0] - v[1]) if v else 0.0 for v in vals]
-            hi = [scale * (v[2] - v[0]) if v else 0.0 for v in vals]
+            # max(0, ...): Wilson's and the t interval's ends round to a hair inside p
+            lo = [max(0.0, scale * (v[0] - v[1])) if v else 0.0 for v in vals]
+            hi = [max(0.0, scale * (v[2] - v[0])) if v else 0.0 for v in vals]
             ax.errorbar(xs, mid, yerr=[lo, hi], fmt="o" if k == 0 else "s", capsize=3,
                         label=planner)
     axes[0].set_ylabel("success, %")
@@ -184,25 +222,109 @@ def figure(summary: list[dict[str, Any]], path: Path) -> None:
     plt.close(fig)
 
 
-def run_study(n_worlds: int, out: Path, workers: int, progress: bool = True) -> list:
-    from planner.run import deterministic, run_tasks
+def _complete_worlds(rows: list[dict[str, Any]], factors: frozenset[str] | None = None) -> int:
+    """How many worlds 0, 1, ... have every one of their runs in `rows`."""
+    per = len(chosen(factors)) * len(PLANNERS)
+    count: dict[int, int] = {}
+    for r in rows:
+        count[r["world"]] = count.get(r["world"], 0) + 1
+    k = 0
+    while count.get(k, 0) >= per:
+        k += 1
+    return k
 
-    ts = tasks(n_worlds)
 
-    def report(done: int, total: int) -> None:
-        print(f"\r{done}/{total} runs", end="", file=sys.stderr, flush=True)
+def whole_worlds(rows: list[dict[str, Any]]) -> dict[str, int]:
+    """Per setting: how many worlds 0, 1, ... have both planners' runs."""
+    have: dict[str, set] = {}
+    for r in rows:
+        have.setdefault(r["setting"], set()).add((r["world"], r["planner"]))
+    out = {}
+    for name, runs in have.items():
+        k = 0
+        while all((k, p) in runs for p in PLANNERS):
+            k += 1
+        out[name] = k
+    return out
 
-    rows = run_tasks(ts, workers, report if progress else None)
-    if progress:
-        print(file=sys.stderr)
+
+def write_outputs(rows: list[dict[str, Any]], out: Path,
+                  factors: frozenset[str] | None = None) -> tuple[list, int]:
+    """results.json, summary.json, summary.md and robustness.png from the rows of the
+    whole worlds among `rows` (per setting: rows merged from two runs may hold more
+    worlds of some settings); returns the summary and the fewest worlds of a setting."""
+    whole = whole_worlds(rows)
+    rows = sorted((r for r in rows if r["world"] < whole[r["setting"]]),
+                  key=lambda r: (r["world"], r["setting"], r["planner"]))
+    n = min([v for v in whole.values() if v] or [0])
     summary = summarise(rows)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "results.json").write_text(json.dumps([deterministic(r) for r in rows],
+    (out / "results.json").write_text(json.dumps(rows, indent=1) + "\n")
+    (out / "summary.json").write_text(json.dumps({"worlds": n, "settings": summary},
                                                  indent=1) + "\n")
-    (out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
-    (out / "summary.md").write_text(markdown(summary, n_worlds))
-    figure(summary, out / "robustness.png")
-    return summary
+    (out / "summary.md").write_text(markdown(summary, n))
+    if summary:
+        figure(summary, out / "robustness.png")
+    return summary, n
+
+
+def run_study(n_worlds: int, out: Path, workers: int, progress: bool = True,
+              budget_s: float | None = None, resume: bool = False,
+              factors: frozenset[str] | None = None) -> tuple[list, int]:
+    """Run the study world by world, rewriting the outputs after each whole world (so a
+    study stopped at any point leaves whole worlds, labelled with their number). With
+    `budget_s`, no run starts after that many seconds; with `resume`, the worlds already
+    whole in out/results.json are kept and not run again."""
+    import concurrent.futures as cf
+    import time
+
+    from planner.run import WorkerPool, deterministic, run_to_end
+
+    rows: list[dict[str, Any]] = []
+    if resume and (out / "results.json").exists():
+        rows = json.loads((out / "results.json").read_text())
+        rows = [r for r in rows if r["world"] < _complete_worlds(rows, factors)]
+    first = _complete_worlds(rows, factors)
+    todo = tasks(n_worlds, first, factors)
+    t0 = time.monotonic()
+    whole = first
+
+    def over() -> bool:
+        return budget_s is not None and time.monotonic() - t0 > budget_s
+
+    def done(row: dict[str, Any], k: int) -> None:
+        nonlocal whole
+        rows.append(deterministic(row))
+        if progress:
+            print(f"\r{k}/{len(todo)} runs, {time.monotonic() - t0:.0f} s", end="",
+                  file=sys.stderr, flush=True)
+        if _complete_worlds(rows, factors) > whole:
+            whole = _complete_worlds(rows, factors)
+            write_outputs(rows, out, factors)
+
+    if workers <= 1:
+        for k, t in enumerate(todo, 1):
+            if over():
+                break
+            done(run_to_end(t), k)
+    else:
+        with WorkerPool(workers) as pool:
+            it, live, k = iter(todo), set(), 0
+            while True:
+                while len(live) < 2 * workers and not over():
+                    t = next(it, None)
+                    if t is None:
+                        break
+                    live.add(pool.submit(run_to_end, t))
+                if not live:
+                    break
+                finished, live = cf.wait(live, return_when=cf.FIRST_COMPLETED)
+                for f in finished:
+                    k += 1
+                    done(f.result(), k)
+    if progress:
+        print(file=sys.stderr)
+    return write_outputs(rows, out, factors)
 
 
 def cmd_study(args: argparse.Namespace) -> int:
@@ -212,9 +334,21 @@ def cmd_study(args: argparse.Namespace) -> int:
     n = 5 if args.quick else args.worlds
     if not 1 <= n <= 200:
         raise UsageError(f"--worlds: must be in [1, 200], got {n}")
-    summary = run_study(n, Path(args.out), args.workers or default_workers(),
-                        not args.no_progress)
-    print(markdown(summary, n), end="")
+    if args.budget_min is not None and not 0 < args.budget_min <= 24 * 60:
+        raise UsageError(f"--budget-min: must be in (0, 1440], got {args.budget_min}")
+    budget = None if args.budget_min is None else 60.0 * args.budget_min
+    factors = None
+    if args.factors:
+        factors = frozenset(f.strip() for f in args.factors.split(","))
+        known = {s.factor for s in settings()}
+        if not factors <= known:
+            raise UsageError(f"--factors: unknown {sorted(factors - known)}; "
+                             f"one of {sorted(known)}")
+    summary, whole = run_study(n, Path(args.out), args.workers or default_workers(),
+                               not args.no_progress, budget, args.resume, factors)
+    print(markdown(summary, whole), end="")
+    if whole < n:
+        print(f"stopped by --budget-min after {whole} of {n} worlds")
     print(f"wrote {Path(args.out) / 'summary.md'}, summary.json, results.json, robustness.png")
     return 0
 
@@ -227,4 +361,11 @@ def add_command(sub) -> None:
     p.add_argument("--out", default="robustness-out", metavar="DIR")
     p.add_argument("--workers", type=int, default=None)
     p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--budget-min", type=float, default=None, metavar="MIN",
+                   help="start no run after MIN minutes; the outputs hold the whole worlds")
+    p.add_argument("--factors", default=None, metavar="F,G",
+                   help="only these factors' settings (baseline, current, noise, tracking, "
+                        "model error, combined)")
+    p.add_argument("--resume", action="store_true",
+                   help="keep the whole worlds of DIR/results.json and run the rest")
     p.set_defaults(func=cmd_study)
