@@ -25,12 +25,11 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import statistics
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
-
-import numpy as np
 
 PLANNERS = ("mpc-fmcbf", "mpc-apfcbf")
 MODERATE = {"range_sigma": 0.2, "bearing_sigma": 0.01, "miss_rate": 0.05, "false_rate": 0.001}
@@ -149,8 +148,8 @@ def summarise(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
             "paths_changed": sum(1 for a, b in pairs
                                  if abs(a["path_length"] - b["path_length"]) > 1e-3),
             "timeouts": sum(1 for r in rs if r["status"] in ("timeout", "wall-timeout")),
-            "field_updates_median": float(np.median([r["field_updates"] for r in rs])),
-            "velocity_error_median": float(np.median(errs)) if errs else None,
+            "field_updates_median": float(statistics.median([r["field_updates"] for r in rs])),
+            "velocity_error_median": float(statistics.median(errs)) if errs else None,
         })
     return out
 
