@@ -25,7 +25,6 @@ import math
 from importlib.util import find_spec
 
 import numpy as np
-import shapely
 
 from planner.geometry import StaticGeometry
 
@@ -40,9 +39,7 @@ class StaticClearance:
         self.geometry = geometry
         self.bucket = bucket
         self._half = bucket * math.sqrt(0.5)
-        lines = geometry._segments
-        coords = shapely.get_coordinates(lines).reshape(-1, 4)  # one segment a line
-        self._segs = np.ascontiguousarray(coords, float)
+        self._segs = geometry.segment_coords()
         self._cells: dict[tuple[int, int], tuple[np.ndarray, int]] = {}
         self._kernel = None
 
@@ -54,11 +51,11 @@ class StaticClearance:
         cx, cy = (key[0] + 0.5) * b, (key[1] + 0.5) * b
         d_c = float(g.boundary_distance(np.array([cx]), np.array([cy]))[0])
         reach = (d_c + 2 * self._half) * (1 + 1e-9) + 1e-9  # rounding slack: a superset
-        idx = g._tree.query(shapely.points(cx, cy), predicate="dwithin", distance=reach)
+        idx = g.segments_within(cx, cy, reach)
         side = MIXED
         if d_c > self._half:
             side = SOLID if bool(g.inside(np.array([cx]), np.array([cy]))[0]) else WATER
-        hit = (np.ascontiguousarray(np.sort(idx), np.int64), side)
+        hit = (np.ascontiguousarray(idx), side)
         self._cells[key] = hit
         return hit
 

@@ -132,6 +132,19 @@ class StaticGeometry:
         d = self.boundary_distance(x, y)
         return np.where(self.contains(x, y), -d, d)
 
+    def segment_coords(self) -> np.ndarray:
+        """The boundary segments as an (n, 4) array of (x0, y0, x1, y1), in index order."""
+        if self.empty:
+            return np.zeros((0, 4))
+        return np.ascontiguousarray(shapely.get_coordinates(self._segments).reshape(-1, 4))
+
+    def segments_within(self, x: float, y: float, distance: float) -> np.ndarray:
+        """Indices (ascending) of the boundary segments within `distance` of (x, y)."""
+        if self.empty:
+            return np.zeros(0, np.int64)
+        idx = self._tree.query(shapely.points(x, y), predicate="dwithin", distance=distance)
+        return np.sort(idx).astype(np.int64)
+
     def polyline_distance(self, xy: np.ndarray) -> float:
         """Exact distance from a polyline (n, 2) to the nearest obstacle boundary (m)."""
         if self.empty:
