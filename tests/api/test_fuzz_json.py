@@ -30,8 +30,11 @@ def deep_values(draw) -> str:
 
 @st.composite
 def surrogate_strings(draw) -> str:
-    """A JSON string literal with at least one lone surrogate among ordinary text."""
-    parts = draw(st.lists(st.one_of(st.text("abc xyz", max_size=3), SURROGATES),
+    """A JSON string literal with at least one lone surrogate among ordinary text (each
+    surrogate followed by a space, so a high and a low one never pair into a valid
+    character such as \\ud800\\udc00)."""
+    parts = draw(st.lists(st.one_of(st.text("abc xyz", max_size=3),
+                                    SURROGATES.map(lambda e: e + " ")),
                           min_size=1, max_size=4))
     return '"' + "".join(parts) + draw(SURROGATES) + '"'
 
