@@ -42,7 +42,8 @@ import skfmm
 
 from planner.fields.arrival_time import arrival_time
 from planner.fields.barrier import fmm_static_barrier, max_distance
-from planner.fields.incremental import IncrementalArrival, IncrementalBarrier
+from planner.fields.incremental import IncrementalBarrier
+from planner.fields.incremental_tc import IncrementalArrival
 from planner.grid import seed_phi
 from planner.planners.base import Observation
 from planner.scenario import Scenario, bundled_names, load_scenario

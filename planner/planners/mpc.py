@@ -33,7 +33,8 @@ import numpy as np
 
 from planner.fields.arrival_time import ArrivalTime, arrival_time, goal_phi
 from planner.fields.barrier import BarrierField, fmm_static_barrier, moving_term
-from planner.fields.incremental import IncrementalArrival, IncrementalBarrier
+from planner.fields.incremental import IncrementalBarrier
+from planner.fields.incremental_tc import IncrementalArrival
 from planner.fields.interp import Lookup, bilinear
 from planner.grid import seed_phi
 from planner.planners.base import Decision, Observation, WorldSpec, check_range, register

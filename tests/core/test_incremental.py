@@ -118,7 +118,7 @@ def test_incremental_arrival_equals_the_full_march_on_random_scans(seed):
     whether it re-marches the whole shadow (the kernel before the lazy one) or only the
     nodes that change; the bundled scenarios hold 0.5 % (above)."""
     from planner.fields.arrival_time import goal_phi
-    from planner.fields.incremental import IncrementalArrival
+    from planner.fields.incremental_tc import IncrementalArrival
 
     g, goal, scans = _random_world(seed)
     phi_goal, _ = goal_phi(g, goal)
@@ -166,7 +166,7 @@ def test_the_remarch_stops_where_t_comes_back_and_a_full_heap_marches_afresh():
     assert K.remarch(T0, scans[-1].ravel(), new, ny, nx, g.res, True, small)[0] == -1
     assert not small.st.any()
 
-    from planner.fields.incremental import IncrementalArrival
+    from planner.fields.incremental_tc import IncrementalArrival
 
     inc = IncrementalArrival(g, goal, phi_goal)
     inc.update(scans[0])
