@@ -5,6 +5,7 @@ REST API on every JSON body."""
 
 from __future__ import annotations
 
+import json
 import math
 from typing import Any
 
@@ -66,3 +67,23 @@ def plain_json(data: Any) -> Any:
     if problems:
         raise ValueError(problems[0])
     return data
+
+
+def split_assignment(spec: str, form: str = "NAME=VALUE") -> tuple[str, str]:
+    """'NAME=VALUE' -> (NAME, VALUE), NAME stripped; a ValueError naming `--param` and the
+    expected `form` when the '=' or the name is missing (the command line's forms)."""
+    if "=" not in spec:
+        raise ValueError(f"--param {spec!r}: expected {form}")
+    name, value = spec.split("=", 1)
+    name = name.strip()
+    if not name:
+        raise ValueError(f"--param {spec!r}: empty parameter name")
+    return name, value
+
+
+def json_or_text(value: str) -> Any:
+    """A command-line value: JSON when it parses (numbers, true, null, lists), else the text."""
+    try:
+        return json.loads(value)
+    except json.JSONDecodeError:
+        return value

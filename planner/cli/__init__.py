@@ -18,6 +18,7 @@ from typing import Any
 # commands that use it, so `--help` and argument errors answer at once.
 from planner.bounds import WALL_LIMIT_S
 from planner.cli.common import EXIT_BAD_INPUT, UsageError, load
+from planner.jsonvalue import json_or_text, split_assignment
 
 __all__ = ["EXIT_BAD_INPUT", "UsageError", "build_parser", "main", "parse_param_args"]
 
@@ -28,16 +29,11 @@ def parse_param_args(items: list[str] | None) -> dict[str, Any]:
     """KEY=VALUE strings to a dict; VALUE is read as JSON when it parses, else a string."""
     out: dict[str, Any] = {}
     for item in items or []:
-        if "=" not in item:
-            raise UsageError(f"--param {item!r}: expected KEY=VALUE")
-        key, value = item.split("=", 1)
-        key = key.strip()
-        if not key:
-            raise UsageError(f"--param {item!r}: empty parameter name")
         try:
-            out[key] = json.loads(value)
-        except json.JSONDecodeError:
-            out[key] = value
+            key, value = split_assignment(item, "KEY=VALUE")
+        except ValueError as exc:
+            raise UsageError(str(exc)) from None
+        out[key] = json_or_text(value)
     return out
 
 

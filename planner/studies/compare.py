@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from planner.bounds import COMPARISON_PLANNERS  # noqa: E402,F401
+from planner.jsonvalue import json_or_text, split_assignment
 from planner.run import (  # noqa: F401  (the names code written against compare uses)
     MAX_RUNS,
     MAX_WORKERS,
@@ -52,21 +53,13 @@ def compare_tasks(scenario: Scenario, planners: Iterable[str], keep_trajectory: 
 
 def parse_values(spec: str) -> tuple[str, list[Any]]:
     """'gamma=0.035,0.15' -> ('gamma', [0.035, 0.15]); values read as JSON when they parse."""
-    if "=" not in spec:
-        raise ValueError(f"--param {spec!r}: expected NAME=V1,V2,...")
-    name, values = spec.split("=", 1)
-    name = name.strip()
-    if not name:
-        raise ValueError(f"--param {spec!r}: empty parameter name")
+    name, values = split_assignment(spec, "NAME=V1,V2,...")
     out = []
     for v in values.split(","):
         v = v.strip()
         if not v:
             raise ValueError(f"--param {spec!r}: empty value")
-        try:
-            out.append(json.loads(v))
-        except json.JSONDecodeError:
-            out.append(v)
+        out.append(json_or_text(v))
     return name, out
 
 
