@@ -236,6 +236,16 @@ class Simulation:
             return list(self.sonar.tracked)
         return self.mover_tracker.tracks()
 
+    def observation(self) -> Observation:
+        """What the planner sees at the current state: the pose and speeds, the known map,
+        the movers as it knows them, the last command and the water current at the
+        vehicle (the one place a step's, a field refresh's and an inspection's input is
+        built)."""
+        s = self.state
+        return Observation(self.t, s.x, s.y, s.psi, s.u, s.r, self.sonar.known,
+                           self.tracked_movers(), *self.command,
+                           current=current_at(self.current, s.x, s.y))
+
     def set_params(self, params: dict[str, Any], planner: str | None = None) -> None:
         """New planner parameters (or planner) from the next step on; the vehicle keeps
         its state. Raises ParamError, leaving the run untouched, on a bad value."""
@@ -292,9 +302,7 @@ class Simulation:
             self.mover_tracker.update(self.t, self.sonar.detect_movers(s.x, s.y, self.t))
             truth = {m.index: m.velocity for m in self.world.movers}
             self.velocity_errors += self.mover_tracker.velocity_errors(truth)
-        obs = Observation(self.t, s.x, s.y, s.psi, s.u, s.r, self.sonar.known,
-                          self.tracked_movers(), *self.command,
-                          current=current_at(self.current, s.x, s.y))
+        obs = self.observation()
         t0 = time.perf_counter()
         dec = self.planner.step(obs)
         planner_ms = (time.perf_counter() - t0) * 1e3
@@ -398,9 +406,7 @@ class Simulation:
                 self._field_planner = FMCBFPlanner(MPCParams(), pl.world)
             pl = self._field_planner
         if refresh:
-            s = self.state
-            pl.update_fields(Observation(self.t, s.x, s.y, s.psi, s.u, s.r, self.sonar.known,
-                                         self.tracked_movers()))
+            pl.update_fields(self.observation())
         g = self.world.grid
         X, Y = g.mesh()
         h = pl.barrier.evaluate(X, Y, t) if pl.barrier.movers else pl.barrier.h

@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from planner.planners.base import Observation, ParamError
+from planner.planners.base import ParamError
 from planner.sim import Simulation, StepRecord
 from server.frame import RunFrame
 from server.sensing_frame import SensingRecorder
@@ -96,13 +96,13 @@ def candidates(sim: Simulation) -> dict[str, Any]:
     """Every candidate rollout the run's planner weighs at the current state, with whether
     it meets the barrier (CBF) and no-reversing constraints; the run is not advanced.
     ParamError for planners that sample no candidates."""
-    s, pl = sim.state, sim.planner
+    pl = sim.planner
     if not hasattr(pl, "inspect"):
         raise ParamError(f"{sim.planner_name} does not sample candidate rollouts; "
                          "choose an MPC planner for this view")
-    obs = Observation(sim.t, s.x, s.y, s.psi, s.u, s.r, sim.sonar.known,
-                      list(sim.sonar.tracked), *sim.command)
-    dec = pl.inspect(obs)  # the run's own planner and fields: no new fast march
+    # the run's own planner, fields and input (estimated movers, the current): what its
+    # next step will weigh, no new fast march
+    dec = pl.inspect(sim.observation())
     c = dec.candidates or {}
     return {"x": np.asarray(c.get("x", [])), "y": np.asarray(c.get("y", [])),
             "cbf_ok": np.asarray(c.get("cbf_ok", []), bool),

@@ -93,3 +93,25 @@ def test_a_cross_current_in_a_channel_costs_the_naive_planner_clearance():
     assert aware.reached and not aware.collided, aware
     naive = Simulation(sc, params={"current_aware": False}).run().metrics
     assert naive.collided or naive.min_clearance < aware.min_clearance, (naive, aware)
+
+
+def test_the_inside_one_step_view_weighs_what_the_next_step_weighs_in_a_current():
+    """The live view's candidates (server.live_run.candidates) are built from the run's
+    own observation, current included: its chosen rollout is the next step's
+    prediction, drift and all."""
+    from server.live_run import candidates
+
+    sc = parse_scenario(open_map(
+        environment={"current": {"kind": "uniform", "velocity": [0.0, 0.5]}},
+        obstacles=[{"kind": "circle", "center": [9.0, 6.5], "radius": 1.0}]))
+    sim = Simulation(sc, params={"current_aware": True})
+    for _ in range(5):
+        sim.step()
+    c = candidates(sim)
+    d = sim.step().decision
+    k = c["chosen"]
+    assert (c["u"][k], c["r"][k]) == (d.u, d.r)
+    assert np.allclose(c["x"][k], d.predicted[:, 0]) and np.allclose(c["y"][k], d.predicted[:, 1])
+    p = sim.planner.params
+    still = rollout(*d.predicted[0, :3], np.array([d.u]), np.array([d.r]), p.dt, p.horizon)
+    assert d.predicted[-1, 1] - still[1][0, -1] == pytest.approx(0.5 * p.dt * p.horizon)
