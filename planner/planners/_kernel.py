@@ -233,11 +233,13 @@ def _choose(cost, cbf, nr, n, no_reversing, tol):
     return best, 2
 
 
-def _sampled(cfg, box, num, num_fine, no_reversing, tol, h, T, m_h, m_off, m_shape,
-             m_origin, m_vel, m_mu, u, r, X, Y, psi_end, cost, cbf, nr):
+def _sampled(cfg, box, num, num_fine, num_rescue, no_reversing, tol, h, T, m_h, m_off,
+             m_shape, m_origin, m_vel, m_mu, u, r, X, Y, psi_end, cost, cbf, nr):
     """= MPCPlanner.sampled_numpy: the box searched on a num x num grid, then on a
-    num_fine x num_fine grid one coarse step around the best; returns (candidates
-    used, chosen index, fallback code, iterations, h0, tc0)."""
+    num_fine x num_fine grid one coarse step around the best, then, when no candidate
+    is feasible and num_rescue > 0, on a num_rescue x num_rescue grid of the whole box
+    (the rescue); returns (candidates used, chosen index, fallback code, iterations,
+    h0, tc0)."""
     n = num * num
     _candidates(box, num, u, r, 0)
     h0, tc0 = _evaluate(cfg, u, r, 0, n, h, T, m_h, m_off, m_shape, m_origin, m_vel, m_mu,
@@ -257,7 +259,14 @@ def _sampled(cfg, box, num, num_fine, no_reversing, tol, h, T, m_h, m_off, m_sha
     _evaluate(cfg, u, r, n, m, h, T, m_h, m_off, m_shape, m_origin, m_vel, m_mu,
               X, Y, psi_end, cost, cbf, nr)
     k, fb = _choose(cost, cbf, nr, m, no_reversing, tol)
-    return m, k, fb, 2, h0, tc0
+    if fb == 0 or num_rescue == 0:
+        return m, k, fb, 2, h0, tc0
+    _candidates(box, num_rescue, u, r, m)  # the rescue: the whole box, denser
+    n3 = m + num_rescue * num_rescue
+    _evaluate(cfg, u, r, m, n3, h, T, m_h, m_off, m_shape, m_origin, m_vel, m_mu,
+              X, Y, psi_end, cost, cbf, nr)
+    k, fb = _choose(cost, cbf, nr, n3, no_reversing, tol)
+    return n3, k, fb, 3, h0, tc0
 
 
 _block_sum = njit(cache=True, inline="always")(_block_sum)
@@ -322,16 +331,17 @@ def evaluate(cfg: np.ndarray, u: np.ndarray, r: np.ndarray, h: np.ndarray, T: np
 
 
 def sampled(cfg: np.ndarray, box: tuple[float, float, float, float], num: int,
-            num_fine: int, no_reversing: bool, tol: float, h: np.ndarray, T: np.ndarray,
-            movers: tuple, mu: np.ndarray | None = None) -> tuple:
+            num_fine: int, num_rescue: int, no_reversing: bool, tol: float, h: np.ndarray,
+            T: np.ndarray, movers: tuple, mu: np.ndarray | None = None) -> tuple:
     """The whole sampled search in the kernel: returns (u, r, X, Y, psi_end, cost,
     cbf_margin, nr_margin, h0, tc0, k, fallback, iterations) over the candidates used
-    (`mu` as in `evaluate`)."""
-    n = num * num + num_fine * num_fine
+    (`mu` as in `evaluate`; `num_rescue` 0: no rescue search)."""
+    n = num * num + num_fine * num_fine + num_rescue * num_rescue
     u, r = np.empty(n), np.empty(n)
     out = _outputs(n, int(cfg[_P]))
     m, k, fb, iters, h0, tc0 = _sampled(cfg, np.asarray(box, float), num, num_fine,
-                                        no_reversing, tol, np.ascontiguousarray(h, float),
+                                        num_rescue, no_reversing, tol,
+                                        np.ascontiguousarray(h, float),
                                         np.ascontiguousarray(T, float), *movers,
                                         _margins(mu), u, r, *out)
     cut = (u[:m], r[:m]) + tuple(a[:m] for a in out)
@@ -355,7 +365,7 @@ def warm_up() -> float:
     cfg = config(2.0, 2.0, 0.0, dt=0.1, horizon=3, grid=grid, t0=0.0, mover_time_scale=1.0,
                  Q=1.0, Qp=1.0, R=0.1, gamma=0.1, heading_weight=0.0)
     evaluate(cfg, np.zeros(2), np.zeros(2), h, T, _NO_MOVERS)
-    sampled(cfg, (0.0, 1.0, -0.1, 0.1), 3, 3, True, 1e-9, h, T, _NO_MOVERS)
+    sampled(cfg, (0.0, 1.0, -0.1, 0.1), 3, 3, 3, True, 1e-9, h, T, _NO_MOVERS)
     _clearance_kernel.warm_up()
     return time.perf_counter() - t0
 

@@ -90,6 +90,11 @@ class MPCParams:
     """Exhaustive sampled search of the (u, r) box, or CasADi (gradient NLP)."""
     samples: int = 9
     """Samples per axis of the (u, r) box for the sampled search (and its refinement)."""
+    rescue_samples: int = 25
+    """Samples per axis of the rescue search: when the coarse and fine grids hold no
+    feasible candidate, the whole box is searched again on this denser grid (a closer
+    approximation of eq. 5's optimum, method page section 3); 0 = off, the search as it
+    was before the rescue."""
     casadi_method: Literal["sqpmethod", "ipopt"] = "sqpmethod"
     """CasADi NLP solver: sqpmethod with qrqp, or Ipopt."""
     max_iter: int = 20
@@ -137,6 +142,9 @@ class MPCParams:
         for k in ("Q", "Qp", "R", "heading_weight", "k_v", "k_sigma"):
             check_range(k, getattr(self, k), 0.0)
         check_range("samples", self.samples, 3, 101)
+        check_range("rescue_samples", self.rescue_samples, 0, 101)
+        if 0 < self.rescue_samples < 3:
+            raise ValueError("planner.params.rescue_samples: must be 0 (off) or >= 3")
         check_range("max_iter", self.max_iter, 1, 1000)
         if self.fmm_order not in (1, 2):
             raise ValueError("planner.params.fmm_order: must be 1 or 2")
@@ -390,13 +398,16 @@ class MPCPlanner:
         return int(near[np.argmin(ev.cost[near])]), "least-violation"
 
     def sampled(self, obs: Observation, box) -> tuple[Evaluation, int, str | None, int]:
-        """Exhaustive search of the box, then a finer search around the best (the whole
-        search in the compiled kernel, or the numpy reference, `MPCParams.kernel`)."""
+        """Exhaustive search of the box, then a finer search around the best, then, if
+        neither found a feasible candidate, the rescue: the whole box on a
+        `rescue_samples` grid (the whole search in the compiled kernel, or the numpy
+        reference, `MPCParams.kernel`). Iterations: 1, 2, or 3 when the rescue ran."""
         if self.params.kernel != "numba":
             return self.sampled_numpy(obs, box)
+        p = self.params
         kernel, cfg, movers, mu = self._kernel_inputs(obs)
         u, r, X, Y, psi_end, cost, cbf, nr, h0, tc0, k, fb, iters = kernel.sampled(
-            cfg, box, self.params.samples, FINE_SAMPLES, self.params.no_reversing, FEAS_TOL,
+            cfg, box, p.samples, FINE_SAMPLES, p.rescue_samples, p.no_reversing, FEAS_TOL,
             self.barrier.h, self.arrival.T, movers, mu)
         return Evaluation(u, r, X, Y, psi_end, cost, cbf, nr, h0, tc0), k, fb, iters
 
@@ -418,7 +429,12 @@ class MPCPlanner:
             u2, r2 = self.grid_candidates(fine, FINE_SAMPLES)
             ev = ev.concat(self.evaluate(obs, u2, r2))
             k, fb = self.choose(ev)
-            return ev, k, fb, 2
+            if fb is None or not self.params.rescue_samples:
+                return ev, k, fb, 2
+            u3, r3 = self.grid_candidates(box, self.params.rescue_samples)  # the rescue
+            ev = ev.concat(self.evaluate(obs, u3, r3))
+            k, fb = self.choose(ev)
+            return ev, k, fb, 3
         return ev, k, fb, 1
 
     def step(self, obs: Observation) -> Decision:

@@ -63,7 +63,8 @@ def half_metre(planner: dict | None = None):
 @pytest.fixture(scope="module")
 def hull_run():
     """The 0.5 m hull with the sampled search on a 25 x 25 grid (`samples`): it reaches.
-    The default 9 x 9 grid is cornered (test_the_default_search_is_cornered_...)."""
+    The default 9 x 9 grid is cornered, its rescue search too
+    (test_the_default_search_is_cornered_...)."""
     sim = Simulation(half_metre(FINER))
     return sim, sim.run()
 
@@ -117,9 +118,13 @@ def test_the_default_search_is_cornered_at_half_a_metre_not_blind_to_the_hull():
     the exact distance from the hull, where the point vehicle's term still gives 0.3 m
     (0.51 m from the true disc, shortened by the field's stretch ahead of the mover).
     The planner saw it coming: its CBF had no feasible candidate for the last 3 s
-    (least-violation), pressed between mover 7 and polygon 3. The escape existed at
-    48 s: the same run switched to a 25 x 25 search there does not collide. Not a
-    one-cell edge: 0.4999 m (less than the 0.5 m cell) is cornered the same way."""
+    (least-violation), pressed between mover 7 and polygon 3, and the rescue search
+    (`rescue_samples`, a 25 x 25 grid of the whole box at every such step) found no
+    feasible candidate either: the run is the one without the rescue up to 50.4 s and
+    collides at the same time. The escape existed at 48 s, while the grids still held
+    feasible candidates: the same run switched to a 25 x 25 search there does not
+    collide. Not a one-cell edge: 0.4999 m (less than the 0.5 m cell) is cornered the
+    same way."""
     from planner.fields.barrier import moving_term
 
     sim, recs = _until_collision(half_metre())
@@ -134,6 +139,17 @@ def test_the_default_search_is_cornered_at_half_a_metre_not_blind_to_the_hull():
     point = moving_term(true7, sim.world.grid.res, b.d_clip, sim.planner.params.k_v)
     assert float(point.evaluate(x, y, t)[0]) * b.d_clip > 0.25
     assert all(r.decision.fallback == "least-violation" for r in recs if r.t >= t - 3.0)
+    fired = [r for r in recs if r.decision.iterations == 3]
+    assert fired and all(r.decision.fallback == "least-violation" for r in fired)
+    assert fired[0].t == pytest.approx(50.4, abs=0.05)
+    assert [r.decision.fallback for r in recs if r.t < fired[0].t - 1e-9] == \
+        [None] * (len(recs) - len(fired))
+
+    without, plain = _until_collision(half_metre({"name": "mpc-fmcbf",
+                                                  "params": {"rescue_samples": 0}}))
+    assert without.status == "collided" and plain[-1].t == pytest.approx(last.t)
+    assert [(r.decision.u, r.decision.r) for r in plain[:len(recs) - len(fired)]] == \
+        [(r.decision.u, r.decision.r) for r in recs[:len(recs) - len(fired)]]
 
     escaped, _ = _until_collision(half_metre(), 48.0, {"samples": 25})
     assert escaped.status != "collided" and escaped.min_clearance > 0.3

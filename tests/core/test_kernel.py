@@ -58,6 +58,62 @@ def test_compiled_kernel_matches_on_the_other_barriers_with_movers(planner):
                       _run("moving-obstacles", planner, "numba"))
 
 
+def _half_metre_hull():
+    return load_scenario("moving-obstacles").with_changes(vehicle={"radius": 0.5})
+
+
+def _rescue_worlds():
+    from planner.worlds.generate import generate
+
+    return {"narrow-waterway": (load_scenario("narrow-waterway"), "mpc-apfcbf"),
+            "crossing-2": (generate("crossing", 2), "mpc-apfcbf"),
+            "hull-0.5": (_half_metre_hull(), None)}
+
+
+@pytest.mark.parametrize("world", ["narrow-waterway", "crossing-2", "hull-0.5"])
+def test_compiled_and_numpy_kernels_choose_the_same_where_the_rescue_runs(world):
+    """Worlds with steps where no coarse or fine candidate is feasible, so the rescue
+    grid runs (iterations 3): both paths choose the same there too, and the rescue's
+    choice is live (the run with `rescue_samples: 0` chooses otherwise)."""
+    sc, planner = _rescue_worlds()[world]
+    ref = _run("", planner, "numpy", scenario=sc)
+    got = _run("", planner, "numba", scenario=sc)
+    _assert_same_runs(ref, got)
+    rescued = [r for r in got[1] if r.decision.iterations == 3]
+    assert len(rescued) >= 9
+    # a fallback is only ever taken after the rescue; without one it never ran
+    assert all(r.decision.iterations == 3 for r in got[1] if r.decision.fallback)
+    assert all(r.decision.fallback is None for r in got[1] if r.decision.iterations == 2)
+    if world == "crossing-2":  # the rescue found a feasible candidate the grids missed
+        assert any(r.decision.fallback is None for r in rescued)
+    off = _run("", planner, "numba", scenario=sc, rescue_samples=0)
+    assert not any(r.decision.iterations == 3 for r in off[1])
+    assert [(r.decision.u, r.decision.r) for r in off[1]] != \
+        [(r.decision.u, r.decision.r) for r in got[1]]
+
+
+def test_rescue_candidate_scores_are_bit_identical():
+    """At a cornered step of the 0.5 m hull (t = 50.4 s: nothing feasible) the whole
+    search, rescue included, returns the same 731 candidates, scores and choice in
+    the compiled kernel and in numpy."""
+    sim = Simulation(_half_metre_hull(), params={"kernel": "numpy"})
+    for _ in range(504):
+        sim.step()
+    s = sim.state
+    obs = Observation(sim.t, s.x, s.y, s.psi, s.u, s.r, sim.sonar.known,
+                      list(sim.sonar.tracked), *sim.command)
+    planner = sim.planner
+    planner.update_fields(obs)
+    box = planner.box(obs)
+    ref, k_ref, fb_ref, it_ref = planner.sampled_numpy(obs, box)
+    planner.params = replace(planner.params, kernel="numba")
+    got, k, fb, it = planner.sampled(obs, box)
+    assert (k, fb, it) == (k_ref, fb_ref, it_ref) and it == 3 and fb is not None
+    assert got.u.shape == (81 + 25 + 625,)
+    for f in ("u", "r", "X", "Y", "psi_end", "cost", "cbf_margin", "nr_margin"):
+        np.testing.assert_array_equal(getattr(got, f), getattr(ref, f), err_msg=f)
+
+
 def test_compiled_kernel_is_deterministic():
     _assert_same_runs(_run("moving-obstacles"), _run("moving-obstacles"))
 

@@ -129,6 +129,51 @@ def test_no_feasible_action_gives_a_safe_fallback_and_says_so():
     assert d.u == pytest.approx(1.8)  # brakes as hard as the increment limit allows
     assert abs(d.r) > 0  # and turns toward larger h
     assert sim.result().metrics.infeasible_steps == 1
+    assert d.iterations == 3  # the rescue searched the whole box again, found nothing
+
+
+def _wall_step(**params):
+    sc = parse_scenario(open_map(
+        obstacles=[{"kind": "polygon", "points": [[20, 0], [22, 0], [22, 40], [20, 40]]}],
+        start={"x": 18.6, "y": 20.0, "heading": 0.0}, goal={"x": 35, "y": 20},
+        planner={"name": "mpc-fmcbf", "params": {"d_clip": 3.0, "record_candidates": True,
+                                                 **params}}))
+    sim = Simulation(sc)
+    sim.state.u = 2.0
+    sim.command = (2.0, 0.0)
+    return sim.step().decision
+
+
+def test_the_rescue_runs_only_when_no_candidate_is_feasible_and_is_recorded():
+    """No feasible candidate: the 9 x 9 and 5 x 5 grids are followed by the rescue's
+    25 x 25 grid of the whole box, all recorded; `rescue_samples: 0` stops after the
+    refinement. A feasible step never runs it."""
+    d = _wall_step()
+    c = d.candidates
+    assert d.iterations == 3 and len(c["u"]) == 81 + 25 + 625
+    rescue_u, rescue_r = np.array(c["u"][106:]), np.array(c["r"][106:])
+    assert (rescue_u.min(), rescue_u.max()) == (pytest.approx(1.8), pytest.approx(2.0))
+    assert (rescue_r.min(), rescue_r.max()) == (pytest.approx(-0.15), pytest.approx(0.15))
+    assert len(set(rescue_u.round(9))) == 25 and len(set(rescue_r.round(9))) == 25
+    assert not any(ok for ok in c["cbf_ok"])
+    margins = np.array(c["cbf_margin"])
+    assert margins[c["chosen"]] == margins.max()  # least violation over all 731
+    off = _wall_step(rescue_samples=0)
+    assert off.iterations == 2 and len(off.candidates["u"]) == 106
+    assert off.fallback == "least-violation"
+    assert margins.max() >= max(off.candidates["cbf_margin"])
+    sim = Simulation(load_scenario("narrow-waterway"), params={"record_candidates": True})
+    first = sim.step().decision
+    assert first.fallback is None and first.iterations == 2
+    assert len(first.candidates["u"]) == 106
+
+
+@pytest.mark.parametrize("value", [-1, 1, 2, 102, 2.5])
+def test_rescue_samples_is_checked(value):
+    from planner.planners.mpc import MPCParams
+
+    with pytest.raises(ValueError, match="planner.params.rescue_samples"):
+        MPCParams(rescue_samples=value)
 
 
 def test_record_candidates_exposes_the_rollouts():
