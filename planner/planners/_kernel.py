@@ -108,9 +108,10 @@ _X, _Y, _PSI, _DT, _P, _CX, _CY, _X0, _Y0, _RES, _T0, _MTS, _Q, _QP, _R, _GAMMA,
 
 
 def _evaluate(cfg, u, r, k0, k1, h, T, m_h, m_off, m_shape, m_origin, m_vel, m_mu,
-              X, Y, psi_end, cost, cbf, nr):
-    """Fill rows k0..k1 of X, Y (n, p + 1), psi_end, cost, cbf margin and no-reversing
-    margin (n,) for candidates u[k], r[k]; return (h at the pose, t_c at the pose).
+              X, Y, psi_end, cost, cbf, nr, hmin):
+    """Fill rows k0..k1 of X, Y (n, p + 1), psi_end, cost, cbf margin, no-reversing
+    margin and lowest predicted h (n,) for candidates u[k], r[k]; return (h at the pose,
+    t_c at the pose).
     `m_mu` (movers, p + 1) is each mover's k_sigma inflation at each predicted step
     (shape (0, 0): none), applied as MPCPlanner.evaluate_numpy does."""
     x, y, psi, dt = cfg[_X], cfg[_Y], cfg[_PSI], cfg[_DT]
@@ -185,9 +186,12 @@ def _evaluate(cfg, u, r, k0, k1, h, T, m_h, m_off, m_shape, m_origin, m_vel, m_m
             c = c + w * (1.0 - cos)
         cost[k] = c
         m = math.inf
+        lo = math.inf
         for i in range(p):
             m = min(m, H[i + 1] - (1.0 - gamma) * H[i])
+            lo = min(lo, H[i + 1])
         cbf[k] = m
+        hmin[k] = lo
         nr[k] = tc0 - tc[p - 1]
     return h0, tc0
 
@@ -209,9 +213,9 @@ def _candidates(box, num, u, r, k0):  # = meshgrid of linspaces, raveled, at row
             r[k0 + j * num + i] = rj
 
 
-def _choose(cost, cbf, nr, n, no_reversing, tol):
+def _choose(cost, cbf, nr, hmin, n, no_reversing, max_clearance, tol):
     """= MPCPlanner.choose: (index, fallback 0 none / 1 relax-no-reversing /
-    2 least-violation)."""
+    2 least-violation / 3 max-clearance)."""
     best = -1
     for k in range(n):
         if cbf[k] >= -tol and (not no_reversing or nr[k] >= -tol):
@@ -224,6 +228,14 @@ def _choose(cost, cbf, nr, n, no_reversing, tol):
             best = k
     if best >= 0:
         return best, 1
+    if max_clearance:
+        top = hmin[0]
+        for k in range(1, n):
+            top = max(top, hmin[k])
+        for k in range(n):
+            if hmin[k] >= top - 1e-12 and (best < 0 or cost[k] < cost[best]):
+                best = k
+        return best, 3
     top = cbf[0]
     for k in range(1, n):
         top = max(top, cbf[k])
@@ -233,8 +245,9 @@ def _choose(cost, cbf, nr, n, no_reversing, tol):
     return best, 2
 
 
-def _sampled(cfg, box, num, num_fine, num_rescue, no_reversing, tol, h, T, m_h, m_off,
-             m_shape, m_origin, m_vel, m_mu, u, r, X, Y, psi_end, cost, cbf, nr):
+def _sampled(cfg, box, num, num_fine, num_rescue, no_reversing, max_clearance, tol, h, T,
+             m_h, m_off, m_shape, m_origin, m_vel, m_mu, u, r, X, Y, psi_end, cost, cbf, nr,
+             hmin):
     """= MPCPlanner.sampled_numpy: the box searched on a num x num grid, then on a
     num_fine x num_fine grid one coarse step around the best, then, when no candidate
     is feasible and num_rescue > 0, on a num_rescue x num_rescue grid of the whole box
@@ -243,8 +256,8 @@ def _sampled(cfg, box, num, num_fine, num_rescue, no_reversing, tol, h, T, m_h, 
     n = num * num
     _candidates(box, num, u, r, 0)
     h0, tc0 = _evaluate(cfg, u, r, 0, n, h, T, m_h, m_off, m_shape, m_origin, m_vel, m_mu,
-                        X, Y, psi_end, cost, cbf, nr)
-    k, fb = _choose(cost, cbf, nr, n, no_reversing, tol)
+                        X, Y, psi_end, cost, cbf, nr, hmin)
+    k, fb = _choose(cost, cbf, nr, hmin, n, no_reversing, max_clearance, tol)
     du = (box[1] - box[0]) / (num - 1)
     dr = (box[3] - box[2]) / (num - 1)
     if not (du > 0 or dr > 0):
@@ -257,15 +270,15 @@ def _sampled(cfg, box, num, num_fine, num_rescue, no_reversing, tol, h, T, m_h, 
     _candidates(fine, num_fine, u, r, n)
     m = n + num_fine * num_fine
     _evaluate(cfg, u, r, n, m, h, T, m_h, m_off, m_shape, m_origin, m_vel, m_mu,
-              X, Y, psi_end, cost, cbf, nr)
-    k, fb = _choose(cost, cbf, nr, m, no_reversing, tol)
+              X, Y, psi_end, cost, cbf, nr, hmin)
+    k, fb = _choose(cost, cbf, nr, hmin, m, no_reversing, max_clearance, tol)
     if fb == 0 or num_rescue == 0:
         return m, k, fb, 2, h0, tc0
     _candidates(box, num_rescue, u, r, m)  # the rescue: the whole box, denser
     n3 = m + num_rescue * num_rescue
     _evaluate(cfg, u, r, m, n3, h, T, m_h, m_off, m_shape, m_origin, m_vel, m_mu,
-              X, Y, psi_end, cost, cbf, nr)
-    k, fb = _choose(cost, cbf, nr, n3, no_reversing, tol)
+              X, Y, psi_end, cost, cbf, nr, hmin)
+    k, fb = _choose(cost, cbf, nr, hmin, n3, no_reversing, max_clearance, tol)
     return n3, k, fb, 3, h0, tc0
 
 
@@ -278,7 +291,7 @@ _candidates = njit(cache=True)(_candidates)
 _choose = njit(cache=True)(_choose)
 _sampled = njit(cache=True)(_sampled)
 
-FALLBACKS = (None, "relax-no-reversing", "least-violation")
+FALLBACKS = (None, "relax-no-reversing", "least-violation", "max-clearance")
 """The kernel's fallback codes, named as in the step record."""
 
 _NO_MOVERS = (np.zeros(0), np.zeros(0, np.int64), np.zeros((0, 2), np.int64),
@@ -314,13 +327,13 @@ def config(x: float, y: float, psi: float, *, dt: float, horizon: int, grid, t0:
 
 def _outputs(n: int, horizon: int) -> tuple[np.ndarray, ...]:
     return (np.empty((n, horizon + 1)), np.empty((n, horizon + 1)), np.empty(n),
-            np.empty(n), np.empty(n), np.empty(n))
+            np.empty(n), np.empty(n), np.empty(n), np.empty(n))
 
 
 def evaluate(cfg: np.ndarray, u: np.ndarray, r: np.ndarray, h: np.ndarray, T: np.ndarray,
              movers: tuple, mu: np.ndarray | None = None) -> tuple:
     """Roll out and score candidates (u, r) (n,); returns (X, Y, psi_end, cost,
-    cbf_margin, nr_margin, h0, tc0) as `MPCPlanner.evaluate_numpy` defines them. `mu`
+    cbf_margin, nr_margin, h_min, h0, tc0) as `MPCPlanner.evaluate_numpy` defines them. `mu`
     (movers, p + 1): the movers' k_sigma inflation (`MPCPlanner.mover_margins`), or None."""
     u = np.ascontiguousarray(u, float)
     r = np.ascontiguousarray(r, float)
@@ -332,15 +345,17 @@ def evaluate(cfg: np.ndarray, u: np.ndarray, r: np.ndarray, h: np.ndarray, T: np
 
 def sampled(cfg: np.ndarray, box: tuple[float, float, float, float], num: int,
             num_fine: int, num_rescue: int, no_reversing: bool, tol: float, h: np.ndarray,
-            T: np.ndarray, movers: tuple, mu: np.ndarray | None = None) -> tuple:
+            T: np.ndarray, movers: tuple, mu: np.ndarray | None = None,
+            max_clearance: bool = True) -> tuple:
     """The whole sampled search in the kernel: returns (u, r, X, Y, psi_end, cost,
-    cbf_margin, nr_margin, h0, tc0, k, fallback, iterations) over the candidates used
-    (`mu` as in `evaluate`; `num_rescue` 0: no rescue search)."""
+    cbf_margin, nr_margin, h_min, h0, tc0, k, fallback, iterations) over the candidates
+    used (`mu` as in `evaluate`; `num_rescue` 0: no rescue search; `max_clearance`
+    False: the "least-violation" fallback, `MPCParams.fallback`)."""
     n = num * num + num_fine * num_fine + num_rescue * num_rescue
     u, r = np.empty(n), np.empty(n)
     out = _outputs(n, int(cfg[_P]))
     m, k, fb, iters, h0, tc0 = _sampled(cfg, np.asarray(box, float), num, num_fine,
-                                        num_rescue, no_reversing, tol,
+                                        num_rescue, no_reversing, max_clearance, tol,
                                         np.ascontiguousarray(h, float),
                                         np.ascontiguousarray(T, float), *movers,
                                         _margins(mu), u, r, *out)

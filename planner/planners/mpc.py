@@ -95,6 +95,12 @@ class MPCParams:
     feasible candidate, the whole box is searched again on this denser grid (a closer
     approximation of eq. 5's optimum, method page section 3); 0 = off, the search as it
     was before the rescue."""
+    fallback: Literal["max-clearance", "least-violation"] = "max-clearance"
+    """What a step takes when no candidate keeps the CBF: "max-clearance", the one whose
+    lowest predicted h is highest (safety first: the most clearance it can keep over the
+    horizon); or "least-violation", the one with the highest CBF margin (the chain
+    before round 4: a slack on the decay condition, blind to how near the obstacle the
+    rollout goes). The paper assumes eq. 5 is feasible (method page section 8)."""
     casadi_method: Literal["sqpmethod", "ipopt"] = "sqpmethod"
     """CasADi NLP solver: sqpmethod with qrqp, or Ipopt."""
     max_iter: int = 20
@@ -153,6 +159,9 @@ class MPCParams:
         if self.kernel == "numba" and find_spec("numba") is None:
             raise ValueError("planner.params.kernel: 'numba' needs numba installed "
                              "(pip install numba), or use 'numpy'")
+        if self.fallback not in ("max-clearance", "least-violation"):
+            raise ValueError("planner.params.fallback: must be 'max-clearance' or "
+                             "'least-violation'")
         if self.moving_prediction not in ("translate", "static"):
             raise ValueError("planner.params.moving_prediction: must be 'translate' or 'static'")
 
@@ -175,6 +184,7 @@ class Evaluation:
     cost: np.ndarray
     cbf_margin: np.ndarray  # min_i h_{i+1} - (1 - gamma) h_i
     nr_margin: np.ndarray  # t_c(now) - t_c(end)
+    h_min: np.ndarray  # min_i h_{i+1}: the lowest barrier over the predicted steps
     h0: float
     tc0: float
 
@@ -190,7 +200,7 @@ class Evaluation:
             cat(self.u, other.u), cat(self.r, other.r), cat(self.X, other.X),
             cat(self.Y, other.Y), cat(self.psi_end, other.psi_end), cat(self.cost, other.cost),
             cat(self.cbf_margin, other.cbf_margin), cat(self.nr_margin, other.nr_margin),
-            self.h0, self.tc0,
+            cat(self.h_min, other.h_min), self.h0, self.tc0,
         )
 
     def feasible(self, no_reversing: bool) -> np.ndarray:
@@ -346,10 +356,10 @@ class MPCPlanner:
                           ) -> Evaluation:
         """`evaluate_numpy` in one compiled kernel (identical results)."""
         kernel, cfg, movers, mu = self._kernel_inputs(obs)
-        X, Y, psi_end, cost, cbf, nr, h0, tc0 = kernel.evaluate(
+        X, Y, psi_end, cost, cbf, nr, hmin, h0, tc0 = kernel.evaluate(
             cfg, u, r, self.barrier.h, self.arrival.T, movers, mu)
         return Evaluation(np.asarray(u, float), np.asarray(r, float), X, Y, psi_end, cost,
-                          cbf, nr, h0, tc0)
+                          cbf, nr, hmin, h0, tc0)
 
     def evaluate_numpy(self, obs: Observation, u: np.ndarray, r: np.ndarray) -> Evaluation:
         """The reference evaluation in numpy (what the compiled kernel must equal)."""
@@ -377,7 +387,8 @@ class MPCPlanner:
             cos = np.cos(psi_end) * dx + np.sin(psi_end) * dy
             cost = cost + p.heading_weight * (1.0 - cos)
         cbf = (H[:, 1:] - (1.0 - p.gamma) * H[:, :-1]).min(axis=1)
-        return Evaluation(u, r, X, Y, psi_end, cost, cbf, tc0 - tc[:, -1], float(H[0, 0]), tc0)
+        return Evaluation(u, r, X, Y, psi_end, cost, cbf, tc0 - tc[:, -1], H[:, 1:].min(axis=1),
+                          float(H[0, 0]), tc0)
 
     def grid_candidates(self, box, n: int) -> tuple[np.ndarray, np.ndarray]:
         """n x n (u, r) candidates spread evenly over the box (u_lo, u_hi, r_lo, r_hi)."""
@@ -386,13 +397,22 @@ class MPCPlanner:
         return U.ravel(), R.ravel()
 
     def choose(self, ev: Evaluation) -> tuple[int, str | None]:
-        """Index of the best candidate and the fallback used (None when feasible)."""
+        """Index of the best candidate and the fallback used (None when feasible): the
+        cheapest feasible candidate; else the cheapest that keeps the CBF
+        ("relax-no-reversing"); else, with `fallback` "max-clearance", the one whose
+        lowest predicted h is highest (the most clearance it can keep over the horizon),
+        or with "least-violation" the one whose CBF margin is highest (the chain before
+        round 4); ties to the cheaper."""
         feas = ev.feasible(self.params.no_reversing)
         if feas.any():
             return int(np.flatnonzero(feas)[np.argmin(ev.cost[feas])]), None
         if ev.cbf_ok.any():
             ok = ev.cbf_ok
             return int(np.flatnonzero(ok)[np.argmin(ev.cost[ok])]), "relax-no-reversing"
+        if self.params.fallback == "max-clearance":
+            best = ev.h_min.max()
+            near = np.flatnonzero(ev.h_min >= best - 1e-12)
+            return int(near[np.argmin(ev.cost[near])]), "max-clearance"
         best = ev.cbf_margin.max()
         near = np.flatnonzero(ev.cbf_margin >= best - 1e-12)
         return int(near[np.argmin(ev.cost[near])]), "least-violation"
@@ -406,10 +426,11 @@ class MPCPlanner:
             return self.sampled_numpy(obs, box)
         p = self.params
         kernel, cfg, movers, mu = self._kernel_inputs(obs)
-        u, r, X, Y, psi_end, cost, cbf, nr, h0, tc0, k, fb, iters = kernel.sampled(
+        u, r, X, Y, psi_end, cost, cbf, nr, hmin, h0, tc0, k, fb, iters = kernel.sampled(
             cfg, box, p.samples, FINE_SAMPLES, p.rescue_samples, p.no_reversing, FEAS_TOL,
-            self.barrier.h, self.arrival.T, movers, mu)
-        return Evaluation(u, r, X, Y, psi_end, cost, cbf, nr, h0, tc0), k, fb, iters
+            self.barrier.h, self.arrival.T, movers, mu,
+            max_clearance=p.fallback == "max-clearance")
+        return Evaluation(u, r, X, Y, psi_end, cost, cbf, nr, hmin, h0, tc0), k, fb, iters
 
     def sampled_numpy(self, obs: Observation, box
                       ) -> tuple[Evaluation, int, str | None, int]:
@@ -482,7 +503,8 @@ class MPCPlanner:
                 "x": ev.X.tolist(), "y": ev.Y.tolist(), "u": ev.u.tolist(), "r": ev.r.tolist(),
                 "cbf_ok": ev.cbf_ok.tolist(),
                 "no_reversing_ok": (ev.nr_margin >= -FEAS_TOL).tolist(),
-                "cbf_margin": ev.cbf_margin.tolist(), "cost": ev.cost.tolist(), "chosen": k,
+                "cbf_margin": ev.cbf_margin.tolist(), "h_min": ev.h_min.tolist(),
+                "cost": ev.cost.tolist(), "chosen": k,
             }
         return Decision(
             u=u, r=r, predicted=pred, solver=solver, solver_status=status, iterations=iters,

@@ -52,7 +52,7 @@ def test_a_start_whose_hull_overlaps_an_obstacle_is_refused():
     assert exc.value.errors == ["start: the hull (vehicle.radius 0.5 m) overlaps obstacles[0]"]
 
 
-FINER = {"name": "mpc-fmcbf", "params": {"samples": 25}}
+LEAST_VIOLATION = {"name": "mpc-fmcbf", "params": {"fallback": "least-violation"}}
 
 
 def half_metre(planner: dict | None = None):
@@ -62,10 +62,9 @@ def half_metre(planner: dict | None = None):
 
 @pytest.fixture(scope="module")
 def hull_run():
-    """The 0.5 m hull with the sampled search on a 25 x 25 grid (`samples`): it reaches.
-    The default 9 x 9 grid is cornered, its rescue search too
-    (test_the_default_search_is_cornered_...)."""
-    sim = Simulation(half_metre(FINER))
+    """The 0.5 m hull with the default planner: it reaches (the max-clearance fallback; with
+    the previous fallback it is cornered, test_the_least_violation_fallback_is_...)."""
+    sim = Simulation(half_metre())
     return sim, sim.run()
 
 
@@ -112,8 +111,27 @@ def _until_collision(sc, switch_at: float | None = None, params: dict | None = N
     return sim, recs
 
 
-def test_the_default_search_is_cornered_at_half_a_metre_not_blind_to_the_hull():
-    """The cause of the default's collision at 0.5 m. The hull is in every field: at the
+def test_max_clearance_takes_the_rollout_keeping_most_clearance_when_the_cbf_cannot_hold():
+    """At 50.4 s of the 0.5 m hull run no candidate of the 9 x 9, 5 x 5 and rescue grids
+    keeps the CBF's decay: the step takes the one whose lowest predicted h is highest,
+    not the highest CBF margin (the previous fallback, which goes on to collide), and the
+    run goes on to the goal (hull_run)."""
+    sim = Simulation(half_metre())
+    while sim.t < 50.35:
+        assert sim.step().decision.fallback in (None, "relax-no-reversing")
+    sim.set_params({"record_candidates": True})
+    d = sim.step().decision
+    c = d.candidates
+    assert d.fallback == "max-clearance" and d.iterations == 3 and len(c["u"]) == 731
+    assert not any(c["cbf_ok"])
+    h_min, margin = np.array(c["h_min"]), np.array(c["cbf_margin"])
+    assert h_min[c["chosen"]] == h_min.max() > 0
+    assert margin[c["chosen"]] < margin.max()  # not the least-violation choice
+
+
+def test_the_least_violation_fallback_is_cornered_at_half_a_metre_not_blind_to_the_hull():
+    """The cause of the collision at 0.5 m with the previous fallback (`fallback:
+    least-violation`). The hull is in every field: at the
     contact the barrier term of mover 7 (grown by the hull) is at its zero level, with
     the exact distance from the hull, where the point vehicle's term still gives 0.3 m
     (0.51 m from the true disc, shortened by the field's stretch ahead of the mover).
@@ -127,7 +145,7 @@ def test_the_default_search_is_cornered_at_half_a_metre_not_blind_to_the_hull():
     same way."""
     from planner.fields.barrier import moving_term
 
-    sim, recs = _until_collision(half_metre())
+    sim, recs = _until_collision(half_metre(LEAST_VIOLATION))
     assert sim.status == "collided" and recs[-1].t == pytest.approx(53.8, abs=0.3)
     last, b = recs[-1], sim.planner.barrier
     x, y, t = np.array([last.x]), np.array([last.y]), last.t
@@ -145,15 +163,15 @@ def test_the_default_search_is_cornered_at_half_a_metre_not_blind_to_the_hull():
     assert [r.decision.fallback for r in recs if r.t < fired[0].t - 1e-9] == \
         [None] * (len(recs) - len(fired))
 
-    without, plain = _until_collision(half_metre({"name": "mpc-fmcbf",
-                                                  "params": {"rescue_samples": 0}}))
+    without, plain = _until_collision(half_metre({"name": "mpc-fmcbf", "params": {
+        "rescue_samples": 0, "fallback": "least-violation"}}))
     assert without.status == "collided" and plain[-1].t == pytest.approx(last.t)
     assert [(r.decision.u, r.decision.r) for r in plain[:len(recs) - len(fired)]] == \
         [(r.decision.u, r.decision.r) for r in recs[:len(recs) - len(fired)]]
 
-    escaped, _ = _until_collision(half_metre(), 48.0, {"samples": 25})
+    escaped, _ = _until_collision(half_metre(LEAST_VIOLATION), 48.0, {"samples": 25})
     assert escaped.status != "collided" and escaped.min_clearance > 0.3
 
     below_a_cell, _ = _until_collision(load_scenario("moving-obstacles").with_changes(
-        vehicle={"radius": 0.4999}))
+        vehicle={"radius": 0.4999}, planner=LEAST_VIOLATION))
     assert below_a_cell.status == "collided"

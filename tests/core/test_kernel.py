@@ -65,19 +65,21 @@ def _half_metre_hull():
 def _rescue_worlds():
     from planner.worlds.generate import generate
 
-    return {"narrow-waterway": (load_scenario("narrow-waterway"), "mpc-apfcbf"),
-            "crossing-2": (generate("crossing", 2), "mpc-apfcbf"),
-            "hull-0.5": (_half_metre_hull(), None)}
+    return {"narrow-waterway": (load_scenario("narrow-waterway"), "mpc-apfcbf", {}),
+            # the previous fallback: there the rescue finds a candidate the grids missed
+            "crossing-2": (generate("crossing", 2), "mpc-apfcbf",
+                           {"fallback": "least-violation"}),
+            "hull-0.5": (_half_metre_hull(), None, {})}
 
 
 @pytest.mark.parametrize("world", ["narrow-waterway", "crossing-2", "hull-0.5"])
 def test_compiled_and_numpy_kernels_choose_the_same_where_the_rescue_runs(world):
     """Worlds with steps where no coarse or fine candidate is feasible, so the rescue
     grid runs (iterations 3): both paths choose the same there too, and the rescue's
-    choice is live (the run with `rescue_samples: 0` chooses otherwise)."""
-    sc, planner = _rescue_worlds()[world]
-    ref = _run("", planner, "numpy", scenario=sc)
-    got = _run("", planner, "numba", scenario=sc)
+    choice is live on crossing 2 (the run with `rescue_samples: 0` chooses otherwise)."""
+    sc, planner, kw = _rescue_worlds()[world]
+    ref = _run("", planner, "numpy", scenario=sc, **kw)
+    got = _run("", planner, "numba", scenario=sc, **kw)
     _assert_same_runs(ref, got)
     rescued = [r for r in got[1] if r.decision.iterations == 3]
     assert len(rescued) >= 9
@@ -86,10 +88,12 @@ def test_compiled_and_numpy_kernels_choose_the_same_where_the_rescue_runs(world)
     assert all(r.decision.fallback is None for r in got[1] if r.decision.iterations == 2)
     if world == "crossing-2":  # the rescue found a feasible candidate the grids missed
         assert any(r.decision.fallback is None for r in rescued)
-    off = _run("", planner, "numba", scenario=sc, rescue_samples=0)
+    off = _run("", planner, "numba", scenario=sc, rescue_samples=0, **kw)
     assert not any(r.decision.iterations == 3 for r in off[1])
-    assert [(r.decision.u, r.decision.r) for r in off[1]] != \
-        [(r.decision.u, r.decision.r) for r in got[1]]
+    if world == "crossing-2":  # there the rescue's choice is live (in the waterway the
+        # grids' max-clearance choice is already the rescue's)
+        assert [(r.decision.u, r.decision.r) for r in off[1]] != \
+            [(r.decision.u, r.decision.r) for r in got[1]]
 
 
 def test_rescue_candidate_scores_are_bit_identical():
@@ -189,7 +193,7 @@ def test_static_mover_clock_sees_movers_where_they_are_at_the_step_start():
     cfg = _kernel.config(obs.x, obs.y, obs.psi, dt=p.dt, horizon=p.horizon, grid=planner.grid,
                          t0=obs.t, mover_time_scale=0.0, Q=p.Q, Qp=p.Qp, R=p.R,
                          gamma=p.gamma, heading_weight=p.heading_weight)
-    X, Y, _, _, cbf, _, _, _ = _kernel.evaluate(cfg, u, r, planner.barrier.h,
+    X, Y, _, _, cbf, _, _, _, _ = _kernel.evaluate(cfg, u, r, planner.barrier.h,
                                                 planner.arrival.T,
                                                 _kernel.pack_movers(planner.barrier.movers))
     H = planner.barrier.evaluate(X, Y, obs.t)  # every step at the start's time

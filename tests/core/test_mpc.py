@@ -116,31 +116,46 @@ def test_paper_formulation_deadlocks_and_the_heading_cure_removes_it():
 
 def test_no_feasible_action_gives_a_safe_fallback_and_says_so():
     # heading straight at a wall at full speed: it cannot stop within the band
-    sc = parse_scenario(open_map(
+    d = _wall_step()
+    c = d.candidates
+    assert not any(c["cbf_ok"]) and d.solver_status == "infeasible"
+    # max-clearance: the rollout whose lowest predicted h is highest
+    assert d.fallback == "max-clearance"
+    h_min = np.array(c["h_min"])
+    assert h_min[c["chosen"]] == h_min.max() and abs(d.r) > 0  # turns toward larger h
+    assert d.iterations == 3  # the rescue searched the whole box again, found nothing
+    # the previous fallback: the highest CBF margin, here braking as hard as allowed
+    old = _wall_step(fallback="least-violation")
+    assert old.fallback == "least-violation" and old.u == pytest.approx(1.8)
+    margins = np.array(old.candidates["cbf_margin"])
+    assert margins[old.candidates["chosen"]] == margins.max() and abs(old.r) > 0
+    sim = Simulation(parse_scenario(open_map(
         obstacles=[{"kind": "polygon", "points": [[20, 0], [22, 0], [22, 40], [20, 40]]}],
         start={"x": 18.6, "y": 20.0, "heading": 0.0}, goal={"x": 35, "y": 20},
-        planner={"name": "mpc-fmcbf", "params": {"d_clip": 3.0}}))
-    sim = Simulation(sc)
+        planner={"name": "mpc-fmcbf", "params": {"d_clip": 3.0}})))
     sim.state.u = 2.0
     sim.command = (2.0, 0.0)
-    rec = sim.step()
-    d = rec.decision
-    assert d.fallback == "least-violation" and d.solver_status == "infeasible"
-    assert d.u == pytest.approx(1.8)  # brakes as hard as the increment limit allows
-    assert abs(d.r) > 0  # and turns toward larger h
+    sim.step()
     assert sim.result().metrics.infeasible_steps == 1
-    assert d.iterations == 3  # the rescue searched the whole box again, found nothing
 
 
-def _wall_step(**params):
+@pytest.mark.parametrize("value", ["keep-out", "", 1])
+def test_fallback_is_checked(value):
+    from planner.planners.mpc import MPCParams
+
+    with pytest.raises(ValueError, match="planner.params.fallback"):
+        MPCParams(fallback=value)
+
+
+def _wall_step(u0=2.0, x0=18.6, **params):
     sc = parse_scenario(open_map(
         obstacles=[{"kind": "polygon", "points": [[20, 0], [22, 0], [22, 40], [20, 40]]}],
-        start={"x": 18.6, "y": 20.0, "heading": 0.0}, goal={"x": 35, "y": 20},
+        start={"x": x0, "y": 20.0, "heading": 0.0}, goal={"x": 35, "y": 20},
         planner={"name": "mpc-fmcbf", "params": {"d_clip": 3.0, "record_candidates": True,
                                                  **params}}))
     sim = Simulation(sc)
-    sim.state.u = 2.0
-    sim.command = (2.0, 0.0)
+    sim.state.u = u0
+    sim.command = (u0, 0.0)
     return sim.step().decision
 
 
@@ -148,7 +163,7 @@ def test_the_rescue_runs_only_when_no_candidate_is_feasible_and_is_recorded():
     """No feasible candidate: the 9 x 9 and 5 x 5 grids are followed by the rescue's
     25 x 25 grid of the whole box, all recorded; `rescue_samples: 0` stops after the
     refinement. A feasible step never runs it."""
-    d = _wall_step()
+    d = _wall_step(fallback="least-violation")
     c = d.candidates
     assert d.iterations == 3 and len(c["u"]) == 81 + 25 + 625
     rescue_u, rescue_r = np.array(c["u"][106:]), np.array(c["r"][106:])
@@ -158,7 +173,7 @@ def test_the_rescue_runs_only_when_no_candidate_is_feasible_and_is_recorded():
     assert not any(ok for ok in c["cbf_ok"])
     margins = np.array(c["cbf_margin"])
     assert margins[c["chosen"]] == margins.max()  # least violation over all 731
-    off = _wall_step(rescue_samples=0)
+    off = _wall_step(rescue_samples=0, fallback="least-violation")
     assert off.iterations == 2 and len(off.candidates["u"]) == 106
     assert off.fallback == "least-violation"
     assert margins.max() >= max(off.candidates["cbf_margin"])
