@@ -26,8 +26,6 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-from importlib.util import find_spec
-from typing import Literal
 
 import numpy as np
 
@@ -37,122 +35,13 @@ from planner.fields.incremental import IncrementalBarrier
 from planner.fields.incremental_tc import IncrementalArrival
 from planner.fields.interp import Lookup, bilinear
 from planner.grid import seed_phi
-from planner.planners.base import Decision, Observation, WorldSpec, check_range, register
+from planner.planners.base import Decision, Observation, WorldSpec, register
+from planner.planners.mpc_params import MPCParams, default_kernel  # noqa: F401 (re-export)
 from planner.sonar import KnownMap
 from planner.vehicle import rollout
 
 FEAS_TOL = 1e-9
 FINE_SAMPLES = 5  # samples per axis of the refinement around the coarse search's best
-
-
-def default_kernel() -> str:
-    """"numba" when numba is installed (looked up without importing it), else "numpy"."""
-    return "numba" if find_spec("numba") is not None else "numpy"
-
-
-@dataclass(frozen=True)
-class MPCParams:
-    """Parameters of the MPC (method page names; paper values as defaults)."""
-
-    gamma: float = 0.035
-    """CBF decay rate per prediction step, in (0, 1]."""
-    alpha_clip: float = 0.2
-    """Clip level of the normalised obstacle distance (paper: 0.2)."""
-    d_clip: float | None = None
-    """Band width in metres; None uses the paper's alpha_clip * max(d)."""
-    horizon: int = 20
-    """Prediction horizon p, steps."""
-    control_horizon: int = 1
-    """Control horizon c (only the paper's c = 1 is implemented)."""
-    dt: float = 0.1
-    """Prediction and replanning step, seconds."""
-    u_max: float = 2.0
-    """Maximum surge speed, m/s."""
-    r_max: float = 0.4
-    """Maximum yaw rate, rad/s."""
-    du_min: float = -0.2
-    """Most negative surge change per step, m/s."""
-    du_max: float = 0.1
-    """Largest surge change per step, m/s."""
-    dr_max: float = 0.15
-    """Largest yaw-rate change per step, rad/s."""
-    Q: float = 10.0
-    """Weight of t_c at the predicted steps."""
-    Qp: float = 10.0
-    """Weight of t_c at the horizon's end."""
-    R: float = 0.1
-    """Weight of r^2."""
-    heading_weight: float = 20.0
-    """Heading cure weight w (departure from the paper); 0 = the paper's formulation."""
-    no_reversing: bool = True
-    """Enforce t_c(end) <= t_c(now)."""
-    solver: Literal["sampled", "casadi"] = "sampled"
-    """Exhaustive sampled search of the (u, r) box, or CasADi (gradient NLP)."""
-    samples: int = 9
-    """Samples per axis of the (u, r) box for the sampled search (and its refinement)."""
-    casadi_method: Literal["sqpmethod", "ipopt"] = "sqpmethod"
-    """CasADi NLP solver: sqpmethod with qrqp, or Ipopt."""
-    max_iter: int = 20
-    """Iteration cap of the CasADi solver."""
-    k_v: float = 1.43
-    """Moving-obstacle propagation gain, s/m (0.7 m/s reaches about 2x further ahead)."""
-    moving_prediction: Literal["translate", "static"] = "translate"
-    """How predicted steps see the movers: "static" is the paper's eq. 5 (their field as
-    it is at the step's start, for every predicted step); "translate" (default, a named
-    cure) moves each mover's field by v t to predicted step t (method page section 7)."""
-    fmm_order: int = 2
-    """Fast-marching order (1 or 2)."""
-    record_candidates: bool = False
-    """Keep every sampled rollout and its feasibility in the step record (teaching view)."""
-    incremental_fields: bool = True
-    """After a scan, re-march h near the new obstacle nodes and T_C in their shadow only
-    (planner/fields/incremental.py; equal to the full recompute within 1 % of d_clip and
-    0.5 % of T_C); False recomputes both on the whole map every scan."""
-    kernel: Literal["numba", "numpy"] = default_kernel()
-    """Candidate evaluation of the sampled search: the compiled kernel (planner/planners/
-    _kernel.py, the default when numba is installed) or the numpy reference; both choose
-    the same (u, r) at every step."""
-    current_aware: bool = True
-    """Add the water current at the vehicle (`Observation.current`) to every predicted
-    step's velocity (extension); False: the naive planner that ignores the current."""
-    k_sigma: float = 2.0
-    """Barrier inflation for estimated moving obstacles (`sensing.track_movers`), in
-    standard deviations of their predicted position (extension); 0 = off. Has no effect
-    on obstacles whose velocity is given."""
-
-    def __post_init__(self) -> None:
-        check_range("gamma", self.gamma, 0.0, 1.0, lo_open=True)
-        check_range("alpha_clip", self.alpha_clip, 0.0, 1.0, lo_open=True)
-        if self.d_clip is not None:
-            check_range("d_clip", self.d_clip, 0.0, 1e4, lo_open=True)
-        check_range("horizon", self.horizon, 1, 500)
-        if self.control_horizon != 1:
-            raise ValueError("planner.params.control_horizon: only c = 1 is implemented")
-        check_range("dt", self.dt, 0.0, 2.0, lo_open=True)
-        check_range("u_max", self.u_max, 0.0, 50.0, lo_open=True)
-        check_range("r_max", self.r_max, 0.0, 10.0, lo_open=True)
-        check_range("du_min", self.du_min, None, 0.0)
-        check_range("du_max", self.du_max, 0.0, None, lo_open=True)
-        check_range("dr_max", self.dr_max, 0.0, None, lo_open=True)
-        for k in ("Q", "Qp", "R", "heading_weight", "k_v", "k_sigma"):
-            check_range(k, getattr(self, k), 0.0)
-        check_range("samples", self.samples, 3, 101)
-        check_range("max_iter", self.max_iter, 1, 1000)
-        if self.fmm_order not in (1, 2):
-            raise ValueError("planner.params.fmm_order: must be 1 or 2")
-        if self.kernel not in ("numba", "numpy"):
-            raise ValueError("planner.params.kernel: must be 'numba' or 'numpy'")
-        if self.kernel == "numba" and find_spec("numba") is None:
-            raise ValueError("planner.params.kernel: 'numba' needs numba installed "
-                             "(pip install numba), or use 'numpy'")
-        if self.moving_prediction not in ("translate", "static"):
-            raise ValueError("planner.params.moving_prediction: must be 'translate' or 'static'")
-
-    @property
-    def prediction_time_factor(self) -> float:
-        """Multiplier of the predicted steps' time offsets in mover look-ups: 1 translates
-        the movers with the prediction, 0 holds them where they are (paper eq. 5)."""
-        return 1.0 if self.moving_prediction == "translate" else 0.0
 
 
 @dataclass
@@ -167,6 +56,7 @@ class Evaluation:
     cost: np.ndarray
     cbf_margin: np.ndarray  # min_i h_{i+1} - (1 - gamma) h_i
     nr_margin: np.ndarray  # t_c(now) - t_c(end)
+    h_min: np.ndarray  # min_i h_{i+1}: the lowest barrier over the predicted steps
     h0: float
     tc0: float
 
@@ -182,7 +72,7 @@ class Evaluation:
             cat(self.u, other.u), cat(self.r, other.r), cat(self.X, other.X),
             cat(self.Y, other.Y), cat(self.psi_end, other.psi_end), cat(self.cost, other.cost),
             cat(self.cbf_margin, other.cbf_margin), cat(self.nr_margin, other.nr_margin),
-            self.h0, self.tc0,
+            cat(self.h_min, other.h_min), self.h0, self.tc0,
         )
 
     def feasible(self, no_reversing: bool) -> np.ndarray:
@@ -338,10 +228,10 @@ class MPCPlanner:
                           ) -> Evaluation:
         """`evaluate_numpy` in one compiled kernel (identical results)."""
         kernel, cfg, movers, mu = self._kernel_inputs(obs)
-        X, Y, psi_end, cost, cbf, nr, h0, tc0 = kernel.evaluate(
+        X, Y, psi_end, cost, cbf, nr, hmin, h0, tc0 = kernel.evaluate(
             cfg, u, r, self.barrier.h, self.arrival.T, movers, mu)
         return Evaluation(np.asarray(u, float), np.asarray(r, float), X, Y, psi_end, cost,
-                          cbf, nr, h0, tc0)
+                          cbf, nr, hmin, h0, tc0)
 
     def evaluate_numpy(self, obs: Observation, u: np.ndarray, r: np.ndarray) -> Evaluation:
         """The reference evaluation in numpy (what the compiled kernel must equal)."""
@@ -369,7 +259,8 @@ class MPCPlanner:
             cos = np.cos(psi_end) * dx + np.sin(psi_end) * dy
             cost = cost + p.heading_weight * (1.0 - cos)
         cbf = (H[:, 1:] - (1.0 - p.gamma) * H[:, :-1]).min(axis=1)
-        return Evaluation(u, r, X, Y, psi_end, cost, cbf, tc0 - tc[:, -1], float(H[0, 0]), tc0)
+        return Evaluation(u, r, X, Y, psi_end, cost, cbf, tc0 - tc[:, -1], H[:, 1:].min(axis=1),
+                          float(H[0, 0]), tc0)
 
     def grid_candidates(self, box, n: int) -> tuple[np.ndarray, np.ndarray]:
         """n x n (u, r) candidates spread evenly over the box (u_lo, u_hi, r_lo, r_hi)."""
@@ -378,27 +269,40 @@ class MPCPlanner:
         return U.ravel(), R.ravel()
 
     def choose(self, ev: Evaluation) -> tuple[int, str | None]:
-        """Index of the best candidate and the fallback used (None when feasible)."""
+        """Index of the best candidate and the fallback used (None when feasible): the
+        cheapest feasible candidate; else the cheapest that keeps the CBF
+        ("relax-no-reversing"); else, with `fallback` "max-clearance", the one whose
+        lowest predicted h is highest (the most clearance it can keep over the horizon),
+        or with "least-violation" the one whose CBF margin is highest (the chain before
+        round 4); ties to the cheaper."""
         feas = ev.feasible(self.params.no_reversing)
         if feas.any():
             return int(np.flatnonzero(feas)[np.argmin(ev.cost[feas])]), None
         if ev.cbf_ok.any():
             ok = ev.cbf_ok
             return int(np.flatnonzero(ok)[np.argmin(ev.cost[ok])]), "relax-no-reversing"
+        if self.params.fallback == "max-clearance":
+            best = ev.h_min.max()
+            near = np.flatnonzero(ev.h_min >= best - 1e-12)
+            return int(near[np.argmin(ev.cost[near])]), "max-clearance"
         best = ev.cbf_margin.max()
         near = np.flatnonzero(ev.cbf_margin >= best - 1e-12)
         return int(near[np.argmin(ev.cost[near])]), "least-violation"
 
     def sampled(self, obs: Observation, box) -> tuple[Evaluation, int, str | None, int]:
-        """Exhaustive search of the box, then a finer search around the best (the whole
-        search in the compiled kernel, or the numpy reference, `MPCParams.kernel`)."""
+        """Exhaustive search of the box, then a finer search around the best, then, if
+        neither found a feasible candidate, the rescue: the whole box on a
+        `rescue_samples` grid (the whole search in the compiled kernel, or the numpy
+        reference, `MPCParams.kernel`). Iterations: 1, 2, or 3 when the rescue ran."""
         if self.params.kernel != "numba":
             return self.sampled_numpy(obs, box)
+        p = self.params
         kernel, cfg, movers, mu = self._kernel_inputs(obs)
-        u, r, X, Y, psi_end, cost, cbf, nr, h0, tc0, k, fb, iters = kernel.sampled(
-            cfg, box, self.params.samples, FINE_SAMPLES, self.params.no_reversing, FEAS_TOL,
-            self.barrier.h, self.arrival.T, movers, mu)
-        return Evaluation(u, r, X, Y, psi_end, cost, cbf, nr, h0, tc0), k, fb, iters
+        u, r, X, Y, psi_end, cost, cbf, nr, hmin, h0, tc0, k, fb, iters = kernel.sampled(
+            cfg, box, p.samples, FINE_SAMPLES, p.rescue_samples, p.no_reversing, FEAS_TOL,
+            self.barrier.h, self.arrival.T, movers, mu,
+            max_clearance=p.fallback == "max-clearance")
+        return Evaluation(u, r, X, Y, psi_end, cost, cbf, nr, hmin, h0, tc0), k, fb, iters
 
     def sampled_numpy(self, obs: Observation, box
                       ) -> tuple[Evaluation, int, str | None, int]:
@@ -418,7 +322,12 @@ class MPCPlanner:
             u2, r2 = self.grid_candidates(fine, FINE_SAMPLES)
             ev = ev.concat(self.evaluate(obs, u2, r2))
             k, fb = self.choose(ev)
-            return ev, k, fb, 2
+            if fb is None or not self.params.rescue_samples:
+                return ev, k, fb, 2
+            u3, r3 = self.grid_candidates(box, self.params.rescue_samples)  # the rescue
+            ev = ev.concat(self.evaluate(obs, u3, r3))
+            k, fb = self.choose(ev)
+            return ev, k, fb, 3
         return ev, k, fb, 1
 
     def step(self, obs: Observation) -> Decision:
@@ -466,7 +375,8 @@ class MPCPlanner:
                 "x": ev.X.tolist(), "y": ev.Y.tolist(), "u": ev.u.tolist(), "r": ev.r.tolist(),
                 "cbf_ok": ev.cbf_ok.tolist(),
                 "no_reversing_ok": (ev.nr_margin >= -FEAS_TOL).tolist(),
-                "cbf_margin": ev.cbf_margin.tolist(), "cost": ev.cost.tolist(), "chosen": k,
+                "cbf_margin": ev.cbf_margin.tolist(), "h_min": ev.h_min.tolist(),
+                "cost": ev.cost.tolist(), "chosen": k,
             }
         return Decision(
             u=u, r=r, predicted=pred, solver=solver, solver_status=status, iterations=iters,
