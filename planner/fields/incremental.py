@@ -22,10 +22,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner.fields.barrier import BarrierField, distance_field, fmm_static_barrier
+from planner.fields import _distance_kernel as _K
+from planner.fields.barrier import BarrierField, fmm_static_barrier
 from planner.grid import Grid, seed_phi
 
 MARGIN_CELLS = 3  # extra cells around every window (the march's one-sided border stencil)
+SLACK_CELLS = 6  # cells: how much farther than its old |d| a re-marched node may be
 
 
 @dataclass
@@ -61,10 +63,13 @@ class IncrementalBarrier:
         self.d_clip = d_clip
         self._s: _State | None = None
         self.last_mode = "full"  # "full" or "window": what the last update did
+        self._st: tuple | None = None  # the re-march's node states (kept clean), heap slots
+        self._h: tuple[float, np.ndarray] | None = None  # the last h and its band
 
     def _full(self, occ: np.ndarray, sd: np.ndarray) -> BarrierField:
         g = self.grid
         self.last_mode = "full"
+        self._h = None
         phi = seed_phi(occ, sd, g.res)
         if not occ.any():
             self._s = None
@@ -87,31 +92,49 @@ class IncrementalBarrier:
             return self._full(occ, sd)
         new = occ & ~s.occ
         if not new.any():
-            return BarrierField(g, np.clip(s.d / self._band_now(s), -1.0, 1.0),
-                                self._band_now(s))
-        rows, cols = np.nonzero(new)
+            return BarrierField(g, self._h_of(s, self._band_now(s), None), self._band_now(s))
+        flat = np.flatnonzero(new)
+        rows, cols = np.divmod(flat, occ.shape[1])
         res = g.res
         # phi is pointwise in (occ, sd): only the new nodes change
-        s.phi[new] = seed_phi(occ[new], sd[new], res)
+        s.phi.flat[flat] = seed_phi(occ.flat[flat], sd.flat[flat], res)
         if self.d_clip is None:  # max(d) only lowers, and only if a new node is nearer
             py, px = divmod(s.top_at, occ.shape[1])
             nearest = float(np.sqrt(((rows - py) * res) ** 2 + ((cols - px) * res) ** 2).min())
-            s.pending.append(np.flatnonzero(new))  # every new node, for later bounds
+            s.pending.append(flat)  # every new node, for later bounds
             if nearest < s.top:
                 s.top, s.top_at = _lower_max(s, nearest, occ, res)
         d_clip = self._band_now(s)
         if d_clip > s.band:  # the band grew (only possible with a fixed d_clip change)
             return self._full(occ, sd)
-        cells = int(np.ceil(d_clip / res))
-        wy, wx = _window(rows, cols, 2 * cells + MARGIN_CELLS, occ.shape)
-        iy, ix = _window(rows, cols, cells + MARGIN_CELLS, occ.shape)
-        d_w = distance_field(np.ascontiguousarray(s.phi[wy, wx]), res, narrow=d_clip)
-        s.d[iy, ix] = d_w[iy.start - wy.start:iy.stop - wy.start,
-                          ix.start - wx.start:ix.stop - wx.start]
-        # beyond the new band, keep +-band (values marched with a wider band clip to +-1)
+        st, pos = self._work(occ.size)
+        if _K.remarch(s.d.ravel(), s.phi.ravel(), st, pos, *occ.shape, res, d_clip, flat,
+                      SLACK_CELLS) < 0:  # cannot happen (the heap holds every node once)
+            return self._full(occ, sd)
         s.occ = occ.copy()
         self.last_mode = "window"
-        return BarrierField(g, np.clip(s.d / d_clip, -1.0, 1.0), d_clip)
+        grow = int(np.ceil(d_clip / res)) + SLACK_CELLS  # the kernel's reach
+        return BarrierField(g, self._h_of(s, d_clip, _window(rows, cols, grow, occ.shape)),
+                            d_clip)
+
+    def _h_of(self, s: _State, d_clip: float, changed: tuple[slice, slice] | None
+              ) -> np.ndarray:
+        """h = clip(d / d_clip), recomputed only on `changed` (the box where d changed)
+        when the band is the last h's; a new array every time (callers keep old ones)."""
+        last = self._h
+        if last is not None and last[0] == d_clip:
+            h = last[1].copy()
+            if changed is not None:
+                h[changed] = np.clip(s.d[changed] / d_clip, -1.0, 1.0)
+        else:
+            h = np.clip(s.d / d_clip, -1.0, 1.0)
+        self._h = (d_clip, h)
+        return h
+
+    def _work(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        if self._st is None or self._st[0].size != n:
+            self._st = (np.zeros(n, np.int8), np.zeros(n, np.int64))
+        return self._st
 
     def _band_now(self, s: _State) -> float:
         if self.d_clip is not None:
@@ -165,3 +188,4 @@ def _lower_max(s: _State, at_top: float, occ: np.ndarray, res: float
     if exact[k] > lower:
         return float(exact[k]), int(cand[k])
     return lower, s.top_at
+
