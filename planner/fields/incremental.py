@@ -41,6 +41,7 @@ class _State:
     band: float
     top_ub: np.ndarray | None = None  # per node, >= its exact distance to the blocked nodes
     pending: list[np.ndarray] | None = None  # flat new nodes the bound has not seen
+    tree: tuple | None = None  # (k-d tree, its points, how many of `pending`'s it holds)
 
 
 def _window(rows: np.ndarray, cols: np.ndarray, grow: int, shape) -> tuple[slice, slice]:
@@ -144,6 +145,7 @@ class IncrementalBarrier:
 
 PENDING_MAX = 50_000  # new nodes the bound may lag behind before a fresh transform
 CANDIDATES_MAX = 200_000  # nodes checked one by one before a fresh transform pays
+TREE_LAG = 4_096  # new nodes kept in a second, small k-d tree before the big one is rebuilt
 
 
 def _distance_transform(occ: np.ndarray, res: float) -> np.ndarray:
@@ -164,25 +166,37 @@ def _lower_max(s: _State, at_top: float, occ: np.ndarray, res: float
     transform of the map: the old maximiser's new value `at_top` is a lower bound L,
     only nodes whose stored upper bound exceeds L can beat it, and their exact distance
     is min(bound, distance to the nodes added since the bound was exact) (a k-d tree
-    over those). The bound is tightened at the nodes checked; a fresh transform when the
-    lag or the candidates grow large."""
+    over those, kept between calls and rebuilt only when the nodes added since it was built
+    pass `TREE_LAG`; those in a second, small tree). The bound is tightened at the nodes
+    checked; a fresh transform when the lag or the candidates grow large."""
     lag = np.concatenate(s.pending)
     lower = min(s.top, at_top)
     cand = np.flatnonzero(s.top_ub > lower)
     if lag.size > PENDING_MAX or cand.size > CANDIDATES_MAX:
         s.top_ub = _distance_transform(occ, res)
         s.pending = []
+        s.tree = None
         return _argmax(s.top_ub)
     if not cand.size:
         return lower, s.top_at
     from scipy.spatial import cKDTree  # imported on first use: startup time
 
     nx = occ.shape[1]
-    pts = np.column_stack([lag // nx, lag % nx])
-    _, j = cKDTree(pts).query(np.column_stack([cand // nx, cand % nx]))
-    dy = (cand // nx - pts[j, 0]) * res
-    dx = (cand % nx - pts[j, 1]) * res
-    exact = np.minimum(s.top_ub[cand], np.sqrt(dy * dy + dx * dx))
+    if s.tree is None or lag.size - s.tree[2] > TREE_LAG:  # the tree over every lag node
+        pts = np.column_stack([lag // nx, lag % nx])
+        s.tree = (cKDTree(pts), pts, lag.size)
+    trees = [s.tree[:2]]
+    if lag.size > s.tree[2]:  # and a small one over the nodes added since
+        rest = lag[s.tree[2]:]
+        pts = np.column_stack([rest // nx, rest % nx])
+        trees.append((cKDTree(pts), pts))
+    cy, cx = cand // nx, cand % nx
+    exact = s.top_ub[cand]
+    for tree, pts in trees:
+        _, j = tree.query(np.column_stack([cy, cx]))
+        dy = (cy - pts[j, 0]) * res
+        dx = (cx - pts[j, 1]) * res
+        exact = np.minimum(exact, np.sqrt(dy * dy + dx * dx))
     s.top_ub[cand] = exact
     k = int(np.argmax(exact))
     if exact[k] > lower:
