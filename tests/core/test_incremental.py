@@ -174,3 +174,41 @@ def test_the_remarch_stops_where_t_comes_back_and_a_full_heap_marches_afresh():
     got = inc.update(scans[-1])
     assert inc.last_mode == "full"
     _assert_tc_equal(got, arrival_time(scans[-1], g, goal, phi_goal), rel=1e-12)
+
+
+def test_the_distance_kernel_marches_as_scikit_fmm_to_the_last_bit():
+    """Every node re-marched (all of them new): the kernel's march is scikit-fmm's
+    narrow-band distance, bit for bit, on level sets with kinks and thin gaps."""
+    import skfmm
+
+    from planner.fields import _distance_kernel as K
+
+    rng = np.random.default_rng(3)
+    n, res, band = 60, 0.5, 9.0
+    for _ in range(4):
+        phi = np.where(rng.random((n, n)) < 0.15, -1.0, 1.0) * rng.uniform(0.01, res, (n, n))
+        want = skfmm.distance(phi, dx=res, narrow=band)
+        want = np.where(np.ma.getmaskarray(want), np.where(phi < 0, -band, band),
+                        np.ma.getdata(want))
+        d = np.full(n * n, 100.0)
+        st, pos = np.zeros(n * n, np.int8), np.zeros(n * n, np.int64)
+        assert K.remarch(d, phi.ravel(), st, pos, n, n, res, band, np.arange(n * n), 6) == n * n
+        np.testing.assert_array_equal(d.reshape(n, n), want)
+        assert not st.any()  # the work array comes back clean
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_incremental_barrier_on_random_scans_equals_the_full_recompute(seed):
+    """Cluttered worlds, 30 scans each: the re-march at the changed nodes only gives the
+    full recompute's h to 1e-4 (the contract is 1e-2), and really re-marched."""
+    g, _, scans = _random_world(seed)
+    sd = np.full(g.shape, np.inf)  # no exact edge distances: phi is +-res
+    inc = IncrementalBarrier(g)
+    windowed = 0
+    for occ in scans:
+        got = inc.update(occ, sd)
+        full = fmm_static_barrier(seed_phi(occ, sd, g.res), g)
+        assert got.d_clip == pytest.approx(full.d_clip, rel=1e-12)
+        assert np.abs(got.h - full.h).max() <= 1e-4
+        windowed += inc.last_mode == "window"
+    assert windowed >= 10
