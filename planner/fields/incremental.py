@@ -1,18 +1,24 @@
 """The FMM barrier h updated after a sonar scan instead of recomputed (method page,
 section 2; issue 11). The arrival time T_C's counterpart is `incremental_tc.py`.
 
-A scan only adds blocked nodes, and a new node changes the distance d only where it is
-nearer than the old nearest obstacle, so within the band `d_clip` of it: h is re-marched
-on a window around the new nodes (their bounding box grown by 2 d_clip, so every
-obstacle that can be the nearest of a node in the inner box grown by d_clip lies inside
-it) and copied back on the inner box. The paper's relative band d_clip = alpha_clip
-max(d) changes with max(d), which new nodes can only lower: while they stay at least
-max(d) from a node where it is attained, that node keeps it and max(d) is unchanged;
-otherwise the new maximum is found exactly among the nodes whose stored upper bound of
-the distance exceeds that node's new value (`_lower_max`), with a distance transform
-only when the bound lags far behind. h = clip(d / d_clip) is a multiply
-over the stored d. Anything else (a node removed, a new raster, the first obstacles) is a full
-recompute with `fmm_static_barrier`'s arithmetic.
+A scan only adds blocked nodes, and the march's value at a node depends only on the
+nodes between it and its nearest zero contour, which moved only next to the new nodes:
+d can change only at nodes no farther from a new node than their old |d| (capped at the
+band d_clip). `fields/_distance_kernel.remarch` (numba) re-marches exactly those nodes
+(plus `SLACK_CELLS`) with scikit-fmm's own arithmetic and order, the nodes around them
+taking part with their stored values, so the result is scikit-fmm's full march (bit
+for bit from scratch; over a scan sequence within 1e-4 of d_clip, tests/core/
+test_incremental.py). The work follows the nodes whose d really changes, not a window.
+The paper's relative band d_clip = alpha_clip max(d) changes with max(d), which new
+nodes can only lower: while they stay at least max(d) from a node where it is attained,
+that node keeps it and max(d) is unchanged; otherwise the new maximum is found exactly
+among the nodes whose stored upper bound of the distance exceeds that node's new value
+(`_lower_max`, its k-d tree over the new nodes kept between scans), with a distance
+transform only when the bound lags far behind. h = clip(d / d_clip) is recomputed only
+on the box the kernel could change while d_clip stays, into a new array each time (the
+old BarrierField's h stays as it was: frame snapshots and solver inputs hold it).
+Anything else (a node removed, a new raster, the first obstacles, the band growing) is
+a full recompute with `fmm_static_barrier`'s arithmetic.
 """
 
 from __future__ import annotations
@@ -22,7 +28,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner.fields import _distance_kernel as _K
 from planner.fields.barrier import BarrierField, fmm_static_barrier
 from planner.grid import Grid, seed_phi
 
@@ -108,9 +113,11 @@ class IncrementalBarrier:
         d_clip = self._band_now(s)
         if d_clip > s.band:  # the band grew (only possible with a fixed d_clip change)
             return self._full(occ, sd)
+        from planner.fields._distance_kernel import remarch  # numba: on first use
+
         st, pos = self._work(occ.size)
-        if _K.remarch(s.d.ravel(), s.phi.ravel(), st, pos, *occ.shape, res, d_clip, flat,
-                      SLACK_CELLS) < 0:  # cannot happen (the heap holds every node once)
+        if remarch(s.d.ravel(), s.phi.ravel(), st, pos, *occ.shape, res, d_clip, flat,
+                  SLACK_CELLS) < 0:  # cannot happen (the heap holds every node once)
             return self._full(occ, sd)
         s.occ = occ.copy()
         self.last_mode = "window"
