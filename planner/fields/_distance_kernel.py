@@ -30,7 +30,7 @@ from numba import njit
 _KEPT, _FAR, _NARROW, _FROZEN, _EVENT = 0, 1, 2, 3, 4  # node states in one re-march
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _up(hk, hp, pos, i, key, node):
     """Place (key, node) at slot i or above, moving larger parents down."""
     while i > 0:
@@ -46,7 +46,7 @@ def _up(hk, hp, pos, i, key, node):
     pos[node] = i
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _down(hk, hp, pos, i, n, key, node):
     """Place (key, node) at slot i or below, moving smaller children up."""
     while True:
@@ -66,7 +66,7 @@ def _down(hk, hp, pos, i, n, key, node):
     pos[node] = i
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _push(hk, hp, pos, n, key, node):
     """Push `node` with `key` on the indexed heap of n entries; n + 1, or -1 when full."""
     if n < 0 or n == hk.size:
@@ -75,7 +75,7 @@ def _push(hk, hp, pos, n, key, node):
     return n + 1
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _set(hk, hp, pos, n, key, node):
     """Change the key of `node` (in the heap) to `key`."""
     i = pos[node]
@@ -85,7 +85,7 @@ def _set(hk, hp, pos, n, key, node):
         _down(hk, hp, pos, i, n, key, node)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _pop(hk, hp, pos, n):
     """Remove the smallest entry (n > 0); returns (key, node, n - 1)."""
     key, node = hk[0], hp[0]
@@ -95,7 +95,7 @@ def _pop(hk, hp, pos, n):
     return key, node, n
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _nb(k, iy, ix, axis, j, ny, nx):
     """The node j (-2..2) steps from k = (iy, ix) along axis 0 (y) or 1 (x), or -1."""
     if axis == 0:
@@ -105,7 +105,7 @@ def _nb(k, iy, ix, axis, j, ny, nx):
     return k + j if 0 <= t < nx else -1
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _update(d, phi, st, k, ny, nx, idx2):
     """scikit-fmm's updatePointOrderTwo at k from the frozen nodes (first order when the
     second-order quadratic has no root, the first-order minimum when neither has)."""
@@ -153,7 +153,7 @@ def _update(d, phi, st, k, ny, nx, idx2):
     return -b1 / (2.0 * a1)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _crossing(phi, k, iy, ix, ny, nx, res):
     """scikit-fmm's initial distance of k when it borders a sign change of phi, or 0."""
     dsum = 0.0
