@@ -1,18 +1,24 @@
 """The FMM barrier h updated after a sonar scan instead of recomputed (method page,
 section 2; issue 11). The arrival time T_C's counterpart is `incremental_tc.py`.
 
-A scan only adds blocked nodes, and a new node changes the distance d only where it is
-nearer than the old nearest obstacle, so within the band `d_clip` of it: h is re-marched
-on a window around the new nodes (their bounding box grown by 2 d_clip, so every
-obstacle that can be the nearest of a node in the inner box grown by d_clip lies inside
-it) and copied back on the inner box. The paper's relative band d_clip = alpha_clip
-max(d) changes with max(d), which new nodes can only lower: while they stay at least
-max(d) from a node where it is attained, that node keeps it and max(d) is unchanged;
-otherwise the new maximum is found exactly among the nodes whose stored upper bound of
-the distance exceeds that node's new value (`_lower_max`), with a distance transform
-only when the bound lags far behind. h = clip(d / d_clip) is a multiply
-over the stored d. Anything else (a node removed, a new raster, the first obstacles) is a full
-recompute with `fmm_static_barrier`'s arithmetic.
+A scan only adds blocked nodes, and the march's value at a node depends only on the
+nodes between it and its nearest zero contour, which moved only next to the new nodes:
+d can change only at nodes no farther from a new node than their old |d| (capped at the
+band d_clip). `fields/_distance_kernel.remarch` (numba) re-marches exactly those nodes
+(plus `SLACK_CELLS`) with scikit-fmm's own arithmetic and order, the nodes around them
+taking part with their stored values, so the result is scikit-fmm's full march (bit
+for bit from scratch; over a scan sequence within 1e-4 of d_clip, tests/core/
+test_incremental.py). The work follows the nodes whose d really changes, not a window.
+The paper's relative band d_clip = alpha_clip max(d) changes with max(d), which new
+nodes can only lower: while they stay at least max(d) from a node where it is attained,
+that node keeps it and max(d) is unchanged; otherwise the new maximum is found exactly
+among the nodes whose stored upper bound of the distance exceeds that node's new value
+(`_lower_max`, its k-d tree over the new nodes kept between scans), with a distance
+transform only when the bound lags far behind. h = clip(d / d_clip) is recomputed only
+on the box the kernel could change while d_clip stays, into a new array each time (the
+old BarrierField's h stays as it was: frame snapshots and solver inputs hold it).
+Anything else (a node removed, a new raster, the first obstacles, the band growing) is
+a full recompute with `fmm_static_barrier`'s arithmetic.
 """
 
 from __future__ import annotations
@@ -22,10 +28,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner.fields.barrier import BarrierField, distance_field, fmm_static_barrier
+from planner.fields.barrier import BarrierField, fmm_static_barrier
 from planner.grid import Grid, seed_phi
 
 MARGIN_CELLS = 3  # extra cells around every window (the march's one-sided border stencil)
+SLACK_CELLS = 6  # cells: how much farther than its old |d| a re-marched node may be
 
 
 @dataclass
@@ -39,6 +46,7 @@ class _State:
     band: float
     top_ub: np.ndarray | None = None  # per node, >= its exact distance to the blocked nodes
     pending: list[np.ndarray] | None = None  # flat new nodes the bound has not seen
+    tree: tuple | None = None  # (k-d tree, its points, how many of `pending`'s it holds)
 
 
 def _window(rows: np.ndarray, cols: np.ndarray, grow: int, shape) -> tuple[slice, slice]:
@@ -61,10 +69,13 @@ class IncrementalBarrier:
         self.d_clip = d_clip
         self._s: _State | None = None
         self.last_mode = "full"  # "full" or "window": what the last update did
+        self._st: tuple | None = None  # the re-march's node states (kept clean), heap slots
+        self._h: tuple[float, np.ndarray] | None = None  # the last h and its band
 
     def _full(self, occ: np.ndarray, sd: np.ndarray) -> BarrierField:
         g = self.grid
         self.last_mode = "full"
+        self._h = None
         phi = seed_phi(occ, sd, g.res)
         if not occ.any():
             self._s = None
@@ -87,31 +98,51 @@ class IncrementalBarrier:
             return self._full(occ, sd)
         new = occ & ~s.occ
         if not new.any():
-            return BarrierField(g, np.clip(s.d / self._band_now(s), -1.0, 1.0),
-                                self._band_now(s))
-        rows, cols = np.nonzero(new)
+            return BarrierField(g, self._h_of(s, self._band_now(s), None), self._band_now(s))
+        flat = np.flatnonzero(new)
+        rows, cols = np.divmod(flat, occ.shape[1])
         res = g.res
         # phi is pointwise in (occ, sd): only the new nodes change
-        s.phi[new] = seed_phi(occ[new], sd[new], res)
+        s.phi.flat[flat] = seed_phi(occ.flat[flat], sd.flat[flat], res)
         if self.d_clip is None:  # max(d) only lowers, and only if a new node is nearer
             py, px = divmod(s.top_at, occ.shape[1])
             nearest = float(np.sqrt(((rows - py) * res) ** 2 + ((cols - px) * res) ** 2).min())
-            s.pending.append(np.flatnonzero(new))  # every new node, for later bounds
+            s.pending.append(flat)  # every new node, for later bounds
             if nearest < s.top:
                 s.top, s.top_at = _lower_max(s, nearest, occ, res)
         d_clip = self._band_now(s)
         if d_clip > s.band:  # the band grew (only possible with a fixed d_clip change)
             return self._full(occ, sd)
-        cells = int(np.ceil(d_clip / res))
-        wy, wx = _window(rows, cols, 2 * cells + MARGIN_CELLS, occ.shape)
-        iy, ix = _window(rows, cols, cells + MARGIN_CELLS, occ.shape)
-        d_w = distance_field(np.ascontiguousarray(s.phi[wy, wx]), res, narrow=d_clip)
-        s.d[iy, ix] = d_w[iy.start - wy.start:iy.stop - wy.start,
-                          ix.start - wx.start:ix.stop - wx.start]
-        # beyond the new band, keep +-band (values marched with a wider band clip to +-1)
+        from planner.fields._distance_kernel import remarch  # numba: on first use
+
+        st, pos = self._work(occ.size)
+        if remarch(s.d.ravel(), s.phi.ravel(), st, pos, *occ.shape, res, d_clip, flat,
+                  SLACK_CELLS) < 0:  # cannot happen (the heap holds every node once)
+            return self._full(occ, sd)
         s.occ = occ.copy()
         self.last_mode = "window"
-        return BarrierField(g, np.clip(s.d / d_clip, -1.0, 1.0), d_clip)
+        grow = int(np.ceil(d_clip / res)) + SLACK_CELLS  # the kernel's reach
+        return BarrierField(g, self._h_of(s, d_clip, _window(rows, cols, grow, occ.shape)),
+                            d_clip)
+
+    def _h_of(self, s: _State, d_clip: float, changed: tuple[slice, slice] | None
+              ) -> np.ndarray:
+        """h = clip(d / d_clip), recomputed only on `changed` (the box where d changed)
+        when the band is the last h's; a new array every time (callers keep old ones)."""
+        last = self._h
+        if last is not None and last[0] == d_clip:
+            h = last[1].copy()
+            if changed is not None:
+                h[changed] = np.clip(s.d[changed] / d_clip, -1.0, 1.0)
+        else:
+            h = np.clip(s.d / d_clip, -1.0, 1.0)
+        self._h = (d_clip, h)
+        return h
+
+    def _work(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        if self._st is None or self._st[0].size != n:
+            self._st = (np.zeros(n, np.int8), np.zeros(n, np.int64))
+        return self._st
 
     def _band_now(self, s: _State) -> float:
         if self.d_clip is not None:
@@ -121,6 +152,7 @@ class IncrementalBarrier:
 
 PENDING_MAX = 50_000  # new nodes the bound may lag behind before a fresh transform
 CANDIDATES_MAX = 200_000  # nodes checked one by one before a fresh transform pays
+TREE_LAG = 4_096  # new nodes kept in a second, small k-d tree before the big one is rebuilt
 
 
 def _distance_transform(occ: np.ndarray, res: float) -> np.ndarray:
@@ -141,27 +173,40 @@ def _lower_max(s: _State, at_top: float, occ: np.ndarray, res: float
     transform of the map: the old maximiser's new value `at_top` is a lower bound L,
     only nodes whose stored upper bound exceeds L can beat it, and their exact distance
     is min(bound, distance to the nodes added since the bound was exact) (a k-d tree
-    over those). The bound is tightened at the nodes checked; a fresh transform when the
-    lag or the candidates grow large."""
+    over those, kept between calls and rebuilt only when the nodes added since it was built
+    pass `TREE_LAG`; those in a second, small tree). The bound is tightened at the nodes
+    checked; a fresh transform when the lag or the candidates grow large."""
     lag = np.concatenate(s.pending)
     lower = min(s.top, at_top)
     cand = np.flatnonzero(s.top_ub > lower)
     if lag.size > PENDING_MAX or cand.size > CANDIDATES_MAX:
         s.top_ub = _distance_transform(occ, res)
         s.pending = []
+        s.tree = None
         return _argmax(s.top_ub)
     if not cand.size:
         return lower, s.top_at
     from scipy.spatial import cKDTree  # imported on first use: startup time
 
     nx = occ.shape[1]
-    pts = np.column_stack([lag // nx, lag % nx])
-    _, j = cKDTree(pts).query(np.column_stack([cand // nx, cand % nx]))
-    dy = (cand // nx - pts[j, 0]) * res
-    dx = (cand % nx - pts[j, 1]) * res
-    exact = np.minimum(s.top_ub[cand], np.sqrt(dy * dy + dx * dx))
+    if s.tree is None or lag.size - s.tree[2] > TREE_LAG:  # the tree over every lag node
+        pts = np.column_stack([lag // nx, lag % nx])
+        s.tree = (cKDTree(pts), pts, lag.size)
+    trees = [s.tree[:2]]
+    if lag.size > s.tree[2]:  # and a small one over the nodes added since
+        rest = lag[s.tree[2]:]
+        pts = np.column_stack([rest // nx, rest % nx])
+        trees.append((cKDTree(pts), pts))
+    cy, cx = cand // nx, cand % nx
+    exact = s.top_ub[cand]
+    for tree, pts in trees:
+        _, j = tree.query(np.column_stack([cy, cx]))
+        dy = (cy - pts[j, 0]) * res
+        dx = (cx - pts[j, 1]) * res
+        exact = np.minimum(exact, np.sqrt(dy * dy + dx * dx))
     s.top_ub[cand] = exact
     k = int(np.argmax(exact))
     if exact[k] > lower:
         return float(exact[k]), int(cand[k])
     return lower, s.top_at
+
