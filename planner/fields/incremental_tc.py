@@ -16,7 +16,7 @@ from planner.fields.arrival_time import (
     finish_arrival,
     march_arrival,
 )
-from planner.fields.incremental import MARGIN_CELLS, _window
+from planner.fields.incremental import MARGIN_CELLS
 from planner.grid import Grid
 
 
@@ -44,6 +44,8 @@ class IncrementalArrival:
         self.last_marched = 0
         self._last: ArrivalTime | None = None
         self._work = None  # the re-march's work arrays, kept between scans
+        self._top: float | None = None  # the largest finite bare time, kept between scans
+        self._phi_flat = np.ascontiguousarray(phi_goal, float).ravel()
 
     def update(self, blocked: np.ndarray) -> ArrivalTime:
         b0 = self._blocked
@@ -59,13 +61,13 @@ class IncrementalArrival:
         ny, nx = blocked.shape
         if self._work is None:
             self._work = Work(ny * nx)
-        self.last_marched, _, r0, r1, c0, c1 = remarch(
+        self.last_marched, nc, *_ = remarch(
             self._T, blocked.ravel(), new, ny, nx, self.grid.res, self.order == 2,
             self._work)
         if self.last_marched < 0:  # the kernel's heap ran full: march afresh
             return self._full(blocked)
         self.last_mode = "window"
-        return self._finish_window(blocked, r0, r1, c0, c1)
+        return self._finish_changed(blocked, self._work.touched[:nc])
 
     def _full(self, blocked: np.ndarray) -> ArrivalTime:
         raw = march_arrival(blocked, self.grid, self.phi_goal, self.order)
@@ -73,39 +75,31 @@ class IncrementalArrival:
         self.last_mode = "full"
         self.last_marched = raw.size
         self._blocked = blocked.copy()
+        self._top = None
         self._last = finish_arrival(raw, blocked, self.grid, self.goal, self.phi_goal)
         return self._last
 
-    def _finish_window(self, blocked: np.ndarray, r0: int, r1: int, c0: int, c1: int
-                       ) -> ArrivalTime:
-        """`finish_arrival` where the march changed: on a window around the re-marched
-        nodes (its continuation into obstacles reaches EXTEND_CELLS), with the map-wide
-        unreachable value; the full finish where a window cannot say."""
-        from planner.fields._fmm_kernel import finite_max, replace_value
+    def _finish_changed(self, blocked: np.ndarray, changed: np.ndarray) -> ArrivalTime:
+        """`finish_arrival` where the march changed (planner/fields/_fmm_kernel.py,
+        `finish_changed`: the changed nodes and the obstacle nodes within EXTEND_CELLS of
+        them), with the map-wide unreachable value; the full finish where the largest
+        time may be the goal disc's own."""
+        from planner.fields._fmm_kernel import changed_max, finish_changed, finite_max
 
         g = self.grid
-        T = self._T.reshape(blocked.shape)
+        w = self._work
+        top = (finite_max(self._T) if self._top is None
+               else changed_max(self._T, changed, w.told, self._top))
+        self._top = top
         r_goal = 2 * g.res
-        top = finite_max(self._T)
         if top <= 2 * r_goal:  # the largest time may be the goal disc's own: full finish
             return self._finish_full(blocked)
         ny, nx = blocked.shape
         unreachable = top + r_goal + 2.0 * (ny + nx) * g.res  # as finish_arrival's
-        rows, cols = np.array([r0, r1]), np.array([c0, c1])
-        iy, ix = _window(rows, cols, EXTEND_CELLS + 1, blocked.shape)
-        wy, wx = _window(rows, cols, 2 * EXTEND_CELLS + 1, blocked.shape)
-        raw = np.where(np.isfinite(T[wy, wx]), T[wy, wx], np.nan)
-        if not np.isfinite(raw).any():
-            return self._finish_full(blocked)
-        sub_grid = Grid(raw.shape, g.res, g.x0 + wx.start * g.res, g.y0 + wy.start * g.res)
-        part = finish_arrival(raw, blocked[wy, wx], sub_grid, self.goal,
-                              self.phi_goal[wy, wx])
-        inner = part.T[iy.start - wy.start:iy.stop - wy.start,
-                       ix.start - wx.start:ix.stop - wx.start]
-        out = self._last.T.copy()
-        if self._last.unreachable_value != unreachable:
-            replace_value(out.ravel(), self._last.unreachable_value, unreachable)
-        out[iy, ix] = np.where(inner == part.unreachable_value, unreachable, inner)
+        out = self._last.T.copy()  # the previous map stays as it was (frame snapshots)
+        finish_changed(self._T, blocked.ravel(), self._phi_flat, changed, ny, nx, g.res,
+                       r_goal, EXTEND_CELLS, out.ravel(), self._last.unreachable_value,
+                       unreachable, w.mark, w.todo)
         self._last = ArrivalTime(g, out, float(unreachable))
         return self._last
 
