@@ -38,49 +38,85 @@ STOP_TOL = 1e-6  # m: a re-marched node this close to its old T is unchanged (th
 _VALID, _OPEN, _FINAL, _BLOCKED, _QUEUED, _CHECKED = 0, 1, 2, 3, 4, 5
 
 _KIND = np.int64(1) << np.int64(40)  # a march event's payload: node + _KIND (after checks)
+_NODE = _KIND - 1  # payload & _NODE: the node
 
 
 @njit(cache=True)
-def _push(hk, hp, n, key, payload):
-    """Push (key, payload) on the binary heap hk/hp of n entries; returns n + 1, or -1
-    when the heap is full. Entries order by key, then payload."""
-    if n < 0 or n == hk.size:
-        return -1
-    i = n
+def _sift_up(hk, hp, pos, i, key, payload):
+    """Place (key, payload) at slot i or above; `pos` follows every node moved."""
     while i > 0:
         j = (i - 1) >> 1
         if hk[j] < key or (hk[j] == key and hp[j] <= payload):
             break
         hk[i] = hk[j]
         hp[i] = hp[j]
+        pos[hp[i] & _NODE] = i
         i = j
     hk[i] = key
     hp[i] = payload
-    return n + 1
+    pos[payload & _NODE] = i
 
 
 @njit(cache=True)
-def _pop(hk, hp, n):
-    """Remove the smallest entry of the heap (n > 0); returns (key, payload, n - 1)."""
-    key, payload = hk[0], hp[0]
-    n -= 1
-    lk, lp = hk[n], hp[n]
-    i = 0
+def _sift_down(hk, hp, pos, n, i, key, payload):
+    """Place (key, payload) at slot i or below in the heap of n entries."""
     while True:
         c = 2 * i + 1
         if c >= n:
             break
         if c + 1 < n and (hk[c + 1] < hk[c] or (hk[c + 1] == hk[c] and hp[c + 1] < hp[c])):
             c += 1
-        if lk < hk[c] or (lk == hk[c] and lp <= hp[c]):
+        if key < hk[c] or (key == hk[c] and payload <= hp[c]):
             break
         hk[i] = hk[c]
         hp[i] = hp[c]
+        pos[hp[i] & _NODE] = i
         i = c
+    hk[i] = key
+    hp[i] = payload
+    pos[payload & _NODE] = i
+
+
+@njit(cache=True)
+def _push(hk, hp, pos, n, key, payload):
+    """Push (key, payload) on the binary heap hk/hp of n entries (a node has at most one
+    entry, its slot in `pos`); returns n + 1, or -1 when the heap is full. Entries order
+    by key, then payload."""
+    if n < 0 or n == hk.size:
+        return -1
+    _sift_up(hk, hp, pos, n, key, payload)
+    return n + 1
+
+
+@njit(cache=True)
+def _pop(hk, hp, pos, n):
+    """Remove the smallest entry of the heap (n > 0); returns (key, payload, n - 1)."""
+    key, payload = hk[0], hp[0]
+    pos[payload & _NODE] = -1
+    n -= 1
     if n > 0:
-        hk[i] = lk
-        hp[i] = lp
+        _sift_down(hk, hp, pos, n, 0, hk[n], hp[n])
     return key, payload, n
+
+
+@njit(cache=True)
+def _rekey(hk, hp, pos, n, q, key):
+    """Node q's entry takes the key `key` (+inf: the entry is removed); returns n."""
+    i = pos[q]
+    if n <= 0:
+        return n
+    payload = hp[i]
+    if key == math.inf:
+        pos[q] = -1
+        n -= 1
+        if i == n:
+            return n
+        key, payload = hk[n], hp[n]
+    if key < hk[i] or (key == hk[i] and payload < hp[i]):
+        _sift_up(hk, hp, pos, i, key, payload)
+    else:
+        _sift_down(hk, hp, pos, n, i, key, payload)
+    return n
 
 
 @njit(cache=True)
@@ -174,7 +210,8 @@ def _depends(T, told, st, s, ny, nx, tol):
 
 
 @njit(cache=True)
-def _open(T, told, st, tent, touched, nt, hk, hp, hn, k, state, ny, nx, h, order2):
+def _open(T, told, st, tent, touched, nt, hk, hp, pos, hn, k, state, ny, nx, h,
+          order2):
     """Forget k's value (state _OPEN or _BLOCKED): queue the checks of its downwind
     neighbours, re-solve its open neighbours, queue its own march. Returns (nt, hn)."""
     v = T[k]
@@ -194,24 +231,26 @@ def _open(T, told, st, tent, touched, nt, hk, hp, hn, k, state, ny, nx, h, order
             st[q] = _QUEUED
             touched[nt] = q
             nt += 1
-            hn = _push(hk, hp, hn, T[q], q)
-        elif st[q] == _OPEN:
+            hn = _push(hk, hp, pos, hn, T[q], q)
+        elif st[q] == _OPEN and v <= tent[q]:  # (k's value above q's: q never used it)
             t = _solve(T, q, ny, nx, h, order2)
             if t != tent[q]:
                 tent[q] = t
-                if t < math.inf:
-                    hn = _push(hk, hp, hn, t, q + _KIND)
+                if pos[q] >= 0:
+                    hn = _rekey(hk, hp, pos, hn, q, t)
+                elif t < math.inf:
+                    hn = _push(hk, hp, pos, hn, t, q + _KIND)
     if state == _OPEN:
         t = _solve(T, k, ny, nx, h, order2)
         tent[k] = t
         if t < math.inf:
-            hn = _push(hk, hp, hn, t, k + _KIND)
+            hn = _push(hk, hp, pos, hn, t, k + _KIND)
     return nt, hn
 
 
 @njit(cache=True)
 def remarch_work(T, blocked, new, ny, nx, h, order2, st, told, tent, touched, hk, hp,
-                 tol):
+                 pos, tol):
     """Update T in place after `new` nodes became blocked, with the work arrays `st`
     (uint8, all 0 on entry and on return), `told`, `tent` (float) and `touched` (int64),
     each of ny * nx, and the heap's `hk` (float) and `hp` (int64). Returns (nodes marched
@@ -223,8 +262,8 @@ def remarch_work(T, blocked, new, ny, nx, h, order2, st, told, tent, touched, hk
     for k in new:
         if st[k] == _VALID or st[k] == _QUEUED:  # queued by a new node next to it
             if T[k] < math.inf:
-                nt, hn = _open(T, told, st, tent, touched, nt, hk, hp, hn, k, _BLOCKED,
-                               ny, nx, h, order2)
+                nt, hn = _open(T, told, st, tent, touched, nt, hk, hp, pos, hn, k,
+                               _BLOCKED, ny, nx, h, order2)
             else:
                 told[k] = math.inf
                 st[k] = _BLOCKED
@@ -232,17 +271,17 @@ def remarch_work(T, blocked, new, ny, nx, h, order2, st, told, tent, touched, hk
                 nt += 1
     marched = 0
     while hn > 0:
-        key, p, hn = _pop(hk, hp, hn)
+        key, p, hn = _pop(hk, hp, pos, hn)
         if p < _KIND:  # a check at p's old value
             if st[p] == _QUEUED:
                 if _depends(T, told, st, p, ny, nx, tol):
-                    nt, hn = _open(T, told, st, tent, touched, nt, hk, hp, hn, p, _OPEN,
-                                   ny, nx, h, order2)
+                    nt, hn = _open(T, told, st, tent, touched, nt, hk, hp, pos, hn, p,
+                                   _OPEN, ny, nx, h, order2)
                 else:
                     st[p] = _CHECKED
             continue
         p -= _KIND
-        if st[p] != _OPEN or key != tent[p]:
+        if st[p] != _OPEN:
             continue
         st[p] = _FINAL
         T[p] = key
@@ -255,12 +294,16 @@ def remarch_work(T, blocked, new, ny, nx, h, order2, st, told, tent, touched, hk
                 tq = _solve(T, q, ny, nx, h, order2)
                 if tq < tent[q]:
                     tent[q] = tq
-                    hn = _push(hk, hp, hn, tq, q + _KIND)
+                    if pos[q] >= 0:
+                        hn = _rekey(hk, hp, pos, hn, q, tq)
+                    else:
+                        hn = _push(hk, hp, pos, hn, tq, q + _KIND)
     full = hn < 0
     r0, r1, c0, c1 = ny, -1, nx, -1
     nc = 0
     for i in range(nt):
         k = touched[i]
+        pos[k] = -1  # every node that had a heap entry is in `touched`
         if st[k] == _CHECKED:  # unchanged
             st[k] = _VALID
             continue
@@ -288,6 +331,7 @@ class Work:
         self.touched = np.empty(n, np.int64)
         self.hk = np.empty(2 * n + 1024)  # the heap: keys, payloads (node, + _KIND: march)
         self.hp = np.empty(2 * n + 1024, np.int64)
+        self.pos = np.full(n, -1, np.int64)  # a node's heap slot, -1: none
         self.mark = np.zeros(n, np.uint8)  # the finish's (finish_changed)
         self.todo = np.empty(n, np.int64)
 
@@ -300,7 +344,7 @@ def remarch(T, blocked, new, ny, nx, h, order2, work: Work | None = None,
     work = work or Work(ny * nx)
     return remarch_work(T, blocked, np.asarray(new, np.int64), ny, nx, float(h),
                         bool(order2), work.st, work.told, work.tent, work.touched, work.hk,
-                        work.hp, tol)
+                        work.hp, work.pos, tol)
 
 
 @njit(cache=True)
