@@ -333,6 +333,7 @@ class Work:
         self.hp = np.empty(2 * n + 1024, np.int64)
         self.pos = np.full(n, -1, np.int64)  # a node's heap slot, -1: none
         self.mark = np.zeros(n, np.uint8)  # the finish's (finish_changed)
+        self.near = np.zeros(n, np.uint8)  # within EXTEND_CELLS of a blocked node
         self.todo = np.empty(n, np.int64)
 
 
@@ -398,14 +399,16 @@ def _continued(T, blocked, phi, k, ny, nx, res, r0, cells):
 
 @njit(cache=True)
 def finish_changed(T, blocked, phi, changed, ny, nx, res, r0, cells, out, old_unreach,
-                   unreach, mark, todo):
+                   unreach, near, mark, todo):
     """`finish_arrival`'s values written into `out` (the previous finish, its unreachable
     value `old_unreach`) after the bare times T of the `changed` nodes moved: out's old
     unreachable value replaced by `unreach` (when it differs); the goal disc, T + r0 or
     the unreachable value at the changed nodes; the continuation at every unreached
     blocked node within `cells` of one. The finish at a node reads only the nodes within
-    `cells` 4-neighbour steps, so the others keep their values. `mark` (uint8, all 0 on
-    entry and return) and `todo` (int64), one per node, list those nodes once."""
+    `cells` 4-neighbour steps, so the others keep their values. `near` (uint8) marks the
+    nodes within `cells` of a blocked one (`mark_near`), the only ones with such nodes
+    around them; `mark` (uint8, all 0 on entry and return) and `todo` (int64), one per
+    node, list the nodes to finish once."""
     if old_unreach != unreach:
         for i in range(out.size):
             if out[i] == old_unreach:
@@ -413,6 +416,12 @@ def finish_changed(T, blocked, phi, changed, ny, nx, res, r0, cells, out, old_un
     nd = 0
     for i in range(changed.size):
         k = changed[i]
+        if near[k] == 0:
+            if mark[k] == 0:
+                mark[k] = 1
+                todo[nd] = k
+                nd += 1
+            continue
         iy = k // nx
         ix = k - iy * nx
         for dy in range(-cells, cells + 1):
@@ -453,3 +462,33 @@ def changed_max(T, changed, told, top):
         if T[k] < math.inf and T[k] > best:
             best = T[k]
     return best
+
+
+@njit(cache=True)
+def mark_near(nodes, ny, nx, cells, near):
+    """Set `near` (uint8, flat) at every node within `cells` 4-neighbour steps of `nodes`."""
+    for k in nodes:
+        iy = k // nx
+        ix = k - iy * nx
+        for dy in range(max(-cells, -iy), min(cells, ny - 1 - iy) + 1):
+            w = cells - abs(dy)
+            row = (iy + dy) * nx
+            for x in range(max(ix - w, 0), min(ix + w + 1, nx)):
+                near[row + x] = 1
+
+
+@njit(cache=True)
+def newly_blocked(before, after, near_goal, out):
+    """The nodes blocked in `after` but not in `before` (flat bool masks) into `out`,
+    `before` updated to `after`; returns their count, or -1 (before untouched) when a
+    node was removed or a new one lies in `near_goal`."""
+    n = 0
+    for i in range(after.size):
+        if after[i] != before[i]:
+            if before[i] or near_goal[i]:
+                return -1
+            out[n] = i
+            n += 1
+    for i in range(n):
+        before[out[i]] = True
+    return n

@@ -49,21 +49,22 @@ class IncrementalArrival:
 
     def update(self, blocked: np.ndarray) -> ArrivalTime:
         b0 = self._blocked
-        if (b0 is None or b0.shape != blocked.shape or (b0 & ~blocked).any()
-                or (blocked & ~b0 & self._near_goal).any() or find_spec("numba") is None):
+        if b0 is None or b0.shape != blocked.shape or find_spec("numba") is None:
             return self._full(blocked)
-        from planner.fields._fmm_kernel import Work, remarch
+        from planner.fields._fmm_kernel import mark_near, newly_blocked, remarch
 
-        new = np.flatnonzero(blocked & ~b0)
-        self._blocked = blocked.copy()
-        if not new.size:
-            return self._last
         ny, nx = blocked.shape
-        if self._work is None:
-            self._work = Work(ny * nx)
+        w = self._work
+        count = newly_blocked(b0.ravel(), np.ascontiguousarray(blocked).ravel(),
+                              self._near_goal.ravel(), w.todo)
+        if count < 0:  # a node removed, or one near the goal disc (its seed changes)
+            return self._full(blocked)
+        if not count:
+            return self._last
+        new = w.todo[:count].copy()
+        mark_near(new, ny, nx, EXTEND_CELLS, w.near)
         self.last_marched, nc, *_ = remarch(
-            self._T, blocked.ravel(), new, ny, nx, self.grid.res, self.order == 2,
-            self._work)
+            self._T, b0.ravel(), new, ny, nx, self.grid.res, self.order == 2, w)
         if self.last_marched < 0:  # the kernel's heap ran full: march afresh
             return self._full(blocked)
         self.last_mode = "window"
@@ -74,8 +75,16 @@ class IncrementalArrival:
         self._T = np.where(np.isfinite(raw), raw, np.inf).ravel()
         self.last_mode = "full"
         self.last_marched = raw.size
-        self._blocked = blocked.copy()
+        self._blocked = np.ascontiguousarray(blocked).copy()  # updated in place
         self._top = None
+        if find_spec("numba") is not None:
+            from planner.fields._fmm_kernel import Work, mark_near
+
+            if self._work is None:
+                self._work = Work(raw.size)
+            self._work.near[:] = 0
+            mark_near(np.flatnonzero(blocked), *blocked.shape, EXTEND_CELLS,
+                      self._work.near)
         self._last = finish_arrival(raw, blocked, self.grid, self.goal, self.phi_goal)
         return self._last
 
@@ -97,9 +106,9 @@ class IncrementalArrival:
         ny, nx = blocked.shape
         unreachable = top + r_goal + 2.0 * (ny + nx) * g.res  # as finish_arrival's
         out = self._last.T.copy()  # the previous map stays as it was (frame snapshots)
-        finish_changed(self._T, blocked.ravel(), self._phi_flat, changed, ny, nx, g.res,
-                       r_goal, EXTEND_CELLS, out.ravel(), self._last.unreachable_value,
-                       unreachable, w.mark, w.todo)
+        finish_changed(self._T, self._blocked.ravel(), self._phi_flat, changed, ny, nx,
+                       g.res, r_goal, EXTEND_CELLS, out.ravel(), self._last.unreachable_value,
+                       unreachable, w.near, w.mark, w.todo)
         self._last = ArrivalTime(g, out, float(unreachable))
         return self._last
 
