@@ -1,7 +1,8 @@
 """The arrival time T_C updated after a sonar scan instead of re-marched on the whole map
 (method page, section 3; issue 11): only the nodes whose T rises are marched again
-(`_fmm_kernel.remarch`), then the full function's finish on their window. The barrier h's
-counterpart is `incremental.py`.
+(`_fmm_kernel.remarch`), then the full function's finish where they changed
+(`_fmm_kernel.finish_changed`, equal to the whole-map finish to the bit). The barrier
+h's counterpart is `incremental.py`.
 """
 
 from __future__ import annotations
@@ -24,11 +25,13 @@ class IncrementalArrival:
     """`arrival_time` of a growing known map: after a scan only the nodes whose T rises
     are marched again (planner/fields/_fmm_kernel.py: found lazily inside the new nodes'
     shadow, the wave stops where T comes back to its old value), then the same finish as
-    the full function (goal disc, continuation into obstacles, unreachable) on the window
-    of the changed nodes.
+    the full function (goal disc, continuation into obstacles, unreachable) at the changed
+    nodes and the obstacle nodes within EXTEND_CELLS of them. Each update returns a new
+    ArrivalTime (a copy of the last one's T, changed there): frame snapshots keep theirs.
 
     Full march (`march_arrival`) on the first call, when a node is removed, when a new
-    node lies near the goal disc (its seed would change), and without numba.
+    node lies near the goal disc (its seed would change), when the kernel's heap runs
+    full, and without numba.
     """
 
     def __init__(self, grid: Grid, goal: tuple[float, float], phi_goal: np.ndarray,
@@ -63,7 +66,7 @@ class IncrementalArrival:
             return self._last
         new = w.todo[:count].copy()
         mark_near(new, ny, nx, EXTEND_CELLS, w.near)
-        self.last_marched, nc, *_ = remarch(
+        self.last_marched, nc = remarch(
             self._T, b0.ravel(), new, ny, nx, self.grid.res, self.order == 2, w)
         if self.last_marched < 0:  # the kernel's heap ran full: march afresh
             return self._full(blocked)
