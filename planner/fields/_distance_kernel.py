@@ -207,19 +207,36 @@ def remarch(d, phi, st, pos, ny, nx, res, band, new, slack):
     y0, y1 = max(r0 - cells, 0), min(r1 + cells, ny - 1)
     x0, x1 = max(c0 - cells, 0), min(c1 + cells, nx - 1)
     # per block of the region, a lower bound (m) of the distance from its nodes to the
-    # new nodes: the gap between the two blocks
+    # new nodes: the least gap to a block holding one, gap(a, b) = (|a - b| - 1) BLOCK + 1
+    # cells per axis (0 in the same row or column); per row of such blocks first the
+    # least column gap from each column of the region, then per block the least over rows
     gy0, gy1, gx0, gx1 = y0 // BLOCK, y1 // BLOCK, x0 // BLOCK, x1 // BLOCK
     gw = gx1 - gx0 + 1
+    rows = np.empty(nm, np.int64)  # the distinct block rows of the marked blocks, in order
+    nr = 0
+    for j in range(nm):
+        my = mb[j] // bx_n
+        if nr == 0 or rows[nr - 1] != my:
+            rows[nr] = my
+            nr += 1
+    colgap = np.full((nr, gw), np.iinfo(np.int64).max, np.int64)
+    r = -1
+    for j in range(nm):
+        my = mb[j] // bx_n
+        mx = mb[j] - my * bx_n
+        if r < 0 or rows[r] != my:
+            r += 1
+        for gx in range(gx0, gx1 + 1):
+            dx = max(abs(gx - mx) - 1, 0) * BLOCK + (1 if gx != mx else 0)
+            colgap[r, gx - gx0] = min(colgap[r, gx - gx0], dx * dx)
     low = np.empty((gy1 - gy0 + 1) * gw, np.float64)
     for gy in range(gy0, gy1 + 1):
         for gx in range(gx0, gx1 + 1):
             best = math.inf
-            for j in range(nm):
-                my = mb[j] // bx_n
-                mx = mb[j] - my * bx_n
+            for r in range(nr):
+                my = rows[r]
                 dy = max(abs(gy - my) - 1, 0) * BLOCK + (1 if gy != my else 0)
-                dx = max(abs(gx - mx) - 1, 0) * BLOCK + (1 if gx != mx else 0)
-                best = min(best, dy * dy + dx * dx)
+                best = min(best, dy * dy + colgap[r, gx - gx0])
             low[(gy - gy0) * gw + gx - gx0] = math.sqrt(best) * res
     # the re-marched set: within min(|old d|, band) + slack cells of a new node
     nre = 0
