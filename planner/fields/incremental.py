@@ -152,7 +152,7 @@ class IncrementalBarrier:
 
 PENDING_MAX = 50_000  # new nodes the bound may lag behind before a fresh transform
 CANDIDATES_MAX = 200_000  # nodes checked one by one before a fresh transform pays
-TREE_LAG = 4_096  # new nodes kept in a second, small k-d tree at most (then one rebuild)
+TREE_LAG = 4_096  # new nodes kept in a second, small k-d tree before the big one is rebuilt
 
 
 def _distance_transform(occ: np.ndarray, res: float) -> np.ndarray:
@@ -173,10 +173,9 @@ def _lower_max(s: _State, at_top: float, occ: np.ndarray, res: float
     transform of the map: the old maximiser's new value `at_top` is a lower bound L,
     only nodes whose stored upper bound exceeds L can beat it, and their exact distance
     is min(bound, distance to the nodes added since the bound was exact) (a k-d tree
-    over those, kept between calls and rebuilt only when the nodes added since it was
-    built outnumber it or pass `TREE_LAG`; those in a second, small tree). The bound is
-    tightened at the nodes checked; a fresh transform when the lag or the candidates
-    grow large."""
+    over those, kept between calls and rebuilt only when the nodes added since it was built
+    pass `TREE_LAG`; those in a second, small tree). The bound is tightened at the nodes
+    checked; a fresh transform when the lag or the candidates grow large."""
     lag = np.concatenate(s.pending)
     lower = min(s.top, at_top)
     cand = np.flatnonzero(s.top_ub > lower)
@@ -190,7 +189,7 @@ def _lower_max(s: _State, at_top: float, occ: np.ndarray, res: float
     from scipy.spatial import cKDTree  # imported on first use: startup time
 
     nx = occ.shape[1]
-    if s.tree is None or lag.size - s.tree[2] > min(TREE_LAG, s.tree[2]):  # over all
+    if s.tree is None or lag.size - s.tree[2] > TREE_LAG:  # the tree over every lag node
         pts = np.column_stack([lag // nx, lag % nx])
         s.tree = (cKDTree(pts), pts, lag.size)
     trees = [s.tree[:2]]
