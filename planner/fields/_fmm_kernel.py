@@ -337,8 +337,9 @@ class Work:
         self.told = np.empty(n)
         self.tent = np.empty(n)
         self.touched = np.empty(n, np.int64)
-        self.hk = np.empty(2 * n + 1024)  # the heap: keys, payloads (node, + _KIND: march)
-        self.hp = np.empty(2 * n + 1024, np.int64)
+        self.hk = np.empty(n + 1024)  # the heap (a node has one entry at most): keys,
+        # payloads (node, + _KIND: march)
+        self.hp = np.empty(n + 1024, np.int64)
         self.pos = np.full(n, -1, np.int64)  # a node's heap slot, -1: none
         self.mark = np.zeros(n, np.uint8)  # the finish's (finish_changed)
         self.near = np.zeros(n, np.uint8)  # within EXTEND_CELLS of a blocked node
