@@ -382,7 +382,29 @@ def warm_up() -> float:
     evaluate(cfg, np.zeros(2), np.zeros(2), h, T, _NO_MOVERS)
     sampled(cfg, (0.0, 1.0, -0.1, 0.1), 3, 3, 3, True, 1e-9, h, T, _NO_MOVERS)
     _clearance_kernel.warm_up()
+    _warm_up_fields()
     return time.perf_counter() - t0
+
+
+def _warm_up_fields() -> None:
+    """The incremental fields' kernels (fields/_distance_kernel.py, fields/_fmm_kernel.py):
+    two scans of a tiny map, the second re-marched."""
+    from planner.fields.arrival_time import goal_phi
+    from planner.fields.incremental import IncrementalBarrier
+    from planner.fields.incremental_tc import IncrementalArrival
+    from planner.grid import Grid
+
+    grid = Grid.for_map(12.0, 12.0, 0.5)
+    goal = (10.0, 10.0)
+    occ = np.zeros(grid.shape, bool)
+    occ[4:8, 4:8] = True
+    sd = np.where(occ, -np.inf, np.inf)
+    h, tc = IncrementalBarrier(grid), IncrementalArrival(grid, goal, goal_phi(grid, goal)[0])
+    for _ in range(2):
+        h.update(occ, sd)
+        tc.update(occ)
+        occ = occ.copy()
+        occ[4:8, 8] = True
 
 
 if __name__ == "__main__":
