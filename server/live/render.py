@@ -115,8 +115,11 @@ def triangulate(geom) -> tuple[np.ndarray, np.ndarray]:
     return v3, np.asarray(faces, np.uint32)
 
 
-def outline_segments(geom, z: float = 0.0) -> np.ndarray:
-    """Boundary edges of a (multi)polygon as line segments (n, 2, 3)."""
+def outline_segments(geom, z: float = 0.0, tol: float = 0.0) -> np.ndarray:
+    """Boundary edges of a (multi)polygon as line segments (n, 2, 3); with `tol` (metres),
+    simplified so that no edge strays further than that from the true boundary."""
+    if tol > 0:
+        geom = geom.simplify(tol, preserve_topology=True)
     segs = []
     for ring in shapely.get_rings(shapely.get_parts(geom)):
         xy = np.asarray(ring.coords)
@@ -127,18 +130,50 @@ def outline_segments(geom, z: float = 0.0) -> np.ndarray:
     return np.concatenate([s, np.full(s.shape[:2] + (1,), z)], axis=2).astype(np.float32)
 
 
-def polyline_segments(xy: np.ndarray, z: float = 0.0) -> np.ndarray:
-    """Consecutive points (n, 2) as line segments (n - 1, 2, 3)."""
+def polyline_segments(xy: np.ndarray, z: float = 0.0, tol: float = 0.0) -> np.ndarray:
+    """Consecutive points (n, 2) as line segments (n - 1, 2, 3); with `tol` (metres), the
+    points whose removal moves the line by at most that are left out (Douglas-Peucker;
+    the ends are kept)."""
     xy = np.asarray(xy, float).reshape(-1, 2)
     if len(xy) < 2:
         xy = np.concatenate([xy, xy]) if len(xy) else np.zeros((2, 2))
+    elif tol > 0 and len(xy) > 2:
+        xy = shapely.get_coordinates(shapely.simplify(shapely.linestrings(xy), tol,
+                                                      preserve_topology=False))
     s = np.stack([xy[:-1], xy[1:]], axis=1)
     return np.concatenate([s, np.full(s.shape[:2] + (1,), z)], axis=2).astype(np.float32)
 
 
-def ring_segments(radius: float, n: int = 72, z: float = 0.0) -> np.ndarray:
+def arc_segments(radius: float, tol: float, most: int = 72) -> int:
+    """Chords enough for a circle of `radius` to stray at most `tol` from the true circle
+    (the sagitta r (1 - cos(pi / n)) <= tol), between 8 and `most`."""
+    if tol <= 0:
+        return most
+    if radius <= tol:
+        return 8
+    return int(min(most, max(8, math.ceil(math.pi / math.acos(1.0 - tol / radius)))))
+
+
+def ring_segments(radius: float, n: int = 72, z: float = 0.0, tol: float = 0.0) -> np.ndarray:
+    """A circle of `radius` about the origin as `n` chords, or with `tol` (metres) as few
+    as keep it within `tol` of the true circle (`arc_segments`, at most `n`)."""
+    if tol > 0:
+        n = arc_segments(radius, tol, n)
     a = np.linspace(0, 2 * math.pi, n + 1)
     return polyline_segments(np.column_stack([radius * np.cos(a), radius * np.sin(a)]), z)
+
+
+def obstacle_outline(obs, geom, z: float = 0.0, tol: float = 0.0) -> np.ndarray:
+    """The outline of one obstacle (`geom`, its `obstacle_geometry`) as line segments
+    within `tol` metres of the true shape: a circle as just enough chords, a polygon
+    simplified."""
+    if obs.kind == "circle" and tol > 0:
+        c = geom.centroid
+        s = ring_segments(obs.radius, 128, z, tol)
+        s[:, :, 0] += c.x
+        s[:, :, 1] += c.y
+        return s
+    return outline_segments(geom, z, tol)
 
 
 def disc_mesh(radius: float, n: int = 32, z: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
@@ -192,6 +227,10 @@ def simple_polygon(points: list[tuple[float, float]]) -> str | None:
 
 
 SCREEN_PX = 800  # the map spans at most ~800 screen pixels at the default camera
+# Screen pixels a drawn outline, ring or trail may stray from the true shape. Software
+# WebGL (SwiftShader) pays for every line segment each redraw, so curves are drawn with
+# as few chords as keep them within this (see docs/live.md, Performance).
+PX_TOL = 0.25
 MAX_IMAGE_PX = 512  # the ground image's longest side (a 1,001 x 1,001 grid: 501 x 501)
 TILE_PX = 128  # an image larger than two tiles a side is sent as tiles of this side
 

@@ -33,7 +33,7 @@ from planner.planners.base import ParamError
 from planner.scenario import Scenario, ScenarioError
 from server.frame import Frame
 from server.live import render
-from server.live.layers import Z_MARK, ViewState
+from server.live.layers import Z_MARK, ViewState, camera_view, draw_tol
 from server.live.layers.candidates import CandidatesLayer
 from server.live.layers.current import beyond_layers
 from server.live.layers.field import FieldLayer
@@ -279,16 +279,8 @@ class ClientView:
 
     # -- camera ---------------------------------------------------------------------------
     def _camera_goal(self) -> tuple[np.ndarray, np.ndarray]:
-        fr = self._frame
-        m = fr.scenario.map
-        cx, cy = m.width / 2, m.height / 2
-        fov = math.radians(16)
-        span = max(m.height, m.width / 1.25) * 1.06
-        if self.state.show_candidates:  # the inside-one-step view zooms onto the vehicle
-            p = fr.params
-            reach = p.get("horizon", 20) * p.get("dt", 0.1) * p.get("u_max", 2.0)
-            cx, cy, span = fr.main.x, fr.main.y, max(3.0 * reach, 8.0)
-        dist = span / (2 * math.tan(fov / 2))
+        cx, cy, span = camera_view(self._frame, self.state)
+        dist = span / (2 * math.tan(math.radians(16) / 2))
         return np.array([cx, cy - 0.1, dist]), np.array([cx, cy, 0.0])
 
     def set_camera(self) -> None:
@@ -338,8 +330,9 @@ class ClientView:
             colors=DRAFT, point_size=0.012 * self.scenario.map.width, point_shape="circle")
 
     def draw_ring(self, c: tuple[float, float], r: float, label: str | None) -> None:
-        self.scene.add_line_segments("/draft", render.ring_segments(max(r, 1e-3), z=Z_MARK)
-                                     + np.array([c[0], c[1], 0], np.float32), DRAFT,
+        self.scene.add_line_segments("/draft", render.ring_segments(
+            max(r, 1e-3), z=Z_MARK, tol=draw_tol(self._frame, self.state))
+            + np.array([c[0], c[1], 0], np.float32), DRAFT,
                                      thickness=3.0, thickness_units="screen")
         self.scene.add_label("/draft_label", label or "", position=(c[0] + r, c[1], Z_MARK),
                              visible=label is not None, anchor="center-left")

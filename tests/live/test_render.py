@@ -173,3 +173,40 @@ def test_any_start_heading_fits_the_slider():
     # archipelago-500m starts at 5.629 rad: the view could not open it (slider refused)
     assert heading_deg(5.629) == pytest.approx(-37.5, abs=0.1)
     assert heading_deg(math.pi / 2) == 90.0 and heading_deg(-3 * math.pi) == -180.0
+
+
+def test_drawn_curves_stay_within_the_tolerance_with_fewer_segments():
+    """Software WebGL pays for every line segment a redraw: circles, outlines and trails
+    are drawn with just enough chords, none further than `tol` from the true shape."""
+    from shapely.geometry import LineString, Point
+
+    from planner.scenario import load_scenario
+
+    tol = 0.03
+    ring = render.ring_segments(5.0, tol=tol)
+    assert 8 <= len(ring) < 72
+    r = np.hypot(ring[:, :, 0], ring[:, :, 1])
+    assert np.allclose(r, 5.0)  # the chords' ends lie on the circle
+    mid = np.hypot(*ring[:, :, :2].mean(axis=1).T)
+    assert (5.0 - mid).max() <= tol  # and their middles within tol of it
+    assert len(render.ring_segments(5.0)) == 72  # no tolerance: as before
+
+    sc = load_scenario("moving-obstacles")
+    from planner.geometry import obstacle_geometry
+
+    for o in sc.obstacles:
+        g = obstacle_geometry(o)
+        s = render.obstacle_outline(o, g, tol=tol)
+        assert len(s) <= len(render.outline_segments(g))
+        pts = s[:, :, :2].reshape(-1, 2)
+        assert max(g.exterior.distance(Point(p)) for p in pts) <= tol + 1e-6
+        assert max(LineString(s[:, :, :2].reshape(-1, 2)).distance(Point(p))
+                   for p in g.exterior.coords) <= tol + 1e-6  # no corner cut off
+
+    t = np.linspace(0, 20, 201)
+    trail = np.column_stack([t, 0.5 * np.sin(t / 3)])  # a gentle curve, 0.1 m apart
+    s = render.polyline_segments(trail, tol=tol)
+    assert len(s) < len(trail) // 4
+    assert np.allclose(s[0, 0, :2], trail[0]) and np.allclose(s[-1, 1, :2], trail[-1])
+    line = LineString(s[:, :, :2].reshape(-1, 2))
+    assert max(line.distance(Point(p)) for p in trail) <= tol + 1e-5

@@ -14,6 +14,7 @@ from enum import Enum
 from typing import Protocol
 
 from server.frame import Frame
+from server.live import render
 
 Z_OBST, Z_LINE, Z_MARK, Z_VEH = 0.02, 0.05, 0.08, 0.12
 
@@ -39,6 +40,26 @@ class ViewState:
 
     def changed(self) -> None:
         self.version += 1
+
+
+def camera_view(fr: Frame, state: ViewState) -> tuple[float, float, float]:
+    """Where the tab's camera looks (x, y) and the height (m) of map it shows: the whole
+    map, or in the inside-one-step view the vehicle's reach over the horizon."""
+    m = fr.scenario.map
+    if state.show_candidates:
+        p = fr.params
+        reach = p.get("horizon", 20) * p.get("dt", 0.1) * p.get("u_max", 2.0)
+        return fr.main.x, fr.main.y, max(3.0 * reach, 8.0)
+    return m.width / 2, m.height / 2, max(m.height, m.width / 1.25) * 1.06
+
+
+def draw_tol(fr: Frame, state: ViewState) -> float:
+    """How far (m) a drawn outline, ring or trail may stray from the true shape:
+    `render.PX_TOL` screen pixels at the tab's camera (finer in the zoomed view)."""
+    m = fr.scenario.map
+    whole = max(m.height, m.width / 1.25) * 1.06
+    px = max(m.width, m.height) / render.SCREEN_PX
+    return render.PX_TOL * px * camera_view(fr, state)[2] / whole
 
 
 class Layer(Protocol):

@@ -16,7 +16,7 @@ import numpy as np
 
 from server.frame import Frame, RunFrame
 from server.live import render
-from server.live.layers import Z_LINE, Z_MARK, Z_VEH, ViewState
+from server.live.layers import Z_LINE, Z_MARK, Z_VEH, ViewState, draw_tol
 from server.live.layers.world import map_size
 
 CHUNK = 200  # trail points per line-segments node
@@ -48,10 +48,13 @@ class RunsLayer:
 
         self._clock = clock or time.perf_counter
         self._trail_time = 0.0
+        self._tol = 0.0  # how far the drawn trail and plan may stray (`draw_tol`)
 
     def update(self, fr: Frame) -> bool:
         sent = False
-        if fr.run_version != self._version:
+        tol = draw_tol(fr, self.state)
+        if fr.run_version != self._version or tol != self._tol:  # finer when zoomed in
+            self._tol = tol
             self._build(fr)
             sent = True
         shown = (self.state.show_trail, self.state.show_predicted)
@@ -116,7 +119,8 @@ class RunsLayer:
         # its collision or its goal
         going = r.status == "running" and r.predicted is not None
         if going and r.k != h["plan_k"]:
-            h["pred"].points = render.polyline_segments(r.predicted, Z_MARK + 0.002 * j)
+            h["pred"].points = render.polyline_segments(r.predicted, Z_MARK + 0.002 * j,
+                                                        self._tol)
             h["plan_k"] = r.k
             sent = True
         vis = going and self.state.show_predicted
@@ -157,7 +161,7 @@ class RunsLayer:
             pts = r.trail[first:min(first + CHUNK + 1, n)]
             k = first // CHUNK
             if len(pts) >= 2:
-                seg = render.polyline_segments(pts, h["z"])
+                seg = render.polyline_segments(pts, h["z"], self._tol)
                 if k < len(h["chunks"]):
                     h["chunks"][k].points = seg
                 else:

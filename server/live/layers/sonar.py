@@ -7,7 +7,7 @@ import math
 
 from server.frame import Frame
 from server.live import render
-from server.live.layers import Z_LINE, ViewState
+from server.live.layers import Z_LINE, ViewState, draw_tol
 from server.live.layers.runs import drawn_pose, pixel_m
 
 
@@ -15,18 +15,18 @@ class SonarLayer:
     def __init__(self, scene, state: ViewState):
         self.scene, self.state = scene, state
         self._ring = None
-        self._range: float | None = None
+        self._range: tuple[float, float] | None = None  # (range, drawing tolerance)
         self._pos: tuple[float, float] | None = None
 
     def update(self, fr: Frame) -> bool:
         sent = False
-        rng = fr.scenario.sensing.sonar_range
+        rng = fr.scenario.sensing.sonar_range, draw_tol(fr, self.state)
         x, y, _ = drawn_pose(fr, fr.main)
         if self._ring is None or rng != self._range:
             if self._ring is not None:
                 self._ring.remove()
             self._ring = self.scene.add_line_segments(
-                "/sonar", render.ring_segments(rng, z=Z_LINE), (255, 255, 255),
+                "/sonar", render.ring_segments(rng[0], z=Z_LINE, tol=rng[1]), (255, 255, 255),
                 thickness=3.0, thickness_units="screen", position=(x, y, 0.0),
                 visible=self.state.show_sonar)
             self._range, self._pos = rng, (x, y)

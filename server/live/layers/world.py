@@ -13,7 +13,7 @@ import shapely.affinity
 from planner.geometry import obstacle_geometry
 from server.frame import Frame
 from server.live import render
-from server.live.layers import Z_LINE, Z_MARK, Z_OBST, ViewState
+from server.live.layers import Z_LINE, Z_MARK, Z_OBST, ViewState, draw_tol
 
 SELECTED = (255, 214, 0)
 STATIC, MOVING = (90, 96, 110), (70, 110, 200)
@@ -35,7 +35,7 @@ class WorldLayer:
                  obstacle_drag: Callable[[int], Callable], marker_drag: Callable[[str], Callable]):
         self.scene, self.state = scene, state
         self._obstacle_drag, self._marker_drag = obstacle_drag, marker_drag
-        self._world = -1
+        self._world: tuple | None = None  # (world version, drawing tolerance) drawn
         self._map_key: tuple | None = None
         self._nodes: list[Any] = []
         self._meshes: dict[int, Any] = {}
@@ -48,9 +48,10 @@ class WorldLayer:
 
     def update(self, fr: Frame) -> bool:
         sent = False
-        if fr.world_version != self._world:
-            self._draw(fr)
-            self._world = fr.world_version
+        world = (fr.world_version, draw_tol(fr, self.state))  # finer when zoomed in
+        if world != self._world:
+            self._draw(fr, world[1])
+            self._world = world
             self._selected = None
             sent = True
         if self.state.selected != self._selected:
@@ -89,7 +90,7 @@ class WorldLayer:
         self._sel_node = None
         self._mover_t = -1.0
 
-    def _draw(self, fr: Frame) -> None:
+    def _draw(self, fr: Frame, tol: float) -> None:
         sc, scene = fr.scenario, self.scene
         m = sc.map
         self._clear()
@@ -117,8 +118,8 @@ class WorldLayer:
             h = scene.add_mesh_simple(f"/obst/{i}", v, f, color=MOVING if moving else STATIC,
                                       opacity=0.55, cast_shadow=False, receive_shadow=False,
                                       side="double")
-            outline = scene.add_line_segments(f"/obst/{i}/outline", render.outline_segments(
-                geom, Z_LINE), (30, 30, 40), thickness=1.5, thickness_units="screen")
+            outline = scene.add_line_segments(f"/obst/{i}/outline", render.obstacle_outline(
+                o, geom, Z_LINE, tol), (30, 30, 40), thickness=1.5, thickness_units="screen")
             h.on_drag("left")(self._obstacle_drag(i))
             self._meshes[i] = h
             self._nodes.append(h)
@@ -127,8 +128,8 @@ class WorldLayer:
                 arrow = scene.add_line_segments(
                     f"/mover{i}/arrow", render.arrow_segments(c.x, c.y, vx * 5, vy * 5, Z_MARK),
                     (20, 60, 220), thickness=3.0, thickness_units="screen")
-                ghosts = [render.outline_segments(
-                    shapely.affinity.translate(geom, vx * tt, vy * tt), Z_LINE)
+                ghosts = [render.obstacle_outline(
+                    o, shapely.affinity.translate(geom, vx * tt, vy * tt), Z_LINE, tol)
                     for tt in np.linspace(fr.horizon_s / 4, fr.horizon_s, 4)]
                 gh = scene.add_line_segments(f"/mover{i}/ghosts", np.concatenate(ghosts),
                                              (70, 110, 200), thickness=1.0,
@@ -160,7 +161,7 @@ class WorldLayer:
         goal = scene.add_mesh_simple("/goal", v, f, color=(220, 40, 40), opacity=0.8,
                                      position=(g.x, g.y, 0.0), cast_shadow=False,
                                      receive_shadow=False)
-        scene.add_line_segments("/goal/ring", render.ring_segments(r * 1.6, z=Z_MARK),
+        scene.add_line_segments("/goal/ring", render.ring_segments(r * 1.6, z=Z_MARK, tol=tol),
                                 (160, 20, 20), thickness=2.0, thickness_units="screen")
         goal.on_drag("left")(self._marker_drag("goal"))
         self._nodes += [start, line, knob, goal]
@@ -184,6 +185,7 @@ class WorldLayer:
             geom = obstacle_geometry(sc.obstacles[index])
             parent = f"/obst/{index}" if index in self._meshes else ""
             self._sel_node = self.scene.add_line_segments(
-                f"{parent}/selected", render.outline_segments(geom, Z_MARK), SELECTED,
+                f"{parent}/selected", render.obstacle_outline(
+                    sc.obstacles[index], geom, Z_MARK, draw_tol(fr, self.state)), SELECTED,
                 thickness=5.0, thickness_units="screen")
         self._selected = index
