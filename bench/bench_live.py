@@ -11,10 +11,12 @@ the barrier field layer on, as a person sees it in headless Chromium:
   GET /api/scenarios meanwhile, and (with --sessions N > 1) the server's memory with N
   live sessions open;
 - where the page's time goes (Chrome's own counters, CDP `Performance.getMetrics`): the
-  share of the page's main thread that was busy, and that spent in JavaScript.
+  share of the page's main thread that was busy, and that spent in JavaScript; what the
+  canvas draws (draw calls, triangles, line segments); with --layers, the time of one
+  redraw with each kind of drawable (ground image, lines, meshes, labels) hidden in turn.
 
     python bench/bench_live.py [--seconds 10] [--clicks 12] [--sessions 10] [--fps F]
-        [--scenario NAME|FILE] [--speed 1x]
+        [--scenario NAME|FILE] [--speed 1x] [--page landing|full] [--layers]
 
 A scenario without a static polygon or circle to click (a raster coast) is measured
 without pointer answers. A world over the REST API's default grid limit is served with
@@ -61,6 +63,58 @@ WATCH_ANSWER = """(want) => { window.__answer = null; let t0 = null;
     if (performance.now() > deadline) { window.__answer = -1; return; }
     requestAnimationFrame(poll); };
   requestAnimationFrame(poll); }"""
+
+
+# what the page's WebGL canvas draws each redraw: draw calls, triangles and the line
+# segments (each an instance of a LineSegments2, which software WebGL pays for one by one)
+SCENE = """() => { const m = window.__viserMutable; let segs = 0, lines = 0;
+  m.scene.traverse(o => { if (o.isLineSegments2 && o.visible) { lines++;
+    const a = o.geometry.attributes.instanceStart; segs += a ? a.count : 0; } });
+  const i = window.__viserTestpoints.rendererInfo.render;
+  return {draw_calls: i.calls, triangles: i.triangles, line_nodes: lines, line_segments: segs};
+}"""
+
+# --layers: redraw continuously while paused (viser redraws on demand) ...
+FORCE_REDRAW = """() => { if (window.__force) return; window.__force = true;
+  const f = () => { window.__viserMutable.requestRender(); requestAnimationFrame(f); };
+  requestAnimationFrame(f); }"""
+# ... with one kind of drawable hidden (viser resets a node's own visibility every frame,
+# so the three.js objects under it are hidden); returns how many were hidden
+HIDE = """(kind) => { const m = window.__viserMutable; window.__hidden = [];
+  const named = new Set(Object.values(m.nodeRefFromName).filter(o => o));
+  const under = (o) => { for (let a = o.parent; a; a = a.parent) if (named.has(a)) return true;
+                         return false; };
+  const pick = {
+    ground: (o) => o.isMesh && !o.isLineSegments2 && o.material && o.material.map && under(o),
+    lines: (o) => o.isLineSegments2,
+    meshes: (o) => o.isMesh && !o.isLineSegments2 && !(o.material && o.material.map) && under(o),
+    labels: (o) => o.isMesh && !under(o) && !(o.material && o.material.uniforms
+                                             && o.material.uniforms.depthMap),
+    all: (o) => o.isMesh || o.isLine || o.isPoints }[kind];
+  m.scene.traverse(o => { if (o.visible && pick(o)) {
+    o.visible = false; window.__hidden.push(o); } });
+  return window.__hidden.length; }"""
+UNHIDE = """() => { for (const o of window.__hidden || []) o.visible = true;
+  window.__hidden = []; }"""
+LAYER_KINDS = {"ground": "the ground image", "lines": "every line-segments node",
+               "meshes": "obstacles, markers and vehicles (meshes)",
+               "labels": "the labels (obstacle numbers)", "all": "everything"}
+
+
+def layer_costs(page, reps: int = 3, seconds: float = 2.5) -> dict[str, dict[str, float]]:
+    """Milliseconds per redraw of the whole scene and with each kind of drawable hidden,
+    measured in turn (`reps` rounds, median), the page redrawing continuously."""
+    page.evaluate(FORCE_REDRAW)
+    ms: dict[str, list[float]] = {}
+    hidden: dict[str, int] = {}
+    for _ in range(reps):
+        for kind in ("none", *LAYER_KINDS):
+            hidden[kind] = page.evaluate(HIDE, kind) if kind != "none" else 0
+            page.wait_for_timeout(300)
+            ms.setdefault(kind, []).append(1000.0 / page_fps(page, seconds))
+            page.evaluate(UNHIDE)
+    return {k: {"ms_per_redraw": statistics.median(v), "objects_hidden": hidden[k]}
+            for k, v in ms.items()}
 
 
 def page_metrics(cdp) -> dict[str, float]:
@@ -144,6 +198,10 @@ def main() -> int:
                     help="landing: the live view as the landing page opens it for this "
                     "browser (software WebGL: half resolution); full: viser's page at "
                     "full resolution")
+    ap.add_argument("--layers", action="store_true",
+                    help="after the run, paused, redraw continuously and time a redraw "
+                    "with each kind of drawable hidden in turn (ground image, lines, "
+                    "meshes, labels)")
     args = ap.parse_args()
     from playwright.sync_api import sync_playwright
 
@@ -220,6 +278,7 @@ def main() -> int:
             th.start()
             out["page_fps_playing_run_tab"] = page_fps(page, args.seconds, cdp, out,
                                                        "playing")
+            out["scene"] = page.evaluate(SCENE)
             st = api.get("/live/stats").json()
             f1, t1 = st["frames_sent"], time.perf_counter()
             sim1 = api.get("/live/sessions").json()[0]["t"]
@@ -245,6 +304,8 @@ def main() -> int:
                 bool(api.get("/live/sessions").json()[0]["playing"])
             page.get_by_role("tab", name="Run").click()
             page.get_by_role("button", name="Pause").click()
+            if args.layers:
+                out["layers"] = layer_costs(page)
             print(json.dumps(out), flush=True)
 
             if args.sessions > 1:
@@ -277,6 +338,16 @@ def main() -> int:
           f"busy {100 * out['page_busy_playing']:.0f} % while playing "
           f"({100 * out['page_script_playing']:.0f} % in JavaScript), "
           f"{100 * out['page_busy_paused']:.0f} % paused")
+    sc_ = out["scene"]
+    print(f"the canvas while playing: {sc_['draw_calls']} draw calls, {sc_['triangles']} "
+          f"triangles, {sc_['line_segments']} line segments in {sc_['line_nodes']} nodes")
+    if "layers" in out:
+        base = out["layers"]["none"]["ms_per_redraw"]
+        print(f"a redraw, paused, redrawing continuously: {base:.0f} ms")
+        for kind, what in LAYER_KINDS.items():
+            r = out["layers"][kind]
+            print(f"  without {what} ({r['objects_hidden']} objects): "
+                  f"{r['ms_per_redraw']:.0f} ms ({r['ms_per_redraw'] - base:+.0f})")
     if out["pointer_answers"]:
         print(f"pointer answers while playing: median {out['pointer_ms_median']:.0f} ms, "
               f"p90 {out['pointer_ms_p90']:.0f} ms over {out['pointer_answers']} of "

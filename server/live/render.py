@@ -230,7 +230,7 @@ SCREEN_PX = 800  # the map spans at most ~800 screen pixels at the default camer
 # Screen pixels a drawn outline, ring or trail may stray from the true shape. Software
 # WebGL (SwiftShader) pays for every line segment each redraw, so curves are drawn with
 # as few chords as keep them within this (see docs/live.md, Performance).
-PX_TOL = 0.25
+PX_TOL = 0.5
 MAX_IMAGE_PX = 512  # the ground image's longest side (a 1,001 x 1,001 grid: 501 x 501)
 TILE_PX = 128  # an image larger than two tiles a side is sent as tiles of this side
 

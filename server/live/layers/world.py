@@ -117,7 +117,7 @@ class WorldLayer:
             moving = getattr(o, "moving", False)
             h = scene.add_mesh_simple(f"/obst/{i}", v, f, color=MOVING if moving else STATIC,
                                       opacity=0.55, cast_shadow=False, receive_shadow=False,
-                                      side="double")
+                                      side="front")  # faces point up (triangulate)
             outline = scene.add_line_segments(f"/obst/{i}/outline", render.obstacle_outline(
                 o, geom, Z_LINE, tol), (30, 30, 40), thickness=1.5, thickness_units="screen")
             h.on_drag("left")(self._obstacle_drag(i))
