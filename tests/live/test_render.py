@@ -210,3 +210,63 @@ def test_drawn_curves_stay_within_the_tolerance_with_fewer_segments():
     assert np.allclose(s[0, 0, :2], trail[0]) and np.allclose(s[-1, 1, :2], trail[-1])
     line = LineString(s[:, :, :2].reshape(-1, 2))
     assert max(line.distance(Point(p)) for p in trail) <= tol + 1e-5
+
+
+class _Recorder:
+    """A stand-in viser scene that keeps the points of every line-segments node."""
+
+    def __init__(self):
+        self.lines: dict[str, np.ndarray] = {}
+
+    def __getattr__(self, name):
+        if not name.startswith("add_"):
+            raise AttributeError(name)
+
+        def add(node, *a, **kw):
+            if name == "add_line_segments":
+                self.lines[node] = np.asarray(a[0] if a else kw["points"])
+            return _Handle()
+        return add
+
+
+class _Handle:
+    def __setattr__(self, key, value):
+        object.__setattr__(self, key, value)
+
+    def on_drag(self, *_):
+        return lambda f: f
+
+    def remove(self):
+        pass
+
+
+def test_obstacle_outlines_follow_the_circles_and_are_redrawn_finer_when_zoomed():
+    from planner.scenario import load_scenario
+    from server.live.layers import ViewState, draw_tol
+    from server.live.layers.world import WorldLayer
+    from server.session import Session
+
+    sc = load_scenario("moving-obstacles")
+    fr = Session(sc).frame()
+    state = ViewState()
+    scene = _Recorder()
+    layer = WorldLayer(scene, state, lambda i: None, lambda k: None)
+    layer.update(fr)
+    tol = draw_tol(fr, state)
+    assert 0 < tol < 0.1  # half a screen pixel of a 100 m map
+    circles = [(i, o) for i, o in enumerate(sc.obstacles) if o.kind == "circle"]
+    assert circles
+    coarse = {}
+    for i, o in circles:
+        s = scene.lines[f"/obst/{i}/outline"]
+        c = np.asarray(o.center)
+        ends = np.hypot(*(s[:, :, :2] - c).reshape(-1, 2).T)
+        mids = np.hypot(*(s[:, :, :2].mean(axis=1) - c).T)
+        assert np.allclose(ends, o.radius, atol=1e-4)
+        assert (o.radius - mids).max() <= tol + 1e-6
+        coarse[i] = len(s)
+    state.show_candidates = True  # the inside-one-step view zooms onto the vehicle
+    assert draw_tol(fr, state) < tol / 4
+    layer.update(fr)
+    for i, _ in circles:
+        assert len(scene.lines[f"/obst/{i}/outline"]) > coarse[i]
