@@ -8,7 +8,7 @@ import numpy as np
 
 from server.frame import Frame
 from server.live import render
-from server.live.layers import Z_VEH, ViewState
+from server.live.layers import Z_VEH, ViewState, draw_tol
 
 Z_CAND = Z_VEH + 0.05  # above the vehicle: the fan starts at its centre
 
@@ -54,9 +54,10 @@ class CandidatesLayer:
         if key is None or c is None or c["x"].size == 0:
             return True
         X, Y = c["x"], c["y"]
+        tol = draw_tol(fr, self.state)  # each rollout within half a pixel, fewer segments
         segs, cols = [], []
         for k, col in enumerate(candidate_colours(c)):
-            s = render.polyline_segments(np.column_stack([X[k], Y[k]]), Z_CAND)
+            s = render.polyline_segments(np.column_stack([X[k], Y[k]]), Z_CAND, tol)
             segs.append(s)
             cols.append(np.tile(np.array(col, np.uint8), (len(s), 2, 1)))
         self._nodes.append(self.scene.add_line_segments(
@@ -66,6 +67,6 @@ class CandidatesLayer:
         if k is not None:
             self._nodes.append(self.scene.add_line_segments(
                 "/cands_chosen", render.polyline_segments(np.column_stack([X[k], Y[k]]),
-                                                          Z_CAND + 0.01), (255, 255, 255),
+                                                          Z_CAND + 0.01, tol), (255, 255, 255),
                 thickness=5.0, thickness_units="screen"))
         return True
