@@ -288,6 +288,11 @@ class ClientView:
         cam = self.client.camera
         with self.client.atomic():
             cam.fov = math.radians(16)
+            # the narrow view puts the camera 3.6 map-heights up: past viser's default far
+            # plane (1,000 m) for a map over ~270 m, which would then draw nothing
+            far = max(1000.0, 2.0 * float(pos[2]))
+            if cam.far != far:
+                cam.far = far
             cam.up_direction = (0.0, 0.0, 1.0)
             cam.position = tuple(pos)
             cam.look_at = tuple(look)

@@ -136,3 +136,27 @@ def test_two_pages_have_independent_sessions(live, browser, server):
         other.shot("second-page")
     finally:
         ctx.close()
+
+
+def test_a_map_of_several_hundred_metres_is_drawn(live, tmp_path):
+    """A 600 m map puts the top-down camera about 2,300 m up, past the viewer's default
+    far plane (1,000 m): the camera's far plane follows, and the map is drawn."""
+    import json
+
+    live.open()
+    sc = live.scenario()
+    sc.update(name="wide-water", obstacles=[
+        {"kind": "circle", "center": [300.0, 300.0], "radius": 40.0}])
+    sc["map"] = {"width": 600.0, "height": 600.0, "resolution": 3.0}
+    sc["start"] = {"x": 30.0, "y": 30.0, "heading": 0.8}
+    sc["goal"] = {"x": 560.0, "y": 560.0, "tolerance": 5.0}
+    path = tmp_path / "wide.json"
+    path.write_text(json.dumps(sc))
+    live.page.locator("input[type=file]").first.set_input_files(str(path))
+    live.poll(lambda: live.scenario()["name"] == "wide-water", what="the uploaded world")
+    img = live.wait_rendered()
+    x, y = live.to_px(300.0, 300.0)  # the island's centre: drawn dark on the water
+    island = img[int(y) - 3:int(y) + 4, int(x) - 3:int(x) + 4].astype(int)
+    wx, wy = live.to_px(150.0, 450.0)
+    water = img[int(wy) - 3:int(wy) + 4, int(wx) - 3:int(wx) + 4].astype(int)
+    assert np.abs(island.mean(axis=(0, 1)) - water.mean(axis=(0, 1))).sum() > 60
