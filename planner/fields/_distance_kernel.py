@@ -27,52 +27,11 @@ import math
 import numpy as np
 from numba import njit
 
+from planner.fields._heap import push as _push
+from planner.fields._heap import sift_down as _sift_down
+from planner.fields._heap import sift_up as _sift_up
+
 _KEPT, _FAR, _NARROW, _FROZEN, _EVENT = 0, 1, 2, 3, 4  # node states in one re-march
-
-
-@njit(cache=True, inline="always")
-def _up(hk, hp, pos, i, key, node):
-    """Place (key, node) at slot i or above, moving larger parents down."""
-    while i > 0:
-        j = (i - 1) >> 1
-        if hk[j] < key or (hk[j] == key and hp[j] <= node):
-            break
-        hk[i] = hk[j]
-        hp[i] = hp[j]
-        pos[hp[i]] = i
-        i = j
-    hk[i] = key
-    hp[i] = node
-    pos[node] = i
-
-
-@njit(cache=True, inline="always")
-def _down(hk, hp, pos, i, n, key, node):
-    """Place (key, node) at slot i or below, moving smaller children up."""
-    while True:
-        c = 2 * i + 1
-        if c >= n:
-            break
-        if c + 1 < n and (hk[c + 1] < hk[c] or (hk[c + 1] == hk[c] and hp[c + 1] < hp[c])):
-            c += 1
-        if key < hk[c] or (key == hk[c] and node <= hp[c]):
-            break
-        hk[i] = hk[c]
-        hp[i] = hp[c]
-        pos[hp[i]] = i
-        i = c
-    hk[i] = key
-    hp[i] = node
-    pos[node] = i
-
-
-@njit(cache=True, inline="always")
-def _push(hk, hp, pos, n, key, node):
-    """Push `node` with `key` on the indexed heap of n entries; n + 1, or -1 when full."""
-    if n < 0 or n == hk.size:
-        return -1
-    _up(hk, hp, pos, n, key, node)
-    return n + 1
 
 
 @njit(cache=True, inline="always")
@@ -80,9 +39,9 @@ def _set(hk, hp, pos, n, key, node):
     """Change the key of `node` (in the heap) to `key`."""
     i = pos[node]
     if key < hk[i]:
-        _up(hk, hp, pos, i, key, node)
+        _sift_up(hk, hp, pos, i, key, node)
     else:
-        _down(hk, hp, pos, i, n, key, node)
+        _sift_down(hk, hp, pos, n, i, key, node)
 
 
 @njit(cache=True, inline="always")
@@ -91,7 +50,7 @@ def _pop(hk, hp, pos, n):
     key, node = hk[0], hp[0]
     n -= 1
     if n > 0:
-        _down(hk, hp, pos, 0, n, hk[n], hp[n])
+        _sift_down(hk, hp, pos, n, 0, hk[n], hp[n])
     return key, node, n
 
 

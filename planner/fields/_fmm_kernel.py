@@ -43,61 +43,19 @@ import math
 import numpy as np
 from numba import njit
 
+from planner.fields._heap import FLAG, NODE_MASK
+from planner.fields._heap import push as _push
+from planner.fields._heap import sift_down as _sift_down
+from planner.fields._heap import sift_up as _sift_up
+
 STOP_TOL = 1e-6  # m: a re-marched node this close to its old T is unchanged (the wave stops)
 
 # a node's state in one re-march: _QUEUED is valid with its check due, _CHECKED valid and
 # checked (never queued again, so `touched` holds every node at most once)
 _VALID, _OPEN, _FINAL, _BLOCKED, _QUEUED, _CHECKED = 0, 1, 2, 3, 4, 5
 
-_KIND = np.int64(1) << np.int64(40)  # a march event's payload: node + _KIND (after checks)
-_NODE = _KIND - 1  # payload & _NODE: the node
-
-
-@njit(cache=True)
-def _sift_up(hk, hp, pos, i, key, payload):
-    """Place (key, payload) at slot i or above; `pos` follows every node moved."""
-    while i > 0:
-        j = (i - 1) >> 1
-        if hk[j] < key or (hk[j] == key and hp[j] <= payload):
-            break
-        hk[i] = hk[j]
-        hp[i] = hp[j]
-        pos[hp[i] & _NODE] = i
-        i = j
-    hk[i] = key
-    hp[i] = payload
-    pos[payload & _NODE] = i
-
-
-@njit(cache=True)
-def _sift_down(hk, hp, pos, n, i, key, payload):
-    """Place (key, payload) at slot i or below in the heap of n entries."""
-    while True:
-        c = 2 * i + 1
-        if c >= n:
-            break
-        if c + 1 < n and (hk[c + 1] < hk[c] or (hk[c + 1] == hk[c] and hp[c + 1] < hp[c])):
-            c += 1
-        if key < hk[c] or (key == hk[c] and payload <= hp[c]):
-            break
-        hk[i] = hk[c]
-        hp[i] = hp[c]
-        pos[hp[i] & _NODE] = i
-        i = c
-    hk[i] = key
-    hp[i] = payload
-    pos[payload & _NODE] = i
-
-
-@njit(cache=True)
-def _push(hk, hp, pos, n, key, payload):
-    """Push (key, payload) on the binary heap hk/hp of n entries (a node has at most one
-    entry, its slot in `pos`); returns n + 1, or -1 when the heap is full. Entries order
-    by key, then payload."""
-    if n < 0 or n == hk.size:
-        return -1
-    _sift_up(hk, hp, pos, n, key, payload)
-    return n + 1
+_KIND = FLAG  # a march event's payload: node + _KIND (after checks)
+_NODE = NODE_MASK  # payload & _NODE: the node
 
 
 @njit(cache=True)
