@@ -228,21 +228,14 @@ def _choose(cost, cbf, nr, hmin, n, no_reversing, max_clearance, tol):
             best = k
     if best >= 0:
         return best, 1
-    if max_clearance:
-        top = hmin[0]
-        for k in range(1, n):
-            top = max(top, hmin[k])
-        for k in range(n):
-            if hmin[k] >= top - 1e-12 and (best < 0 or cost[k] < cost[best]):
-                best = k
-        return best, 3
-    top = cbf[0]
+    score = hmin if max_clearance else cbf
+    top = score[0]
     for k in range(1, n):
-        top = max(top, cbf[k])
+        top = max(top, score[k])
     for k in range(n):
-        if cbf[k] >= top - 1e-12 and (best < 0 or cost[k] < cost[best]):
+        if score[k] >= top - 1e-12 and (best < 0 or cost[k] < cost[best]):
             best = k
-    return best, 2
+    return best, 3 if max_clearance else 2
 
 
 def _sampled(cfg, box, num, num_fine, num_rescue, no_reversing, max_clearance, tol, h, T,

@@ -281,13 +281,10 @@ class MPCPlanner:
         if ev.cbf_ok.any():
             ok = ev.cbf_ok
             return int(np.flatnonzero(ok)[np.argmin(ev.cost[ok])]), "relax-no-reversing"
-        if self.params.fallback == "max-clearance":
-            best = ev.h_min.max()
-            near = np.flatnonzero(ev.h_min >= best - 1e-12)
-            return int(near[np.argmin(ev.cost[near])]), "max-clearance"
-        best = ev.cbf_margin.max()
-        near = np.flatnonzero(ev.cbf_margin >= best - 1e-12)
-        return int(near[np.argmin(ev.cost[near])]), "least-violation"
+        fb = self.params.fallback
+        score = ev.h_min if fb == "max-clearance" else ev.cbf_margin
+        near = np.flatnonzero(score >= score.max() - 1e-12)
+        return int(near[np.argmin(ev.cost[near])]), fb
 
     def sampled(self, obs: Observation, box) -> tuple[Evaluation, int, str | None, int]:
         """Exhaustive search of the box, then a finer search around the best, then, if
