@@ -12,11 +12,13 @@ test_incremental.py). The work follows the nodes whose d really changes, not a w
 The paper's relative band d_clip = alpha_clip max(d) changes with max(d), which new
 nodes can only lower: while they stay at least max(d) from a node where it is attained,
 that node keeps it and max(d) is unchanged; otherwise the new maximum is found exactly
-among the nodes whose stored upper bound of the distance exceeds that node's new value
-(`_lower_max`, its k-d tree over the new nodes kept between scans), with a distance
-transform only when the bound lags far behind. h = clip(d / d_clip) is recomputed only
-on the box the kernel could change while d_clip stays, into a new array each time (the
-old BarrierField's h stays as it was: frame snapshots and solver inputs hold it).
+by `fields/_max_kernel.lower_max` (numba): per node a bound, the distance to one
+blocked node, checked against the nodes blocked since the last distance transform only
+at the nodes a max-heap on the bound brings up above that node's new value (the module
+says why that is exact); a fresh transform only when the lag or the checks grow large.
+h = clip(d / d_clip) is recomputed only on the box the kernel could change while d_clip
+stays, into a new array each time (the old BarrierField's h stays as it was: frame
+snapshots and solver inputs hold it).
 Anything else (a node removed, a new raster, the first obstacles, the band growing) is
 a full recompute with `fmm_static_barrier`'s arithmetic.
 """
@@ -24,7 +26,7 @@ a full recompute with `fmm_static_barrier`'s arithmetic.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -36,6 +38,34 @@ SLACK_CELLS = 6  # cells: how much farther than its old |d| a re-marched node ma
 
 
 @dataclass
+class _Bounds:
+    """max(d)'s bounds (fields/_max_kernel.py): per node the distance `ub` (m) to one
+    blocked node, how many nodes of the lag it accounts for (`seen`), the max-heap on ub
+    (built on first use), and the lag: the nodes blocked since the distance transform."""
+
+    ub: np.ndarray
+    seen: np.ndarray
+    heap: tuple | None = None
+    lag_y: np.ndarray = field(default_factory=lambda: np.empty(0, np.int64))
+    lag_x: np.ndarray = field(default_factory=lambda: np.empty(0, np.int64))
+    lag_n: int = 0
+
+    @classmethod
+    def exact(cls, edt: np.ndarray) -> _Bounds:
+        return cls(edt, np.zeros(edt.size, np.int64))
+
+    def add(self, rows: np.ndarray, cols: np.ndarray) -> None:
+        end = self.lag_n + rows.size
+        if end > self.lag_y.size:
+            cap = max(2 * self.lag_y.size, end, 1024)
+            self.lag_y = np.resize(self.lag_y, cap)
+            self.lag_x = np.resize(self.lag_x, cap)
+        self.lag_y[self.lag_n:end] = rows
+        self.lag_x[self.lag_n:end] = cols
+        self.lag_n = end
+
+
+@dataclass
 class _State:
     occ: np.ndarray  # the known obstacle nodes the fields were built on
     sd: np.ndarray  # the raster's exact edge distances (identity: a new raster -> full)
@@ -44,9 +74,7 @@ class _State:
     top_at: int  # a node where it is attained (flat index)
     d: np.ndarray  # signed distance (m), exact up to `band`, +-band beyond
     band: float
-    top_ub: np.ndarray | None = None  # per node, >= its exact distance to the blocked nodes
-    pending: list[np.ndarray] | None = None  # flat new nodes the bound has not seen
-    tree: tuple | None = None  # (k-d tree, its points, how many of `pending`'s it holds)
+    bounds: _Bounds | None = None  # max(d)'s per-node bounds (the paper's relative band)
 
 
 def _window(rows: np.ndarray, cols: np.ndarray, grow: int, shape) -> tuple[slice, slice]:
@@ -86,10 +114,10 @@ class IncrementalBarrier:
             edt = _distance_transform(occ, g.res)
             top, top_at = _argmax(edt)
         d_clip = self.d_clip if self.d_clip is not None else self.alpha_clip * top
-        field = fmm_static_barrier(phi, g, self.alpha_clip, d_clip)
-        self._s = _State(occ.copy(), sd, phi, top, top_at, field.h * field.d_clip,
-                         field.d_clip, edt, [])
-        return field
+        barrier = fmm_static_barrier(phi, g, self.alpha_clip, d_clip)
+        self._s = _State(occ.copy(), sd, phi, top, top_at, barrier.h * barrier.d_clip,
+                         barrier.d_clip, None if edt is None else _Bounds.exact(edt))
+        return barrier
 
     def update(self, occ: np.ndarray, sd: np.ndarray) -> BarrierField:
         s = self._s
@@ -105,9 +133,10 @@ class IncrementalBarrier:
         # phi is pointwise in (occ, sd): only the new nodes change
         s.phi.flat[flat] = seed_phi(occ.flat[flat], sd.flat[flat], res)
         if self.d_clip is None:  # max(d) only lowers, and only if a new node is nearer
-            py, px = divmod(s.top_at, occ.shape[1])
-            nearest = float(np.sqrt(((rows - py) * res) ** 2 + ((cols - px) * res) ** 2).min())
-            s.pending.append(flat)  # every new node, for later bounds
+            from planner.fields import _max_kernel  # numba: on first use
+
+            s.bounds.add(rows, cols)  # every new node, for later checks
+            nearest = _max_kernel.nearest(s.top_at, occ.shape[1], res, flat)
             if nearest < s.top:
                 s.top, s.top_at = _lower_max(s, nearest, occ, res)
         d_clip = self._band_now(s)
@@ -150,9 +179,8 @@ class IncrementalBarrier:
         return self.alpha_clip * s.top
 
 
-PENDING_MAX = 50_000  # new nodes the bound may lag behind before a fresh transform
-CANDIDATES_MAX = 200_000  # nodes checked one by one before a fresh transform pays
-TREE_LAG = 4_096  # new nodes kept in a second, small k-d tree before the big one is rebuilt
+PENDING_MAX = 50_000  # nodes blocked since the transform before a fresh one pays
+CHECK_BUDGET = 20_000_000  # lag nodes one call may scan before a fresh transform pays
 
 
 def _distance_transform(occ: np.ndarray, res: float) -> np.ndarray:
@@ -169,44 +197,23 @@ def _argmax(edt: np.ndarray) -> tuple[float, int]:
 
 def _lower_max(s: _State, at_top: float, occ: np.ndarray, res: float
                ) -> tuple[float, int]:
-    """The exact max(d) after the `s.pending` nodes became blocked, without a distance
-    transform of the map: the old maximiser's new value `at_top` is a lower bound L,
-    only nodes whose stored upper bound exceeds L can beat it, and their exact distance
-    is min(bound, distance to the nodes added since the bound was exact) (a k-d tree
-    over those, kept between calls and rebuilt only when the nodes added since it was built
-    pass `TREE_LAG`; those in a second, small tree). The bound is tightened at the nodes
-    checked; a fresh transform when the lag or the candidates grow large."""
-    lag = np.concatenate(s.pending)
+    """The exact max(d) after the lag's nodes became blocked, without a distance
+    transform of the map: the old maximiser's new value `at_top` is a lower bound, and
+    `fields/_max_kernel.lower_max` checks the nodes whose bound exceeds it from the
+    largest bound down, until one's bound is exact; a fresh transform when the lag or
+    the checks grow large."""
+    from planner.fields import _max_kernel  # numba: on first use
+
+    b = s.bounds
     lower = min(s.top, at_top)
-    cand = np.flatnonzero(s.top_ub > lower)
-    if lag.size > PENDING_MAX or cand.size > CANDIDATES_MAX:
-        s.top_ub = _distance_transform(occ, res)
-        s.pending = []
-        s.tree = None
-        return _argmax(s.top_ub)
-    if not cand.size:
-        return lower, s.top_at
-    from scipy.spatial import cKDTree  # imported on first use: startup time
-
-    nx = occ.shape[1]
-    if s.tree is None or lag.size - s.tree[2] > TREE_LAG:  # the tree over every lag node
-        pts = np.column_stack([lag // nx, lag % nx])
-        s.tree = (cKDTree(pts), pts, lag.size)
-    trees = [s.tree[:2]]
-    if lag.size > s.tree[2]:  # and a small one over the nodes added since
-        rest = lag[s.tree[2]:]
-        pts = np.column_stack([rest // nx, rest % nx])
-        trees.append((cKDTree(pts), pts))
-    cy, cx = cand // nx, cand % nx
-    exact = s.top_ub[cand]
-    for tree, pts in trees:
-        _, j = tree.query(np.column_stack([cy, cx]))
-        dy = (cy - pts[j, 0]) * res
-        dx = (cx - pts[j, 1]) * res
-        exact = np.minimum(exact, np.sqrt(dy * dy + dx * dx))
-    s.top_ub[cand] = exact
-    k = int(np.argmax(exact))
-    if exact[k] > lower:
-        return float(exact[k]), int(cand[k])
-    return lower, s.top_at
-
+    if b.lag_n <= PENDING_MAX:
+        if b.heap is None:
+            b.heap = (np.empty(b.ub.size), np.empty(b.ub.size, np.int64),
+                      np.empty(b.ub.size, np.int64))
+            _max_kernel.build(b.ub, *b.heap)
+        top, at = _max_kernel.lower_max(b.ub, b.seen, *b.heap, b.lag_y, b.lag_x, b.lag_n,
+                                        occ.shape[1], res, lower, CHECK_BUDGET)
+        if top >= 0:
+            return (top, at) if at >= 0 else (lower, s.top_at)
+    s.bounds = _Bounds.exact(_distance_transform(occ, res))
+    return _argmax(s.bounds.ub)

@@ -212,3 +212,63 @@ def test_incremental_barrier_on_random_scans_equals_the_full_recompute(seed):
         assert np.abs(got.h - full.h).max() <= 1e-4
         windowed += inc.last_mode == "window"
     assert windowed >= 10
+
+
+def _check_max_bounds(inc: IncrementalBarrier, occ: np.ndarray, res: float) -> None:
+    """max(d) is the exact distance transform's maximum, attained where it says, and
+    every node's bound is at least its exact distance."""
+    from scipy import ndimage
+
+    edt = ndimage.distance_transform_edt(~occ, sampling=res).ravel()
+    s = inc._s
+    assert s.top == edt.max()
+    assert edt[s.top_at] == s.top
+    assert (s.bounds.ub >= edt).all()
+
+
+def test_max_distance_stays_exact_and_its_bounds_upper_bounds_over_every_scan():
+    sim = Simulation(load_scenario("narrow-waterway"))
+    pl = sim.planner
+    checked, lowered = 0, 0
+    while not sim.done:
+        rec = sim.step()
+        if not rec.decision.field_updated or pl._incremental._s is None:
+            continue
+        _check_max_bounds(pl._incremental, sim.sonar.known.occ, pl.grid.res)
+        checked += pl._incremental.last_mode == "window"
+        b = pl._incremental._s.bounds
+        lowered = max(lowered, int((b.seen > 0).sum()))
+    assert checked > 40
+    assert lowered > 0  # the bounds were really checked against nodes blocked since
+
+
+@pytest.mark.parametrize("budget, pending", [(0, 50_000), (20_000_000, 0)])
+def test_max_distance_falls_back_to_a_fresh_transform_and_stays_exact(
+        monkeypatch, budget, pending):
+    """With no budget for checks, or no lag allowed, every lowered max(d) comes from a
+    fresh distance transform: the same values, and the lag starts again."""
+    import planner.fields.incremental as inc_mod
+
+    monkeypatch.setattr(inc_mod, "CHECK_BUDGET", budget)
+    monkeypatch.setattr(inc_mod, "PENDING_MAX", pending)
+    g, _, scans = _random_world(1)
+    sd = np.full(g.shape, np.inf)
+    inc = IncrementalBarrier(g)
+    fresh = 0
+    for occ in scans:
+        inc.update(occ, sd)
+        if inc._s is not None:
+            _check_max_bounds(inc, occ, g.res)
+            fresh += inc._s.bounds.lag_n == 0 and inc.last_mode == "window"
+    assert fresh >= 5
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_max_distance_is_exact_on_random_scans(seed):
+    g, _, scans = _random_world(seed)
+    sd = np.full(g.shape, np.inf)
+    inc = IncrementalBarrier(g)
+    for occ in scans:
+        inc.update(occ, sd)
+        if inc._s is not None:
+            _check_max_bounds(inc, occ, g.res)
