@@ -17,7 +17,11 @@ march stops at the first |d| beyond the band, and the re-marched nodes it did no
 read +-band.
 
 d (flat, metres) is updated in place; `phi` is the level set after the scan; `st` a
-work array of zeros (n, int8) returned clean, `pos` one of n int64 (heap positions).
+work array of zeros (n, int8) returned clean, `pos` one of n int64 (heap positions);
+`h`, when not empty, gets clip(d / band) at the re-marched nodes (np.clip's values).
+Per node the kernel carries its row and column rather than dividing the flat index
+(an integer division is a large part of a node's cost). `new_nodes` finds a scan's new
+nodes and `clip_h` computes h over the map, each in one pass.
 """
 
 from __future__ import annotations
@@ -65,11 +69,10 @@ def _nb(k, iy, ix, axis, j, ny, nx):
 
 
 @njit(cache=True, inline="always")
-def _update(d, phi, st, k, ny, nx, idx2):
-    """scikit-fmm's updatePointOrderTwo at k from the frozen nodes (first order when the
-    second-order quadratic has no root, the first-order minimum when neither has)."""
-    iy = k // nx
-    ix = k - iy * nx
+def _update(d, phi, st, k, iy, ix, ny, nx, idx2):
+    """scikit-fmm's updatePointOrderTwo at k = (iy, ix) from the frozen nodes (first order
+    when the second-order quadratic has no root, the first-order minimum when neither
+    has)."""
     a = 0.0
     b = 0.0
     c = 0.0
@@ -113,6 +116,12 @@ def _update(d, phi, st, k, ny, nx, idx2):
 
 
 @njit(cache=True, inline="always")
+def _row(k, inv_nx):
+    """k // nx without an integer division: exact while k is far below 2**40."""
+    return int((k + 0.5) * inv_nx)
+
+
+@njit(cache=True, inline="always")
 def _crossing(phi, k, iy, ix, ny, nx, res):
     """scikit-fmm's initial distance of k when it borders a sign change of phi, or 0."""
     dsum = 0.0
@@ -135,11 +144,50 @@ def _crossing(phi, k, iy, ix, ny, nx, res):
     return math.sqrt(1 / dsum)
 
 
+@njit(cache=True, inline="always")
+def _clip(v):
+    """np.clip(v, -1, 1) (v is never NaN)."""
+    if v < -1.0:
+        return -1.0
+    if v > 1.0:
+        return 1.0
+    return v
+
+
+@njit(cache=True)
+def clip_h(d, band):
+    """h = np.clip(d / band, -1, 1), one pass (a new array)."""
+    h = np.empty_like(d)
+    for k in range(d.size):
+        h[k] = _clip(d[k] / band)
+    return h
+
+
+@njit(cache=True)
+def new_nodes(known, occ):
+    """The nodes blocked in `occ` and not in `known` (flat), which takes them in; None
+    when a node of `known` is free in `occ` (both flat, same size)."""
+    n = 0
+    for k in range(occ.size):
+        if known[k] != occ[k]:
+            if known[k]:
+                return None
+            n += 1
+    out = np.empty(n, np.int64)
+    j = 0
+    for k in range(occ.size):
+        if occ[k] and not known[k]:
+            out[j] = k
+            known[k] = True
+            j += 1
+    return out
+
+
 BLOCK = 4  # cells: the new nodes' distance is bounded below block by block
 
 
 @njit(cache=True)
-def remarch(d, phi, st, pos, ny, nx, res, band, new, slack):
+def remarch(d, phi, st, pos, ny, nx, res, band, new, slack, h):
     """Re-march d where it can change after the nodes `new` (flat) became blocked.
     Returns the number of re-marched nodes, or -1 (d untouched, `st` clean) when the
     heap overflows."""
@@ -216,6 +264,11 @@ def remarch(d, phi, st, pos, ny, nx, res, band, new, slack):
                 re[i] = k
                 old[i] = d[k]
                 i += 1
+                # beside the contour: frozen at scikit-fmm's initial distance
+                v = _crossing(phi, k, iy, ix, ny, nx, res)
+                if v != 0.0:
+                    d[k] = v
+                    st[k] = _FROZEN
     # kept nodes within two steps of the set: frozen now (on the contour) or events
     ring = np.empty(8 * nre + 1, np.int64)
     nring = 0
@@ -223,17 +276,18 @@ def remarch(d, phi, st, pos, ny, nx, res, band, new, slack):
     hk = np.empty(cap, np.float64)
     hp = np.empty(cap, np.int64)
     hn = 0
+    inv_nx = 1.0 / nx
     for i in range(nre):
         k = re[i]
-        iy = k // nx
+        iy = _row(k, inv_nx)
         ix = k - iy * nx
         for axis in range(2):
             for j in (-2, -1, 1, 2):
                 m = _nb(k, iy, ix, axis, j, ny, nx)
-                if m == -1 or st[m] != _KEPT:
+                if m == -1 or st[m] != _KEPT:  # in the set (far or frozen) or seen
                     continue
-                my = m // nx
-                if _crossing(phi, m, my, m - my * nx, ny, nx, res) != 0.0:
+                my, mx = (iy + j, ix) if axis == 0 else (iy, ix + j)
+                if _crossing(phi, m, my, mx, ny, nx, res) != 0.0:
                     st[m] = _FROZEN
                 elif abs(d[m]) <= band:
                     st[m] = _EVENT
@@ -242,21 +296,13 @@ def remarch(d, phi, st, pos, ny, nx, res, band, new, slack):
                     continue
                 ring[nring] = m
                 nring += 1
-    # the re-marched nodes beside the contour, frozen at scikit-fmm's initial distance
-    for i in range(nre):
-        k = re[i]
-        iy = k // nx
-        v = _crossing(phi, k, iy, k - iy * nx, ny, nx, res)
-        if v != 0.0:
-            d[k] = v
-            st[k] = _FROZEN
     idx2 = 1.0 / res / res
     # scikit-fmm's initalizeNarrow: far nodes beside a frozen node
     for i in range(nre):
         k = re[i]
         if st[k] != _FAR:
             continue
-        iy = k // nx
+        iy = _row(k, inv_nx)
         ix = k - iy * nx
         near = False
         for axis in range(2):
@@ -265,7 +311,7 @@ def remarch(d, phi, st, pos, ny, nx, res, band, new, slack):
                 if m != -1 and st[m] == _FROZEN:
                     near = True
         if near:
-            v = _update(d, phi, st, k, ny, nx, idx2)
+            v = _update(d, phi, st, k, iy, ix, ny, nx, idx2)
             d[k] = v
             st[k] = _NARROW
             hn = _push(hk, hp, pos, hn, abs(v), k)
@@ -290,16 +336,17 @@ def remarch(d, phi, st, pos, ny, nx, res, band, new, slack):
             nb += 1
         for bi in range(nb):
             a = batch[bi]
-            ay = a // nx
+            ay = _row(a, inv_nx)
             ax = a - ay * nx
             for axis in range(2):
                 for j in (-1, 1):
                     m = _nb(a, ay, ax, axis, j, ny, nx)
                     if m == -1:
                         continue
+                    my, mx = (ay + j, ax) if axis == 0 else (ay, ax + j)
                     sm = st[m]
                     if sm == _NARROW or sm == _FAR:
-                        v = _update(d, phi, st, m, ny, nx, idx2)
+                        v = _update(d, phi, st, m, my, mx, ny, nx, idx2)
                         if v != 0.0:
                             d[m] = v
                             if sm == _NARROW:
@@ -313,7 +360,8 @@ def remarch(d, phi, st, pos, ny, nx, res, band, new, slack):
                     elif sm == _FROZEN:  # the far node over a frozen one
                         m2 = _nb(a, ay, ax, axis, 2 * j, ny, nx)
                         if m2 != -1 and st[m2] == _NARROW:
-                            v = _update(d, phi, st, m2, ny, nx, idx2)
+                            my, mx = (ay + 2 * j, ax) if axis == 0 else (ay, ax + 2 * j)
+                            v = _update(d, phi, st, m2, my, mx, ny, nx, idx2)
                             if v != 0.0:
                                 d[m2] = v
                                 _set(hk, hp, pos, hn, abs(v), m2)
@@ -329,6 +377,8 @@ def remarch(d, phi, st, pos, ny, nx, res, band, new, slack):
             k = re[i]
             if st[k] != _FROZEN:
                 d[k] = band if phi[k] > 0 else -band
+            if h.size:
+                h[k] = _clip(d[k] / band)
     for i in range(nre):
         st[re[i]] = _KEPT
     for i in range(nring):

@@ -16,9 +16,10 @@ by `fields/_max_kernel.lower_max` (numba): per node a bound, the distance to one
 blocked node, checked against the nodes blocked since the last distance transform only
 at the nodes a max-heap on the bound brings up above that node's new value (the module
 says why that is exact); a fresh transform only when the lag or the checks grow large.
-h = clip(d / d_clip) is recomputed only on the box the kernel could change while d_clip
-stays, into a new array each time (the old BarrierField's h stays as it was: frame
-snapshots and solver inputs hold it).
+h = clip(d / d_clip) is recomputed by the kernel at the nodes it re-marched (the only
+ones whose d can change) while d_clip stays, else everywhere in one pass, into a new
+array each time (the old BarrierField's h stays as it was: frame snapshots and solver
+inputs hold it; the copy of a 1,001 x 1,001 h costs about 0.7 ms).
 Anything else (a node removed, a new raster, the first obstacles, the band growing) is
 a full recompute with `fmm_static_barrier`'s arithmetic.
 """
@@ -77,12 +78,6 @@ class _State:
     bounds: _Bounds | None = None  # max(d)'s per-node bounds (the paper's relative band)
 
 
-def _window(rows: np.ndarray, cols: np.ndarray, grow: int, shape) -> tuple[slice, slice]:
-    ny, nx = shape
-    return (slice(max(int(rows.min()) - grow, 0), min(int(rows.max()) + grow + 1, ny)),
-            slice(max(int(cols.min()) - grow, 0), min(int(cols.max()) + grow + 1, nx)))
-
-
 class IncrementalBarrier:
     """`fmm_static_barrier` of a growing known map, re-marched only near new nodes.
 
@@ -122,12 +117,15 @@ class IncrementalBarrier:
     def update(self, occ: np.ndarray, sd: np.ndarray) -> BarrierField:
         s = self._s
         g = self.grid
-        if s is None or s.sd is not sd or s.occ.shape != occ.shape or (s.occ & ~occ).any():
+        if s is None or s.sd is not sd or s.occ.shape != occ.shape:
             return self._full(occ, sd)
-        new = occ & ~s.occ
-        if not new.any():
-            return BarrierField(g, self._h_of(s, self._band_now(s), None), self._band_now(s))
-        flat = np.flatnonzero(new)
+        from planner.fields._distance_kernel import clip_h, new_nodes, remarch  # numba
+
+        flat = new_nodes(s.occ.ravel(), np.ascontiguousarray(occ).ravel())
+        if flat is None:  # a node became free
+            return self._full(occ, sd)
+        if not flat.size:
+            return BarrierField(g, self._h_of(s, self._band_now(s)), self._band_now(s))
         rows, cols = np.divmod(flat, occ.shape[1])
         res = g.res
         # phi is pointwise in (occ, sd): only the new nodes change
@@ -142,29 +140,31 @@ class IncrementalBarrier:
         d_clip = self._band_now(s)
         if d_clip > s.band:  # the band grew (only possible with a fixed d_clip change)
             return self._full(occ, sd)
-        from planner.fields._distance_kernel import remarch  # numba: on first use
-
+        last = self._h
+        same = last is not None and last[0] == d_clip
+        # the same band: h changes only where d does, at the re-marched nodes (the
+        # kernel writes them); else h everywhere, from d, after the march
+        h = last[1].copy() if same else np.empty((0, 0))
         st, pos = self._work(occ.size)
         if remarch(s.d.ravel(), s.phi.ravel(), st, pos, *occ.shape, res, d_clip, flat,
-                  SLACK_CELLS) < 0:  # cannot happen (the heap holds every node once)
+                   SLACK_CELLS, h.ravel()) < 0:  # cannot happen (the heap holds all)
             return self._full(occ, sd)
-        s.occ = occ.copy()
+        if not same:
+            h = clip_h(s.d.ravel(), d_clip).reshape(occ.shape)
+        self._h = (d_clip, h)
         self.last_mode = "window"
-        grow = int(np.ceil(d_clip / res)) + SLACK_CELLS  # the kernel's reach
-        return BarrierField(g, self._h_of(s, d_clip, _window(rows, cols, grow, occ.shape)),
-                            d_clip)
+        return BarrierField(g, h, d_clip)
 
-    def _h_of(self, s: _State, d_clip: float, changed: tuple[slice, slice] | None
-              ) -> np.ndarray:
-        """h = clip(d / d_clip), recomputed only on `changed` (the box where d changed)
-        when the band is the last h's; a new array every time (callers keep old ones)."""
+    def _h_of(self, s: _State, d_clip: float) -> np.ndarray:
+        """h = clip(d / d_clip) after a scan that changed no node: the last h when the
+        band is its band; a new array every time (callers keep old ones)."""
         last = self._h
         if last is not None and last[0] == d_clip:
             h = last[1].copy()
-            if changed is not None:
-                h[changed] = np.clip(s.d[changed] / d_clip, -1.0, 1.0)
         else:
-            h = np.clip(s.d / d_clip, -1.0, 1.0)
+            from planner.fields._distance_kernel import clip_h
+
+            h = clip_h(s.d.ravel(), d_clip).reshape(s.d.shape)
         self._h = (d_clip, h)
         return h
 

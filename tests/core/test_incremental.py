@@ -192,7 +192,8 @@ def test_the_distance_kernel_marches_as_scikit_fmm_to_the_last_bit():
                         np.ma.getdata(want))
         d = np.full(n * n, 100.0)
         st, pos = np.zeros(n * n, np.int8), np.zeros(n * n, np.int64)
-        assert K.remarch(d, phi.ravel(), st, pos, n, n, res, band, np.arange(n * n), 6) == n * n
+        assert K.remarch(d, phi.ravel(), st, pos, n, n, res, band, np.arange(n * n), 6,
+                        np.empty(0)) == n * n
         np.testing.assert_array_equal(d.reshape(n, n), want)
         assert not st.any()  # the work array comes back clean
 
