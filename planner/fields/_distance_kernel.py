@@ -20,8 +20,8 @@ d (flat, metres) is updated in place; `phi` is the level set after the scan; `st
 work array of zeros (n, int8) returned clean, `pos` one of n int64 (heap positions);
 `h`, when not empty, gets clip(d / band) at the re-marched nodes (np.clip's values).
 Per node the kernel carries its row and column rather than dividing the flat index
-(an integer division is a large part of a node's cost). `new_nodes` finds a scan's new
-nodes and `clip_h` computes h over the map, each in one pass.
+again (a few per cent of its time). `new_nodes` finds a scan's new nodes and `clip_h`
+computes h over the map, each in one pass.
 """
 
 from __future__ import annotations
