@@ -2,7 +2,9 @@
 `cache=True`), in GEOS's arithmetic: `Distance::segmentToSegment` over every pair, each
 a minimum of `Distance::pointToSegment` unless the segments cross (distance 0). So the
 value equals shapely's `distance` of the same linestrings (tests/core/test_clearance.py
-checks it to 1e-12 m over whole runs). Imported on first use by planner/clearance.py.
+checks it to 1e-12 m over whole runs). And the signed distance of timed points to moving
+circles, `circles_distance`, as numpy computes it (the same bits). Imported on first use
+by planner/clearance.py.
 """
 
 from __future__ import annotations
@@ -64,12 +66,29 @@ def polyline_distance(xy, segs, idx):
     return best
 
 
+def circles_distance(xy, t, circles):
+    """min over circles (k, 5) [vx, vy, cx, cy, radius] moving at (vx, vy) and over the
+    points xy (n, 2) at times t (n,) of the signed distance, as
+    `geometry.MovingObstacle.signed_distance` computes it (libm's hypot, as numpy's)."""
+    best = math.inf
+    for j in range(circles.shape[0]):
+        vx, vy, cx, cy, rad = circles[j, 0], circles[j, 1], circles[j, 2], circles[j, 3], \
+            circles[j, 4]
+        for i in range(xy.shape[0]):
+            px = xy[i, 0] - vx * t[i]  # the point in the circle's t = 0 frame
+            py = xy[i, 1] - vy * t[i]
+            best = min(best, math.hypot(px - cx, py - cy) - rad)
+    return best
+
+
 _point_segment = njit(cache=True, inline="always")(_point_segment)
 _segment_segment = njit(cache=True, inline="always")(_segment_segment)
 polyline_distance = njit(cache=True)(polyline_distance)
+circles_distance = njit(cache=True)(circles_distance)
 
 
 def warm_up() -> None:
-    """Compile (or load from numba's cache) the kernel on a tiny problem."""
+    """Compile (or load from numba's cache) the kernels on a tiny problem."""
     polyline_distance(np.zeros((2, 2)), np.array([[0.0, 1.0, 1.0, 1.0]]),
                       np.zeros(1, np.int64))
+    circles_distance(np.zeros((2, 2)), np.zeros(2), np.ones((1, 5)))

@@ -1,5 +1,5 @@
 """Exact clearance of a short polyline from the static obstacles, without a shapely
-call per step.
+call per step (and from the moving ones, `MovingClearance`).
 
 The plane is cut into square buckets of `BUCKET` metres (4 m: fewer first-visit fills
 than 2 m for a few more candidates, measured), each filled on its first visit (two
@@ -13,8 +13,9 @@ shapely calls) with:
 A polyline's exact distance is then the minimum over the candidates of the buckets its
 bounding box touches (planner/_clearance_kernel.py, GEOS's segment arithmetic); whether
 it enters an obstacle follows from the side of its first point's bucket when the
-distance is positive (a path that never touches the boundary stays on one side), and
-from shapely's `contains_xy` on its points otherwise. Equal to
+distance is positive (a path that never touches the boundary stays on one side; and
+when it starts where the last polyline, clear of the boundary, ended, on that one's
+side), and from shapely's `contains_xy` on its points otherwise. Equal to
 `StaticGeometry.polyline_distance` and `inside(...).any()` (tests/core/test_clearance.py);
 without numba, those shapely calls are used directly.
 """
@@ -42,6 +43,7 @@ class StaticClearance:
         self._segs = geometry.segment_coords()
         self._cells: dict[tuple[int, int], tuple[np.ndarray, int]] = {}
         self._kernel = None
+        self._last: tuple | None = None  # ((x, y) the last polyline ended at, its side)
 
     def _cell(self, key: tuple[int, int]) -> tuple[np.ndarray, int]:
         hit = self._cells.get(key)
@@ -71,19 +73,59 @@ class StaticClearance:
 
             self._kernel = _clearance_kernel.polyline_distance
         b = self.bucket
-        xs, ys = xy[:, 0], xy[:, 1]
-        ix0, ix1 = math.floor(xs.min() / b), math.floor(xs.max() / b)
-        iy0, iy1 = math.floor(ys.min() / b), math.floor(ys.max() / b)
+        xy = np.ascontiguousarray(xy, float)
+        (x_lo, y_lo), (x_hi, y_hi) = xy.min(axis=0).tolist(), xy.max(axis=0).tolist()
+        ix0, ix1 = math.floor(x_lo / b), math.floor(x_hi / b)
+        iy0, iy1 = math.floor(y_lo / b), math.floor(y_hi / b)
         if ix0 == ix1 and iy0 == iy1:
             idx, _ = self._cell((ix0, iy0))
         else:
             idx = np.unique(np.concatenate([self._cell((i, j))[0] for i in range(ix0, ix1 + 1)
                                             for j in range(iy0, iy1 + 1)]))
-        d = float(self._kernel(np.ascontiguousarray(xy, float), self._segs, idx))
-        side = self._cell((math.floor(xs[0] / b), math.floor(ys[0] / b)))[1]
-        if d > 0 and side != MIXED:
-            return d, side == SOLID
-        return d, bool(self.geometry.inside(xs, ys).any())
+        d = float(self._kernel(xy, self._segs, idx))
+        if not d > 0:
+            self._last = None
+            return d, bool(self.geometry.inside(xy[:, 0], xy[:, 1]).any())
+        first = (float(xy[0, 0]), float(xy[0, 1]))
+        if self._last is not None and self._last[0] == first:
+            side = self._last[1]  # where the last polyline ended: its side is known
+        else:
+            side = self._cell((math.floor(first[0] / b), math.floor(first[1] / b)))[1]
+        if side == MIXED:
+            side = SOLID if self.geometry.inside(xy[:, 0], xy[:, 1]).any() else WATER
+        # clear of the boundary, the whole polyline, its last point too, is on one side
+        self._last = ((float(xy[-1, 0]), float(xy[-1, 1])), side)
+        return d, side == SOLID
+
+
+class MovingClearance:
+    """`distance(xy, t)`: the lowest exact signed distance (m) of a short polyline's
+    points (n, 2) at times t (n,) to the moving obstacles, as the minimum of
+    `MovingObstacle.signed_distance` over them: circles in one compiled call
+    (planner/_clearance_kernel.py `circles_distance`, the same bits), other shapes and
+    single points through `signed_distance`; inf without movers."""
+
+    def __init__(self, movers: list):
+        compiled = find_spec("numba") is not None
+        self.movers = movers
+        self._circles = np.array([(*m.velocity, *m.circle) for m in movers
+                                  if compiled and m.circle is not None], float).reshape(-1, 5)
+        self._others = [m for m in movers if not compiled or m.circle is None]
+        self._kernel = None
+
+    def distance(self, xy: np.ndarray, t: np.ndarray) -> float:
+        if len(xy) == 1 or not len(self._circles):  # one point: no numba at start-up
+            return min((float(m.signed_distance(xy[:, 0], xy[:, 1], t).min())
+                        for m in self.movers), default=math.inf)
+        if self._kernel is None:
+            from planner import _clearance_kernel
+
+            self._kernel = _clearance_kernel.circles_distance
+        best = self._kernel(np.ascontiguousarray(xy, float), np.ascontiguousarray(t, float),
+                            self._circles)
+        for m in self._others:
+            best = min(best, float(m.signed_distance(xy[:, 0], xy[:, 1], t).min()))
+        return best
 
 
 def static_clearance(geometry: StaticGeometry):

@@ -13,11 +13,12 @@ import math
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
+from importlib.util import find_spec
 from typing import Any
 
 import numpy as np
 
-from planner.clearance import static_clearance
+from planner.clearance import MovingClearance, static_clearance
 from planner.currents import at as current_at
 from planner.currents import make_current
 from planner.geometry import (
@@ -98,6 +99,7 @@ class World:
         if self.cspace_movers is None:
             self.cspace_movers = self.movers
         self._static = static_clearance(self.geometry)  # None: shapely per call
+        self._moving = MovingClearance(self.movers)
 
     @classmethod
     def build(cls, scenario: Scenario) -> World:
@@ -125,11 +127,9 @@ class World:
         elif not g.empty:
             hit = bool(g.inside(xy[:, 0], xy[:, 1]).any())
             best = g.polyline_distance(xy)
-        for m in self.movers:
-            sd = m.signed_distance(xy[:, 0], xy[:, 1], t)
-            hit = hit or bool((sd < 0).any())
-            best = min(best, float(sd.min()))
-        best -= self.hull
+        moving = self._moving.distance(xy, t)  # inf without movers
+        hit = hit or moving < 0
+        best = min(best, moving) - self.hull
         hit = hit or best < 0
         return (0.0 if hit else max(best, 0.0)), hit
 
@@ -197,6 +197,7 @@ class Simulation:
         me = scenario.simulation.model_error  # the plant differs; the tracker keeps nominal
         self.dyn = Dynamics().with_model_error(me.mass, me.damping)
         self.tracker = VelocityTracker(Dynamics())
+        self._substeps: tuple | None = None  # the compiled substeps' inputs, () for Python
         st = scenario.start
         self.state = VehicleState(st.x, st.y, st.heading)
         self.command = (0.0, 0.0)  # the last velocity reference sent to the tracker
@@ -265,6 +266,7 @@ class Simulation:
         self.scenario = scenario
         self.world = World.build(scenario)
         self.current = make_current(scenario.environment.current)
+        self._substeps = None  # the goal or the current may have changed
         self.planner = self._make_planner()
         self._field_planner = None
         self.sonar = self._make_sonar()
@@ -307,16 +309,17 @@ class Simulation:
         dec = self.planner.step(obs)
         planner_ms = (time.perf_counter() - t0) * 1e3
         self.command = (dec.u, dec.r)
-        pts = [(s.x, s.y)]
-        times = [self.t]
+        t_start = self.t
         if dec.path is not None:
+            pts, times = [(s.x, s.y)], [self.t]
             s, reached = self._follow_path(s, dec, pts, times)
+            xy, tt = np.asarray(pts), np.asarray(times)
         else:
-            s, reached = self._track(s, dec.u, dec.r, pts, times)
+            s, reached, xy, tt = self._track(s, dec.u, dec.r)
         self.t = round(self.t, 9)
-        clearance, hit = self.world.clearance(np.asarray(pts), np.asarray(times))
+        clearance, hit = self.world.clearance(xy, tt)
         self.min_clearance = min(self.min_clearance, clearance)
-        rec = StepRecord(self.k, times[0], obs.x, obs.y, obs.psi, obs.u, obs.r, dec,
+        rec = StepRecord(self.k, t_start, obs.x, obs.y, obs.psi, obs.u, obs.r, dec,
                          planner_ms, clearance, self._known_cells(obs.known),
                          [m.index for m in obs.tracks])
         self.records.append(rec)
@@ -331,7 +334,47 @@ class Simulation:
             self.status = "timeout"
         return rec
 
-    def _track(self, s: VehicleState, u_ref: float, r_ref: float, pts: list, times: list
+    def _track(self, s: VehicleState, u_ref: float, r_ref: float
+               ) -> tuple[VehicleState, bool, np.ndarray, np.ndarray]:
+        """The PI tracker and the dynamics at simulation.dt for one planner step (n_sub
+        sim steps, fewer at the goal), drifting with the current. Returns (state,
+        reached, poses (m, 2), their times (m,)), the first the step's start. Compiled
+        (planner/_vehicle_kernel.py) unless numba is missing or the current is sampled;
+        `_track_python` is the reference, the same to the bit."""
+        if self._substeps is None:  # () for the Python substeps
+            self._substeps = ()
+            if find_spec("numba") is not None:
+                from planner import _vehicle_kernel
+
+                self._substeps = _vehicle_kernel.inputs(self.dyn, self.tracker, self.current,
+                                                        self.scenario.goal)
+        if not self._substeps:
+            pts, times = [(s.x, s.y)], [self.t]
+            s, reached = self._track_python(s, u_ref, r_ref, pts, times)
+            return s, reached, np.asarray(pts), np.asarray(times)
+        kernel, plant, tracker, current, goal = self._substeps
+        g = self.scenario.goal
+        gx, gy, tol = g.x, g.y, g.tolerance
+        n = self.n_sub
+        xy, times = np.empty((n + 1, 2)), np.empty(n + 1)
+        xy[0, 0], xy[0, 1], times[0] = s.x, s.y, self.t
+        state = np.array([s.x, s.y, s.psi, s.u, s.r])
+        integral = np.array([self.tracker.iu, self.tracker.ir])
+        done, reached = 0, False
+        while done < n and not reached:  # the kernel stops early only near the goal
+            done += kernel(state, integral, float(u_ref), float(r_ref), n - done, plant, tracker,
+                           self.sim_dt, current, goal, float(times[done]), xy, times, done)
+            reached = math.hypot(state[0] - gx, state[1] - gy) <= tol
+        self.tracker.iu, self.tracker.ir = integral.tolist()
+        pts = xy[:done + 1].tolist()
+        length = self.path_length
+        for (x0, y0), (x1, y1) in zip(pts[:-1], pts[1:], strict=True):
+            length += math.hypot(x1 - x0, y1 - y0)
+        self.path_length = length
+        self.t = float(times[done])
+        return VehicleState(*state.tolist()), reached, xy[:done + 1], times[:done + 1]
+
+    def _track_python(self, s: VehicleState, u_ref: float, r_ref: float, pts: list, times: list
                ) -> tuple[VehicleState, bool]:
         """The PI tracker and the dynamics at simulation.dt for one planner step (n_sub
         sim steps, fewer at the goal), drifting with the current; every pose in `pts`,

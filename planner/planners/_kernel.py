@@ -357,13 +357,14 @@ def sampled(cfg: np.ndarray, box: tuple[float, float, float, float], num: int,
 
 
 def warm_up() -> float:
-    """Compile both entry points and the simulator's clearance kernel (or load them from
-    numba's cache) on a tiny problem; returns the seconds it took.
+    """Compile both entry points and the simulator's clearance and substep kernels (or
+    load them from numba's cache) on a tiny problem; returns the seconds it took.
     `python -m planner.planners._kernel` runs it, so an install (`.ci/setup`) and
     `auv-sandbox serve` pay the first-use compile before a user presses Play."""
     import time
 
-    from planner import _clearance_kernel  # the simulator's clearance (planner/clearance.py)
+    # the simulator's clearance (planner/clearance.py) and substeps (planner/sim.py)
+    from planner import _clearance_kernel, _vehicle_kernel
     from planner.grid import Grid
 
     t0 = time.perf_counter()
@@ -375,6 +376,7 @@ def warm_up() -> float:
     evaluate(cfg, np.zeros(2), np.zeros(2), h, T, _NO_MOVERS)
     sampled(cfg, (0.0, 1.0, -0.1, 0.1), 3, 3, 3, True, 1e-9, h, T, _NO_MOVERS)
     _clearance_kernel.warm_up()
+    _vehicle_kernel.warm_up()
     _warm_up_fields()
     return time.perf_counter() - t0
 
