@@ -102,3 +102,45 @@ def test_run_records_are_unchanged_by_the_bucketed_clearance(name):
     cb = np.array([r.clearance for r in rb.records])
     np.testing.assert_allclose(ca, cb, rtol=0, atol=TOL)
     assert ra.metrics.min_clearance == rb.metrics.min_clearance
+
+
+def test_a_chain_of_polylines_through_obstacles_agrees_with_shapely():
+    """Each polyline starts where the last ended (as a run's steps do), so the side is
+    carried from one to the next: in, out and through the square and the circle."""
+    geometry = Simulation(_box_world()).world.geometry
+    fast = StaticClearance(geometry)
+    rng = np.random.default_rng(5)
+    p = np.array([15.0, 25.0])
+    inside = 0
+    for k in range(2500):  # a random walk drifting back and forth across both shapes
+        aim = np.array([35.0, 25.0]) if (k // 250) % 2 == 0 else np.array([45.0, 45.0])
+        step = rng.normal(0.0, 0.15, (10, 2)) + 0.02 * (aim - p) / 10
+        xy = np.vstack([p, p + step.cumsum(axis=0)])
+        d, hit = fast.polyline(xy)
+        ref_d, ref_hit = _reference(geometry, xy)
+        assert abs(d - ref_d) <= TOL and hit == ref_hit, (k, xy)
+        inside += bool(geometry.inside(xy[-1:, 0], xy[-1:, 1])[0])
+        p = xy[-1]
+    assert 100 < inside < 2400  # the walk was inside and outside
+
+
+@pytest.mark.parametrize("hull", [0.0, 0.4])
+def test_moving_circles_distance_equals_signed_distance_on_every_step(hull):
+    sc = load_scenario("moving-obstacles").model_dump()
+    sc["vehicle"] = {"radius": hull}
+    sim = Simulation(parse_scenario(sc))
+    times = []
+    inner = sim.world.clearance
+
+    def spy(xy, t):
+        times.append(np.array(t))
+        return inner(xy, t)
+
+    sim.world.clearance = spy
+    polylines = _step_polylines(sim)
+    moving = sim.world._moving
+    assert len(moving._circles) == len(sim.world.movers) > 0 and len(polylines) > 300
+    for xy, t in zip(polylines, times, strict=True):
+        ref = min(float(m.signed_distance(xy[:, 0], xy[:, 1], t).min())
+                  for m in sim.world.movers)
+        assert moving.distance(xy, t) == ref
