@@ -66,6 +66,20 @@ def polyline_distance(xy, segs, idx):
     return best
 
 
+def bucket_span(xy, bucket):
+    """The bucket indices (ix0, ix1, iy0, iy1) of the polyline's bounding box:
+    floor(min x / bucket) .. floor(max x / bucket), the same for y."""
+    x_lo = x_hi = xy[0, 0]
+    y_lo = y_hi = xy[0, 1]
+    for i in range(1, xy.shape[0]):
+        x_lo = min(x_lo, xy[i, 0])
+        x_hi = max(x_hi, xy[i, 0])
+        y_lo = min(y_lo, xy[i, 1])
+        y_hi = max(y_hi, xy[i, 1])
+    return (math.floor(x_lo / bucket), math.floor(x_hi / bucket),
+            math.floor(y_lo / bucket), math.floor(y_hi / bucket))
+
+
 def circles_distance(xy, t, circles):
     """min over circles (k, 5) [vx, vy, cx, cy, radius] moving at (vx, vy) and over the
     points xy (n, 2) at times t (n,) of the signed distance, as
@@ -85,6 +99,7 @@ _point_segment = njit(cache=True, inline="always")(_point_segment)
 _segment_segment = njit(cache=True, inline="always")(_segment_segment)
 polyline_distance = njit(cache=True)(polyline_distance)
 circles_distance = njit(cache=True)(circles_distance)
+bucket_span = njit(cache=True)(bucket_span)
 
 
 def warm_up() -> None:
@@ -92,3 +107,4 @@ def warm_up() -> None:
     polyline_distance(np.zeros((2, 2)), np.array([[0.0, 1.0, 1.0, 1.0]]),
                       np.zeros(1, np.int64))
     circles_distance(np.zeros((2, 2)), np.zeros(2), np.ones((1, 5)))
+    bucket_span(np.zeros((2, 2)), 4.0)

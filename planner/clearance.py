@@ -43,6 +43,7 @@ class StaticClearance:
         self._segs = geometry.segment_coords()
         self._cells: dict[tuple[int, int], tuple[np.ndarray, int]] = {}
         self._kernel = None
+        self._span = None
         self._last: tuple | None = None  # ((x, y) the last polyline ended at, its side)
 
     def _cell(self, key: tuple[int, int]) -> tuple[np.ndarray, int]:
@@ -72,11 +73,10 @@ class StaticClearance:
             from planner import _clearance_kernel
 
             self._kernel = _clearance_kernel.polyline_distance
+            self._span = _clearance_kernel.bucket_span
         b = self.bucket
         xy = np.ascontiguousarray(xy, float)
-        (x_lo, y_lo), (x_hi, y_hi) = xy.min(axis=0).tolist(), xy.max(axis=0).tolist()
-        ix0, ix1 = math.floor(x_lo / b), math.floor(x_hi / b)
-        iy0, iy1 = math.floor(y_lo / b), math.floor(y_hi / b)
+        ix0, ix1, iy0, iy1 = self._span(xy, b)
         if ix0 == ix1 and iy0 == iy1:
             idx, _ = self._cell((ix0, iy0))
         else:
