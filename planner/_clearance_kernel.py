@@ -50,20 +50,52 @@ def _segment_segment(ax, ay, bx, by, cx, cy, dx, dy):  # GEOS Distance::segmentT
 
 
 def polyline_distance(xy, segs, idx):
-    """min over the polyline's segments (points, for one point) and segs[idx] (k, 4)."""
+    """min over the polyline's segments (points, for one point) and segs[idx] (k, 4).
+    A segment whose bounding box lies farther than the best so far (plus PRUNE_SLACK,
+    far above the rounding of either distance) from the polyline's (or its segment's)
+    cannot be the nearest and is skipped: the same minimum, to the bit."""
     best = math.inf
     m = xy.shape[0]
+    x_lo = x_hi = xy[0, 0]
+    y_lo = y_hi = xy[0, 1]
+    for i in range(1, m):
+        x_lo = min(x_lo, xy[i, 0])
+        x_hi = max(x_hi, xy[i, 0])
+        y_lo = min(y_lo, xy[i, 1])
+        y_hi = max(y_hi, xy[i, 1])
     for j in range(idx.shape[0]):
         s = segs[idx[j]]
+        if _box_gap2(x_lo, x_hi, y_lo, y_hi, s[0], s[1], s[2], s[3]) > _reach2(best):
+            continue
         if m == 1:
             d = _point_segment(xy[0, 0], xy[0, 1], s[0], s[1], s[2], s[3])
             best = min(best, d)
             continue
         for i in range(m - 1):
+            if _box_gap2(min(xy[i, 0], xy[i + 1, 0]), max(xy[i, 0], xy[i + 1, 0]),
+                         min(xy[i, 1], xy[i + 1, 1]), max(xy[i, 1], xy[i + 1, 1]),
+                         s[0], s[1], s[2], s[3]) > _reach2(best):
+                continue
             d = _segment_segment(xy[i, 0], xy[i, 1], xy[i + 1, 0], xy[i + 1, 1],
                                  s[0], s[1], s[2], s[3])
             best = min(best, d)
     return best
+
+
+PRUNE_SLACK = 1e-9  # m: a skipped segment's computed distance exceeds the best by more
+
+
+def _reach2(best):  # the squared gap beyond which a segment cannot beat `best`
+    r = best + PRUNE_SLACK
+    return r * r
+
+
+def _box_gap2(x_lo, x_hi, y_lo, y_hi, ax, ay, bx, by):
+    """Squared distance between a box and segment (a, b)'s bounding box (0 overlapping):
+    a lower bound of their points' distance."""
+    gx = max(0.0, max(min(ax, bx) - x_hi, x_lo - max(ax, bx)))
+    gy = max(0.0, max(min(ay, by) - y_hi, y_lo - max(ay, by)))
+    return gx * gx + gy * gy
 
 
 def bucket_span(xy, bucket):
@@ -97,6 +129,8 @@ def circles_distance(xy, t, circles):
 
 _point_segment = njit(cache=True, inline="always")(_point_segment)
 _segment_segment = njit(cache=True, inline="always")(_segment_segment)
+_reach2 = njit(cache=True, inline="always")(_reach2)
+_box_gap2 = njit(cache=True, inline="always")(_box_gap2)
 polyline_distance = njit(cache=True)(polyline_distance)
 circles_distance = njit(cache=True)(circles_distance)
 bucket_span = njit(cache=True)(bucket_span)

@@ -144,3 +144,25 @@ def test_moving_circles_distance_equals_signed_distance_on_every_step(hull):
         ref = min(float(m.signed_distance(xy[:, 0], xy[:, 1], t).min())
                   for m in sim.world.movers)
         assert moving.distance(xy, t) == ref
+
+
+@pytest.mark.parametrize("name", ["narrow-waterway", "moving-obstacles"])
+def test_pruned_kernel_equals_every_pair_to_the_bit(name):
+    """The kernel skips segments whose bounding box is farther than the best so far:
+    the minimum over every pair (GEOS's segment arithmetic) is the same to the bit, on a
+    run's polylines against all the boundary's segments, moved about and cut to one
+    point."""
+    from planner import _clearance_kernel as K
+
+    sim = Simulation(load_scenario(name))
+    segs = StaticClearance(sim.world.geometry)._segs
+    every = np.arange(len(segs))
+    rng = np.random.default_rng(7)
+    polylines = _step_polylines(sim)[::7]
+    for xy in polylines + [xy + rng.normal(0.0, 3.0, xy.shape) for xy in polylines]:
+        xy = np.ascontiguousarray(xy)
+        ref = min(K._segment_segment(*xy[i], *xy[i + 1], *s)
+                  for s in segs for i in range(len(xy) - 1))
+        assert K.polyline_distance(xy, segs, every) == ref
+        assert K.polyline_distance(xy[:1], segs, every) == min(
+            K._point_segment(*xy[0], *s) for s in segs)
