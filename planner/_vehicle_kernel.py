@@ -7,8 +7,8 @@ every pose is the same to the bit (tests/core/test_vehicle_kernel.py). Imported 
 use by planner/sim.py; the goal check and the path length stay in Python (`math.hypot`
 is not libm's `hypot`), the kernel only stops early where the goal may be near.
 
-Arrays (float64): `state` [x, y, psi, u, r] (m, m, rad, m/s, rad/s) and `integral`
-[iu, ir] (the tracker's integrals), both updated in place; `plant` (`pack_plant`) the
+Arrays (float64): `state` [x, y, psi, u, r, iu, ir] (m, m, rad, m/s, rad/s and the
+tracker's two integrals), updated in place; `plant` (`pack_plant`) the
 simulated model; `tracker` (`pack_tracker`) the tracker's gains, its model's damping
 and the thrust limits; `current` [kind, a, b, c, d] (`pack_current`); `goal` [gx, gy,
 r2], r2 a squared radius no smaller than the goal tolerance's.
@@ -24,12 +24,11 @@ from numba import njit
 STILL, UNIFORM, VORTEX = 0.0, 1.0, 2.0
 
 
-def substeps(state, integral, u_ref, r_ref, n, plant, tracker, dt, current, goal, t,
-             xy, times, k0):
+def substeps(state, u_ref, r_ref, n, plant, tracker, dt, current, goal, t, xy, times, k0):
     """Up to n substeps of dt s from `state` at time t toward the reference (u_ref,
-    r_ref); the poses and times after each go to xy[k0 + 1 + i], times[k0 + 1 + i].
-    Stops after the first substep that ends within sqrt(goal[2]) of the goal. Returns the
-    number of substeps taken."""
+    r_ref); the start goes to xy[k0], times[k0], the poses and times after each substep
+    to xy[k0 + 1 + i], times[k0 + 1 + i]. Stops after the first substep that ends within
+    sqrt(goal[2]) of the goal. Returns the number of substeps taken."""
     m_u = plant[0] + plant[2]  # m + Xu_dot, as in vehicle.integrate
     m_r = plant[1] + plant[3]  # Iz + Nr_dot
     p_xu, p_xuu, p_nr, p_nrr = plant[4], plant[5], plant[6], plant[7]
@@ -38,8 +37,11 @@ def substeps(state, integral, u_ref, r_ref, n, plant, tracker, dt, current, goal
     fx_min, fx_max, tz_max = tracker[8], tracker[9], tracker[10]
     kind = current[0]
     x, y, psi, u, r = state[0], state[1], state[2], state[3], state[4]
-    iu, ir = integral[0], integral[1]
+    iu, ir = state[5], state[6]
     gx, gy, r2 = goal[0], goal[1], goal[2]
+    xy[k0, 0] = x
+    xy[k0, 1] = y
+    times[k0] = t
     done = 0
     for i in range(n):
         eu = u_ref - u
@@ -75,7 +77,7 @@ def substeps(state, integral, u_ref, r_ref, n, plant, tracker, dt, current, goal
         if (x - gx) * (x - gx) + (y - gy) * (y - gy) <= r2:
             break
     state[0], state[1], state[2], state[3], state[4] = x, y, psi, u, r
-    integral[0], integral[1] = iu, ir
+    state[5], state[6] = iu, ir
     return done
 
 
@@ -129,6 +131,6 @@ def warm_up() -> None:
     """Compile (or load from numba's cache) the kernel on one substep."""
     from planner.vehicle import Dynamics, VelocityTracker
 
-    substeps(np.zeros(5), np.zeros(2), 0.1, 0.0, 1, pack_plant(Dynamics()),
+    substeps(np.zeros(7), 0.1, 0.0, 1, pack_plant(Dynamics()),
              pack_tracker(VelocityTracker(Dynamics())), 0.01, pack_current(None),
              np.array([1.0, 1.0, 0.0]), 0.0, np.zeros((2, 2)), np.zeros(2), 0)

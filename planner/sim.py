@@ -357,22 +357,20 @@ class Simulation:
         gx, gy, tol = g.x, g.y, g.tolerance
         n = self.n_sub
         xy, times = np.empty((n + 1, 2)), np.empty(n + 1)
-        xy[0, 0], xy[0, 1], times[0] = s.x, s.y, self.t
-        state = np.array([s.x, s.y, s.psi, s.u, s.r])
-        integral = np.array([self.tracker.iu, self.tracker.ir])
-        done, reached = 0, False
+        work = np.array([s.x, s.y, s.psi, s.u, s.r, self.tracker.iu, self.tracker.ir])
+        t, done, reached = self.t, 0, False
         while done < n and not reached:  # the kernel stops early only near the goal
-            done += kernel(state, integral, float(u_ref), float(r_ref), n - done, plant, tracker,
-                           self.sim_dt, current, goal, float(times[done]), xy, times, done)
-            reached = math.hypot(state[0] - gx, state[1] - gy) <= tol
-        self.tracker.iu, self.tracker.ir = integral.tolist()
+            done += kernel(work, float(u_ref), float(r_ref), n - done, plant, tracker,
+                           self.sim_dt, current, goal, t, xy, times, done)
+            x, y, psi, u, r, self.tracker.iu, self.tracker.ir = work.tolist()
+            t = float(times[done])
+            reached = math.hypot(x - gx, y - gy) <= tol
         pts = xy[:done + 1].tolist()
         length = self.path_length
         for (x0, y0), (x1, y1) in zip(pts[:-1], pts[1:], strict=True):
             length += math.hypot(x1 - x0, y1 - y0)
-        self.path_length = length
-        self.t = float(times[done])
-        return VehicleState(*state.tolist()), reached, xy[:done + 1], times[:done + 1]
+        self.path_length, self.t = length, t
+        return VehicleState(x, y, psi, u, r), reached, xy[:done + 1], times[:done + 1]
 
     def _track_python(self, s: VehicleState, u_ref: float, r_ref: float, pts: list, times: list
                ) -> tuple[VehicleState, bool]:
