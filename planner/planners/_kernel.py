@@ -318,6 +318,14 @@ def config(x: float, y: float, psi: float, *, dt: float, horizon: int, grid, t0:
                      grid.res, t0, mover_time_scale, Q, Qp, R, gamma, heading_weight], float)
 
 
+def at_pose(config: np.ndarray, x: float, y: float, psi: float, t0: float,
+            current: tuple[float, float]) -> np.ndarray:
+    """A copy of `config` at another pose, time and current (the rest kept)."""
+    cfg = config.copy()
+    cfg[_X], cfg[_Y], cfg[_PSI], cfg[_T0], cfg[_CX], cfg[_CY] = x, y, psi, t0, *current
+    return cfg
+
+
 def _outputs(n: int, horizon: int) -> tuple[np.ndarray, ...]:
     return (np.empty((n, horizon + 1)), np.empty((n, horizon + 1)), np.empty(n),
             np.empty(n), np.empty(n), np.empty(n), np.empty(n))
@@ -345,15 +353,15 @@ def sampled(cfg: np.ndarray, box: tuple[float, float, float, float], num: int,
     used (`mu` as in `evaluate`; `num_rescue` 0: no rescue search; `max_clearance`
     False: the "least-violation" fallback, `MPCParams.fallback`)."""
     n = num * num + num_fine * num_fine + num_rescue * num_rescue
-    u, r = np.empty(n), np.empty(n)
-    out = _outputs(n, int(cfg[_P]))
+    p1 = int(cfg[_P]) + 1
+    vec, XY = np.empty((7, n)), np.empty((2, n, p1))  # two blocks, C-contiguous rows
     m, k, fb, iters, h0, tc0 = _sampled(cfg, np.asarray(box, float), num, num_fine,
                                         num_rescue, no_reversing, max_clearance, tol,
                                         np.ascontiguousarray(h, float),
                                         np.ascontiguousarray(T, float), *movers,
-                                        _margins(mu), u, r, *out)
-    cut = (u[:m], r[:m]) + tuple(a[:m] for a in out)
-    return (*cut, h0, tc0, k, FALLBACKS[fb], iters)
+                                        _margins(mu), vec[0], vec[1], XY[0], XY[1], *vec[2:])
+    (u, r, psi_end, cost, cbf, nr, hmin), (X, Y) = vec[:, :m], XY[:, :m]
+    return u, r, X, Y, psi_end, cost, cbf, nr, hmin, h0, tc0, k, FALLBACKS[fb], iters
 
 
 def warm_up() -> float:

@@ -102,6 +102,7 @@ class MPCPlanner:
         self._incremental: IncrementalBarrier | None = None
         self._incremental_tc: IncrementalArrival | None = None
         self._packed: tuple | None = None  # (movers list, their kernel arrays)
+        self._config: tuple | None = None  # (params, mover clock, the kernel's config)
         self.fields_version = 0  # bumped whenever a field changes (solver rebuilds key on it)
         self._d_clips: list[float] = []  # the barrier band of every field rebuild (stats)
 
@@ -216,12 +217,14 @@ class MPCPlanner:
         p = self.params
         if self._packed is None or self._packed[0] is not self.barrier.movers:
             self._packed = (self.barrier.movers, _kernel.pack_movers(self.barrier.movers))
-        cfg = _kernel.config(
-            obs.x, obs.y, obs.psi, dt=p.dt, horizon=p.horizon, grid=self.grid, t0=obs.t,
-            mover_time_scale=self.mover_time_scale(), Q=p.Q, Qp=p.Qp, R=p.R,
-            gamma=p.gamma, heading_weight=p.heading_weight,
-            current=obs.current if p.current_aware else (0.0, 0.0),
-        )
+        mts = self.mover_time_scale()
+        if self._config is None or self._config[0] is not p or self._config[1] != mts:
+            self._config = (p, mts, _kernel.config(  # what stays from step to step
+                0.0, 0.0, 0.0, dt=p.dt, horizon=p.horizon, grid=self.grid, t0=0.0,
+                mover_time_scale=mts, Q=p.Q, Qp=p.Qp, R=p.R, gamma=p.gamma,
+                heading_weight=p.heading_weight))
+        cfg = _kernel.at_pose(self._config[2], obs.x, obs.y, obs.psi, obs.t,
+                              obs.current if p.current_aware else (0.0, 0.0))
         return _kernel, cfg, self._packed[1], self.mover_margins(obs.t)
 
     def evaluate_compiled(self, obs: Observation, u: np.ndarray, r: np.ndarray
