@@ -114,6 +114,8 @@ class MovingClearance:
         self._kernel = None
 
     def distance(self, xy: np.ndarray, t: np.ndarray) -> float:
+        if not self.movers:
+            return math.inf
         if len(xy) == 1 or not len(self._circles):  # one point: no numba at start-up
             return min((float(m.signed_distance(xy[:, 0], xy[:, 1], t).min())
                         for m in self.movers), default=math.inf)

@@ -287,7 +287,7 @@ class Simulation:
     def _known_cells(self, known) -> int:
         """Known obstacle nodes, counted once per known map (not an O(map) sum a step)."""
         if self._known_count[0] is not known:
-            self._known_count = (known, int(known.occ.sum()))
+            self._known_count = (known, int(np.count_nonzero(known.occ)))
         return self._known_count[1]
 
     def _distance_to_goal(self, s: VehicleState) -> float:
