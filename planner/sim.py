@@ -410,7 +410,8 @@ class Simulation:
         g = self.world.grid
         X, Y = g.mesh()
         h = pl.barrier.evaluate(X, Y, t) if pl.barrier.movers else pl.barrier.h
-        return FieldSnapshot(g, pl.arrival.T, h, self.sonar.known.occ, pl.barrier.d_clip, t)
+        return FieldSnapshot(g, pl.arrival.complete().T, h, self.sonar.known.occ,
+                             pl.barrier.d_clip, t)
 
     def steps(self) -> Iterator[StepRecord]:
         while not self.done:

@@ -219,17 +219,58 @@ def _open(T, told, st, tent, touched, nt, hk, hp, pos, hn, k, state, ny, nx, h,
 
 
 @njit(cache=True)
+def box_state(T, st, nx, box):
+    """(how many nodes of the read set `box` (iy0, iy1, ix0, ix1: a rectangle of nodes)
+    are open, the largest finite T among them)."""
+    n = 0
+    top = -math.inf
+    for iy in range(box[0], box[1] + 1):
+        for k in range(iy * nx + box[2], iy * nx + box[3] + 1):
+            if st[k] == _OPEN:
+                n += 1
+            elif T[k] < math.inf and T[k] > top:
+                top = T[k]
+    return n, top
+
+
+@njit(cache=True)
 def remarch_work(T, blocked, new, ny, nx, h, order2, st, told, tent, touched, hk, hp,
-                 pos, tol):
+                 pos, tol, box, hn, ulist, nu):
     """Update T in place after `new` nodes became blocked, with the work arrays `st`
-    (uint8, all 0 on entry and on return), `told`, `tent` (float) and `touched` (int64),
-    each of ny * nx, the heap's `hk` (float) and `hp` (int64) and `pos` (int64, ny * nx,
-    all -1 on entry and on return). Returns (nodes marched again, nc): the nc nodes whose
-    T changed (re-marched to another value, blocked, or +inf) are then touched[:nc];
-    marched is -1 when the heap ran full (T is then part-updated: march it afresh)."""
-    hn = 0
-    nt = 0
+    (uint8, all 0 on entry and on return but at the paused nodes), `told`, `tent` (float)
+    and `touched` (int64), each of ny * nx, the heap's `hk` (float) and `hp` (int64) and
+    `pos` (int64, ny * nx, -1 on entry and on return but at the paused nodes' entries).
+    Returns (nodes marched again, nc, hn, nu): the nc nodes whose T changed (re-marched
+    to another value, blocked, or +inf) are then touched[:nc]; marched is -1 when the
+    heap ran full (T is then part-updated: march it afresh).
+
+    Eager (box empty: box[0] > box[1]) the march runs until the heap is empty. Lazy,
+    `box` is the read set (the nodes the planner can read this step) and the march stops
+    as soon as none of them is open and the heap's smallest key exceeds their largest
+    finite T (a valid node below the smallest key is never checked again: checks are
+    keyed by the node's own value and pushed above the key being popped). The nodes
+    still queued then are opened without their check (a flood through the valid nodes
+    downwind of them, so no valid node keeps a value computed from an opened one), and
+    the open nodes are a paused march: state open, `tent`, their heap entries (the first
+    `hn` of the heap) and their list `ulist[:nu]` kept for the next call, which takes
+    them in (a new blocked node among them leaves the march) and goes on with the same
+    rule; their T is +inf and they are not in the changed list until they are marched
+    or found unreachable. `new` empty resumes the paused march alone (no check is
+    pending then) until no read-set node is open."""
+    lazy = box[0] <= box[1]
+    paused_in = nu  # touched[:paused_in]: paused since an earlier call (their finish is
+    nt = 0  # stale: changed when they leave the march, whatever their value)
+    for i in range(nu):  # the paused march's nodes: touched (open) from the start
+        touched[nt] = ulist[i]
+        nt += 1
     for k in new:
+        if st[k] == _OPEN:  # a paused node: it leaves the march
+            if pos[k] >= 0:
+                hn = _rekey(hk, hp, pos, hn, k, math.inf)
+            st[k] = _BLOCKED
+            continue
+        if lazy and st[k] == _QUEUED:  # its check would be skipped: dropped now, since
+            hn = _rekey(hk, hp, pos, hn, k, math.inf)  # the heap outlives the call
         if st[k] == _VALID or st[k] == _QUEUED:  # queued by a new node next to it
             if T[k] < math.inf:
                 nt, hn = _open(T, told, st, tent, touched, nt, hk, hp, pos, hn, k,
@@ -239,14 +280,24 @@ def remarch_work(T, blocked, new, ny, nx, h, order2, st, told, tent, touched, hk
                 st[k] = _BLOCKED
                 touched[nt] = k
                 nt += 1
+    nread = 0
+    top = -math.inf  # (no check can be pending without new nodes: the open ones decide)
+    if lazy:
+        nread, top = box_state(T, st, nx, box)
+        if new.size == 0:
+            top = -math.inf
     marched = 0
     while hn > 0:
+        if lazy and nread == 0 and hk[0] > top:
+            break
         key, p, hn = _pop(hk, hp, pos, hn)
         if p < _KIND:  # a check at p's old value
             if st[p] == _QUEUED:
                 if _depends(T, told, st, p, ny, nx, tol):
                     nt, hn = _open(T, told, st, tent, touched, nt, hk, hp, pos, hn, p,
                                    _OPEN, ny, nx, h, order2)
+                    if lazy and _inside(p, nx, box):
+                        nread += 1
                 else:
                     st[p] = _CHECKED
             continue
@@ -258,6 +309,9 @@ def remarch_work(T, blocked, new, ny, nx, h, order2, st, told, tent, touched, hk
         marched += 1
         iy = p // nx
         ix = p - iy * nx
+        if lazy and box[0] <= iy <= box[1] and box[2] <= ix <= box[3]:
+            nread -= 1
+            top = max(top, key)
         for d in range(4):
             q = _neighbour(p, iy, ix, d, ny, nx)
             if q >= 0 and st[q] == _OPEN:
@@ -269,14 +323,31 @@ def remarch_work(T, blocked, new, ny, nx, h, order2, st, told, tent, touched, hk
                     else:
                         hn = _push(hk, hp, pos, hn, tq, q + _KIND)
     full = hn < 0
+    paused = lazy and hn > 0
+    if paused:  # open every queued node (its check undecided), and so on downwind
+        i = 0
+        while i < nt:
+            k = touched[i]
+            i += 1
+            if st[k] == _QUEUED:
+                hn = _rekey(hk, hp, pos, hn, k, math.inf)
+                nt, hn = _open(T, told, st, tent, touched, nt, hk, hp, pos, hn, k, _OPEN,
+                               ny, nx, h, order2)
+        full = hn < 0
+        paused = not full
     nc = 0
+    nu = 0
     for i in range(nt):
         k = touched[i]
+        if paused and st[k] == _OPEN:  # stays in the paused march, its heap entry kept
+            ulist[nu] = k
+            nu += 1
+            continue
         pos[k] = -1  # every node that had a heap entry is in `touched`
         if st[k] == _CHECKED:  # unchanged
             st[k] = _VALID
             continue
-        if st[k] != _FINAL or T[k] != told[k]:  # any change: the finish rewrites it
+        if st[k] != _FINAL or T[k] != told[k] or i < paused_in:  # the finish rewrites it
             touched[nc] = k  # the changed nodes, first in `touched` (nc <= i)
             nc += 1
         if st[k] == _OPEN:  # not reached again: sealed off from the goal
@@ -284,11 +355,22 @@ def remarch_work(T, blocked, new, ny, nx, h, order2, st, told, tent, touched, hk
         st[k] = _VALID
     for k in new:
         T[k] = math.inf
-    return (-1 if full else marched), nc
+    return (-1 if full else marched), nc, (hn if paused else 0), nu
+
+
+@njit(cache=True)
+def _inside(k, nx, box):
+    iy = k // nx
+    ix = k - iy * nx
+    return box[0] <= iy <= box[1] and box[2] <= ix <= box[3]
+
+
+_EAGER = np.array([1, 0, 1, 0], np.int64)  # an empty read set: march to the end
 
 
 class Work:
-    """The kernel's work arrays for one grid, kept between calls."""
+    """The kernel's work arrays for one grid, kept between calls, with the paused march
+    of the lazy mode (`hn` heap entries, `nu` nodes in `ulist`)."""
 
     def __init__(self, n: int):
         self.st = np.zeros(n, np.uint8)
@@ -302,152 +384,34 @@ class Work:
         self.mark = np.zeros(n, np.uint8)  # the finish's (finish_changed)
         self.near = np.zeros(n, np.uint8)  # within EXTEND_CELLS of a blocked node
         self.todo = np.empty(n, np.int64)
+        self.ulist = np.empty(n, np.int64)  # the paused march's open nodes
+        self.hn = 0
+        self.nu = 0
+
+    def clear_paused(self) -> None:
+        """Forget the paused march (before a march afresh)."""
+        if self.hn or self.nu:
+            self.st[self.ulist[:self.nu]] = 0
+            self.pos[:] = -1
+            self.hn = self.nu = 0
+
+    def copy(self) -> Work:
+        """An independent copy of the state a march reads (not the finish's arrays)."""
+        w = object.__new__(Work)
+        for k, v in vars(self).items():
+            setattr(w, k, v.copy() if isinstance(v, np.ndarray) else v)
+        return w
 
 
 def remarch(T, blocked, new, ny, nx, h, order2, work: Work | None = None,
-            tol: float = STOP_TOL):
+            tol: float = STOP_TOL, box: np.ndarray | None = None):
     """Update T in place after `new` nodes became blocked; returns how many nodes were
     marched again (-1: the heap ran full, march afresh) and how many changed (the first
-    of `work.touched`)."""
+    of `work.touched`). With a read set `box` (iy0, iy1, ix0, ix1) the march pauses as
+    soon as it is final there (`remarch_work`), the paused march kept in `work`."""
     work = work or Work(ny * nx)
-    return remarch_work(T, blocked, np.asarray(new, np.int64), ny, nx, float(h),
-                        bool(order2), work.st, work.told, work.tent, work.touched, work.hk,
-                        work.hp, work.pos, tol)
-
-
-@njit(cache=True)
-def finite_max(T):
-    """The largest finite value of T (0 when none)."""
-    best = -math.inf
-    for v in T:
-        if v < math.inf and v > best:
-            best = v
-    return best if best > -math.inf else 0.0
-
-
-@njit(cache=True)
-def _continued(T, blocked, phi, k, ny, nx, res, r0, cells):
-    """finish_arrival's continuation at the unreached node k (continue_into): the largest
-    finished time of the reached nodes at k's 4-neighbour distance d <= cells from it (d
-    the smallest such), plus one cell d times; +inf when none is that close."""
-    iy = k // nx
-    ix = k - iy * nx
-    for d in range(1, cells + 1):
-        best = -math.inf
-        for dy in range(-d, d + 1):
-            y = iy + dy
-            if y < 0 or y >= ny:
-                continue
-            w = d - abs(dy)
-            for x in (ix - w, ix + w):
-                if x < 0 or x >= nx:
-                    continue
-                q = y * nx + x
-                if phi[q] < 0 and not blocked[q]:
-                    best = max(best, phi[q] + r0)
-                elif T[q] < math.inf:
-                    best = max(best, T[q] + r0)
-                if w == 0:
-                    break
-        if best > -math.inf:
-            for _ in range(d):  # one step at a time, as the dilation adds them
-                best += res
-            return best
-    return math.inf
-
-
-@njit(cache=True)
-def finish_changed(T, blocked, phi, changed, ny, nx, res, r0, cells, out, old_unreach,
-                   unreach, near, mark, todo):
-    """`finish_arrival`'s values written into `out` (the previous finish, its unreachable
-    value `old_unreach`) after the bare times T of the `changed` nodes moved: out's old
-    unreachable value replaced by `unreach` (when it differs); the goal disc, T + r0 or
-    the unreachable value at the changed nodes; the continuation at every unreached
-    blocked node within `cells` of one. The finish at a node reads only the nodes within
-    `cells` 4-neighbour steps, so the others keep their values. `near` (uint8) marks the
-    nodes within `cells` of a blocked one (`mark_near`), the only ones with such nodes
-    around them; `mark` (uint8, all 0 on entry and return) and `todo` (int64), one per
-    node, list the nodes to finish once."""
-    if old_unreach != unreach:
-        for i in range(out.size):
-            if out[i] == old_unreach:
-                out[i] = unreach
-    nd = 0
-    for i in range(changed.size):
-        k = changed[i]
-        if near[k] == 0:
-            if mark[k] == 0:
-                mark[k] = 1
-                todo[nd] = k
-                nd += 1
-            continue
-        iy = k // nx
-        ix = k - iy * nx
-        for dy in range(-cells, cells + 1):
-            y = iy + dy
-            if y < 0 or y >= ny:
-                continue
-            w = cells - abs(dy)
-            for x in range(max(ix - w, 0), min(ix + w + 1, nx)):
-                q = y * nx + x
-                if mark[q] == 0 and (q == k or (blocked[q] and T[q] == math.inf)):
-                    mark[q] = 1
-                    todo[nd] = q
-                    nd += 1
-    for i in range(nd):
-        q = todo[i]
-        mark[q] = 0
-        if phi[q] < 0 and not blocked[q]:
-            out[q] = phi[q] + r0
-        elif T[q] < math.inf:
-            out[q] = T[q] + r0
-        elif blocked[q]:
-            v = _continued(T, blocked, phi, q, ny, nx, res, r0, cells)
-            out[q] = v if v < math.inf else unreach
-        else:
-            out[q] = unreach
-
-
-@njit(cache=True)
-def changed_max(T, changed, told, top):
-    """The largest finite value of T after the `changed` nodes moved from `told`, given the
-    largest before (`top`): the whole-map scan only when a node at the old largest value
-    fell or was removed."""
-    best = top
-    for i in range(changed.size):
-        k = changed[i]
-        if told[k] == top and not (told[k] <= T[k] < math.inf):
-            return finite_max(T)
-        if T[k] < math.inf and T[k] > best:
-            best = T[k]
-    return best
-
-
-@njit(cache=True)
-def mark_near(nodes, ny, nx, cells, near):
-    """Set `near` (uint8, flat) at every node within `cells` 4-neighbour steps of `nodes`."""
-    for k in nodes:
-        iy = k // nx
-        ix = k - iy * nx
-        for dy in range(max(-cells, -iy), min(cells, ny - 1 - iy) + 1):
-            w = cells - abs(dy)
-            row = (iy + dy) * nx
-            for x in range(max(ix - w, 0), min(ix + w + 1, nx)):
-                near[row + x] = 1
-
-
-@njit(cache=True)
-def newly_blocked(before, after, near_goal, out):
-    """The nodes blocked in `after` but not in `before` (flat bool masks) into `out`,
-    `before` updated to `after`; returns their count, or -1 (before untouched) when a
-    node was removed or a new one lies in `near_goal`."""
-    n = 0
-    for i in range(after.size):
-        if after[i] != before[i]:
-            if before[i] or near_goal[i]:
-                return -1
-            out[n] = i
-            n += 1
-    for i in range(n):
-        before[out[i]] = True
-    return n
+    marched, nc, work.hn, work.nu = remarch_work(
+        T, blocked, np.asarray(new, np.int64), ny, nx, float(h), bool(order2), work.st,
+        work.told, work.tent, work.touched, work.hk, work.hp, work.pos, tol,
+        _EAGER if box is None else np.asarray(box, np.int64), work.hn, work.ulist, work.nu)
+    return marched, nc

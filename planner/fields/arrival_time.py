@@ -42,6 +42,11 @@ class ArrivalTime:
     T: np.ndarray
     unreachable_value: float
 
+    def complete(self) -> ArrivalTime:
+        """T_C final at every node: this map (a lazy re-march's map is final only where the
+        planner reads it, incremental_tc.PartialArrival)."""
+        return self
+
     @cached_property
     def descent(self) -> tuple[np.ndarray, np.ndarray]:
         """(dx, dy) unit vectors of -grad T at the nodes (computed on first use)."""
@@ -117,9 +122,10 @@ def march_arrival(blocked: np.ndarray, grid: Grid, phi_goal: np.ndarray, order: 
 
 
 def finish_arrival(T: np.ndarray, blocked: np.ndarray, grid: Grid, goal: tuple[float, float],
-                   phi_goal: np.ndarray) -> ArrivalTime:
+                   phi_goal: np.ndarray, unreachable: float | None = None) -> ArrivalTime:
     """T_C from the bare march `T`: exact inside the goal disc, continued into the
-    obstacles, `unreachable_value` where the march did not reach."""
+    obstacles, `unreachable_value` where the march did not reach (by default the largest
+    time plus a margin, 2 (ny + nx) res; `unreachable` given: that value)."""
     r0 = 2 * grid.res
     ny, nx = grid.shape
     big = 2.0 * (ny + nx) * grid.res
@@ -127,7 +133,8 @@ def finish_arrival(T: np.ndarray, blocked: np.ndarray, grid: Grid, goal: tuple[f
     # unsigned there, which would make the goal a local maximum).
     T = np.where((phi_goal < 0) & ~blocked, phi_goal + r0, T + r0)
     reach = np.isfinite(T)
-    unreachable = (np.max(T[reach]) if reach.any() else 0.0) + big
+    if unreachable is None:
+        unreachable = (np.max(T[reach]) if reach.any() else 0.0) + big
     if reach.any() and not reach.all():
         T = np.where(reach, T, np.where(blocked, continue_into(T, reach, grid.res),
                                         unreachable))

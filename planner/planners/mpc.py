@@ -24,6 +24,7 @@ The MPC takes its barrier as a parameter (`build_barrier`), so the comparison pl
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 
@@ -127,8 +128,10 @@ class MPCPlanner:
             if self.params.incremental_fields:
                 if self._incremental_tc is None:
                     self._incremental_tc = IncrementalArrival(
-                        self.grid, self.world.goal, self._phi_goal, self.params.fmm_order)
-                self.arrival = self._incremental_tc.update(obs.known.occ)
+                        self.grid, self.world.goal, self._phi_goal, self.params.fmm_order,
+                        lazy=self.params.lazy_arrival(int(np.prod(self.grid.shape))))
+                self.arrival = self._incremental_tc.update(
+                    obs.known.occ, self._reach(obs) if self._incremental_tc.lazy else None)
             else:
                 self.arrival = arrival_time(obs.known.occ, self.grid, self.world.goal,
                                             self._phi_goal, self.params.fmm_order)
@@ -138,6 +141,8 @@ class MPCPlanner:
             self._d_clips.append(float(self.barrier.d_clip))
             self._version = obs.known.version
             changed = True
+        if self._incremental_tc is not None and self._incremental_tc.lazy:
+            self.arrival = self._incremental_tc.ensure(*self._reach(obs))  # final near
         ids = tuple((m.index, m.estimate.version if m.estimate else 0) for m in obs.tracks)
         if ids != self._tracks or self.barrier.d_clip != self._tracks_d_clip:
             # a track or estimate changed, or the band d_clip did (a scan can change it)
@@ -151,6 +156,13 @@ class MPCPlanner:
         if changed:
             self.fields_version += 1
         return changed
+
+    def _reach(self, obs: Observation) -> tuple[float, float, float]:
+        """(x, y, the farthest a rollout goes this step: u_max and the current predicted,
+        over the horizon): where the step reads T_C (the lazy re-march's read set)."""
+        p = self.params
+        cx, cy = obs.current if p.current_aware else (0.0, 0.0)
+        return obs.x, obs.y, (p.u_max + math.hypot(cx, cy)) * p.horizon * p.dt
 
     def mover_margins(self, t: float) -> np.ndarray | None:
         """The k_sigma inflation of each moving term at each predicted step, in units of

@@ -37,6 +37,7 @@ def run_figure(sim: Simulation, path: str | Path, title: str | None = None) -> N
     known = sim.sonar.known
     pl = sim.planner
     barrier, arrival = (pl.barrier, pl.arrival) if isinstance(pl, HasFields) else (None, None)
+    arrival = arrival.complete() if arrival is not None else None  # the whole map
     if barrier is None or arrival is None:
         phi = seed_phi(known.occ, w.raster.sd, g.res)
         barrier = fmm_static_barrier(phi, g)

@@ -35,8 +35,9 @@ def test_incremental_barrier_equals_the_full_recompute_over_every_scan(name):
         tc = arrival_time(known.occ, pl.grid, pl.world.goal, pl._phi_goal,
                           pl.params.fmm_order)
         reach = tc.T < tc.unreachable_value
-        np.testing.assert_array_equal(pl.arrival.T < pl.arrival.unreachable_value, reach)
-        assert (np.abs(pl.arrival.T - tc.T)[reach] <= 0.005 * tc.T[reach] + 1e-9).all(), rec.k
+        got = pl.arrival.complete()  # the whole map (a lazy re-march's, finished on a copy)
+        np.testing.assert_array_equal(got.T < got.unreachable_value, reach)
+        assert (np.abs(got.T - tc.T)[reach] <= 0.005 * tc.T[reach] + 1e-9).all(), rec.k
         compared += 1
         windowed += (pl._incremental.last_mode == "window"
                      and pl._incremental_tc.last_mode == "window")
