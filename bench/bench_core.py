@@ -1,6 +1,7 @@
 """Benchmark of the planner core (run on demand, not in the test suite).
 
     python bench/bench_core.py [--json] [--scenarios A,B] [--large islands|FILE] [--large-time 60]
+                               [--param NAME=VALUE ...] [--versus NAME=VALUE ...]
 
 One run of each bundled scenario (the defaults: compiled kernel, incremental h), and on
 the same run:
@@ -19,7 +20,10 @@ kernel against the numpy reference on the same observations, the incremental h a
 the full recompute on the same scan sequence; the kernel's first-use compile cost with
 a cold and a warm numba cache (fresh processes); optionally a 1,001 x 1,001 world with
 local sonar (`--large islands` generates a 500 m archipelago; `--large FILE` runs a
-scenario file), cut at `--large-time` simulated seconds.
+scenario file), cut at `--large-time` simulated seconds. `--param` sets a planner
+parameter in every run; `--versus` runs each world again right after with these
+parameters on top (e.g. `--versus arrival_lazy=off`: eager T_C against the default) and
+reports both and the wall-time ratio, measured under the same load.
 `--json` prints one JSON object with every figure on the last line.
 Targets (issue 11, 2 cores): step median <= 0.2 ms, p95 <= 0.5 ms; field update <= 0.5x
 bare scikit-fmm; every bundled scenario >= 200x real time; the 1,001 x 1,001 world
@@ -213,6 +217,39 @@ def large_world(spec: str) -> Scenario:
     return load_scenario(spec)
 
 
+def parse_assignments(ap: argparse.ArgumentParser, flag: str, items: list[str]) -> dict:
+    """NAME=VALUE pairs (a JSON value, else the string) into a dict; a bad one: exit 2."""
+    out = {}
+    for item in items:
+        name, eq, value = item.partition("=")
+        if not eq or not name:
+            ap.error(f"{flag}: expected NAME=VALUE, got {item!r}")
+        try:
+            out[name] = json.loads(value)
+        except ValueError:
+            out[name] = value
+    return out
+
+
+VERSUS_KEYS = ("status", "sim_time_s", "wall_s", "realtime_factor", "cpu_s",
+               "realtime_factor_cpu", "update_fields_ms", "rest_ms", "step_ms",
+               "field_updates", "field_update_ms")
+
+
+def versus_run(scenario: Scenario, max_time: float | None, params: dict, base: dict
+               ) -> dict:
+    """The same world again with `params`, right after `base`; its figures and the ratios."""
+    v = one_run(scenario, max_time, params=params)
+    out = {"params": params, **{k: v[k] for k in VERSUS_KEYS}}
+    out["wall_ratio"] = round(v["wall_s"] / base["wall_s"], 3)
+    out["cpu_ratio"] = round(v["cpu_s"] / base["cpu_s"], 3)
+    print(f"{'':17s} versus {params}: {v['realtime_factor']:.1f}x real time "
+          f"({v['realtime_factor_cpu']:.1f}x by CPU), field update median "
+          f"{v['field_update_ms']['median']:.2f} ms; wall {out['wall_ratio']}x, CPU "
+          f"{out['cpu_ratio']}x the first run", flush=True)
+    return out
+
+
 def public(run: dict) -> dict:
     return {k: v for k, v in run.items() if not k.startswith("_")}
 
@@ -229,7 +266,14 @@ def main() -> None:
     ap.add_argument("--reference", action="store_true",
                     help="also run each scenario on the numpy kernel with full field "
                          "recomputes, right after the default run (the speed-up, one load)")
+    ap.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                    help="a planner parameter for every run (repeatable)")
+    ap.add_argument("--versus", action="append", default=[], metavar="NAME=VALUE",
+                    help="run each world again right after with these parameters on top "
+                         "of --param (repeatable)")
     args = ap.parse_args()
+    params = parse_assignments(ap, "--param", args.param)
+    versus = {**params, **parse_assignments(ap, "--versus", args.versus)} if args.versus else None
     out: dict = {"load_average": [round(x, 2) for x in os.getloadavg()],
                  "cpus": os.cpu_count(), "scenarios": {}}
     runs = {}
@@ -241,9 +285,11 @@ def main() -> None:
     if unknown:
         ap.error(f"--scenarios: not bundled: {', '.join(unknown)}")
     for name in names:
-        r = one_run(load_scenario(name))
+        r = one_run(load_scenario(name), params=params)
         runs[name] = r
         out["scenarios"][name] = public(r)
+        if versus is not None:
+            out["scenarios"][name]["versus"] = versus_run(load_scenario(name), None, versus, r)
         print(f"{name:17s} {r['status']:8s} step {r['step_ms']['median']:.3f} / "
               f"{r['step_ms']['p95']:.3f} ms   field update {r['field_update_ms']['median']:7.2f}"
               f" ms (bare fmm {r['bare_fmm_ms']['median']:7.2f} ms, {r['field_updates']} "
@@ -272,8 +318,11 @@ def main() -> None:
         out["kernel_compile"] = compile_cost()
         print("kernel first use:", out["kernel_compile"], flush=True)
     if args.large:
-        r = one_run(large_world(args.large), args.large_time)
+        r = one_run(large_world(args.large), args.large_time, params=params)
         out["large"] = {"world": args.large, **public(r)}
+        if versus is not None:
+            out["large"]["versus"] = versus_run(large_world(args.large), args.large_time,
+                                                versus, r)
         print("large world:", out["large"], flush=True)
     out["load_average_end"] = [round(x, 2) for x in os.getloadavg()]
     if args.json:

@@ -1,0 +1,131 @@
+"""The lazy T_C re-march (MPCParams.arrival_lazy, planner/fields/incremental_tc.py): T_C
+where the planner reads it equals the eager re-march's, the completed map equals the
+full recompute, completing never changes the run, and the large coast runs on it."""
+
+import hashlib
+
+import numpy as np
+import pytest
+
+from planner.cli import main
+from planner.fields.arrival_time import EXTEND_CELLS, arrival_time
+from planner.fields.incremental_tc import IncrementalArrival, read_cells
+from planner.planners.mpc_params import LAZY_MIN_NODES, MPCParams
+from planner.scenario import load_scenario
+from planner.sim import Simulation
+
+REL = 0.005  # the incremental fields' T_C tolerance (tests/core/test_incremental.py)
+
+
+def _read_window(grid, x, y, reach):
+    """The nodes a step at (x, y) reads: the horizon's reach plus the bilinear stencil and
+    descent_at's cell (read_cells without the finish's own EXTEND_CELLS margin)."""
+    c = read_cells(grid, reach) - EXTEND_CELLS
+    fx, fy = (x - grid.x0) / grid.res, (y - grid.y0) / grid.res
+    ny, nx = grid.shape
+    return (slice(max(0, int(np.floor(fy)) - c), min(ny, int(np.ceil(fy)) + c + 1)),
+            slice(max(0, int(np.floor(fx)) - c), min(nx, int(np.ceil(fx)) + c + 1)))
+
+
+def _assert_close(got, ref, where):
+    """Within REL where `ref` is reachable; unreachable (each map its own value) where not."""
+    g, r = got.T[where], ref.T[where]
+    reach = r < ref.unreachable_value
+    assert (g[~reach] >= got.unreachable_value).all()
+    assert (g[reach] < got.unreachable_value).all()
+    d = np.abs(g - r)[reach]
+    assert (d <= REL * r[reach] + 1e-9).all(), d.max()
+
+
+def _lazy_against_eager(name, max_time=None):
+    """Every step of a lazy run: T_C on the step's read window against the eager re-march
+    of the same scans; at every scan the completed map against the full recompute."""
+    sim = Simulation(load_scenario(name), params={"arrival_lazy": "on"})
+    pl = sim.planner
+    eager = IncrementalArrival(pl.grid, pl.world.goal, pl._phi_goal, pl.params.fmm_order)
+    ref, scans, paused = None, 0, 0
+    while not sim.done and (max_time is None or sim.t < max_time):
+        x, y, reach = pl._reach(sim.observation())  # where this step reads T_C
+        rec = sim.step()
+        occ = sim.sonar.known.occ
+        if rec.decision.field_updated or ref is None:
+            ref = eager.update(occ)
+            full = arrival_time(occ, pl.grid, pl.world.goal, pl._phi_goal,
+                                pl.params.fmm_order)
+            _assert_close(pl.arrival.complete(), full, slice(None))
+            scans += 1
+        paused = max(paused, pl._incremental_tc._work.nu)
+        _assert_close(pl.arrival, ref, _read_window(pl.grid, x, y, reach))
+    return sim, scans, paused
+
+
+def test_lazy_t_c_on_narrow_waterway_equals_eager_where_read_and_full_when_completed():
+    sim, scans, paused = _lazy_against_eager("narrow-waterway")
+    assert sim.planner._incremental_tc.lazy and scans > 10
+    assert paused > 0  # the march really paused (nodes left open for later)
+    assert sim.status == "reached"
+
+
+def test_lazy_t_c_on_the_large_coast_first_60_s_and_collision_free():
+    sim, scans, paused = _lazy_against_eager("archipelago-500m", max_time=60.0)
+    assert sim.planner._incremental_tc.lazy and scans > 10 and paused > 0
+    m = sim.result().metrics
+    assert not m.collided and sim.status in ("running", "reached")
+    assert m.min_clearance > 0
+
+
+def _trajectory_hash(name, complete_between, max_time):
+    sim = Simulation(load_scenario(name), params={"arrival_lazy": "on"})
+    hx = hashlib.sha1()
+    while not sim.done and sim.t < max_time:
+        rec = sim.step()
+        hx.update(np.float64([rec.decision.u, rec.decision.r]).tobytes())
+        if complete_between:
+            sim.field_snapshot()  # the whole map, as the live view and REST ask for it
+    hx.update(np.ascontiguousarray(sim.planner.arrival.T).tobytes())
+    return hx.hexdigest(), sim.planner._incremental_tc._work.nu
+
+
+def test_completing_the_field_does_not_change_the_run():
+    """The viewer's complete() works on a copy: with or without it between steps, the
+    same decisions and the same lazy map."""
+    plain, nu = _trajectory_hash("narrow-waterway", False, 40.0)
+    looked, _ = _trajectory_hash("narrow-waterway", True, 40.0)
+    assert plain == looked
+    assert nu > 0  # there was a paused march to complete
+
+
+def test_a_completed_field_from_an_earlier_scan_is_refused():
+    """A lazy map is completed from the planner's paused march, which a later scan has
+    moved on: an old one is refused rather than completed wrongly."""
+    sim = Simulation(load_scenario("narrow-waterway"), params={"arrival_lazy": "on"})
+    sim.step()
+    first = sim.planner.arrival
+    assert first.complete() is first.complete()  # cached: one completion per scan
+    while not sim.done and sim.planner.arrival._generation == first._generation:
+        sim.step()
+    assert sim.planner.arrival._generation != first._generation
+    with pytest.raises(ValueError, match="earlier scan"):
+        first.complete()
+
+
+def test_auto_is_lazy_on_large_grids_only_and_never_with_casadi():
+    p = MPCParams()
+    assert p.arrival_lazy == "auto"
+    assert not p.lazy_arrival(201 * 201) and p.lazy_arrival(LAZY_MIN_NODES)
+    assert MPCParams(arrival_lazy="on").lazy_arrival(100)
+    assert not MPCParams(arrival_lazy="off").lazy_arrival(1001 * 1001)
+    assert not MPCParams(arrival_lazy="on", solver="casadi").lazy_arrival(1001 * 1001)
+    assert not MPCParams(arrival_lazy="on", incremental_fields=False).lazy_arrival(10 ** 6)
+
+
+@pytest.mark.parametrize("value", ["maybe", "", 1])
+def test_arrival_lazy_is_checked(value):
+    with pytest.raises(ValueError, match="planner.params.arrival_lazy"):
+        MPCParams(arrival_lazy=value)
+
+
+def test_the_cli_refuses_a_bad_arrival_lazy_naming_it(capsys):
+    assert main(["run", "convergence", "--param", "arrival_lazy=maybe"]) == 2
+    err = capsys.readouterr().err
+    assert "planner.params.arrival_lazy" in err and "Traceback" not in err
