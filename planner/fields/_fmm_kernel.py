@@ -235,7 +235,7 @@ def box_state(T, st, nx, box):
 
 @njit(cache=True)
 def remarch_work(T, blocked, new, ny, nx, h, order2, st, told, tent, touched, hk, hp,
-                 pos, tol, box, hn, ulist, nu):
+                 pos, tol, box, hn, paused, nu):
     """Update T in place after `new` nodes became blocked, with the work arrays `st`
     (uint8, all 0 on entry and on return but at the paused nodes), `told`, `tent` (float)
     and `touched` (int64), each of ny * nx, the heap's `hk` (float) and `hp` (int64) and
@@ -252,22 +252,23 @@ def remarch_work(T, blocked, new, ny, nx, h, order2, st, told, tent, touched, hk
     still queued then are opened without their check (a flood through the valid nodes
     downwind of them, so no valid node keeps a value computed from an opened one), and
     the open nodes are a paused march: state open, `tent`, their heap entries (the first
-    `hn` of the heap) and their list `ulist[:nu]` kept for the next call, which takes
-    them in (a new blocked node among them leaves the march) and goes on with the same
-    rule; their T is +inf and they are not in the changed list until they are marched
-    or found unreachable. `new` empty resumes the paused march alone (no check is
-    pending then) until no read-set node is open."""
+    `hn` of the heap), `paused` (uint8: 1 at each of the `nu` paused nodes) kept for the
+    next call, which goes on with the same rule (a new blocked node among them leaves
+    the march); their T is +inf and they join `touched` and the changed list (their
+    finish is stale) only when they are marched, blocked or found unreachable. `new`
+    empty resumes the paused march alone (no check is pending then) until no read-set
+    node is open."""
     lazy = box[0] <= box[1]
-    paused_in = nu  # touched[:paused_in]: paused since an earlier call (their finish is
-    nt = 0  # stale: changed when they leave the march, whatever their value)
-    for i in range(nu):  # the paused march's nodes: touched (open) from the start
-        touched[nt] = ulist[i]
-        nt += 1
+    nt = 0  # (paused[k] 2: paused in an earlier call, in `touched` now, changed)
     for k in new:
         if st[k] == _OPEN:  # a paused node: it leaves the march
             if pos[k] >= 0:
                 hn = _rekey(hk, hp, pos, hn, k, math.inf)
             st[k] = _BLOCKED
+            paused[k] = 2
+            touched[nt] = k
+            nt += 1
+            nu -= 1
             continue
         if lazy and st[k] == _QUEUED:  # its check would be skipped: dropped now, since
             hn = _rekey(hk, hp, pos, hn, k, math.inf)  # the heap outlives the call
@@ -307,6 +308,11 @@ def remarch_work(T, blocked, new, ny, nx, h, order2, st, told, tent, touched, hk
         st[p] = _FINAL
         T[p] = key
         marched += 1
+        if lazy and paused[p] == 1:  # paused in an earlier call: touched now
+            paused[p] = 2
+            touched[nt] = p
+            nt += 1
+            nu -= 1
         iy = p // nx
         ix = p - iy * nx
         if lazy and box[0] <= iy <= box[1] and box[2] <= ix <= box[3]:
@@ -323,8 +329,8 @@ def remarch_work(T, blocked, new, ny, nx, h, order2, st, told, tent, touched, hk
                     else:
                         hn = _push(hk, hp, pos, hn, tq, q + _KIND)
     full = hn < 0
-    paused = lazy and hn > 0
-    if paused:  # open every queued node (its check undecided), and so on downwind
+    stopped = lazy and hn > 0
+    if stopped:  # open every queued node (its check undecided), and so on downwind
         i = 0
         while i < nt:
             k = touched[i]
@@ -334,28 +340,37 @@ def remarch_work(T, blocked, new, ny, nx, h, order2, st, told, tent, touched, hk
                 nt, hn = _open(T, told, st, tent, touched, nt, hk, hp, pos, hn, k, _OPEN,
                                ny, nx, h, order2)
         full = hn < 0
-        paused = not full
+        stopped = not full
+    if lazy and not stopped and nu > 0:  # the march ended: the paused nodes left open
+        for k in range(st.size):  # were not reached (sealed off); rare, so a scan
+            if st[k] == _OPEN and paused[k] == 1:
+                paused[k] = 2
+                touched[nt] = k
+                nt += 1
     nc = 0
-    nu = 0
+    if not stopped:
+        nu = 0
     for i in range(nt):
         k = touched[i]
-        if paused and st[k] == _OPEN:  # stays in the paused march, its heap entry kept
-            ulist[nu] = k
+        if stopped and st[k] == _OPEN:  # opened now, paused: its heap entry kept
+            paused[k] = 1
             nu += 1
             continue
         pos[k] = -1  # every node that had a heap entry is in `touched`
         if st[k] == _CHECKED:  # unchanged
             st[k] = _VALID
             continue
-        if st[k] != _FINAL or T[k] != told[k] or i < paused_in:  # the finish rewrites it
+        if st[k] != _FINAL or T[k] != told[k] or paused[k] == 2:  # the finish rewrites it
             touched[nc] = k  # the changed nodes, first in `touched` (nc <= i)
             nc += 1
         if st[k] == _OPEN:  # not reached again: sealed off from the goal
             T[k] = math.inf
         st[k] = _VALID
+        if lazy:
+            paused[k] = 0
     for k in new:
         T[k] = math.inf
-    return (-1 if full else marched), nc, (hn if paused else 0), nu
+    return (-1 if full else marched), nc, (hn if stopped else 0), nu
 
 
 @njit(cache=True)
@@ -370,7 +385,7 @@ _EAGER = np.array([1, 0, 1, 0], np.int64)  # an empty read set: march to the end
 
 class Work:
     """The kernel's work arrays for one grid, kept between calls, with the paused march
-    of the lazy mode (`hn` heap entries, `nu` nodes in `ulist`)."""
+    of the lazy mode (`hn` heap entries, `nu` nodes flagged in `paused`)."""
 
     def __init__(self, n: int):
         self.st = np.zeros(n, np.uint8)
@@ -384,14 +399,15 @@ class Work:
         self.mark = np.zeros(n, np.uint8)  # the finish's (finish_changed)
         self.near = np.zeros(n, np.uint8)  # within EXTEND_CELLS of a blocked node
         self.todo = np.empty(n, np.int64)
-        self.ulist = np.empty(n, np.int64)  # the paused march's open nodes
+        self.paused = np.zeros(n, np.uint8)  # 1: open in the paused march
         self.hn = 0
         self.nu = 0
 
     def clear_paused(self) -> None:
         """Forget the paused march (before a march afresh)."""
         if self.hn or self.nu:
-            self.st[self.ulist[:self.nu]] = 0
+            self.st[self.paused != 0] = 0
+            self.paused[:] = 0
             self.pos[:] = -1
             self.hn = self.nu = 0
 
@@ -413,5 +429,5 @@ def remarch(T, blocked, new, ny, nx, h, order2, work: Work | None = None,
     marched, nc, work.hn, work.nu = remarch_work(
         T, blocked, np.asarray(new, np.int64), ny, nx, float(h), bool(order2), work.st,
         work.told, work.tent, work.touched, work.hk, work.hp, work.pos, tol,
-        _EAGER if box is None else np.asarray(box, np.int64), work.hn, work.ulist, work.nu)
+        _EAGER if box is None else np.asarray(box, np.int64), work.hn, work.paused, work.nu)
     return marched, nc
