@@ -380,8 +380,9 @@ def warm_up() -> float:
 
 
 def _warm_up_fields() -> None:
-    """The incremental fields' kernels (fields/_distance_kernel.py, fields/_fmm_kernel.py):
-    two scans of a tiny map, the second re-marched."""
+    """The incremental fields' kernels (fields/_distance_kernel.py, fields/_fmm_kernel.py,
+    fields/_fmm_finish.py): two scans of a tiny map, the second re-marched (eager and
+    lazy T_C)."""
     from planner.fields.arrival_time import goal_phi
     from planner.fields.incremental import IncrementalBarrier
     from planner.fields.incremental_tc import IncrementalArrival
@@ -392,10 +393,13 @@ def _warm_up_fields() -> None:
     occ = np.zeros(grid.shape, bool)
     occ[4:8, 4:8] = True
     sd = np.where(occ, -np.inf, np.inf)
-    h, tc = IncrementalBarrier(grid), IncrementalArrival(grid, goal, goal_phi(grid, goal)[0])
+    phi = goal_phi(grid, goal)[0]
+    h, tc = IncrementalBarrier(grid), IncrementalArrival(grid, goal, phi)
+    lazy = IncrementalArrival(grid, goal, phi, lazy=True)  # and its read-set kernel
     for _ in range(2):
         h.update(occ, sd)
         tc.update(occ)
+        lazy.update(occ, at=(2.0, 2.0, 0.5))
         occ = occ.copy()
         occ[4:8, 8] = True
 
