@@ -121,8 +121,10 @@ class MPCPlanner:
         p = self.params
         return [moving_term(m, self.grid.res, d_clip, p.k_v, self._mover_cache) for m in tracks]
 
-    def update_fields(self, obs: Observation) -> bool:
-        """Recompute fields if the known map or the tracked obstacles changed."""
+    def update_fields(self, obs: Observation, resume: bool = True) -> bool:
+        """Recompute fields if the known map or the tracked obstacles changed; a lazy T_C
+        is then made final where this step reads it (`resume=False`: not, for a look
+        that must leave the run as it is)."""
         changed = False
         if obs.known.version != self._version or self.arrival is None:
             if self.params.incremental_fields:
@@ -141,7 +143,7 @@ class MPCPlanner:
             self._d_clips.append(float(self.barrier.d_clip))
             self._version = obs.known.version
             changed = True
-        if self._incremental_tc is not None and self._incremental_tc.lazy:
+        if resume and self._incremental_tc is not None and self._incremental_tc.lazy:
             self.arrival = self._incremental_tc.ensure(*self._reach(obs))  # final near
         ids = tuple((m.index, m.estimate.version if m.estimate else 0) for m in obs.tracks)
         if ids != self._tracks or self.barrier.d_clip != self._tracks_d_clip:
@@ -364,8 +366,13 @@ class MPCPlanner:
         """The sampled search at `obs` with every candidate recorded, on this planner's own
         fields (for teaching views: what the MPC weighed at a paused step). Nothing else
         of the planner changes."""
-        updated = self.update_fields(obs)
-        ev, k, fb, iters = self.sampled(obs, self.box(obs))
+        updated = self.update_fields(obs, resume=False)
+        lazy = self.arrival
+        self.arrival = lazy.complete()  # a lazy map completed on a copy: the run's own
+        try:  # paused march advances only at its steps (the run must not depend on a look)
+            ev, k, fb, iters = self.sampled(obs, self.box(obs))
+        finally:
+            self.arrival = lazy
         return self._decision(obs, ev, k, fb, "sampled",
                               "optimal" if fb is None else "infeasible", iters, True, updated)
 

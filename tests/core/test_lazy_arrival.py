@@ -10,6 +10,7 @@ import pytest
 from planner.cli import main
 from planner.fields.arrival_time import EXTEND_CELLS, arrival_time
 from planner.fields.incremental_tc import IncrementalArrival, read_cells
+from planner.fields.interp import bilinear
 from planner.planners.mpc_params import LAZY_MIN_NODES, MPCParams
 from planner.scenario import load_scenario
 from planner.sim import Simulation
@@ -80,15 +81,16 @@ def _trajectory_hash(name, complete_between, max_time):
     while not sim.done and sim.t < max_time:
         rec = sim.step()
         hx.update(np.float64([rec.decision.u, rec.decision.r]).tobytes())
+        hx.update(sim.planner.arrival.T.tobytes())  # the lazy map as the step read it
         if complete_between:
             sim.field_snapshot()  # the whole map, as the live view and REST ask for it
-    hx.update(np.ascontiguousarray(sim.planner.arrival.T).tobytes())
+            sim.planner.inspect(sim.observation())  # the candidate view at a pause
     return hx.hexdigest(), sim.planner._incremental_tc._work.nu
 
 
 def test_completing_the_field_does_not_change_the_run():
-    """The viewer's complete() works on a copy: with or without it between steps, the
-    same decisions and the same lazy map."""
+    """The viewer's complete() and the candidate view work on a copy: with or without
+    them between steps, the same decisions and the same lazy map."""
     plain, nu = _trajectory_hash("narrow-waterway", False, 40.0)
     looked, _ = _trajectory_hash("narrow-waterway", True, 40.0)
     assert plain == looked
@@ -129,3 +131,28 @@ def test_the_cli_refuses_a_bad_arrival_lazy_naming_it(capsys):
     assert main(["run", "convergence", "--param", "arrival_lazy=maybe"]) == 2
     err = capsys.readouterr().err
     assert "planner.params.arrival_lazy" in err and "Traceback" not in err
+
+
+def test_the_candidate_view_at_paused_nodes_leaves_the_lazy_march_alone():
+    """inspect() where the march is paused reads a completed copy: the paused march
+    does not advance (a step there would resume it), and it scores on final values."""
+    from dataclasses import replace
+
+    sim = Simulation(load_scenario("narrow-waterway"), params={"arrival_lazy": "on"})
+    pl = sim.planner
+    while sim.t < 20.0:
+        sim.step()
+    w = pl._incremental_tc._work
+    k = int(np.flatnonzero(w.paused == 1)[0])
+    g = pl.grid
+    iy, ix = divmod(k, g.shape[1])
+    obs = replace(sim.observation(), x=g.x0 + ix * g.res, y=g.y0 + iy * g.res)
+    before = (w.st.copy(), pl._incremental_tc._T.copy(), w.nu, w.hn)
+    lazy_map = pl.arrival
+    d = pl.inspect(obs)
+    assert pl.arrival is lazy_map and w.nu == before[2] and w.hn == before[3]
+    np.testing.assert_array_equal(w.st, before[0])
+    np.testing.assert_array_equal(pl._incremental_tc._T, before[1])
+    assert d.t_c == pytest.approx(float(bilinear(lazy_map.complete().T, g, obs.x, obs.y)))
+    pl.update_fields(obs)  # a step there resumes the march
+    assert w.nu < before[2] and pl._incremental_tc.resumed > 0
