@@ -162,18 +162,25 @@ class IncrementalArrival:
                              "complete the planner's current one")
         if self._completed is not None and self._completed[0] == self._generation:
             return self._completed[1]
-        w = self._work
-        if not self.lazy or w is None or not w.nu:
-            T = self._T
-        else:
-            from planner.fields._fmm_kernel import remarch
+        from planner.fields._fmm_finish import finish_changed, finite_max
+        from planner.fields._fmm_kernel import remarch
 
-            ny, nx = self.grid.shape
-            T, c = self._T.copy(), w.copy()
-            remarch(T, self._blocked.ravel(), np.empty(0, np.int64), ny, nx, self.grid.res,
-                    self.order == 2, c, box=np.array([0, ny - 1, 0, nx - 1]))
-        raw = np.where(np.isfinite(T), T, np.nan).reshape(self.grid.shape)
-        full = finish_arrival(raw, self._blocked, self.grid, self.goal, self.phi_goal)
+        g, w = self.grid, self._work
+        ny, nx = g.shape
+        T, c = self._T.copy(), w.copy()
+        _, nc = remarch(T, self._blocked.ravel(), np.empty(0, np.int64), ny, nx, g.res,
+                        self.order == 2, c, box=np.array([0, ny - 1, 0, nx - 1]))
+        top, r_goal = finite_max(T), 2 * g.res
+        if top <= 2 * r_goal:  # the largest time may be the goal disc's own: full finish
+            raw = np.where(np.isfinite(T), T, np.nan).reshape(g.shape)
+            full = finish_arrival(raw, self._blocked, g, self.goal, self.phi_goal)
+        else:  # the finish where the march went on, as an eager update's (to the bit)
+            unreachable = top + r_goal + 2.0 * (ny + nx) * g.res
+            out = self._last.T.copy()
+            finish_changed(T, self._blocked.ravel(), self._phi_flat, c.touched[:nc], ny, nx,
+                           g.res, r_goal, EXTEND_CELLS, out.ravel(),
+                           self._last.unreachable_value, unreachable, c.near, c.mark, c.todo)
+            full = ArrivalTime(g, out, float(unreachable))
         self._completed = (self._generation, full)
         return full
 

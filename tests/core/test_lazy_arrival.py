@@ -156,3 +156,40 @@ def test_the_candidate_view_at_paused_nodes_leaves_the_lazy_march_alone():
     assert d.t_c == pytest.approx(float(bilinear(lazy_map.complete().T, g, obs.x, obs.y)))
     pl.update_fields(obs)  # a step there resumes the march
     assert w.nu < before[2] and pl._incremental_tc.resumed > 0
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_lazy_arrival_on_random_scans_and_moves(seed):
+    """Random scans and vehicle moves on cluttered worlds: the read square as the eager
+    re-march's (within REL), the completed map the whole-map finish of the finished
+    march to the bit, and the full march's within 1 % (as the eager re-march there)."""
+    from planner.fields._fmm_kernel import remarch
+    from planner.fields.arrival_time import finish_arrival, goal_phi
+    from tests.core.test_incremental import _assert_tc_equal, _random_world
+
+    g, goal, scans = _random_world(seed)
+    phi_goal, _ = goal_phi(g, goal)
+    eager = IncrementalArrival(g, goal, phi_goal)
+    lazy = IncrementalArrival(g, goal, phi_goal, lazy=True)
+    rng = np.random.default_rng(seed)
+    ny, nx = g.shape
+    paused = 0
+    for occ in scans:
+        ref = eager.update(occ)
+        x, y = rng.uniform(0, nx * g.res, 2)
+        got = lazy.update(occ, at=(x, y, 4.0))
+        for _ in range(3):  # the vehicle moves between scans
+            _assert_close(got, ref, _read_window(g, x, y, 4.0))
+            x, y = np.clip(np.array([x, y]) + rng.uniform(-3, 3, 2), 0, (nx - 1) * g.res)
+            got = lazy.ensure(x, y, 4.0)
+        paused = max(paused, lazy._work.nu)
+        done = got.complete()
+        T, c = lazy._T.copy(), lazy._work.copy()
+        remarch(T, occ.ravel(), np.empty(0, np.int64), ny, nx, g.res, True, c,
+                box=np.array([0, ny - 1, 0, nx - 1]))
+        whole = finish_arrival(np.where(np.isfinite(T), T, np.nan).reshape(occ.shape), occ,
+                               g, goal, phi_goal)
+        np.testing.assert_array_equal(done.T, whole.T)
+        assert done.unreachable_value == whole.unreachable_value
+        _assert_tc_equal(done, arrival_time(occ, g, goal, phi_goal), rel=0.01)
+    assert paused > 0
