@@ -31,9 +31,12 @@ archipelago (about 120,000 nodes a scan) all but 0.01 % of the re-marched nodes 
 looser stop tolerance saves little: relative 1e-4 marched 27 % fewer nodes for 19 % less
 CPU over 80 scans, its error (0.09 % there against 0.06 %) adding up scan after scan.
 
-`finish_changed` then writes `finish_arrival`'s values (arrival_time.py) at the changed
-nodes and at the obstacle nodes within EXTEND_CELLS of them, equal to the whole-map
-finish to the bit.
+`_fmm_finish.finish_changed` then writes `finish_arrival`'s values (arrival_time.py) at
+the changed nodes and at the obstacle nodes within EXTEND_CELLS of them, equal to the
+whole-map finish to the bit.
+
+Lazy (a read set given, `remarch_work`): the march pauses as soon as T is final where
+the planner reads it, and goes on from there at the next call (method page, section 8).
 """
 
 from __future__ import annotations
