@@ -24,6 +24,7 @@ The MPC takes its barrier as a parameter (`build_barrier`), so the comparison pl
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 
@@ -121,15 +122,19 @@ class MPCPlanner:
         p = self.params
         return [moving_term(m, self.grid.res, d_clip, p.k_v, self._mover_cache) for m in tracks]
 
-    def update_fields(self, obs: Observation) -> bool:
-        """Recompute fields if the known map or the tracked obstacles changed."""
+    def update_fields(self, obs: Observation, resume: bool = True) -> bool:
+        """Recompute fields if the known map or the tracked obstacles changed; a lazy T_C
+        is then made final where this step reads it (`resume=False`: not, for a look
+        that must leave the run as it is)."""
         changed = False
         if obs.known.version != self._version or self.arrival is None:
             if self.params.incremental_fields:
                 if self._incremental_tc is None:
                     self._incremental_tc = IncrementalArrival(
-                        self.grid, self.world.goal, self._phi_goal, self.params.fmm_order)
-                self.arrival = self._incremental_tc.update(obs.known.occ)
+                        self.grid, self.world.goal, self._phi_goal, self.params.fmm_order,
+                        lazy=self.params.lazy_arrival(int(np.prod(self.grid.shape))))
+                self.arrival = self._incremental_tc.update(
+                    obs.known.occ, self._reach(obs) if self._incremental_tc.lazy else None)
             else:
                 self.arrival = arrival_time(obs.known.occ, self.grid, self.world.goal,
                                             self._phi_goal, self.params.fmm_order)
@@ -139,6 +144,8 @@ class MPCPlanner:
             self._d_clips.append(float(self.barrier.d_clip))
             self._version = obs.known.version
             changed = True
+        if resume and self._incremental_tc is not None and self._incremental_tc.lazy:
+            self.arrival = self._incremental_tc.ensure(*self._reach(obs))  # final near
         ids = tuple((m.index, m.estimate.version if m.estimate else 0) for m in obs.tracks)
         if ids != self._tracks or self.barrier.d_clip != self._tracks_d_clip:
             # a track or estimate changed, or the band d_clip did (a scan can change it)
@@ -152,6 +159,13 @@ class MPCPlanner:
         if changed:
             self.fields_version += 1
         return changed
+
+    def _reach(self, obs: Observation) -> tuple[float, float, float]:
+        """(x, y, the farthest a rollout goes this step: u_max and the current predicted,
+        over the horizon): where the step reads T_C (the lazy re-march's read set)."""
+        p = self.params
+        cx, cy = obs.current if p.current_aware else (0.0, 0.0)
+        return obs.x, obs.y, (p.u_max + math.hypot(cx, cy)) * p.horizon * p.dt
 
     def mover_margins(self, t: float) -> np.ndarray | None:
         """The k_sigma inflation of each moving term at each predicted step, in units of
@@ -355,8 +369,13 @@ class MPCPlanner:
         """The sampled search at `obs` with every candidate recorded, on this planner's own
         fields (for teaching views: what the MPC weighed at a paused step). Nothing else
         of the planner changes."""
-        updated = self.update_fields(obs)
-        ev, k, fb, iters = self.sampled(obs, self.box(obs))
+        updated = self.update_fields(obs, resume=False)
+        lazy = self.arrival
+        self.arrival = lazy.complete()  # a lazy map completed on a copy: the run's own
+        try:  # paused march advances only at its steps (the run must not depend on a look)
+            ev, k, fb, iters = self.sampled(obs, self.box(obs))
+        finally:
+            self.arrival = lazy
         return self._decision(obs, ev, k, fb, "sampled",
                               "optimal" if fb is None else "infeasible", iters, True, updated)
 
