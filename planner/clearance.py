@@ -1,9 +1,10 @@
 """Exact clearance of a short polyline from the static obstacles, without a shapely
 call per step (and from the moving ones, `MovingClearance`).
 
-The plane is cut into square buckets of `BUCKET` metres (4 m: fewer first-visit fills
-than 2 m for a few more candidates, measured), each filled on its first visit (two
-shapely calls) with:
+The plane is cut into square buckets of `BUCKET` metres (8 m: since the kernel skips
+segments by their bounding box, fewer first-visit fills outweigh the extra candidates;
+7.8 -> 5.2 us a step on narrow-waterway, 16.7 -> 7.9 on coastal against 4 m, measured),
+each filled on its first visit (two shapely calls) with:
   - `d_c`, the exact distance from its centre to the obstacle boundary, and the
     candidate segments: those within d_c + 2 r of the centre (r the half-diagonal).
     For any point p of the bucket the nearest boundary segment s* has
@@ -29,7 +30,7 @@ import numpy as np
 
 from planner.geometry import StaticGeometry
 
-BUCKET = 4.0  # m: a planner step (u_max dt = 0.2 m) mostly stays in one bucket
+BUCKET = 8.0  # m: a planner step (u_max dt = 0.2 m) mostly stays in one bucket
 WATER, SOLID, MIXED = 0, 1, 2
 
 
