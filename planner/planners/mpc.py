@@ -103,6 +103,7 @@ class MPCPlanner:
         self._incremental_tc: IncrementalArrival | None = None
         self._packed: tuple | None = None  # (movers list, their kernel arrays)
         self._config: tuple | None = None  # (params, mover clock, the kernel's config)
+        self._steps = np.arange(params.horizon + 1)  # the predicted steps' indices
         self.fields_version = 0  # bumped whenever a field changes (solver rebuilds key on it)
         self._d_clips: list[float] = []  # the barrier band of every field rebuild (stats)
 
@@ -365,10 +366,13 @@ class MPCPlanner:
                   field_ms: float = 0.0) -> Decision:
         p = self.params
         u, r = float(ev.u[k]), float(ev.r[k])
+        if self._steps.shape[0] != p.horizon + 1:
+            self._steps = np.arange(p.horizon + 1)
         pred = np.empty((p.horizon + 1, 3))  # columns x, y, psi
         pred[:, 0] = ev.X[k]
         pred[:, 1] = ev.Y[k]
-        pred[:, 2] = obs.psi + r * p.dt * np.arange(p.horizon + 1)
+        np.multiply(r * p.dt, self._steps, out=pred[:, 2])  # = psi + r dt i, in place
+        pred[:, 2] += obs.psi
         cand = None
         if record:
             cand = {
