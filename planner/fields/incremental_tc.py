@@ -185,11 +185,13 @@ class IncrementalArrival:
         return full
 
     def _box(self, x: float, y: float, reach: float) -> np.ndarray:
-        """The read set (iy0, iy1, ix0, ix1) around (x, y)."""
+        """The read set (iy0, iy1, ix0, ix1) around (x, y), never empty (a point off the
+        grid reads its border: the look-ups are clamped)."""
         g = self.grid
         ny, nx = g.shape
         c = read_cells(g, reach)
-        fx, fy = (x - g.x0) / g.res, (y - g.y0) / g.res
+        fx = min(max((x - g.x0) / g.res, 0.0), nx - 1.0)
+        fy = min(max((y - g.y0) / g.res, 0.0), ny - 1.0)
         return np.array([max(0, math.floor(fy) - c), min(ny - 1, math.ceil(fy) + c),
                          max(0, math.floor(fx) - c), min(nx - 1, math.ceil(fx) + c)],
                         np.int64)

@@ -193,3 +193,14 @@ def test_lazy_arrival_on_random_scans_and_moves(seed):
         assert done.unreachable_value == whole.unreachable_value
         _assert_tc_equal(done, arrival_time(occ, g, goal, phi_goal), rel=0.01)
     assert paused > 0
+
+
+def test_the_read_set_of_a_point_off_the_grid_is_its_border():
+    from planner.fields.arrival_time import goal_phi
+    from planner.grid import Grid
+
+    g = Grid((40, 50), 0.5, 0.0, 0.0)
+    lazy = IncrementalArrival(g, (5.0, 5.0), goal_phi(g, (5.0, 5.0))[0], lazy=True)
+    box = lazy._box(-100.0, 500.0, 1.0)
+    c = read_cells(g, 1.0)
+    assert list(box) == [39 - c, 39, 0, c]  # the top-left corner's square, not empty
