@@ -429,6 +429,8 @@ def remarch(T, blocked, new, ny, nx, h, order2, work: Work | None = None,
     of `work.touched`). With a read set `box` (iy0, iy1, ix0, ix1) the march pauses as
     soon as it is final there (`remarch_work`), the paused march kept in `work`."""
     work = work or Work(ny * nx)
+    if box is None and work.nu:
+        raise ValueError("remarch: a paused march goes on only with a read set (box)")
     marched, nc, work.hn, work.nu = remarch_work(
         T, blocked, np.asarray(new, np.int64), ny, nx, float(h), bool(order2), work.st,
         work.told, work.tent, work.touched, work.hk, work.hp, work.pos, tol,
