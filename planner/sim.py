@@ -157,10 +157,11 @@ class Trajectory:
 
 @dataclass
 class FieldSnapshot:
-    """Fields on the node grid (ny, nx): arrival time T (m), barrier h, known cells."""
+    """Fields on the node grid (ny, nx): arrival time T (m; None when not asked for),
+    barrier h, known cells."""
 
     grid: Grid
-    arrival_time: np.ndarray
+    arrival_time: np.ndarray | None
     barrier: np.ndarray
     known: np.ndarray
     d_clip: float
@@ -434,9 +435,10 @@ class Simulation:
                 return s, True
         return s, False
 
-    def field_snapshot(self, t: float | None = None) -> FieldSnapshot:
-        """The planner's arrival time and barrier on the grid at time t (default: now),
-        moving obstacles included; planners without fields get MPC-FMCBF's."""
+    def field_snapshot(self, t: float | None = None, arrival: bool = True) -> FieldSnapshot:
+        """The planner's arrival time (not with `arrival=False`: a lazy one costs a march)
+        and barrier on the grid at time t (default: now), moving obstacles included;
+        planners without fields get MPC-FMCBF's."""
         t = self.t if t is None else t
         pl = self.planner
         refresh = not isinstance(pl, HasFields) or pl.barrier is None or pl.arrival is None
@@ -451,8 +453,8 @@ class Simulation:
         g = self.world.grid
         X, Y = g.mesh()
         h = pl.barrier.evaluate(X, Y, t) if pl.barrier.movers else pl.barrier.h
-        return FieldSnapshot(g, pl.arrival.complete().T, h, self.sonar.known.occ,
-                             pl.barrier.d_clip, t)
+        return FieldSnapshot(g, pl.arrival.complete().T if arrival else None, h,
+                             self.sonar.known.occ, pl.barrier.d_clip, t)
 
     def steps(self) -> Iterator[StepRecord]:
         while not self.done:

@@ -443,10 +443,10 @@ class Session:
                 self._table = (key, tuple(run.table_row() for run in self.runs))
             return [dict(r) for r in self._table[1]]
 
-    def frame(self, field: bool = False, candidates: bool = False,
-              wait: float | None = None) -> Frame | None:
-        """A frozen snapshot of all the view shows (`field`: the main run's fields too;
-        `candidates`: its rollouts, paused); `wait`: None if a step holds it that long."""
+    def frame(self, field: bool = False, candidates: bool = False, wait: float | None = None,
+              arrival: bool = True) -> Frame | None:
+        """A frozen snapshot of all the view shows (`field`: the main run's fields, T_C only
+        with `arrival`; `candidates`: its rollouts, paused); `wait`: None if a step holds it."""
         if not self._lock.acquire(timeout=-1 if wait is None else wait):
             return None
         try:
@@ -471,7 +471,7 @@ class Session:
                 history=tuple(np.asarray(v, float) for v in main.hist),
                 table=tuple(self.metrics_table()),
                 occ=main.sim.world.raster.occ, known_version=main.sim.sonar.known.version,
-                field=main.sim.field_snapshot() if field else None,
+                field=main.sim.field_snapshot(arrival=arrival) if field else None,
                 candidates=cands, candidates_error=cand_err,
                 barrier_steps=tuple(self.barrier_steps))
         finally:

@@ -180,12 +180,13 @@ class ClientView:
         self._jobs.put(fn)
 
     def frame(self, field: bool = False, candidates: bool = False,
-              wait: float | None = None) -> Frame:
+              wait: float | None = None, arrival: bool = True) -> Frame:
         """A fresh snapshot of the session (the only read of its live state). With `wait`
         (the render loop), if a planner step holds the session longer than that, the last
         snapshot moved on in time instead (poses are extrapolated from it)."""
         now = time.perf_counter()
-        fr = self.session.frame(field=field, candidates=candidates, wait=wait)
+        fr = self.session.frame(field=field, candidates=candidates, wait=wait,
+                                arrival=arrival)
         if fr is None:
             prev = self._frame
             fr = dataclasses.replace(prev, since_step=prev.since_step + now - self._frame_t,
@@ -419,6 +420,7 @@ class ClientView:
             try:
                 prev = self._frame
                 fr = self.frame(field=self.field_layer.wants_field(prev),
+                                arrival=self.field_layer.wants_arrival(),
                                 candidates=self.cand_layer.wants_candidates(prev),
                                 wait=LOCK_WAIT_S)
                 with self.client.atomic():

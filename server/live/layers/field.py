@@ -58,6 +58,10 @@ class FieldLayer:
         return (self._needs_field(fr) and self.key(fr) != self._key
                 and time.perf_counter() - self._time >= PERIOD_S)
 
+    def wants_arrival(self) -> bool:
+        """Whether the fields must carry T_C (shown): a lazy T_C is completed for it."""
+        return self.state.field is FieldKind.ARRIVAL
+
     def _needs_field(self, fr: Frame) -> bool:
         # local sensing shows the known cells, which come with the fields
         return self.state.field is not FieldKind.NONE or fr.scenario.sensing.mode == "local"
@@ -74,7 +78,8 @@ class FieldLayer:
                                 time.perf_counter() - self._time < PERIOD_S):
             return False
         kind = self.state.field
-        if self._needs_field(fr) and fr.field is None:
+        if self._needs_field(fr) and (fr.field is None or (
+                kind is FieldKind.ARRIVAL and fr.field.arrival_time is None)):
             return False  # the fields come with a later frame
         self._key, self._time = key, time.perf_counter()
         local = fr.scenario.sensing.mode == "local"
