@@ -149,13 +149,17 @@ def test_direction_noise_sliders_and_tracking_are_undoable_world_edits(live):
     _set_number(live, "Current speed (m/s)", 0.5)
     live.poll(lambda: abs(_speed(live.scenario()) - 0.5) < 1e-6, what="a 0.5 m/s current")
     live.select("Current direction", "with the route")
-    sc = live.poll(lambda: (s := live.scenario()) and
-                   (v := s["environment"]["current"]["velocity"]) and
-                   v[0] * (s["goal"]["x"] - s["start"]["x"]) > 0 and s,
+
+    def along(s):  # the current at 0.5 m/s pointing from start to goal
+        v, st, g = s["environment"]["current"]["velocity"], s["start"], s["goal"]
+        cross = v[0] * (g["y"] - st["y"]) - v[1] * (g["x"] - st["x"])
+        ahead = v[0] * (g["x"] - st["x"]) + v[1] * (g["y"] - st["y"])
+        return abs(cross) < 1e-6 and ahead > 0 and abs(math.hypot(*v) - 0.5) < 1e-6
+
+    # (polled to the end state: under load the page may still show the speed's edit)
+    sc = live.poll(lambda: (s := live.scenario()) and along(s) and s,
                    what="the current along the route")
-    v, st, g = sc["environment"]["current"]["velocity"], sc["start"], sc["goal"]
-    cross = v[0] * (g["y"] - st["y"]) - v[1] * (g["x"] - st["x"])
-    assert abs(cross) < 1e-6 and abs(math.hypot(*v) - 0.5) < 1e-6
+    v = sc["environment"]["current"]["velocity"]
     _set_number(live, "Range sigma (m)", 0.3)
     live.poll(lambda: (live.scenario()["sensing"].get("noise") or {}).get("range_sigma")
               == 0.3, what="range sigma 0.3 m")
