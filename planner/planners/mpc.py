@@ -133,7 +133,7 @@ class MPCPlanner:
                 if self._incremental_tc is None:
                     self._incremental_tc = IncrementalArrival(
                         self.grid, self.world.goal, self._phi_goal, self.params.fmm_order,
-                        lazy=self.params.lazy_arrival(int(np.prod(self.grid.shape))))
+                        lazy=self.params.lazy_arrival())
                 self.arrival = self._incremental_tc.update(
                     obs.known.occ, self._reach(obs) if self._incremental_tc.lazy else None)
             else:

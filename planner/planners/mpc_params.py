@@ -15,7 +15,6 @@ def default_kernel() -> str:
     return "numba" if find_spec("numba") is not None else "numpy"
 
 
-LAZY_MIN_NODES = 250_000  # arrival_lazy="auto": lazy T_C from this many grid nodes
 
 
 @dataclass(frozen=True)
@@ -87,15 +86,15 @@ class MPCParams:
     """After a scan, re-march h near the new obstacle nodes and T_C in their shadow only
     (planner/fields/incremental.py; equal to the full recompute within 1 % of d_clip and
     0.5 % of T_C); False recomputes both on the whole map every scan."""
-    arrival_lazy: Literal["auto", "on", "off"] = "auto"
+    arrival_lazy: Literal["on", "off"] = "on"
     """T_C re-marched lazily (planner/fields/incremental_tc.py): after a scan the march
     stops once T_C is final within the horizon's reach of the vehicle (plus the look-ups'
     stencil), the rest is resumed when the vehicle comes near it; "off" marches to the
-    end every scan (eager). "auto": lazy on grids of at least LAZY_MIN_NODES (250,000)
-    nodes, eager below, because lazy T_C differs from eager within the incremental
-    tolerance, so decisions can change: every bundled 201 x 201 world and both long
-    studies stay bit-identical with eager. Only with the sampled solver and
-    `incremental_fields` (CasADi's interpolant reads the whole map: eager)."""
+    end every scan (eager). Where the planner reads it, lazy T_C is eager's (the same
+    events in the same order below the stop; tests/core/test_lazy_arrival.py); every
+    bundled world's trajectory and both long studies' rows are the same either way.
+    Only with the sampled solver and `incremental_fields` (CasADi's interpolant reads
+    the whole map: eager)."""
     kernel: Literal["numba", "numpy"] = default_kernel()
     """Candidate evaluation of the sampled search: the compiled kernel (planner/planners/
     _kernel.py, the default when numba is installed) or the numpy reference; both choose
@@ -139,17 +138,16 @@ class MPCParams:
         if self.fallback not in ("max-clearance", "least-violation"):
             raise ValueError("planner.params.fallback: must be 'max-clearance' or "
                              "'least-violation'")
-        if self.arrival_lazy not in ("auto", "on", "off"):
-            raise ValueError("planner.params.arrival_lazy: must be 'auto', 'on' or 'off'")
+        if self.arrival_lazy not in ("on", "off"):
+            raise ValueError("planner.params.arrival_lazy: must be 'on' or 'off'")
         if self.moving_prediction not in ("translate", "static"):
             raise ValueError("planner.params.moving_prediction: must be 'translate' or 'static'")
 
-    def lazy_arrival(self, nodes: int) -> bool:
-        """Whether T_C is re-marched lazily on a grid of `nodes` nodes (`arrival_lazy`)."""
-        if not self.incremental_fields or self.solver != "sampled":
-            return False
-        return self.arrival_lazy == "on" or (self.arrival_lazy == "auto"
-                                             and nodes >= LAZY_MIN_NODES)
+    def lazy_arrival(self) -> bool:
+        """Whether T_C is re-marched lazily (`arrival_lazy`, the sampled solver with
+        incremental fields)."""
+        return (self.arrival_lazy == "on" and self.incremental_fields
+                and self.solver == "sampled")
 
     @property
     def prediction_time_factor(self) -> float:

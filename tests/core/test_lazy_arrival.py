@@ -11,7 +11,7 @@ from planner.cli import main
 from planner.fields.arrival_time import EXTEND_CELLS, arrival_time
 from planner.fields.incremental_tc import IncrementalArrival, read_cells
 from planner.fields.interp import bilinear
-from planner.planners.mpc_params import LAZY_MIN_NODES, MPCParams
+from planner.planners.mpc_params import MPCParams
 from planner.scenario import load_scenario
 from planner.sim import Simulation
 
@@ -111,17 +111,18 @@ def test_a_completed_field_from_an_earlier_scan_is_refused():
         first.complete()
 
 
-def test_auto_is_lazy_on_large_grids_only_and_never_with_casadi():
-    p = MPCParams()
-    assert p.arrival_lazy == "auto"
-    assert not p.lazy_arrival(201 * 201) and p.lazy_arrival(LAZY_MIN_NODES)
-    assert MPCParams(arrival_lazy="on").lazy_arrival(100)
-    assert not MPCParams(arrival_lazy="off").lazy_arrival(1001 * 1001)
-    assert not MPCParams(arrival_lazy="on", solver="casadi").lazy_arrival(1001 * 1001)
-    assert not MPCParams(arrival_lazy="on", incremental_fields=False).lazy_arrival(10 ** 6)
+def test_lazy_is_the_default_and_never_with_casadi_or_full_fields():
+    assert MPCParams().arrival_lazy == "on" and MPCParams().lazy_arrival()
+    assert not MPCParams(arrival_lazy="off").lazy_arrival()
+    assert not MPCParams(solver="casadi").lazy_arrival()
+    assert not MPCParams(incremental_fields=False).lazy_arrival()
+    for value, lazy in (({}, True), ({"arrival_lazy": "off"}, False)):
+        sim = Simulation(load_scenario("narrow-waterway"), params=value)
+        sim.step()
+        assert sim.planner._incremental_tc.lazy is lazy
 
 
-@pytest.mark.parametrize("value", ["maybe", "", 1])
+@pytest.mark.parametrize("value", ["maybe", "", 1, "auto"])
 def test_arrival_lazy_is_checked(value):
     with pytest.raises(ValueError, match="planner.params.arrival_lazy"):
         MPCParams(arrival_lazy=value)
