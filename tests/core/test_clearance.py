@@ -19,13 +19,15 @@ def _reference(geometry, xy):
     return geometry.polyline_distance(xy), bool(geometry.inside(xy[:, 0], xy[:, 1]).any())
 
 
-def _step_polylines(sim):
-    """Every polyline the run checked, captured on the way."""
+def _step_polylines(sim, times=None):
+    """Every polyline the run checked, captured on the way (and its times into `times`)."""
     seen = []
     inner = sim.world.clearance
 
     def spy(xy, t):
         seen.append(np.array(xy))
+        if times is not None:
+            times.append(np.array(t))
         return inner(xy, t)
 
     sim.world.clearance = spy
@@ -130,14 +132,7 @@ def test_moving_circles_distance_equals_signed_distance_on_every_step(hull):
     sc["vehicle"] = {"radius": hull}
     sim = Simulation(parse_scenario(sc))
     times = []
-    inner = sim.world.clearance
-
-    def spy(xy, t):
-        times.append(np.array(t))
-        return inner(xy, t)
-
-    sim.world.clearance = spy
-    polylines = _step_polylines(sim)
+    polylines = _step_polylines(sim, times)
     moving = sim.world._moving
     assert len(moving._circles) == len(sim.world.movers) > 0 and len(polylines) > 300
     for xy, t in zip(polylines, times, strict=True):
