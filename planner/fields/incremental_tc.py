@@ -162,7 +162,7 @@ class IncrementalArrival:
                              "complete the planner's current one")
         if self._completed is not None and self._completed[0] == self._generation:
             return self._completed[1]
-        from planner.fields._fmm_finish import finish_changed, finite_max
+        from planner.fields._fmm_finish import finite_max
         from planner.fields._fmm_kernel import remarch
 
         g, w = self.grid, self._work
@@ -170,17 +170,8 @@ class IncrementalArrival:
         T, c = self._T.copy(), w.copy()
         _, nc = remarch(T, self._blocked.ravel(), np.empty(0, np.int64), ny, nx, g.res,
                         self.order == 2, c, box=np.array([0, ny - 1, 0, nx - 1]))
-        top, r_goal = finite_max(T), 2 * g.res
-        if top <= 2 * r_goal:  # the largest time may be the goal disc's own: full finish
-            raw = np.where(np.isfinite(T), T, np.nan).reshape(g.shape)
-            full = finish_arrival(raw, self._blocked, g, self.goal, self.phi_goal)
-        else:  # the finish where the march went on, as an eager update's (to the bit)
-            unreachable = top + r_goal + 2.0 * (ny + nx) * g.res
-            out = self._last.T.copy()
-            finish_changed(T, self._blocked.ravel(), self._phi_flat, c.touched[:nc], ny, nx,
-                           g.res, r_goal, EXTEND_CELLS, out.ravel(),
-                           self._last.unreachable_value, unreachable, c.near, c.mark, c.todo)
-            full = ArrivalTime(g, out, float(unreachable))
+        # the finish where the march went on, as an eager update's (to the bit)
+        full = self._finish_eager(T, c, c.touched[:nc], finite_max(T))
         self._completed = (self._generation, full)
         return full
 
@@ -230,32 +221,44 @@ class IncrementalArrival:
         `finish_changed`: the changed nodes and the obstacle nodes within EXTEND_CELLS of
         them), with the map-wide unreachable value; the full finish where the largest
         time may be the goal disc's own. Lazy: with `unreachable_bound`, no largest time."""
-        from planner.fields._fmm_finish import changed_max, finish_changed, finite_max
+        if self.lazy:
+            unreachable = unreachable_bound(blocked.shape, self.grid.res)
+            self._last = self._partial(self._finish_onto(self._T, self._work, changed,
+                                                         unreachable), unreachable)
+            return self._last
+        from planner.fields._fmm_finish import changed_max, finite_max
+
+        top = (finite_max(self._T) if self._top is None
+               else changed_max(self._T, changed, self._work.told, self._top))
+        self._top = top
+        self._last = self._finish_eager(self._T, self._work, changed, top)
+        return self._last
+
+    def _finish_eager(self, T: np.ndarray, w, changed: np.ndarray, top: float
+                      ) -> ArrivalTime:
+        """The eager map from the bare times T (work arrays `w`) after the `changed` nodes
+        moved, `top` their largest finite value: finish_arrival's unreachable value, the
+        whole-map finish where the largest time may be the goal disc's own."""
+        g = self.grid
+        ny, nx = g.shape
+        r_goal = 2 * g.res
+        if top <= 2 * r_goal:
+            raw = np.where(np.isfinite(T), T, np.nan).reshape(g.shape)
+            return finish_arrival(raw, self._blocked, g, self.goal, self.phi_goal)
+        unreachable = top + r_goal + 2.0 * (ny + nx) * g.res  # as finish_arrival's
+        return ArrivalTime(g, self._finish_onto(T, w, changed, unreachable),
+                           float(unreachable))
+
+    def _finish_onto(self, T: np.ndarray, w, changed: np.ndarray, unreachable: float
+                     ) -> np.ndarray:
+        """A copy of the last map (frame snapshots keep theirs) with finish_arrival's
+        values written at the changed nodes and the obstacle nodes near them."""
+        from planner.fields._fmm_finish import finish_changed
 
         g = self.grid
-        w = self._work
-        ny, nx = blocked.shape
-        r_goal = 2 * g.res
-        if self.lazy:
-            unreachable = unreachable_bound(blocked.shape, g.res)
-        else:
-            top = (finite_max(self._T) if self._top is None
-                   else changed_max(self._T, changed, w.told, self._top))
-            self._top = top
-            if top <= 2 * r_goal:  # the largest time may be the goal disc's own: full
-                return self._finish_full(blocked)
-            unreachable = top + r_goal + 2.0 * (ny + nx) * g.res  # as finish_arrival's
-        out = self._last.T.copy()  # the previous map stays as it was (frame snapshots)
-        finish_changed(self._T, self._blocked.ravel(), self._phi_flat, changed, ny, nx,
-                       g.res, r_goal, EXTEND_CELLS, out.ravel(), self._last.unreachable_value,
+        ny, nx = g.shape
+        out = self._last.T.copy()
+        finish_changed(T, self._blocked.ravel(), self._phi_flat, changed, ny, nx, g.res,
+                       2 * g.res, EXTEND_CELLS, out.ravel(), self._last.unreachable_value,
                        unreachable, w.near, w.mark, w.todo)
-        if self.lazy:
-            self._last = self._partial(out, float(unreachable))
-        else:
-            self._last = ArrivalTime(g, out, float(unreachable))
-        return self._last
-
-    def _finish_full(self, blocked: np.ndarray) -> ArrivalTime:
-        raw = np.where(np.isfinite(self._T), self._T, np.nan).reshape(blocked.shape)
-        self._last = finish_arrival(raw, blocked, self.grid, self.goal, self.phi_goal)
-        return self._last
+        return out
