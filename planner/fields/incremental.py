@@ -119,7 +119,7 @@ class IncrementalBarrier:
         g = self.grid
         if s is None or s.sd is not sd or s.occ.shape != occ.shape:
             return self._full(occ, sd)
-        from planner.fields._distance_kernel import clip_h, new_nodes, remarch  # numba
+        from planner.fields._distance_kernel import new_nodes, remarch  # numba
 
         flat = new_nodes(s.occ.ravel(), np.ascontiguousarray(occ).ravel())
         if flat is None:  # a node became free
@@ -149,15 +149,16 @@ class IncrementalBarrier:
         if remarch(s.d.ravel(), s.phi.ravel(), st, pos, *occ.shape, res, d_clip, flat,
                    SLACK_CELLS, h.ravel()) < 0:  # cannot happen (the heap holds all)
             return self._full(occ, sd)
-        if not same:
-            h = clip_h(s.d.ravel(), d_clip).reshape(occ.shape)
-        self._h = (d_clip, h)
+        if same:
+            self._h = (d_clip, h)
+        else:
+            h = self._h_of(s, d_clip)  # everywhere, from the re-marched d
         self.last_mode = "window"
         return BarrierField(g, h, d_clip)
 
     def _h_of(self, s: _State, d_clip: float) -> np.ndarray:
-        """h = clip(d / d_clip) after a scan that changed no node: the last h when the
-        band is its band; a new array every time (callers keep old ones)."""
+        """h = clip(d / d_clip): the last h when the band is its band (d unchanged since),
+        else from d everywhere; a new array every time (callers keep old ones)."""
         last = self._h
         if last is not None and last[0] == d_clip:
             h = last[1].copy()
