@@ -44,14 +44,14 @@ from dataclasses import replace
 import numpy as np
 import skfmm
 
+from planner.contract.scenario import Scenario, bundled_names, load_scenario
 from planner.fields.arrival_time import arrival_time
 from planner.fields.barrier import fmm_static_barrier, max_distance
 from planner.fields.incremental import IncrementalBarrier
 from planner.fields.incremental_tc import IncrementalArrival
-from planner.grid import seed_phi
 from planner.planners.base import Observation
-from planner.scenario import Scenario, bundled_names, load_scenario
-from planner.sim import Simulation
+from planner.sim.simulation import Simulation
+from planner.world.grid import seed_phi
 
 
 def summary(ms: list[float]) -> dict[str, float]:
@@ -190,8 +190,8 @@ def incremental_ratio(run: dict) -> dict:
 def compile_cost() -> dict:
     """The kernels' first use in a fresh process, cold numba cache then warm: importing
     numba (with the kernel module), then the first sampled search and T_C re-march."""
-    code = ("import time, numpy as np, scipy.ndimage; from planner.scenario import "
-            "load_scenario; from planner.sim import Simulation; "
+    code = ("import time, numpy as np, scipy.ndimage; from planner.contract.scenario import "
+            "load_scenario; from planner.sim.simulation import Simulation; "
             "sim = Simulation(load_scenario('convergence')); "
             "t = time.perf_counter(); import planner.planners._kernel, "
             "planner.fields._fmm_kernel as F; a = time.perf_counter() - t; "

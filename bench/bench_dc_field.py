@@ -16,11 +16,11 @@ import time
 
 import numpy as np
 
+from planner.contract.scenario import load_scenario
 from planner.fields.barrier import max_distance
-from planner.grid import seed_phi
 from planner.planners.dc import circle_distance
-from planner.scenario import load_scenario
-from planner.sim import Simulation
+from planner.sim.simulation import Simulation
+from planner.world.grid import seed_phi
 
 
 def _time(fn, repeats: int) -> tuple[float, float, np.ndarray]:

@@ -27,8 +27,8 @@ import numpy as np
 
 import planner.fields._distance_kernel as distance_kernel
 import planner.fields.incremental as incremental
-from planner.scenario import load_scenario
-from planner.sim import Simulation
+from planner.contract.scenario import load_scenario
+from planner.sim.simulation import Simulation
 
 
 def scan_sequence(name: str, max_time: float) -> tuple[Simulation, list[np.ndarray]]:

@@ -44,7 +44,7 @@ import httpx
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))  # to reuse the test helpers' launch flags
-from tests.browser.conftest import ARGS, CHROMIUM, VIEWPORT, free_port  # noqa: E402
+from tests.server.live.browser.conftest import ARGS, CHROMIUM, VIEWPORT, free_port  # noqa: E402
 
 COUNT_FRAMES = """() => { window.__frames = 0; if (window.__counting) return;
   window.__counting = true;
@@ -152,7 +152,7 @@ def click_targets(sc) -> list[tuple[tuple[float, float], str]] | None:
     from shapely.geometry import Point
     from shapely.ops import unary_union
 
-    from planner.geometry import obstacle_geometry
+    from planner.world.geometry import obstacle_geometry
 
     shapes = [(i, obstacle_geometry(o)) for i, o in enumerate(sc.obstacles)
               if o.kind != "raster" and not getattr(o, "moving", False)]
@@ -205,7 +205,7 @@ def main() -> int:
     args = ap.parse_args()
     from playwright.sync_api import sync_playwright
 
-    from planner.scenario import load_scenario
+    from planner.contract.scenario import load_scenario
 
     sc = load_scenario(args.scenario)
     nodes = sc.map.shape[0] * sc.map.shape[1]

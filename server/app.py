@@ -18,14 +18,14 @@ import anyio
 from fastapi import FastAPI
 from fastapi_offline import FastAPIOffline
 
-from server.api import coast, fields, jobs, meta, plan, scenarios
-from server.execution import make_executor
-from server.fieldwork import FieldsPool
-from server.middleware import BodyLimit, CrashGuard, HostCheck, accepted_hosts, is_loopback
-from server.problems import install_handlers
-from server.runner import JobRunner
+from server.api.middleware import BodyLimit, CrashGuard, HostCheck, accepted_hosts, is_loopback
+from server.api.problems import install_handlers
+from server.api.routes import coast, fields, jobs, meta, plan, scenarios
+from server.jobs.execution import make_executor
+from server.jobs.fieldwork import FieldsPool
+from server.jobs.runner import JobRunner
+from server.jobs.store import Store
 from server.settings import Settings
-from server.store import Store
 
 log = logging.getLogger("server")
 

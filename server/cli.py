@@ -66,7 +66,7 @@ def cmd_api(args: argparse.Namespace) -> int:
 
     from planner.cli import UsageError
     from server.app import create_app
-    from server.preflight import problems
+    from server.jobs.preflight import problems
 
     settings = load_settings(args)
     bad = problems(settings, args.host, args.port)
@@ -75,7 +75,7 @@ def cmd_api(args: argparse.Namespace) -> int:
     app = create_app(settings)
     print(f"auv-sandbox API on http://{args.host}:{args.port} (docs at /docs), data in "
           f"{settings.data_dir}", flush=True)
-    from server.middleware import is_loopback
+    from server.api.middleware import is_loopback
 
     if not is_loopback(args.host):
         print("job creation and cancellation: " + (

@@ -14,11 +14,12 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from planner.cli.common import EXIT_BAD_INPUT, UsageError, load
+from planner.contract.jsonvalue import json_or_text, split_assignment
+
 # The library (numpy, scipy, shapely, pydantic, the planners) is imported inside the
 # commands that use it, so `--help` and argument errors answer at once.
-from planner.bounds import WALL_LIMIT_S
-from planner.cli.common import EXIT_BAD_INPUT, UsageError, load
-from planner.jsonvalue import json_or_text, split_assignment
+from planner.sim.bounds import WALL_LIMIT_S
 
 __all__ = ["EXIT_BAD_INPUT", "UsageError", "build_parser", "main", "parse_param_args"]
 
@@ -62,9 +63,9 @@ def _print_metrics(metrics: dict[str, Any], out=sys.stdout) -> None:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
+    from planner.contract.scenario import dumps_scenario
     from planner.planners.base import ParamError
-    from planner.run import RunTask, finish, open_run
-    from planner.scenario import dumps_scenario
+    from planner.sim.run import RunTask, finish, open_run
 
     scenario = load(args.scenario)
     task = RunTask(dumps_scenario(scenario), args.planner, parse_param_args(args.param),
@@ -118,7 +119,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
 
 
 def cmd_scenarios(args: argparse.Namespace) -> int:
-    from planner.scenario import bundled_names, load_scenario
+    from planner.contract.scenario import bundled_names, load_scenario
 
     rows = []
     for name in bundled_names():
@@ -135,7 +136,7 @@ def cmd_scenarios(args: argparse.Namespace) -> int:
 
 
 def cmd_schema(args: argparse.Namespace) -> int:
-    from planner.scenario import json_schema
+    from planner.contract.scenario import json_schema
 
     print(json.dumps(json_schema(), indent=2))
     return 0

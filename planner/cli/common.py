@@ -6,7 +6,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    from planner.scenario import Scenario
+    from planner.contract.scenario import Scenario
 
 EXIT_BAD_INPUT = 2
 
@@ -17,7 +17,7 @@ class UsageError(Exception):
 
 def load(name: str) -> Scenario:
     """A bundled scenario by name or a file by path; a bad one is a UsageError."""
-    from planner.scenario import ScenarioError, load_scenario  # on first use: startup time
+    from planner.contract.scenario import ScenarioError, load_scenario  # on first use: startup time
 
     try:
         return load_scenario(name)

@@ -11,8 +11,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from planner import bounds
 from planner.cli.common import UsageError, load
+from planner.sim import bounds
 
 
 class _OnFirstUse:
@@ -70,8 +70,8 @@ def _planners(spec: str | None) -> list[str]:
 
 
 def _tasks(worlds, planners, grid, keep_trajectory: bool = False) -> list:
-    """The sweep's runs (planner/run.py's one expander); a bad one exits 2 naming it."""
-    from planner.run import SweepError, sweep
+    """The sweep's runs (planner/sim/run.py's one expander); a bad one exits 2 naming it."""
+    from planner.sim.run import SweepError, sweep
 
     try:
         return sweep(worlds, planners, grid, keep_trajectory=keep_trajectory)
@@ -208,7 +208,7 @@ def _seed_sweep(args: argparse.Namespace, grid: dict[str, list[Any]]) -> int:
 
 # -- generate / import-map ---------------------------------------------------------------
 def _write_scenario(sc, out: str | None) -> None:
-    from planner.scenario import dumps_scenario, save_scenario
+    from planner.contract.scenario import dumps_scenario, save_scenario
 
     if out:
         save_scenario(sc, out)
@@ -241,7 +241,7 @@ def _xy(spec: str | None, flag: str) -> tuple[float, float] | None:
 
 
 def cmd_import_map(args: argparse.Namespace) -> int:
-    from planner.scenario import ScenarioError
+    from planner.contract.scenario import ScenarioError
     from planner.worlds.movingai import MapFormatError, import_map
 
     if not args.cell > 0:

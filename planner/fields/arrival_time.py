@@ -27,8 +27,8 @@ from functools import cached_property
 import numpy as np
 import skfmm
 
-from planner.fields.interp import bilinear
-from planner.grid import Grid
+from planner.world.grid import Grid
+from planner.world.interp import bilinear
 
 EXTEND_CELLS = 3
 _CROSS = np.array([[0, 1, 0], [1, 1, 1], [0, 1, 0]], bool)  # 4-neighbours: a step of one cell

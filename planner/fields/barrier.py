@@ -27,9 +27,9 @@ from dataclasses import dataclass, field
 import numpy as np
 import skfmm
 
-from planner.fields.interp import bilinear
-from planner.geometry import MovingObstacle
-from planner.grid import Grid, rasterise, seed_phi
+from planner.world.geometry import MovingObstacle
+from planner.world.grid import Grid, rasterise, seed_phi
+from planner.world.interp import bilinear
 
 
 @dataclass
@@ -132,7 +132,7 @@ def moving_arrival(
     Marched on a patch in the obstacle's t = 0 frame that extends `reach` metres (the
     band the barrier needs) ahead of the obstacle; signed, negative inside.
     """
-    from planner.geometry import StaticGeometry
+    from planner.world.geometry import StaticGeometry
 
     minx, miny, maxx, maxy = obstacle.shape0.bounds
     speed = float(np.hypot(*obstacle.velocity))

@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from planner.fields.barrier import BarrierField, fmm_static_barrier
-from planner.grid import Grid, seed_phi
+from planner.world.grid import Grid, seed_phi
 
 MARGIN_CELLS = 3  # extra cells around every window (the march's one-sided border stencil)
 SLACK_CELLS = 6  # cells: how much farther than its old |d| a re-marched node may be

@@ -25,7 +25,7 @@ from planner.fields.arrival_time import (
     march_arrival,
 )
 from planner.fields.incremental import MARGIN_CELLS
-from planner.grid import Grid
+from planner.world.grid import Grid
 
 READ_MARGIN_CELLS = EXTEND_CELLS + 2
 """Cells of the read set beyond the horizon's reach: the bilinear stencil and

@@ -4,7 +4,7 @@ every sampled candidate (u, r) fused into one numba kernel (`cache=True`).
 It computes exactly what `MPCPlanner.evaluate_numpy` computes, in the same floating-point
 order (Euler steps summed as numpy's cumsum, the objective's sum of t_c as numpy's
 pairwise summation, the same clamped bilinear arithmetic), so both paths choose the
-same candidate at every step; tests/core/test_kernel.py checks that on every bundled
+same candidate at every step; tests/planner/planners/test_kernel.py checks that on every bundled
 scenario. numba is optional: this module is imported on the first compiled step only
 (importing numba costs startup time), and without numba the planner keeps the numpy
 path (`MPCParams.kernel`).
@@ -90,7 +90,7 @@ def _pairwise_sum(a, start, n):
     return vals[0]
 
 
-def _bilinear(flat, off, ny, nx, x0, y0, res, x, y):  # = planner.fields.interp.bilinear
+def _bilinear(flat, off, ny, nx, x0, y0, res, x, y):  # = planner.world.interp.bilinear
     fx = min(max((x - x0) / res, 0.0), nx - 1.0)
     fy = min(max((y - y0) / res, 0.0), ny - 1.0)
     ix = min(int(fx), nx - 2)
@@ -371,9 +371,10 @@ def warm_up() -> float:
     `auv-sandbox serve` pay the first-use compile before a user presses Play."""
     import time
 
-    # the simulator's clearance (planner/clearance.py) and substeps (planner/sim.py)
-    from planner import _clearance_kernel, _vehicle_kernel
-    from planner.grid import Grid
+    # the simulator's clearance (planner/world/clearance.py) and substeps (sim/simulation.py)
+    from planner.vehicle import _kernel as _vehicle_kernel
+    from planner.world import _clearance_kernel
+    from planner.world.grid import Grid
 
     t0 = time.perf_counter()
     grid = Grid.for_map(4.0, 4.0, 0.5)
@@ -396,7 +397,7 @@ def _warm_up_fields() -> None:
     from planner.fields.arrival_time import goal_phi
     from planner.fields.incremental import IncrementalBarrier
     from planner.fields.incremental_tc import IncrementalArrival
-    from planner.grid import Grid
+    from planner.world.grid import Grid
 
     grid = Grid.for_map(12.0, 12.0, 0.5)
     goal = (10.0, 10.0)

@@ -14,7 +14,6 @@ import math
 
 import numpy as np
 
-from planner.grid import Grid
 from planner.planners.base import register
 from planner.planners.geometric import (
     MOVES,
@@ -23,7 +22,8 @@ from planner.planners.geometric import (
     nearest_free,
     nodes_to_xy,
 )
-from planner.sonar import KnownMap
+from planner.sensing.sonar import KnownMap
+from planner.world.grid import Grid
 
 
 def astar(occ: np.ndarray, start: tuple[int, int], goal: tuple[int, int]

@@ -17,9 +17,9 @@ from typing import Any, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 
-from planner.geometry import MovingObstacle
-from planner.grid import Grid
-from planner.sonar import KnownMap
+from planner.sensing.sonar import KnownMap
+from planner.world.geometry import MovingObstacle
+from planner.world.grid import Grid
 
 
 class ParamError(ValueError):

@@ -29,10 +29,10 @@ from typing import Literal
 import numpy as np
 
 from planner.fields.barrier import BarrierField, MovingTerm, max_distance
-from planner.grid import Grid, seed_phi
 from planner.planners.base import check_range, register
 from planner.planners.mpc import MPCParams, MPCPlanner
-from planner.sonar import KnownMap
+from planner.sensing.sonar import KnownMap
+from planner.world.grid import Grid, seed_phi
 
 
 @dataclass(frozen=True)

@@ -15,10 +15,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from planner.fields.arrival_time import arrival_time
-from planner.fields.interp import bilinear
 from planner.planners.base import check_range, register
 from planner.planners.geometric import MOVES, GeometricPlanner, PathParams, nearest_free
-from planner.sonar import KnownMap
+from planner.sensing.sonar import KnownMap
+from planner.world.interp import bilinear
 
 
 @dataclass(frozen=True)

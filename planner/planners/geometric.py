@@ -25,9 +25,9 @@ from typing import Any
 
 import numpy as np
 
-from planner.grid import Grid
 from planner.planners.base import Decision, Observation, WorldSpec, check_range
-from planner.sonar import KnownMap
+from planner.sensing.sonar import KnownMap
+from planner.world.grid import Grid
 
 SQRT2 = math.sqrt(2.0)
 # 8-neighbourhood as (diy, dix, step length in cells)

@@ -34,12 +34,12 @@ from planner.fields.arrival_time import ArrivalTime, arrival_time, goal_phi
 from planner.fields.barrier import BarrierField, fmm_static_barrier, moving_term
 from planner.fields.incremental import IncrementalBarrier
 from planner.fields.incremental_tc import IncrementalArrival
-from planner.fields.interp import Lookup, bilinear
-from planner.grid import seed_phi
 from planner.planners.base import Decision, Observation, WorldSpec, register
 from planner.planners.mpc_params import MPCParams, default_kernel  # noqa: F401 (re-export)
-from planner.sonar import KnownMap
-from planner.vehicle import rollout
+from planner.sensing.sonar import KnownMap
+from planner.vehicle.dynamics import rollout
+from planner.world.grid import seed_phi
+from planner.world.interp import Lookup, bilinear
 
 FEAS_TOL = 1e-9
 FINE_SAMPLES = 5  # samples per axis of the refinement around the coarse search's best

@@ -91,7 +91,7 @@ class MPCParams:
     stops once T_C is final within the horizon's reach of the vehicle (plus the look-ups'
     stencil), the rest is resumed when the vehicle comes near it; "off" marches to the
     end every scan (eager). Where the planner reads it, lazy T_C is eager's (the same
-    events in the same order below the stop; tests/core/test_lazy_arrival.py); every
+    events in the same order below the stop; tests/planner/fields/test_lazy_arrival.py); every
     bundled world's trajectory and both long studies' rows are the same either way.
     Only with the sampled solver and `incremental_fields` (CasADi's interpolant reads
     the whole map: eager)."""

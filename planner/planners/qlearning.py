@@ -28,7 +28,7 @@ import numpy as np
 
 from planner.planners.base import check_range, register
 from planner.planners.geometric import MOVES, GeometricPlanner, PathParams
-from planner.sonar import KnownMap
+from planner.sensing.sonar import KnownMap
 
 
 @dataclass(frozen=True)

@@ -1,7 +1,7 @@
 """Comparison runs: several planners on one scenario, parameter sweeps and seeded
 batches over generated worlds, run in a process pool (method page, section 5).
 
-Runs go through planner/run.py (`run_to_end`, the sweep expander and the pool); this
+Runs go through planner/sim/run.py (`run_to_end`, the sweep expander and the pool); this
 module builds the comparison's tasks and turns rows into statistics, tables and files.
 Every run is independent and seeded by its scenario, so a batch gives the same numbers
 in any order and on any number of workers. Only the wall-clock fields (`TIMING_KEYS`)
@@ -19,9 +19,10 @@ from typing import Any
 
 import numpy as np
 
-from planner.bounds import COMPARISON_PLANNERS  # noqa: E402,F401
-from planner.jsonvalue import json_or_text, split_assignment
-from planner.run import (  # noqa: F401  (the names code written against compare uses)
+from planner.contract.jsonvalue import json_or_text, split_assignment
+from planner.contract.scenario import Scenario
+from planner.sim.bounds import COMPARISON_PLANNERS  # noqa: E402,F401
+from planner.sim.run import (  # noqa: F401  (the names code written against compare uses)
     MAX_RUNS,
     MAX_WORKERS,
     TIMING_KEYS,
@@ -33,13 +34,12 @@ from planner.run import (  # noqa: F401  (the names code written against compare
     run_to_end,
     sweep,
 )
-from planner.scenario import Scenario
 
 METRIC_COLUMNS = ("planner", "status", "reached", "collided", "min_clearance", "path_length",
                   "travel_time", "steps", "infeasible_steps", "step_time_ms", "field_updates",
                   "wall_time_s")
 
-Task = RunTask  # one run (planner/run.py); the old name stays importable
+Task = RunTask  # one run (planner/sim/run.py); the old name stays importable
 run_task = run_to_end
 
 

@@ -12,7 +12,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from planner.scenario import Scenario  # noqa: E402
+from planner.contract.scenario import Scenario  # noqa: E402
 from planner.studies.plot import _draw_geom  # noqa: E402
 
 COLOURS = {"astar": "#1f77b4", "fmm": "#17becf", "qlearning": "#9467bd",
@@ -23,7 +23,7 @@ SWEEP_METRICS = ("min_clearance", "path_length", "travel_time", "infeasible_step
 def overlay_figure(scenario: Scenario, rows: list[dict[str, Any]], path: str | Path,
                    title: str | None = None, dpi: int = 90) -> None:
     """All paths (rows with a `trajectory`) over the scenario's true obstacles."""
-    from planner.geometry import moving_obstacles, static_union
+    from planner.world.geometry import moving_obstacles, static_union
 
     geom = static_union(scenario)
     fig, ax = plt.subplots(figsize=(6.4, 6.0), dpi=dpi)

@@ -11,7 +11,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-from planner.scenario import ScenarioError, dumps_scenario
+from planner.contract.scenario import ScenarioError, dumps_scenario
 from planner.studies import report as R
 from planner.studies import verdict as V
 from planner.studies.sensitivity import Matrix, ScenarioStudy, with_fields, with_resolution

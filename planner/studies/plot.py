@@ -15,11 +15,11 @@ import shapely  # noqa: E402
 
 from planner.fields.arrival_time import arrival_time  # noqa: E402
 from planner.fields.barrier import fmm_static_barrier  # noqa: E402
-from planner.grid import seed_phi  # noqa: E402
 from planner.planners.base import HasFields  # noqa: E402
+from planner.world.grid import seed_phi  # noqa: E402
 
 if TYPE_CHECKING:
-    from planner.sim import Simulation
+    from planner.sim.simulation import Simulation
 
 
 def _draw_geom(ax, geom, **kw) -> None:

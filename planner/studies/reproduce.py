@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from planner.scenario import load_scenario
+from planner.contract.scenario import load_scenario
 from planner.studies import compare as C
 from planner.studies import report as R
 from planner.studies import sensitivity as S
@@ -97,7 +97,7 @@ def _metric_table(rows: list[dict[str, Any]], paper: dict[str, Any], kind: str) 
 
 
 def _convergence() -> dict[str, Any]:
-    from planner.sim import Simulation
+    from planner.sim.simulation import Simulation
 
     sc = load_scenario("convergence")
     sim = Simulation(sc)
@@ -225,7 +225,7 @@ def rerender(out: Path, results: Path, workers: int = 2,
     changes, not the runs). Only the runs a figure draws are re-run, for their
     trajectories; a re-run whose row differs from the stored one beyond the wall-clock
     keys raises RuntimeError (the simulation is deterministic)."""
-    from planner.run import deterministic
+    from planner.sim.run import deterministic
 
     data = json.loads(Path(results).read_text())
     plan = plan or Plan(seeds=tuple(data["seeds"]), kinds=tuple(data["kinds"]))

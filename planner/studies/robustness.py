@@ -101,8 +101,8 @@ def chosen(factors: frozenset[str] | None = None) -> list[Setting]:
 def tasks(n_worlds: int, first: int = 0, factors: frozenset[str] | None = None) -> list:
     """The runs of worlds first .. n_worlds - 1, world by world (every setting and
     planner of world k before world k + 1), so a study cut short has whole worlds."""
-    from planner.run import RunTask
-    from planner.scenario import dumps_scenario, parse_scenario
+    from planner.contract.scenario import dumps_scenario, parse_scenario
+    from planner.sim.run import RunTask
 
     out = []
     for seed in range(first, n_worlds):
@@ -277,7 +277,7 @@ def run_study(n_worlds: int, out: Path, workers: int, progress: bool = True,
     import concurrent.futures as cf
     import time
 
-    from planner.run import WorkerPool, deterministic, run_to_end
+    from planner.sim.run import WorkerPool, deterministic, run_to_end
 
     rows: list[dict[str, Any]] = []
     if resume and (out / "results.json").exists():
@@ -328,7 +328,7 @@ def run_study(n_worlds: int, out: Path, workers: int, progress: bool = True,
 
 def cmd_study(args: argparse.Namespace) -> int:
     from planner.cli.common import UsageError
-    from planner.run import default_workers
+    from planner.sim.run import default_workers
 
     n = 5 if args.quick else args.worlds
     if not 1 <= n <= 200:

@@ -16,7 +16,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from planner.scenario import Scenario, dumps_scenario, parse_scenario
+from planner.contract.scenario import Scenario, dumps_scenario, parse_scenario
 from planner.studies import compare as C
 
 MPCS = ("mpc-fmcbf", "mpc-apfcbf", "mpc-dc")

@@ -38,7 +38,7 @@ import numpy as np
 import skfmm
 from scipy import ndimage
 
-from planner.scenario import MAX_GRID_CELLS, Scenario, ScenarioError, parse_scenario
+from planner.contract.scenario import MAX_GRID_CELLS, Scenario, ScenarioError, parse_scenario
 
 INSTALL_HINT = "pip install 'auv-sandbox[coast]'  (or: pip install 'roaring-landmask>=0.11')"
 SUPERSAMPLE = 3  # sample points per cell side

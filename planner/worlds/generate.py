@@ -17,8 +17,8 @@ from typing import Any
 import numpy as np
 from shapely.geometry import LineString, Point, Polygon
 
-from planner.bounds import GENERATOR_KINDS as KINDS  # named there for the CLI's help
-from planner.scenario import Scenario, parse_scenario
+from planner.contract.scenario import Scenario, parse_scenario
+from planner.sim.bounds import GENERATOR_KINDS as KINDS  # named there for the CLI's help
 
 NOMINAL_SPEED = 2.0  # m/s: the MPC's u_max, the speed of a vehicle that ignores the movers
 MAX_ATTEMPTS = 50
@@ -50,7 +50,7 @@ def has_path(scenario: Scenario) -> bool:
     """True if A* finds a path between start and goal on the rasterised true map."""
     from planner.planners.astar import astar
     from planner.planners.geometric import nearest_free
-    from planner.sim import World
+    from planner.sim.simulation import World
 
     w = World.build(scenario)
     occ = w.raster.occ

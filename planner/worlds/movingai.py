@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 from scipy import ndimage
 
-from planner.scenario import MAX_GRID_CELLS, Scenario, parse_scenario
+from planner.contract.scenario import MAX_GRID_CELLS, Scenario, parse_scenario
 
 PASSABLE = frozenset(".GS")
 BLOCKED = frozenset("@OTW")

@@ -43,8 +43,8 @@ from pathlib import Path
 
 import numpy as np
 
-from planner.scenario import Scenario, save_scenario
-from planner.sim import run
+from planner.contract.scenario import Scenario, save_scenario
+from planner.sim.simulation import run
 from planner.worlds.coast import BBox, import_coast, land_cells, landmask
 
 BOX = BBox(121.8, 29.6, 122.2, 30.0)

@@ -19,10 +19,10 @@ from fastapi import APIRouter, FastAPI, HTTPException, Request
 from fastapi.responses import HTMLResponse, PlainTextResponse
 from fastapi.staticfiles import StaticFiles
 
-from planner.scenario import Scenario, bundled_names
+from planner.contract.scenario import Scenario, bundled_names
 from server.live.view import LiveServer
-from server.session import SessionLimits
-from server.sessions import SessionManager
+from server.session.manager import SessionManager
+from server.session.session import SessionLimits
 
 log = logging.getLogger("server.live")
 
@@ -86,8 +86,8 @@ def job_submitter(app: FastAPI) -> Callable[[dict[str, Any]], dict[str, Any]] | 
     has no job service."""
     if not hasattr(app.state, "store"):
         return None
-    from server.api.jobs import job_public, submit_job
-    from server.models import JobCreate
+    from server.api.models import JobCreate
+    from server.api.routes.jobs import job_public, submit_job
 
     def submit(body: dict[str, Any]) -> dict[str, Any]:
         st = app.state

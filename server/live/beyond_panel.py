@@ -1,6 +1,6 @@
 """The panel's beyond-the-paper section: in the World tab, the current's speed and
 direction, the sonar's noise, mover tracking and the hull radius, each a pure world edit
-(`server.world_edit`, undoable; the run goes on in the edited world from the next step,
+(`server.session.world_edit`, undoable; the run goes on in the edited world from the next step,
 as after any edit); in the View tab, the switches of the current, echo, evidence, track
 and hull layers with the current's legend. Slider ranges are the scenario model's own
 bounds (capped where a slider would be unusable)."""
@@ -10,11 +10,11 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from planner.scenario import Scenario
-from planner.scenario_extras import SonarNoise, VehicleSpec
-from server import world_edit as we
-from server.frame import Frame
+from planner.contract.extras import SonarNoise, VehicleSpec
+from planner.contract.scenario import Scenario
 from server.live.layers.overlays import LAYERS, Overlays
+from server.session import world_edit as we
+from server.session.frame import Frame
 
 # The view (server/live/view.py) imports the panel, which imports this: typed by name.
 ClientView = Any

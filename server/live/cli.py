@@ -29,7 +29,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
 def cmd_serve(args: argparse.Namespace) -> int:
     import uvicorn
 
-    from planner.scenario import ScenarioError, load_scenario
+    from planner.contract.scenario import ScenarioError, load_scenario
     from server.live.app import Live, build_app
 
     try:
@@ -39,7 +39,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
         return 2
     from planner.cli import UsageError
     from server.cli import load_settings
-    from server.preflight import problems
+    from server.jobs.preflight import problems
 
     args.workers = args.data_dir = args.dask_scheduler = None  # from AUV_* only
     settings = None

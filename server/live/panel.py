@@ -14,13 +14,13 @@ from typing import Any
 import numpy as np
 import viser
 
+from planner.contract.scenario import bundled_names
 from planner.planners.base import ParamError, available, planner_class
-from planner.scenario import bundled_names
-from server.frame import Frame
 from server.live import render
 from server.live.beyond_panel import BeyondControls
 from server.live.layers import SPEEDS, FieldKind
 from server.live.tools import Tool
+from server.session.frame import Frame
 
 # The view (server/live/view.py) imports this module, so it is typed here by name only.
 ClientView = Any

@@ -7,8 +7,8 @@ from typing import Any
 
 import numpy as np
 
-from server.frame import Frame
 from server.live import render
+from server.session.frame import Frame
 
 
 def _f(v, fmt=".2f") -> str:

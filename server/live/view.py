@@ -28,10 +28,9 @@ from typing import Any
 import numpy as np
 import viser
 
-from planner.geometry import obstacle_geometry
+from planner.contract.scenario import Scenario, ScenarioError
 from planner.planners.base import ParamError
-from planner.scenario import Scenario, ScenarioError
-from server.frame import Frame
+from planner.world.geometry import obstacle_geometry
 from server.live import render
 from server.live.layers import Z_MARK, ViewState, camera_view, draw_tol
 from server.live.layers.candidates import CandidatesLayer
@@ -42,8 +41,9 @@ from server.live.layers.sonar import SonarLayer
 from server.live.layers.world import WorldLayer, knob_xy
 from server.live.panel import Panel
 from server.live.tools import DRAFT, TOOLS, Tool
-from server.session import Session
-from server.sessions import SessionLimitError, SessionManager
+from server.session.frame import Frame
+from server.session.manager import SessionLimitError, SessionManager
+from server.session.session import Session
 
 PANEL_PERIOD_S = 0.25  # the panel's texts are refreshed at most this often
 PLOT_PERIOD_S = 1.0

@@ -6,9 +6,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from server.frame import Frame
 from server.live import render
 from server.live.layers import Z_VEH, ViewState, draw_tol
+from server.session.frame import Frame
 
 Z_CAND = Z_VEH + 0.05  # above the vehicle: the fan starts at its centre
 

@@ -8,10 +8,10 @@ from collections.abc import Callable
 
 import numpy as np
 
-from server.frame import Frame
 from server.live import render
 from server.live.layers import Z_MARK
 from server.live.layers.overlays import Overlays
+from server.session.frame import Frame
 
 COLOUR = (0, 190, 255)
 REF_SPEED = 1.0  # m/s drawn one lattice step long (faster currents: the fastest is)

@@ -2,7 +2,7 @@
 
 - `DetectionsLayer`: the last scan's echoes as points (true echoes off by the range and
   bearing noise, and the false ones), sent once per scan;
-- `EvidenceLayer`: the evidence map (planner/evidence.py) as a semi-transparent image
+- `EvidenceLayer`: the evidence map (planner/sensing/evidence.py) as a semi-transparent image
   over the ground: purple where echoes accumulated, deep purple above the threshold at
   which a node counts as a known obstacle; free water left clear. Sent once per scan,
   at most `1 / PERIOD_S` times a second, no larger than the screen needs.
@@ -14,10 +14,10 @@ import time
 
 import numpy as np
 
-from server.frame import Frame
 from server.live import render
 from server.live.layers.overlays import Overlays
 from server.live.layers.world import map_size
+from server.session.frame import Frame
 
 ECHO = (120, 230, 0)
 EVIDENCE = (150, 40, 200)

@@ -18,9 +18,9 @@ from collections.abc import Callable
 
 import numpy as np
 
-from server.frame import Frame
 from server.live import render
 from server.live.layers import FieldKind, ViewState
+from server.session.frame import Frame
 
 PERIOD_S = 0.25
 

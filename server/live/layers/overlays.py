@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from planner.scenario import Scenario
+from planner.contract.scenario import Scenario
 
 LAYERS = {
     "current": "Current arrows",

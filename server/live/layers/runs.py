@@ -14,10 +14,10 @@ from typing import Any
 
 import numpy as np
 
-from server.frame import Frame, RunFrame
 from server.live import render
 from server.live.layers import Z_LINE, Z_MARK, Z_VEH, ViewState, draw_tol
 from server.live.layers.world import map_size
+from server.session.frame import Frame, RunFrame
 
 CHUNK = 200  # trail points per line-segments node
 TRAIL_PERIOD_S = 0.2  # the trail is extended at most this often

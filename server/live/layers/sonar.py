@@ -5,10 +5,10 @@ from __future__ import annotations
 
 import math
 
-from server.frame import Frame
 from server.live import render
 from server.live.layers import Z_LINE, ViewState, draw_tol
 from server.live.layers.runs import drawn_pose, pixel_m
+from server.session.frame import Frame
 
 
 class SonarLayer:

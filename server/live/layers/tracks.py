@@ -16,12 +16,12 @@ import math
 
 import numpy as np
 
-from server.frame import Frame, TrackFrame
 from server.live import render
 from server.live.layers import Z_VEH
 from server.live.layers.overlays import Overlays
 from server.live.layers.runs import drawn_pose, pixel_m
 from server.live.layers.world import map_size
+from server.session.frame import Frame, TrackFrame
 
 TRACK = (220, 0, 140)
 HULL = (255, 220, 0)

@@ -10,10 +10,10 @@ from typing import Any
 import numpy as np
 import shapely.affinity
 
-from planner.geometry import obstacle_geometry
-from server.frame import Frame
+from planner.world.geometry import obstacle_geometry
 from server.live import render
 from server.live.layers import Z_LINE, Z_MARK, Z_OBST, ViewState, draw_tol
+from server.session.frame import Frame
 
 SELECTED = (255, 214, 0)
 STATIC, MOVING = (90, 96, 110), (70, 110, 200)

@@ -1,0 +1,228 @@
+"""The API's ASGI layers: the Host header check, a cap on request bodies (checked on
+Content-Length and while the body streams in), a guard that answers unexpected errors
+as 500 problems, and the route class that checks JSON bodies."""
+
+from __future__ import annotations
+
+import ipaddress
+import json
+import logging
+import socket
+from collections.abc import Callable
+from typing import Any
+
+from fastapi.routing import APIRoute
+from starlette.exceptions import HTTPException
+from starlette.requests import Request
+from starlette.responses import Response
+from starlette.types import ASGIApp, Message, Receive, Scope, Send
+
+from planner.contract.jsonvalue import MAX_JSON_DEPTH, json_value_errors
+from server.api.problems import (
+    PROBLEM_MEDIA,
+    TYPE_BASE,
+    FieldError,
+    ProblemError,
+    problem_response,
+)
+
+log = logging.getLogger("server")
+
+
+class BodyTooLarge(HTTPException):
+    """Raised while reading a body that grows past the cap: answered as a 413 problem."""
+
+
+class BodyLimit:
+    def __init__(self, app: ASGIApp, max_bytes: int):
+        self.app = app
+        self.max_bytes = max_bytes
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        headers = dict(scope.get("headers") or [])
+        length = headers.get(b"content-length")
+        if length is not None:
+            try:
+                n = int(length)
+            except ValueError:
+                n = -1
+            if n > self.max_bytes:
+                await self._reject(scope, send, n)
+                return
+        seen = 0
+        started = False
+
+        async def limited() -> Message:
+            nonlocal seen
+            msg = await receive()
+            if msg["type"] == "http.request":
+                seen += len(msg.get("body", b""))
+                if seen > self.max_bytes:
+                    raise BodyTooLarge(413, self._detail(seen))
+            return msg
+
+        async def tracking_send(msg: Message) -> None:
+            nonlocal started
+            if msg["type"] == "http.response.start":
+                started = True
+            await send(msg)
+
+        try:
+            await self.app(scope, limited, tracking_send)
+        except BodyTooLarge:
+            if not started:
+                await self._reject(scope, send, seen)
+
+    def _detail(self, n: int) -> str:
+        size = f"at least {n}" if n >= 0 else "an unknown number of"
+        return (f"the request body has {size} bytes, more than the limit {self.max_bytes} "
+                "(AUV_MAX_REQUEST_BYTES); send fewer runs per job or a smaller scenario")
+
+    async def _reject(self, scope: Scope, send: Send, n: int) -> None:
+        detail = self._detail(n)
+        body = json.dumps({
+            "type": TYPE_BASE + "too-large", "title": "Content too large", "status": 413,
+            "detail": detail, "instance": scope.get("path"),
+            "errors": [{"field": "(body)", "message": detail}],
+        }).encode()
+        await send({"type": "http.response.start", "status": 413,
+                    "headers": [(b"content-type", PROBLEM_MEDIA.encode()),
+                                (b"content-length", str(len(body)).encode()),
+                                (b"connection", b"close")]})
+        await send({"type": "http.response.body", "body": body})
+
+
+class CrashGuard:
+    """Any unexpected error becomes a well-formed 500 problem, and the connection stays
+    usable: the exception stops here (logged), so uvicorn never sees it."""
+
+    def __init__(self, app: ASGIApp):
+        self.app = app
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        started = False
+
+        async def tracking_send(msg: Message) -> None:
+            nonlocal started
+            if msg["type"] == "http.response.start":
+                started = True
+            await send(msg)
+
+        try:
+            await self.app(scope, receive, tracking_send)
+        except Exception as exc:
+            log.exception("unhandled error on %s %s", scope.get("method"), scope.get("path"))
+            if started:  # half an answer is out: nothing well-formed can follow
+                raise
+            response = problem_response(
+                Request(scope), 500, f"internal error: {type(exc).__name__}",
+                [FieldError(field="(server)", message=str(exc)[:500] or type(exc).__name__)])
+            await response(scope, receive, send)
+
+
+class CheckedRequest(Request):
+    """A request whose JSON body holds only what a scenario file can: no nesting deeper
+    than MAX_JSON_DEPTH, no lone surrogates, no NaN or Infinity. Anything else is a 422
+    naming the field, before any model sees (or later fails to serialize) it."""
+
+    async def json(self) -> Any:
+        if not hasattr(self, "_json"):
+            body = await self.body()
+            try:
+                data = json.loads(body)
+            except RecursionError:
+                msg = f"nested more than {MAX_JSON_DEPTH} levels deep"
+                raise ProblemError(422, f"(body): {msg}", [f"(body): {msg}"]) from None
+            bad = json_value_errors(data)
+            if bad:
+                raise ProblemError(422, bad[0] + (f" (and {len(bad) - 1} more)"
+                                                  if len(bad) > 1 else ""), bad)
+            self._json = data
+        return self._json
+
+
+class CheckedRoute(APIRoute):
+    """The route class of every API router: JSON bodies are read by CheckedRequest."""
+
+    def get_route_handler(self) -> Callable:
+        handler = super().get_route_handler()
+
+        async def checked(request: Request) -> Response:
+            return await handler(CheckedRequest(request.scope, request.receive))
+
+        return checked
+
+
+def is_loopback(host: str) -> bool:
+    if host.lower() == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host.strip("[]")).is_loopback
+    except ValueError:
+        return False
+
+
+def accepted_hosts(bound: str, extra: str = "") -> frozenset[str] | None:
+    """Host header names a server bound to `bound` answers (None: any). Loopback names
+    always (a loopback client reaches every bind); the bound address, and for a bind
+    beyond loopback the machine's names and addresses; then AUV_ALLOWED_HOSTS."""
+    names = {"localhost", "127.0.0.1", "::1", bound.strip("[]").lower()}
+    if not is_loopback(bound):
+        host = socket.gethostname()
+        names |= {host.lower(), socket.getfqdn().lower()}
+        if bound in ("0.0.0.0", "::", ""):
+            try:
+                names |= {str(info[4][0]).lower() for info in socket.getaddrinfo(host, None)}
+            except OSError:
+                pass
+    for item in extra.split(","):
+        item = item.strip().lower()
+        if item == "*":
+            return None
+        if item:
+            names.add(item.strip("[]"))
+    names.discard("")
+    return frozenset(names)
+
+
+def host_name(header: str) -> str:
+    """'Example.org:8000' -> 'example.org'; '[::1]:8000' -> '::1'."""
+    header = header.strip().lower()
+    if header.startswith("["):
+        return header[1:].partition("]")[0]
+    if header.count(":") == 1:
+        return header.partition(":")[0]
+    return header
+
+
+class HostCheck:
+    """Answer only requests addressed to this server: a Host header naming another site
+    (a DNS-rebinding page in the user's browser) gets 421, before any route runs."""
+
+    def __init__(self, app: ASGIApp, hosts: frozenset[str] | None):
+        self.app = app
+        self.hosts = hosts
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if self.hosts is None or scope["type"] not in ("http", "websocket"):
+            await self.app(scope, receive, send)
+            return
+        headers = dict(scope.get("headers") or [])
+        raw = headers.get(b"host", b"").decode("latin-1")
+        if host_name(raw) in self.hosts:
+            await self.app(scope, receive, send)
+            return
+        if scope["type"] == "websocket":
+            await send({"type": "websocket.close", "code": 1008})
+            return
+        msg = (f"this server does not answer for host '{raw[:200]}' (accepted: "
+               f"{', '.join(sorted(self.hosts))}; add names with AUV_ALLOWED_HOSTS)")
+        response = problem_response(Request(scope), 421, msg,
+                                    [FieldError(field="header.host", message=msg)])
+        await response(scope, receive, send)

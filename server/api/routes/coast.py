@@ -1,0 +1,117 @@
+"""POST /api/scenarios/coast: a real coastline (GSHHG shorelines) as a scenario file.
+
+The library call (`planner.worlds.coast.import_coast`) loads a 100 MB land mask once
+per process (about 10 s) and samples it; it runs in a worker thread, at most
+`MAX_CONCURRENT` at a time, and the request answers 504 after `TIMEOUT_S` seconds
+(the thread, which cannot be interrupted, finishes in the background and its mask
+stays loaded for the next request).
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import Annotated, Literal
+
+import anyio
+from fastapi import APIRouter, Body, Request
+from pydantic import BaseModel, ConfigDict, Field
+
+from planner.contract.scenario import Scenario
+from server.api.deps import SettingsDep
+from server.api.middleware import CheckedRoute
+from server.api.problems import FieldError, ProblemError, responses
+
+router = APIRouter(prefix="/api/scenarios", tags=["scenarios"], responses=responses(422),
+                   route_class=CheckedRoute)
+
+TIMEOUT_S = 60.0  # wall time of one request, including the first load of the mask
+MAX_CONCURRENT = 2  # imports running at once per app; later requests wait (within TIMEOUT_S)
+
+EXAMPLE = {"bbox": [15.0, 43.5, 15.7, 44.1], "size": 100.0, "resolution": 0.5,
+           "sensing": "local"}
+
+XY = tuple[Annotated[float, Field(ge=0, le=1e5)], Annotated[float, Field(ge=0, le=1e5)]]
+
+
+class CoastCreate(BaseModel):
+    """What `auv-sandbox import-coast` takes, as JSON."""
+
+    model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [EXAMPLE]})
+
+    bbox: tuple[Annotated[float, Field(ge=-180, le=180)], Annotated[float, Field(ge=-90, le=90)],
+                Annotated[float, Field(ge=-180, le=180)], Annotated[float, Field(ge=-90, le=90)]
+                ] = Field(description="[west, south, east, north] in degrees.")
+    size: float = Field(100.0, gt=0, le=1e5, description="Side of the square map, m.")
+    resolution: float = Field(0.5, gt=0, le=1e4, description="Field grid cell, m.")
+    cell: float | None = Field(None, gt=0, le=1e4,
+                               description="Land raster cell, m (default 2 x resolution).")
+    start: XY | None = Field(None, description="[x, y] in metres (default: picked).")
+    goal: XY | None = Field(None, description="[x, y] in metres (default: picked).")
+    clearance: float = Field(2.0, ge=0, le=1e4, description="Picked start and goal lie this "
+                             "far from land, joined by water that keeps it, m.")
+    sensing: Literal["local", "global"] = "local"
+    name: str = Field("coast", min_length=1, max_length=100)
+
+
+def _limiter(request: Request) -> anyio.CapacityLimiter:
+    """The app's limiter, made on first use (it needs the running event loop)."""
+    state = request.app.state
+    if not hasattr(state, "coast_limiter"):
+        state.coast_limiter = anyio.CapacityLimiter(MAX_CONCURRENT)
+    return state.coast_limiter
+
+
+def _size_errors(body: CoastCreate, settings) -> list[FieldError]:
+    """The server's limits, checked before the mask is touched."""
+    errs = []
+    nodes = (round(body.size / body.resolution) + 1) ** 2
+    if nodes > settings.max_grid_cells:
+        errs.append(FieldError(field="resolution", message=(
+            f"a {body.size:g} m map at {body.resolution:g} m has {nodes} grid nodes, more "
+            f"than the limit {settings.max_grid_cells} (AUV_MAX_GRID_CELLS)")))
+    cell = body.cell or 2 * body.resolution
+    cells = max(1, round(body.size / cell)) ** 2
+    if cells > settings.max_vertices:
+        errs.append(FieldError(field="cell", message=(
+            f"{cells} raster cells, more than the limit {settings.max_vertices} "
+            "(AUV_MAX_VERTICES); use larger cells or a smaller map")))
+    return errs
+
+
+@router.post("/coast", response_model=Scenario, responses=responses(400, 413, 422, 503, 504),
+             summary="A real coastline in a longitude/latitude box, as a scenario file")
+async def import_coast(body: Annotated[CoastCreate, Body(examples=[EXAMPLE])],
+                       settings: SettingsDep, request: Request) -> Scenario:
+    """GSHHG full-resolution shorelines sampled onto a square map (planner.worlds.coast).
+    422 names the field at fault (a box with no water or no connected open-water pair is
+    `bbox`); 503 when the server lacks the optional `roaring-landmask` package."""
+    from planner.worlds.coast import BBox, CoastError, CoastExtraMissing, check_sizes
+    from planner.worlds.coast import import_coast as run_import
+
+    try:  # the library's own checks first, so that its message names the field
+        BBox.parse(list(body.bbox))
+        check_sizes(body.size, body.resolution, body.cell)
+    except CoastError as exc:
+        raise ProblemError(422, str(exc), [FieldError(field=exc.field, message=exc.message)]) \
+            from None
+    errors = _size_errors(body, settings)
+    if errors:
+        raise ProblemError(422, f"{errors[0].field}: {errors[0].message}", errors)
+    call = functools.partial(
+        run_import, list(body.bbox), size=body.size, resolution=body.resolution,
+        start=body.start, goal=body.goal, sensing=body.sensing, cell=body.cell,
+        name=body.name, clearance=body.clearance)
+    try:
+        with anyio.fail_after(TIMEOUT_S):
+            return await anyio.to_thread.run_sync(call, limiter=_limiter(request),
+                                                  abandon_on_cancel=True)
+    except CoastExtraMissing as exc:
+        raise ProblemError(503, exc.message, [FieldError(field="(server)", message=exc.message)],
+                           type_="coast-extra-missing") from None
+    except CoastError as exc:
+        raise ProblemError(422, str(exc), [FieldError(field=exc.field, message=exc.message)]) \
+            from None
+    except TimeoutError:
+        raise ProblemError(504, f"the coast import took longer than {TIMEOUT_S:g} s; retry "
+                           "(the land mask may still be loading)",
+                           ["(request): timed out"]) from None

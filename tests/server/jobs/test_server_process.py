@@ -1,0 +1,78 @@
+"""The API as a real process: uvicorn on loopback, and SIGKILL in the middle of a job."""
+
+from __future__ import annotations
+
+import time
+
+import httpx
+import psutil
+
+from tests.helpers.rest import TERMINAL, tiny
+
+
+def _wait(url: str, job_id: str, until, timeout: float = 90.0) -> dict:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        job = httpx.get(f"{url}/api/jobs/{job_id}", timeout=5).json()
+        if until(job):
+            return job
+        time.sleep(0.05)
+    raise AssertionError(f"job {job_id} never got there: {job}")
+
+
+def test_real_uvicorn_on_loopback(server_factory):
+    srv = server_factory().start()
+    with httpx.Client(base_url=srv.url, timeout=30) as http:
+        assert http.get("/api/health").json()["executor"] == {"kind": "local", "workers": 1}
+        r = http.post("/api/plan", json=tiny())
+        assert r.status_code == 200 and r.json()["metrics"]["reached"] is True
+        r = http.post("/api/jobs", json={"scenario": tiny(), "seeds": [0, 1]})
+        assert r.status_code == 202
+        job = _wait(srv.url, r.json()["id"], lambda j: j["status"] in TERMINAL)
+        assert job["status"] == "succeeded"
+        assert http.get("/api/nope").headers["content-type"] == "application/problem+json"
+        # the API answers while a job runs
+        job_id = http.post("/api/jobs", json={"scenario": tiny(), "seeds": list(range(6))}
+                           ).json()["id"]
+        t0 = time.monotonic()
+        for _ in range(20):
+            assert http.get(f"/api/jobs/{job_id}").status_code == 200
+        assert (time.monotonic() - t0) / 20 < 0.25
+        http.delete(f"/api/jobs/{job_id}")
+
+
+def test_sigkill_mid_job_loses_no_finished_run(server_factory, tmp_path):
+    srv = server_factory(tmp_path).start()
+    seeds = list(range(30))  # ~6 s of runs: the kill lands mid-job
+    job_id = httpx.post(f"{srv.url}/api/jobs", json={"scenario": tiny(), "seeds": seeds},
+                        timeout=10).json()["id"]
+    _wait(srv.url, job_id, lambda j: j["progress"]["succeeded"] >= 3
+          and j["progress"]["running"] >= 1)
+    before = httpx.get(f"{srv.url}/api/jobs/{job_id}/results", timeout=10).json()["runs"]
+    finished = {r["index"]: r for r in before if r["status"] == "succeeded"}
+    trajectories = {i: httpx.get(f"{srv.url}/api/jobs/{job_id}/runs/{i}", timeout=10).json()
+                    ["trajectory"] for i in sorted(finished)[:3]}
+    workers = psutil.Process(srv.proc.pid).children(recursive=True)
+    assert workers, "the pool should have a worker process"
+    srv.kill()  # SIGKILL: no shutdown code runs
+
+    # the orphaned workers notice their parent is gone and exit by themselves
+    gone, alive = psutil.wait_procs(workers, timeout=10)
+    assert not alive
+
+    srv2 = server_factory(tmp_path).start()
+    job = _wait(srv2.url, job_id, lambda j: j["status"] in TERMINAL)
+    assert job["status"] == "succeeded" or (job["status"] == "failed" and job["error"])
+    assert job["progress"]["done"] == len(seeds)
+    after = {r["index"]: r for r in
+             httpx.get(f"{srv2.url}/api/jobs/{job_id}/results", timeout=10).json()["runs"]}
+    for i, run in finished.items():
+        assert after[i]["metrics"] == run["metrics"]
+        assert after[i]["finished_at"] == run["finished_at"]  # kept, not run again
+        assert after[i]["attempts"] == 1
+    for i, traj in trajectories.items():
+        again = httpx.get(f"{srv2.url}/api/jobs/{job_id}/runs/{i}", timeout=10).json()
+        assert again["trajectory"] == traj
+    rerun = [r for r in after.values() if r["note"] and "interrupted" in r["note"]]
+    assert rerun, "the run in flight at the kill should have been run again"
+    assert all(r["status"] == "succeeded" and r["attempts"] == 2 for r in rerun)
