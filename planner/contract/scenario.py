@@ -187,7 +187,29 @@ def _registered_names(schema: dict[str, Any]) -> None:
 class PlannerSpec(_Model):
     name: str = Field("mpc-fmcbf", max_length=100, json_schema_extra=_registered_names,
                       description="A registered planner (`auv-sandbox run --help` lists them).")
-    params: dict[str, Any] = Field(default_factory=dict)
+    params: dict[str, Any] = Field(
+        default_factory=dict, description="The planner's parameters (typed per planner in "
+        "the JSON Schema; defaults for those not given).")
+
+    @classmethod
+    def __get_pydantic_json_schema__(cls, core_schema: Any, handler: Any) -> dict[str, Any]:
+        """`params` typed per planner: one `oneOf` branch a registered planner, told
+        apart by `name` (a `const`; only the default planner's branch may omit it)."""
+        from planner.planners.base import available, params_core_schema, planner_class
+
+        ref = handler(core_schema)
+        schema = handler.resolve_ref_schema(ref)
+        default = cls.model_fields["name"].default
+        branches = []
+        for name in available():
+            branch = {"title": f"planner {name}", "type": "object", "properties": {
+                "name": {"const": name},
+                "params": handler(params_core_schema(planner_class(name).Params))}}
+            if name != default:
+                branch["required"] = ["name"]
+            branches.append(branch)
+        schema["oneOf"] = branches
+        return ref
 
     @field_validator("name")
     @classmethod

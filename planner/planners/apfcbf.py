@@ -29,40 +29,33 @@ that is the FMM method's own idea).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Literal
+from typing import Annotated, Literal
 
 import numpy as np
 
 from planner.fields.barrier import BarrierField, MovingTerm, distance_field
-from planner.planners.base import check_range, register
+from planner.planners.base import param, register, typed_params
 from planner.planners.mpc import MPCParams, MPCPlanner
 from planner.sensing.sonar import KnownMap
 from planner.world.geometry import MovingObstacle
 from planner.world.grid import Grid, seed_phi
 
 
-@dataclass(frozen=True)
+@typed_params
 class APFParams(MPCParams):
     """MPC parameters plus the repulsion's range of influence, profile and gain."""
 
-    rho0: float | None = None
-    """Range of influence of the repulsion, metres (h = 1 beyond it); None: one cell of
-    the field grid (the paper: the APF barrier affects "only the immediate grid")."""
-    apf_profile: Literal["khatib", "linear"] = "khatib"
-    """Repulsive potential U: "khatib" (rho0/rho - 1)^2 (Khatib's, ref. [27]'s family),
-    or "linear" rho0/rho - 1, for which h = rho/rho0 (linear in distance) at gain 1."""
-    apf_gain: float = 1.0
-    """Weight of the potential in h = 1 / (1 + apf_gain U), dimensionless (1: h = 1/2
-    where U = 1)."""
-
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        if self.rho0 is not None:
-            check_range("rho0", self.rho0, 0.0, 1e3, lo_open=True)
-        if self.apf_profile not in ("khatib", "linear"):
-            raise ValueError("planner.params.apf_profile: must be 'khatib' or 'linear'")
-        check_range("apf_gain", self.apf_gain, 0.0, 1e6, lo_open=True)
+    rho0: Annotated[float | None, param(
+        "Range of influence of the repulsion (h = 1 beyond it); null: one cell of the field grid "
+        "(the paper: the APF barrier affects \"only the immediate grid\").",
+        "m", gt=0.0, le=1e3)] = None
+    apf_profile: Annotated[Literal["khatib", "linear"], param(
+        "Repulsive potential U: \"khatib\" (rho0/rho - 1)^2 (Khatib's, ref. [27]'s family), or "
+        "\"linear\" rho0/rho - 1, for which h = rho/rho0 (linear in distance) at gain 1."
+    )] = "khatib"
+    apf_gain: Annotated[float, param(
+        "Weight of the potential in h = 1 / (1 + apf_gain U) (1: h = 1/2 where U = 1).",
+        gt=0.0, le=1e6)] = 1.0
 
 
 def apf_barrier(rho: np.ndarray, rho0: float, profile: str = "khatib", gain: float = 1.0

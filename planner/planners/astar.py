@@ -14,11 +14,12 @@ import math
 
 import numpy as np
 
-from planner.planners.base import register
+from planner.planners.base import register, typed_params
 from planner.planners.geometric import (
     MOVES,
     SQRT2,
     GeometricPlanner,
+    PathParams,
     nearest_free,
     nodes_to_xy,
 )
@@ -81,11 +82,17 @@ def astar(occ: np.ndarray, start: tuple[int, int], goal: tuple[int, int]
     return nodes[::-1], cost[g]
 
 
+@typed_params
+class AStarParams(PathParams):
+    """Parameters of A*: the shared path-following ones."""
+
+
 @register
 class AStarPlanner(GeometricPlanner):
     """A* on the known map, replanned when the sonar blocks the rest of the path."""
 
     name = "astar"
+    Params = AStarParams
 
     def plan(self, known: KnownMap, x: float, y: float) -> np.ndarray | None:
         return grid_plan(self, known.occ, self.grid, x, y)

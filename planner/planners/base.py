@@ -1,6 +1,7 @@
 """One small protocol for every planner, one registry, and parameter parsing.
 
-A planner is built from its frozen parameter dataclass and the world it plans in
+A planner is built from its frozen parameters (a strict pydantic dataclass made by
+`typed_params`, or a plain frozen dataclass of another package's planner) and the world it plans in
 (`WorldSpec`), then called once per planner step with an `Observation`; it answers a
 `Decision`. Fields are the planner's own business: it recomputes them when the known
 map's version changes, inside `step`, so the cost is part of the step's timing.
@@ -8,14 +9,17 @@ map's version changes, inside `step`, so the cost is part of the step's timing.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import functools
-import types
 import typing
 from dataclasses import dataclass, field
 from typing import Any, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError, create_model
+from pydantic.dataclasses import dataclass as pydantic_dataclass
+from pydantic.dataclasses import is_pydantic_dataclass
 
 from planner.sensing.sonar import KnownMap
 from planner.world.geometry import MovingObstacle
@@ -23,7 +27,12 @@ from planner.world.grid import Grid
 
 
 class ParamError(ValueError):
-    """An unknown or malformed planner parameter; the message names it."""
+    """An unknown or malformed planner parameter: `planner.params.<name>: <problem>`.
+    The message is the first problem; `errors` holds them all."""
+
+    def __init__(self, errors: str | list[str]):
+        self.errors = [errors] if isinstance(errors, str) else list(errors)
+        super().__init__(self.errors[0] if self.errors else "planner.params: invalid")
 
 
 @dataclass(frozen=True)
@@ -79,8 +88,9 @@ class Decision:
 
 
 class Planner(Protocol):
-    """What every planner has. `Params` is a frozen dataclass with at least `dt`, the
-    planner step in seconds; optional capabilities are the protocols below."""
+    """What every planner has. `Params` is a frozen dataclass (`typed_params`: typed,
+    bounded, described; or plain) with at least `dt`, the planner step in seconds;
+    optional capabilities are the protocols below."""
 
     name: ClassVar[str]
     Params: ClassVar[type]
@@ -175,74 +185,117 @@ def available() -> list[str]:
     return sorted(REGISTRY)
 
 
-def _coerce(name: str, tp: Any, value: Any) -> Any:
-    origin = typing.get_origin(tp)
-    if origin in (typing.Union, types.UnionType):
-        args = [a for a in typing.get_args(tp) if a is not type(None)]
-        if value is None or (isinstance(value, str) and value.lower() in ("none", "null")):
-            return None
-        return _coerce(name, args[0], value)
-    if origin is typing.Literal:
-        choices = typing.get_args(tp)
-        if value not in choices:
-            raise ParamError(f"planner.params.{name}: must be one of {list(choices)}")
-        return value
-    try:
-        if tp is bool:
-            if isinstance(value, str):
-                if value.lower() in ("1", "true", "yes", "on"):
-                    return True
-                if value.lower() in ("0", "false", "no", "off"):
-                    return False
-                raise ValueError(value)
-            if not isinstance(value, bool | int):
-                raise ValueError(value)
-            return bool(value)
-        if tp is int:
-            if isinstance(value, bool) or (isinstance(value, float) and not value.is_integer()):
-                raise ValueError(value)
-            return int(value)
-        if tp is float:
-            if isinstance(value, bool):
-                raise ValueError(value)
-            v = float(value)
-            if not np.isfinite(v):
-                raise ValueError(value)
-            return v
-        if tp is str:
-            return str(value)
-    except (TypeError, ValueError):
-        raise ParamError(
-            f"planner.params.{name}: {value!r} is not a valid {tp.__name__}"
-        ) from None
-    return value
+# -- typed parameters ---------------------------------------------------------------------
+PARAMS_CONFIG = ConfigDict(strict=True, allow_inf_nan=False, extra="forbid")
+"""Every planner's parameters are strict: "0.2" or true is refused where a number is
+expected, 1 where a bool is (an int is taken for a float: JSON's 1 is YAML's 1.0);
+an infinite or NaN number is refused."""
+
+
+def param(description: str, unit: str | None = None, **bounds: Any) -> Any:
+    """A parameter's description, unit (None: dimensionless or a choice) and bounds
+    (pydantic's gt / ge / lt / le), for `Annotated[type, param(...)] = default`; all of
+    them land in the JSON Schema, and the dataclass field keeps its plain default."""
+    extra = {"unit": unit} if unit else None
+    return Field(description=description, json_schema_extra=extra, **bounds)
+
+
+def typed_params(cls: type) -> type:
+    """Class decorator: a planner's parameters as a frozen, strict pydantic dataclass
+    whose constructor (and `dataclasses.replace`) raises ParamError with
+    `planner.params.<name>: <problem>` messages. A check across fields goes in
+    `__post_init__` and raises ValueError("planner.params.<name>: <problem>")."""
+    cls = pydantic_dataclass(cls, frozen=True, config=PARAMS_CONFIG)
+    init = cls.__init__
+
+    @functools.wraps(init)
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        try:
+            init(self, *args, **kwargs)
+        except ValidationError as exc:
+            raise ParamError(_messages(exc)) from None
+
+    cls.__init__ = __init__
+    return cls
+
+
+def _messages(exc: ValidationError) -> list[str]:
+    out = []
+    for e in exc.errors():
+        msg = e["msg"].removeprefix("Value error, ")
+        if e["type"] != "value_error" and not e["type"].startswith(("greater", "less")):
+            msg += f" (got {e['input']!r})"  # a wrong type or choice: say what came
+        loc = ".".join(str(p) for p in e["loc"])
+        out.append(f"planner.params.{loc}: {msg}" if loc else msg)  # a check across fields
+    return out  # names its own field
+
+
+def is_typed(params_cls: type) -> bool:
+    """Whether a Params class is a pydantic dataclass (`typed_params`); a plain frozen
+    dataclass (a third-party planner's) is checked through `_plain_model`."""
+    return is_pydantic_dataclass(params_cls)
+
+
+@functools.cache
+def _plain_model(params_cls: type) -> type[BaseModel]:
+    """A strict pydantic model of a plain dataclass's fields (their annotations and
+    defaults): its JSON Schema and the type checks before its own `__post_init__`."""
+    hints = typing.get_type_hints(params_cls)
+    fields: dict[str, Any] = {}
+    for f in dataclasses.fields(params_cls):
+        default = (f.default if f.default is not dataclasses.MISSING
+                   else f.default_factory() if f.default_factory is not dataclasses.MISSING
+                   else ...)
+        fields[f.name] = (hints[f.name], Field(default, description=_doc(f)))
+    doc = params_cls.__doc__  # dataclasses write the signature where there is none
+    doc = None if doc and doc.startswith(f"{params_cls.__name__}(") else doc
+    return create_model(params_cls.__name__, __config__=PARAMS_CONFIG, __doc__=doc, **fields)
+
+
+def _doc(f: dataclasses.Field) -> str | None:
+    return f.metadata.get("description") if f.metadata else None
+
+
+def params_schema(params_cls: type) -> dict[str, Any]:
+    """The JSON Schema of a Params class: types, bounds, units, descriptions, defaults."""
+    return copy.deepcopy(_params_schema(params_cls))
+
+
+@functools.cache
+def _params_schema(params_cls: type) -> dict[str, Any]:
+    if is_typed(params_cls):
+        return TypeAdapter(params_cls).json_schema()
+    return _plain_model(params_cls).model_json_schema()
+
+
+def params_core_schema(params_cls: type) -> Any:
+    """The pydantic core schema of a Params class (for a model that embeds its JSON
+    Schema, as the scenario's `planner.params` does)."""
+    if is_typed(params_cls):
+        return TypeAdapter(params_cls).core_schema
+    return _plain_model(params_cls).__pydantic_core_schema__
 
 
 def parse_params(params_cls: type, overrides: dict[str, Any], planner: str = "") -> Any:
-    """Build a frozen params dataclass from name -> value overrides (strings allowed)."""
-    fields = {f.name: f for f in dataclasses.fields(params_cls)}
-    hints = typing.get_type_hints(params_cls)
-    values = {}
-    for key, value in overrides.items():
-        if key not in fields:
+    """Build a Params instance from name -> value overrides, strictly typed (JSON values:
+    no "0.2" for a number). Raises ParamError naming the first bad parameter."""
+    names = {f.name for f in dataclasses.fields(params_cls)}
+    for key in overrides:
+        if key not in names:
             raise ParamError(
                 f"planner.params.{key}: unknown parameter for {planner or params_cls.__name__} "
-                f"(known: {', '.join(sorted(fields))})"
+                f"(known: {', '.join(sorted(names))})"
             )
-        values[key] = _coerce(key, hints[key], value)
+    if is_typed(params_cls):
+        return params_cls(**overrides)  # raises ParamError
     try:
-        return params_cls(**values)
-    except ValueError as exc:
+        checked = _plain_model(params_cls)(**overrides)
+    except ValidationError as exc:
+        raise ParamError(_messages(exc)) from None
+    try:
+        return params_cls(**{k: getattr(checked, k) for k in overrides})
+    except (TypeError, ValueError) as exc:
         raise ParamError(str(exc)) from None
-
-
-def check_range(name: str, value: float, lo: float | None = None, hi: float | None = None,
-                lo_open: bool = False) -> None:
-    """Raise ParamError naming `name` if value is outside [lo, hi] (or (lo, hi])."""
-    if lo is not None and (value < lo or (lo_open and value <= lo)):
-        raise ValueError(f"planner.params.{name}: must be {'>' if lo_open else '>='} {lo}")
-    if hi is not None and value > hi:
-        raise ValueError(f"planner.params.{name}: must be <= {hi}")
 
 
 def make_planner(name: str, overrides: dict[str, Any], world: WorldSpec) -> Planner:

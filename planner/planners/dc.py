@@ -23,35 +23,29 @@ d_clip, translated with them.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Literal
+from typing import Annotated, Literal
 
 import numpy as np
 
 from planner.fields.barrier import BarrierField, MovingTerm, max_distance
-from planner.planners.base import check_range, register
+from planner.planners.base import param, register, typed_params
 from planner.planners.mpc import MPCParams, MPCPlanner
 from planner.sensing.sonar import KnownMap
 from planner.world.grid import Grid, seed_phi
 
 
-@dataclass(frozen=True)
+@typed_params
 class DCParams(MPCParams):
     """MPC parameters plus the abstraction's tile size and shape."""
 
-    tile: float = 2.0
-    """Largest piece of a cluster that one shape covers, metres (0: whole clusters). The
-    paper's MPC-DC passes the narrow waterway's 3 m gaps; 2 m is the coarsest tile of
-    {1 cell, 2 m, 4 m} with which ours does (4 m circles overhang the gaps and stall)."""
-    dc_shape: Literal["circle", "ellipse"] = "circle"
-    """Each piece abstracted as its enclosing circle, or as an enclosing ellipse along
-    its principal axes (ref. [24]'s elliptical obstacle equation)."""
-
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        check_range("tile", self.tile, 0.0, 1e4)
-        if self.dc_shape not in ("circle", "ellipse"):
-            raise ValueError("planner.params.dc_shape: must be 'circle' or 'ellipse'")
+    tile: Annotated[float, param(
+        "Largest piece of a cluster that one shape covers (0: whole clusters). The paper's "
+        "MPC-DC passes the narrow waterway's 3 m gaps; 2 m is the coarsest tile of {1 cell, 2 m, "
+        "4 m} with which ours does (4 m circles overhang the gaps and stall).",
+        "m", ge=0.0, le=1e4)] = 2.0
+    dc_shape: Annotated[Literal["circle", "ellipse"], param(
+        "Each piece abstracted as its enclosing circle, or as an enclosing ellipse along its "
+        "principal axes (ref. [24]'s elliptical obstacle equation).")] = "circle"
 
 
 def obstacle_pieces(occ: np.ndarray, grid: Grid, tile: float = 0.0

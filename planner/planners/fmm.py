@@ -10,36 +10,26 @@ lowers T_C on reachable water, so the descent cannot stall. Bounded by `max_step
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import Annotated, Literal
 
 import numpy as np
 
 from planner.fields.arrival_time import arrival_time
-from planner.planners.base import check_range, register
+from planner.planners.base import param, register, typed_params
 from planner.planners.geometric import MOVES, GeometricPlanner, PathParams, nearest_free
 from planner.sensing.sonar import KnownMap
 from planner.world.interp import bilinear
 
 
-@dataclass(frozen=True)
+@typed_params
 class FMMParams(PathParams):
     """Parameters of the FMM descent (and the shared path-following ones)."""
 
-    step: float = 0.5
-    """Descent step, in grid cells."""
-    max_steps: int = 20000
-    """Cap on descent steps per plan."""
-    fmm_order: int = 2
-    """Fast-marching order (1 or 2)."""
-    smooth: bool = False
-    """Line-of-sight smoothing (off: the descent is already any-angle)."""
-
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        check_range("step", self.step, 0.0, 2.0, lo_open=True)
-        check_range("max_steps", self.max_steps, 1, 1_000_000)
-        if self.fmm_order not in (1, 2):
-            raise ValueError("planner.params.fmm_order: must be 1 or 2")
+    step: Annotated[float, param("Descent step.", "cells", gt=0.0, le=2.0)] = 0.5
+    max_steps: Annotated[int, param("Cap on descent steps per plan.", ge=1, le=1_000_000)] = 20000
+    fmm_order: Annotated[Literal[1, 2], param("Fast-marching order (1 or 2).")] = 2
+    smooth: Annotated[bool, param(
+        "Line-of-sight smoothing (off: the descent is already any-angle).")] = False
 
 
 @register

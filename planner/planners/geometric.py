@@ -20,12 +20,11 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
-from typing import Any
+from typing import Annotated, Any
 
 import numpy as np
 
-from planner.planners.base import Decision, Observation, WorldSpec, check_range
+from planner.planners.base import Decision, Observation, WorldSpec, param, typed_params
 from planner.sensing.sonar import KnownMap
 from planner.world.grid import Grid
 
@@ -36,20 +35,17 @@ MOVES = ((0, 1, 1.0), (1, 0, 1.0), (0, -1, 1.0), (-1, 0, 1.0),
 PREDICTED_POINTS = 21  # path vertices reported as the decision's "predicted" poses
 
 
-@dataclass(frozen=True)
+@typed_params
 class PathParams:
     """Parameters shared by the geometric planners."""
 
-    u_max: float = 2.0
-    """Speed at which the vehicle follows the path, m/s."""
-    dt: float = 0.1
-    """Planner step (how often the path is checked against the known map), seconds."""
-    smooth: bool = True
-    """Shorten the grid path by line-of-sight shortcuts on the known map."""
-
-    def __post_init__(self) -> None:
-        check_range("u_max", self.u_max, 0.0, 50.0, lo_open=True)
-        check_range("dt", self.dt, 0.0, 2.0, lo_open=True)
+    u_max: Annotated[float, param(
+        "Speed at which the vehicle follows the path.", "m/s", gt=0.0, le=50.0)] = 2.0
+    dt: Annotated[float, param(
+        "Planner step (how often the path is checked against the known map).",
+        "s", gt=0.0, le=2.0)] = 0.1
+    smooth: Annotated[bool, param(
+        "Shorten the grid path by line-of-sight shortcuts on the known map.")] = True
 
 
 # -- grid helpers ------------------------------------------------------------------------

@@ -21,55 +21,42 @@ from __future__ import annotations
 import math
 import random
 import time
-from dataclasses import dataclass
-from typing import Any
+from typing import Annotated, Any
 
 import numpy as np
 
-from planner.planners.base import check_range, register
+from planner.planners.base import param, register, typed_params
 from planner.planners.geometric import MOVES, GeometricPlanner, PathParams
 from planner.sensing.sonar import KnownMap
 
 
-@dataclass(frozen=True)
+@typed_params
 class QLearningParams(PathParams):
     """Parameters of tabular Q-learning (and the shared path-following ones)."""
 
-    cell: float = 1.0
-    """Q-grid cell size in metres (rounded to a multiple of the field resolution)."""
-    episodes: int = 3000
-    """Cap on training episodes per plan."""
-    max_episode_steps: int = 4000
-    """Cap on moves per episode."""
-    alpha: float = 0.5
-    """Learning rate."""
-    discount: float = 0.99
-    """Discount factor."""
-    epsilon: float = 0.3
-    """Initial exploration rate."""
-    epsilon_min: float = 0.02
-    """Final exploration rate."""
-    wall_penalty: float = 5.0
-    """Extra cost of a move into an obstacle or off the map."""
-    check_every: int = 50
-    """Episodes between greedy-path checks."""
-    patience: int = 4
-    """Stop after this many checks with the same successful greedy path length."""
-    smooth: bool = False
-    """Line-of-sight smoothing of the greedy path (off: the paper's raw grid path)."""
+    cell: Annotated[float, param(
+        "Q-grid cell size (rounded to a multiple of the field resolution).",
+        "m", gt=0.0, le=20.0)] = 1.0
+    episodes: Annotated[int, param("Cap on training episodes per plan.", ge=1, le=200_000)] = 3000
+    max_episode_steps: Annotated[int, param("Cap on moves per episode.", ge=1, le=1_000_000)] = 4000
+    alpha: Annotated[float, param("Learning rate.", gt=0.0, le=1.0)] = 0.5
+    discount: Annotated[float, param("Discount factor.", gt=0.0, le=1.0)] = 0.99
+    epsilon: Annotated[float, param("Initial exploration rate.", ge=0.0, le=1.0)] = 0.3
+    epsilon_min: Annotated[float, param(
+        "Final exploration rate (at most `epsilon`).", ge=0.0, le=1.0)] = 0.02
+    wall_penalty: Annotated[float, param(
+        "Extra cost of a move into an obstacle or off the map.", ge=0.0)] = 5.0
+    check_every: Annotated[int, param(
+        "Episodes between greedy-path checks.", ge=1, le=100_000)] = 50
+    patience: Annotated[int, param(
+        "Stop after this many checks with the same successful greedy path length.",
+        ge=1, le=1000)] = 4
+    smooth: Annotated[bool, param(
+        "Line-of-sight smoothing of the greedy path (off: the paper's raw grid path).")] = False
 
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        check_range("cell", self.cell, 0.0, 20.0, lo_open=True)
-        check_range("episodes", self.episodes, 1, 200_000)
-        check_range("max_episode_steps", self.max_episode_steps, 1, 1_000_000)
-        check_range("alpha", self.alpha, 0.0, 1.0, lo_open=True)
-        check_range("discount", self.discount, 0.0, 1.0, lo_open=True)
-        check_range("epsilon", self.epsilon, 0.0, 1.0)
-        check_range("epsilon_min", self.epsilon_min, 0.0, self.epsilon)
-        check_range("wall_penalty", self.wall_penalty, 0.0)
-        check_range("check_every", self.check_every, 1, 100_000)
-        check_range("patience", self.patience, 1, 1000)
+    def __post_init__(self) -> None:  # a check across fields
+        if self.epsilon_min > self.epsilon:
+            raise ValueError(f"planner.params.epsilon_min: must be <= epsilon ({self.epsilon})")
 
 
 def coarse_blocked(occ: np.ndarray, k: int) -> np.ndarray:

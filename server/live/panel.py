@@ -7,7 +7,6 @@ them; then the status line and the World, Run, View and Compare tabs.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from typing import Any
 
@@ -15,7 +14,7 @@ import numpy as np
 import viser
 
 from planner.contract.scenario import bundled_names
-from planner.planners.base import ParamError, available, planner_class
+from planner.planners.base import available, params_schema, planner_class
 from server.live import render
 from server.live.beyond_panel import BeyondControls
 from server.live.layers import SPEEDS, FieldKind
@@ -37,48 +36,37 @@ def heading_deg(heading: float) -> float:
     return round((math.degrees(heading) + 180.0) % 360.0 - 180.0, 1)
 
 
-def param_range(cls: type, name: str) -> tuple[float, float, float]:
-    """(min, max, step) of a parameter, found from the dataclass's own validation: the
-    extreme values its constructor accepts (e.g. MPCParams.horizon: 1 to 500)."""
-    base = cls()
-    d = getattr(base, name)
-    is_int = isinstance(d, int)
+def param_range(cls: type, name: str) -> tuple[float | None, float | None, float]:
+    """(min, max, step) of a parameter's widget, read from its JSON Schema (the bounds
+    of `planner.params.<name>`, e.g. MPCParams.horizon: 1 to 500): an open bound moves
+    one step inside, onto the step grid; None where the parameter has no bound."""
+    prop = params_schema(cls)["properties"][name]
+    prop = next((b for b in prop.get("anyOf", ()) if b.get("type") != "null"), prop)
+    d = prop["default"] if prop.get("default") is not None else prop.get("minimum", 1.0)
+    is_int = prop.get("type") == "integer"
     step = 1 if is_int else 10.0 ** (math.floor(math.log10(abs(d) or 1.0)) - 1)
 
-    def ok(v) -> bool:
-        try:
-            dataclasses.replace(base, **{name: int(v) if is_int else v})
-            return True
-        except (ValueError, ParamError, TypeError):
-            return False
+    def on_grid(v: float, up: bool) -> float:
+        k = math.ceil(v / step - 1e-9) if up else math.floor(v / step + 1e-9)
+        return k * step if is_int else round(k * step, 12)
 
-    def edge(good: float, direction: float) -> float:
-        bad = None
-        probe = good
-        for _ in range(40):  # out to 1e12 times the default
-            probe = probe * 2 if direction > 0 else probe / 2 if probe > step else probe - step
-            if not ok(probe):
-                bad = probe
-                break
-            good = probe
-        if bad is None:
-            return good
-        for _ in range(60):
-            mid = (good + bad) / 2
-            if is_int:
-                mid = math.floor(mid) if direction > 0 else math.ceil(mid)
-                if mid in (good, bad):
-                    break
-            (good, bad) = (mid, bad) if ok(mid) else (good, mid)
-        return good
-
-    lo, hi = edge(d, -1), edge(d, +1)
-    if not is_int:  # on the widget's step grid, inside open bounds
-        lo = round(math.ceil(lo / step - 1e-9) * step, 12)
-        hi = round(math.floor(hi / step + 1e-9) * step, 12)
-        lo = lo if ok(lo) else round(lo + step, 12)
-        hi = hi if ok(hi) else round(hi - step, 12)
+    lo = hi = None
+    if "minimum" in prop:
+        lo = on_grid(prop["minimum"], up=True)
+    elif "exclusiveMinimum" in prop:
+        lo = on_grid(prop["exclusiveMinimum"] + step / 2, up=True)
+    if "maximum" in prop:
+        hi = on_grid(prop["maximum"], up=False)
+    elif "exclusiveMaximum" in prop:
+        hi = on_grid(prop["exclusiveMaximum"] - step / 2, up=False)
     return lo, hi, step
+
+
+def _span(lo: float | None, hi: float | None) -> str:
+    if lo is not None and hi is not None:
+        return f"{lo:g} to {hi:g}"
+    return f"at least {lo:g}" if lo is not None else f"at most {hi:g}" if hi is not None \
+        else "any value"
 
 
 class Panel:
@@ -170,7 +158,7 @@ class Panel:
                 lo, hi, step = param_range(cls, name)
                 self.param_in[name] = gui.add_number(
                     name, fr.params.get(name, getattr(cls(), name)), min=lo, max=hi,
-                    step=step, hint=f"{lo:g} to {hi:g} (the planner's own bounds)")
+                    step=step, hint=f"{_span(lo, hi)} (the planner's own bounds)")
             self.sonar_in = gui.add_number("sonar range (m)", sc.sensing.sonar_range,
                                            min=1.0, max=500.0, step=1.0)
             self.sensing_dd = gui.add_dropdown("Sensing", ("local", "global"),

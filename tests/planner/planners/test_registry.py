@@ -74,6 +74,23 @@ def test_the_schema_lists_the_registered_planners(plugin):
     assert "test-straight" in enum and "mpc-fmcbf" in enum
 
 
+def test_a_plain_dataclass_plugin_is_checked_and_typed_from_its_annotations(plugin):
+    """A third-party planner's plain frozen dataclass keeps working: its annotations are
+    checked strictly and typed in the schema, like the built-in planners' models."""
+    from planner.contract.scenario import json_schema
+
+    with pytest.raises(ScenarioError) as err:
+        parse_scenario(open_map(planner={"name": "test-straight", "params": {"u": "1.5"}}))
+    assert err.value.errors[0].startswith("planner.params.u: Input should be a valid number")
+    sc = parse_scenario(open_map(planner={"name": "test-straight", "params": {"u": 2}}))
+    assert make_planner("test-straight", sc.planner.params,
+                        WorldSpec(None, (0, 0), 1.0, 1.0, 1.0)).params == StraightParams(u=2.0)
+    branch = next(b for b in json_schema()["$defs"]["PlannerSpec"]["oneOf"]
+                  if b["properties"]["name"]["const"] == "test-straight")
+    u = branch["properties"]["params"]["properties"]["u"]
+    assert (u["type"], u["default"]) == ("number", 1.0)
+
+
 def test_planners_of_an_entry_point_are_registered(monkeypatch):
     ep = importlib.metadata.EntryPoint("straight", f"{__name__}:Straight", base.ENTRY_POINTS)
     monkeypatch.setattr(importlib.metadata, "entry_points",

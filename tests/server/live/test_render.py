@@ -62,6 +62,7 @@ def test_widget_ranges_are_the_parameters_own_bounds():
     lo, hi, step = param_range(MPCParams, "gamma")
     assert hi == pytest.approx(1.0) and 0 < lo <= step
     assert param_range(MPCParams, "u_max")[1] == pytest.approx(50.0)
+    assert param_range(MPCParams, "Q") == (0.0, None, 1.0)  # no upper bound: none given
 
 
 def test_a_large_map_is_sent_no_larger_than_the_screen_needs():
