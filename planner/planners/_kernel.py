@@ -1,13 +1,13 @@
 """The compiled MPC step: rollout, bilinear look-ups, constraint margins and scoring of
 every sampled candidate (u, r) fused into one numba kernel (`cache=True`).
 
-It computes exactly what `MPCPlanner.evaluate_numpy` computes, in the same floating-point
-order (Euler steps summed as numpy's cumsum, the objective's sum of t_c as numpy's
-pairwise summation, the same clamped bilinear arithmetic), so both paths choose the
-same candidate at every step; tests/planner/planners/test_kernel.py checks that on every bundled
-scenario. numba is optional: this module is imported on the first compiled step only
-(importing numba costs startup time), and without numba the planner keeps the numpy
-path (`MPCParams.kernel`).
+It computes exactly what `NumpyEvaluator.evaluate` (planner/planners/mpc_eval.py)
+computes, in the same floating-point order (Euler steps summed as numpy's cumsum, the
+objective's sum of t_c as numpy's pairwise summation, the same clamped bilinear
+arithmetic), so both paths choose the same candidate at every step;
+tests/planner/planners/test_kernel.py checks that on every bundled scenario. numba is
+optional: this module is imported on the first compiled step only (importing numba costs
+startup time), and without numba the planner keeps the numpy path (`MPCParams.kernel`).
 
 Inputs, all float64 unless said: the pose (x, y, psi) in m, m, rad; candidates u (m/s)
 and r (rad/s), shape (n,); the static grids h and T (ny, nx) with origin (x0, y0) and
@@ -113,7 +113,7 @@ def _evaluate(cfg, u, r, k0, k1, h, T, m_h, m_off, m_shape, m_origin, m_vel, m_m
     margin and lowest predicted h (n,) for candidates u[k], r[k]; return (h at the pose,
     t_c at the pose).
     `m_mu` (movers, p + 1) is each mover's k_sigma inflation at each predicted step
-    (shape (0, 0): none), applied as MPCPlanner.evaluate_numpy does."""
+    (shape (0, 0): none), applied as NumpyEvaluator.evaluate does."""
     x, y, psi, dt = cfg[_X], cfg[_Y], cfg[_PSI], cfg[_DT]
     p = int(cfg[_P])
     cx, cy, x0, y0, res = cfg[_CX], cfg[_CY], cfg[_X0], cfg[_Y0], cfg[_RES]
@@ -214,7 +214,7 @@ def _candidates(box, num, u, r, k0):  # = meshgrid of linspaces, raveled, at row
 
 
 def _choose(cost, cbf, nr, hmin, n, no_reversing, max_clearance, tol):
-    """= MPCPlanner.choose: (index, fallback 0 none / 1 relax-no-reversing /
+    """= mpc_eval.choose: (index, fallback 0 none / 1 relax-no-reversing /
     2 least-violation / 3 max-clearance)."""
     best = -1
     for k in range(n):
@@ -241,7 +241,7 @@ def _choose(cost, cbf, nr, hmin, n, no_reversing, max_clearance, tol):
 def _sampled(cfg, box, num, num_fine, num_rescue, no_reversing, max_clearance, tol, h, T,
              m_h, m_off, m_shape, m_origin, m_vel, m_mu, u, r, X, Y, psi_end, cost, cbf, nr,
              hmin):
-    """= MPCPlanner.sampled_numpy: the box searched on a num x num grid, then on a
+    """= NumpyEvaluator.sampled: the box searched on a num x num grid, then on a
     num_fine x num_fine grid one coarse step around the best, then, when no candidate
     is feasible and num_rescue > 0, on a num_rescue x num_rescue grid of the whole box
     (the rescue); returns (candidates used, chosen index, fallback code, iterations,
@@ -334,8 +334,8 @@ def _outputs(n: int, horizon: int) -> tuple[np.ndarray, ...]:
 def evaluate(cfg: np.ndarray, u: np.ndarray, r: np.ndarray, h: np.ndarray, T: np.ndarray,
              movers: tuple, mu: np.ndarray | None = None) -> tuple:
     """Roll out and score candidates (u, r) (n,); returns (X, Y, psi_end, cost,
-    cbf_margin, nr_margin, h_min, h0, tc0) as `MPCPlanner.evaluate_numpy` defines them. `mu`
-    (movers, p + 1): the movers' k_sigma inflation (`MPCPlanner.mover_margins`), or None."""
+    cbf_margin, nr_margin, h_min, h0, tc0) as `NumpyEvaluator.evaluate` defines them. `mu`
+    (movers, p + 1): the movers' k_sigma inflation (`MPCFields.mover_margins`), or None."""
     u = np.ascontiguousarray(u, float)
     r = np.ascontiguousarray(r, float)
     out = _outputs(u.shape[0], int(cfg[_P]))

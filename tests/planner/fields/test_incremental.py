@@ -25,22 +25,22 @@ def test_incremental_barrier_equals_the_full_recompute_over_every_scan(name):
     cap = 200 if ny * nx > 250_000 else None  # a 1,001 x 1,001 coast: its first 200 steps
     while not sim.done and (cap is None or len(sim.records) < cap):
         rec = sim.step()
-        if not rec.decision.field_updated or pl._incremental is None:
+        if not rec.decision.field_updated or pl.fields.incremental is None:
             continue
         known = sim.sonar.known
         full = fmm_static_barrier(seed_phi(known.occ, known.raster.sd, pl.grid.res),
                                   pl.grid, pl.params.alpha_clip, pl.params.d_clip)
         assert pl.barrier.d_clip == pytest.approx(full.d_clip, rel=1e-12)
         assert np.abs(pl.barrier.h - full.h).max() <= 0.01, rec.k
-        tc = arrival_time(known.occ, pl.grid, pl.world.goal, pl._phi_goal,
+        tc = arrival_time(known.occ, pl.grid, pl.world.goal, pl.fields.phi_goal,
                           pl.params.fmm_order)
         reach = tc.T < tc.unreachable_value
         got = pl.arrival.complete()  # the whole map (a lazy re-march's, finished on a copy)
         np.testing.assert_array_equal(got.T < got.unreachable_value, reach)
         assert (np.abs(got.T - tc.T)[reach] <= 0.005 * tc.T[reach] + 1e-9).all(), rec.k
         compared += 1
-        windowed += (pl._incremental.last_mode == "window"
-                     and pl._incremental_tc.last_mode == "window")
+        windowed += (pl.fields.incremental.last_mode == "window"
+                     and pl.fields.incremental_tc.last_mode == "window")
     assert compared >= 1
     if sc.sensing.mode == "local" and cap is None:
         assert windowed > 10  # the scans really took the window path
@@ -64,7 +64,7 @@ def test_full_recompute_switch_gives_the_full_fields():
     sim = Simulation(load_scenario("moving-obstacles"), params={"incremental_fields": False})
     for _ in range(60):
         sim.step()
-    assert sim.planner._incremental is None
+    assert sim.planner.fields.incremental is None
 
 
 def test_incremental_barrier_with_a_band_in_metres():
@@ -73,13 +73,13 @@ def test_incremental_barrier_with_a_band_in_metres():
     checked = 0
     while not sim.done and sim.t < 40:
         rec = sim.step()
-        if rec.decision.field_updated and pl._incremental._s is not None:
+        if rec.decision.field_updated and pl.fields.incremental._s is not None:
             known = sim.sonar.known
             full = fmm_static_barrier(seed_phi(known.occ, known.raster.sd, pl.grid.res),
                                       pl.grid, pl.params.alpha_clip, 3.0)
             assert pl.barrier.d_clip == 3.0
             assert np.abs(pl.barrier.h - full.h).max() <= 0.01, rec.k
-            checked += pl._incremental.last_mode == "window"
+            checked += pl.fields.incremental.last_mode == "window"
     assert checked > 5
 
 
@@ -234,11 +234,11 @@ def test_max_distance_stays_exact_and_its_bounds_upper_bounds_over_every_scan():
     checked, lowered = 0, 0
     while not sim.done:
         rec = sim.step()
-        if not rec.decision.field_updated or pl._incremental._s is None:
+        if not rec.decision.field_updated or pl.fields.incremental._s is None:
             continue
-        _check_max_bounds(pl._incremental, sim.sonar.known.occ, pl.grid.res)
-        checked += pl._incremental.last_mode == "window"
-        b = pl._incremental._s.bounds
+        _check_max_bounds(pl.fields.incremental, sim.sonar.known.occ, pl.grid.res)
+        checked += pl.fields.incremental.last_mode == "window"
+        b = pl.fields.incremental._s.bounds
         lowered = max(lowered, int((b.seen > 0).sum()))
     assert checked > 40
     assert lowered > 0  # the bounds were really checked against nodes blocked since

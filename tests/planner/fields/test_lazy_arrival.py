@@ -11,6 +11,7 @@ from planner.cli import main
 from planner.contract.scenario import load_scenario
 from planner.fields.arrival_time import EXTEND_CELLS, arrival_time
 from planner.fields.incremental_tc import IncrementalArrival, read_cells
+from planner.planners.mpc_fields import reach as mpc_reach
 from planner.planners.mpc_params import MPCParams
 from planner.sim.simulation import Simulation
 from planner.world.interp import bilinear
@@ -43,33 +44,33 @@ def _lazy_against_eager(name, max_time=None):
     of the same scans; at every scan the completed map against the full recompute."""
     sim = Simulation(load_scenario(name), params={"arrival_lazy": "on"})
     pl = sim.planner
-    eager = IncrementalArrival(pl.grid, pl.world.goal, pl._phi_goal, pl.params.fmm_order)
+    eager = IncrementalArrival(pl.grid, pl.world.goal, pl.fields.phi_goal, pl.params.fmm_order)
     ref, scans, paused = None, 0, 0
     while not sim.done and (max_time is None or sim.t < max_time):
-        x, y, reach = pl._reach(sim.observation())  # where this step reads T_C
+        x, y, reach = mpc_reach(sim.observation(), pl.params)  # where this step reads T_C
         rec = sim.step()
         occ = sim.sonar.known.occ
         if rec.decision.field_updated or ref is None:
             ref = eager.update(occ)
-            full = arrival_time(occ, pl.grid, pl.world.goal, pl._phi_goal,
+            full = arrival_time(occ, pl.grid, pl.world.goal, pl.fields.phi_goal,
                                 pl.params.fmm_order)
             _assert_close(pl.arrival.complete(), full, slice(None))
             scans += 1
-        paused = max(paused, pl._incremental_tc._work.nu)
+        paused = max(paused, pl.fields.incremental_tc._work.nu)
         _assert_close(pl.arrival, ref, _read_window(pl.grid, x, y, reach))
     return sim, scans, paused
 
 
 def test_lazy_t_c_on_narrow_waterway_equals_eager_where_read_and_full_when_completed():
     sim, scans, paused = _lazy_against_eager("narrow-waterway")
-    assert sim.planner._incremental_tc.lazy and scans > 10
+    assert sim.planner.fields.incremental_tc.lazy and scans > 10
     assert paused > 0  # the march really paused (nodes left open for later)
     assert sim.status == "reached"
 
 
 def test_lazy_t_c_on_the_large_coast_first_60_s_and_collision_free():
     sim, scans, paused = _lazy_against_eager("archipelago-500m", max_time=60.0)
-    assert sim.planner._incremental_tc.lazy and scans > 10 and paused > 0
+    assert sim.planner.fields.incremental_tc.lazy and scans > 10 and paused > 0
     m = sim.result().metrics
     assert not m.collided and sim.status in ("running", "reached")
     assert m.min_clearance > 0
@@ -85,7 +86,7 @@ def _trajectory_hash(name, complete_between, max_time):
         if complete_between:
             sim.field_snapshot()  # the whole map, as the live view and REST ask for it
             sim.planner.inspect(sim.observation())  # the candidate view at a pause
-    return hx.hexdigest(), sim.planner._incremental_tc._work.nu
+    return hx.hexdigest(), sim.planner.fields.incremental_tc._work.nu
 
 
 def test_completing_the_field_does_not_change_the_run():
@@ -119,7 +120,7 @@ def test_lazy_is_the_default_and_never_with_casadi_or_full_fields():
     for value, lazy in (({}, True), ({"arrival_lazy": "off"}, False)):
         sim = Simulation(load_scenario("narrow-waterway"), params=value)
         sim.step()
-        assert sim.planner._incremental_tc.lazy is lazy
+        assert sim.planner.fields.incremental_tc.lazy is lazy
 
 
 @pytest.mark.parametrize("value", ["maybe", "", 1, "auto"])
@@ -143,20 +144,20 @@ def test_the_candidate_view_at_paused_nodes_leaves_the_lazy_march_alone():
     pl = sim.planner
     while sim.t < 20.0:
         sim.step()
-    w = pl._incremental_tc._work
+    w = pl.fields.incremental_tc._work
     k = int(np.flatnonzero(w.paused == 1)[0])
     g = pl.grid
     iy, ix = divmod(k, g.shape[1])
     obs = replace(sim.observation(), x=g.x0 + ix * g.res, y=g.y0 + iy * g.res)
-    before = (w.st.copy(), pl._incremental_tc._T.copy(), w.nu, w.hn)
+    before = (w.st.copy(), pl.fields.incremental_tc._T.copy(), w.nu, w.hn)
     lazy_map = pl.arrival
     d = pl.inspect(obs)
     assert pl.arrival is lazy_map and w.nu == before[2] and w.hn == before[3]
     np.testing.assert_array_equal(w.st, before[0])
-    np.testing.assert_array_equal(pl._incremental_tc._T, before[1])
+    np.testing.assert_array_equal(pl.fields.incremental_tc._T, before[1])
     assert d.t_c == pytest.approx(float(bilinear(lazy_map.complete().T, g, obs.x, obs.y)))
     pl.update_fields(obs)  # a step there resumes the march
-    assert w.nu < before[2] and pl._incremental_tc.resumed > 0
+    assert w.nu < before[2] and pl.fields.incremental_tc.resumed > 0
 
 
 @pytest.mark.parametrize("seed", range(3))

@@ -109,7 +109,8 @@ def test_rescue_candidate_scores_are_bit_identical():
     planner = sim.planner
     planner.update_fields(obs)
     box = planner.box(obs)
-    ref, k_ref, fb_ref, it_ref = planner.sampled_numpy(obs, box)
+    ref, k_ref, fb_ref, it_ref = planner.evaluator("numpy").sampled(
+        obs, box, planner.fields.at(obs.t, planner.params), planner.params)
     planner.params = replace(planner.params, kernel="numba")
     got, k, fb, it = planner.sampled(obs, box)
     assert (k, fb, it) == (k_ref, fb_ref, it_ref) and it == 3 and fb is not None
@@ -151,13 +152,20 @@ def test_inflated_candidate_scores_are_bit_identical():
     mu = planner.mover_margins(obs.t)
     assert mu is not None and mu.max() > 0, "the check needs an inflated mover"
     u, r = planner.grid_candidates(planner.box(obs), 9)
-    ref = planner.evaluate_numpy(obs, u, r)
-    got = planner.evaluate_compiled(obs, u, r)
+    ref, got = _both_kernels(planner, obs, u, r)
     for f in ("X", "Y", "psi_end", "cost", "cbf_margin", "nr_margin"):
         np.testing.assert_array_equal(getattr(got, f), getattr(ref, f), err_msg=f)
     planner.params = replace(planner.params, k_sigma=0.0)
-    assert not np.array_equal(planner.evaluate_compiled(obs, u, r).cbf_margin,
+    assert not np.array_equal(_both_kernels(planner, obs, u, r)[1].cbf_margin,
                               ref.cbf_margin), "the inflation changed no margin"
+
+
+def _both_kernels(planner, obs, u, r):
+    """The numpy reference's and the compiled kernel's evaluation of the same candidates
+    on the planner's fields at obs."""
+    f = planner.fields.at(obs.t, planner.params)
+    return tuple(planner.evaluator(k).evaluate(obs, u, r, f, planner.params)
+                 for k in ("numpy", "numba"))
 
 
 def _mid_run_observation(name, steps):
@@ -177,8 +185,7 @@ def test_candidate_scores_are_bit_identical(horizon):
     assert planner.barrier.movers, "the check needs tracked movers"
     planner.params = MPCParams(horizon=horizon)
     u, r = planner.grid_candidates(planner.box(obs), 9)
-    ref = planner.evaluate_numpy(obs, u, r)
-    got = planner.evaluate_compiled(obs, u, r)
+    ref, got = _both_kernels(planner, obs, u, r)
     for f in ("X", "Y", "psi_end", "cost", "cbf_margin", "nr_margin"):
         np.testing.assert_array_equal(getattr(got, f), getattr(ref, f), err_msg=f)
     assert (got.h0, got.tc0) == (ref.h0, ref.tc0)

@@ -58,7 +58,7 @@ def test_false_echoes_never_wall_off_a_3_m_channel():
         sim.step()
         # the planner's fields are built from the evidence map, as of this step
         assert np.array_equal(sim.sonar.known.occ, sim.sonar.evidence.occupied())
-        assert sim.planner._version == sim.sonar.known.version
+        assert sim.planner.fields.version == sim.sonar.known.version
         worst = max(worst, int((sim.sonar.known.occ & gap).sum()))
     m = sim.result().metrics
     assert m.reached and not m.collided, m

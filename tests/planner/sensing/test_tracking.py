@@ -119,7 +119,7 @@ def test_the_margin_follows_the_filter_now_not_the_age_of_the_published_outline(
             horizon.append(float(mu[0, -1] * sim.planner.barrier.d_clip))
             (track,) = sim.tracked_movers()
             versions.add(track.estimate.version)
-            (est,) = [e for e in sim.planner._estimates if e is not None]
+            (est,) = [e for e in sim.planner.fields.estimates if e is not None]
             assert est.t == pytest.approx(t) and est.version == track.estimate.version
     assert len(horizon) > 150 and max(horizon[50:]) < 0.17 + 0.14, max(horizon[50:])
     assert len(versions) < len(horizon) / 5  # the outline stood; only its covariance moved

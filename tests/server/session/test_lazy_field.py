@@ -24,7 +24,7 @@ def test_barrier_frames_leave_the_paused_march_alone(lazy_session):
     s = lazy_session
     for _ in range(40):
         s.step_once()
-    inc = s.main.sim.planner._incremental_tc
+    inc = s.main.sim.planner.fields.incremental_tc
     assert inc.lazy
     fr = s.frame(field=True, arrival=False)
     assert fr.field.arrival_time is None
