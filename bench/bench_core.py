@@ -67,7 +67,7 @@ def bare_fmm_ms(pl, occ: np.ndarray, sd: np.ndarray) -> float:
     phi = seed_phi(occ, sd, g.res)
     d_clip = pl.params.d_clip or pl.params.alpha_clip * max_distance(phi, g.res)
     t = time.perf_counter()
-    skfmm.travel_time(np.ma.MaskedArray(pl._phi_goal, occ), np.ones(g.shape), dx=g.res,
+    skfmm.travel_time(np.ma.MaskedArray(pl.fields.phi_goal, occ), np.ones(g.shape), dx=g.res,
                       order=pl.params.fmm_order)
     skfmm.distance(phi, dx=g.res, narrow=d_clip)
     return (time.perf_counter() - t) * 1e3
@@ -158,7 +158,7 @@ def incremental_ratio(run: dict) -> dict:
     shape = g.shape
     pl = sim.planner
     inc = IncrementalBarrier(g, p.alpha_clip, p.d_clip)
-    inc_tc = IncrementalArrival(g, pl.world.goal, pl._phi_goal, p.fmm_order)
+    inc_tc = IncrementalArrival(g, pl.world.goal, pl.fields.phi_goal, p.fmm_order)
     ti, tf, ci, cf, worst, worst_tc = [], [], [], [], 0.0, 0.0
     for m in run["_maps"]:
         occ = unpack(m, shape)
@@ -173,7 +173,7 @@ def incremental_ratio(run: dict) -> dict:
         a = inc_tc.update(occ)
         ci.append((time.perf_counter() - t) * 1e3)
         t = time.perf_counter()
-        b = arrival_time(occ, g, pl.world.goal, pl._phi_goal, p.fmm_order)
+        b = arrival_time(occ, g, pl.world.goal, pl.fields.phi_goal, p.fmm_order)
         cf.append((time.perf_counter() - t) * 1e3)
         reach = b.T < b.unreachable_value
         if reach.any():

@@ -48,7 +48,7 @@ def _progress(sim, enabled: bool):
 
     def update(sim, rec) -> None:
         bar.n = round(min(sim.t, bar.total), 1)
-        bar.set_postfix_str(f"d_goal={sim._distance_to_goal(sim.state):.1f} m", refresh=False)
+        bar.set_postfix_str(f"d_goal={sim.distance_to_goal():.1f} m", refresh=False)
         bar.refresh()
 
     return update, bar
@@ -184,7 +184,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_coast_commands(sub)  # import-coast
 
     # `study robustness` (planner/studies/robustness.py): beyond the paper.
-    from planner.studies.robustness import add_command as add_study
+    from planner.cli.study import add_command as add_study
 
     add_study(sub)
 

@@ -130,6 +130,9 @@ class HasStats(Protocol):
 
 REGISTRY: dict[str, type] = {}
 
+DEFAULT_PLANNER = "mpc-fmcbf"  # the paper's method: the planner a file names by default
+# (planner/contract/scenario.py), whose fields are shown for planners without their own
+
 
 ENTRY_POINTS = "auv_sandbox.planners"  # a package's planners: a module or a class each
 

@@ -13,8 +13,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -27,8 +26,7 @@ from planner.sensing.sonar import KnownMap
 from planner.world.grid import seed_phi
 
 
-@dataclass(frozen=True)
-class StepFields:
+class StepFields(NamedTuple):  # a tuple: built every step, cheaply
     """What one step's evaluation reads: T_C, h (with its moving terms) and the movers'
     k_sigma inflation at the step's time (None when nothing is inflated)."""
 

@@ -27,6 +27,13 @@ from planner.sensing.tracking import Detection, reference_point
 from planner.world.geometry import MovingObstacle
 from planner.world.grid import Raster
 
+# Named levels of `sensing.noise` (one place: the robustness study's settings and the
+# live view's World tab presets): range and bearing errors (m, rad), miss and false rates.
+NOISE_MODERATE = {"range_sigma": 0.2, "bearing_sigma": 0.01, "miss_rate": 0.05,
+                  "false_rate": 0.001}
+NOISE_HIGH = {"range_sigma": 0.5, "bearing_sigma": 0.03, "miss_rate": 0.15,
+              "false_rate": 0.005}
+
 
 @dataclass
 class KnownMap:

@@ -290,6 +290,25 @@ def watch_parent() -> None:
     threading.Thread(target=watch, daemon=True, name="parent-watch").start()
 
 
+class _TrackingContext:
+    """A multiprocessing context that keeps every process it starts: the pool's
+    workers, which the executor starts through the context it is given (its public
+    `mp_context`), so the pool can list and kill them without the executor's private
+    state. Everything else is the wrapped context's."""
+
+    def __init__(self, ctx: Any):
+        self._ctx = ctx
+        self.started: list = []
+
+    def Process(self, *args: Any, **kwargs: Any) -> Any:  # the context's own name
+        proc = self._ctx.Process(*args, **kwargs)
+        self.started.append(proc)
+        return proc
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._ctx, name)
+
+
 class WorkerPool:
     """`workers` spawned processes (so no state leaks in from the parent) that run
     `submit(fn, arg)` calls; a pool broken by a dead worker is replaced on the next
@@ -302,8 +321,8 @@ class WorkerPool:
         self._pool = self._new_pool()
 
     def _new_pool(self) -> cf.ProcessPoolExecutor:
-        return cf.ProcessPoolExecutor(max_workers=self.workers,
-                                      mp_context=mp.get_context("spawn"),
+        self._context = _TrackingContext(mp.get_context("spawn"))
+        return cf.ProcessPoolExecutor(max_workers=self.workers, mp_context=self._context,
                                       initializer=self._initializer)
 
     def capacity(self) -> int:
@@ -320,7 +339,10 @@ class WorkerPool:
                 return self._pool.submit(fn, arg)
 
     def _processes(self) -> list:
-        return list((getattr(self._pool, "_processes", None) or {}).values())
+        """The current pool's started workers that are still running."""
+        self._context.started = [p for p in self._context.started
+                                 if p.pid is None or p.is_alive()]  # None: not yet started
+        return [p for p in self._context.started if p.pid is not None]
 
     def pids(self) -> list[int]:
         return [p.pid for p in self._processes()]

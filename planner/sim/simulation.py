@@ -8,22 +8,28 @@ collision, or at `simulation.max_time`.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
-from importlib.util import find_spec
 from typing import Any
 
 import numpy as np
 
 from planner.contract.scenario import Scenario
-from planner.planners.base import Decision, HasFields, Observation, WorldSpec, make_planner
+from planner.planners.base import (
+    DEFAULT_PLANNER,
+    Decision,
+    HasFields,
+    Observation,
+    WorldSpec,
+    make_planner,
+)
 from planner.sensing.sonar import Sonar
 from planner.sensing.tracking import MoverTracker
 from planner.sim.metrics import Metrics, summarise
-from planner.vehicle.dynamics import Dynamics, VehicleState, VelocityTracker, integrate
+from planner.vehicle.dynamics import Dynamics, VehicleState, VelocityTracker
+from planner.vehicle.plant import Plant
 from planner.world.clearance import MovingClearance, static_clearance
 from planner.world.currents import at as current_at
 from planner.world.currents import make_current
@@ -196,9 +202,9 @@ class Simulation:
         self.mover_tracker = self._make_mover_tracker()
         self.velocity_errors: list[float] = []  # |v estimate - v true| of tracks, m/s
         me = scenario.simulation.model_error  # the plant differs; the tracker keeps nominal
-        self.dyn = Dynamics().with_model_error(me.mass, me.damping)
-        self.tracker = VelocityTracker(Dynamics())
-        self._substeps: tuple | None = None  # the compiled substeps' inputs, () for Python
+        self.plant = Plant(Dynamics().with_model_error(me.mass, me.damping),
+                           VelocityTracker(Dynamics()), self.current, scenario.goal,
+                           self.sim_dt)
         st = scenario.start
         self.state = VehicleState(st.x, st.y, st.heading)
         self.command = (0.0, 0.0)  # the last velocity reference sent to the tracker
@@ -267,7 +273,7 @@ class Simulation:
         self.scenario = scenario
         self.world = World.build(scenario)
         self.current = make_current(scenario.environment.current)
-        self._substeps = None  # the goal or the current may have changed
+        self.plant.retarget(self.current, scenario.goal)  # either may have changed
         self.planner = self._make_planner()
         self._field_planner = None
         self.sonar = self._make_sonar()
@@ -291,8 +297,9 @@ class Simulation:
             self._known_count = (known, int(np.count_nonzero(known.occ)))
         return self._known_count[1]
 
-    def _distance_to_goal(self, s: VehicleState) -> float:
-        g = self.scenario.goal
+    def distance_to_goal(self) -> float:
+        """The vehicle's distance to the goal's centre now, metres."""
+        g, s = self.scenario.goal, self.state
         return math.hypot(s.x - g.x, s.y - g.y)
 
     def step(self) -> StepRecord:
@@ -311,13 +318,13 @@ class Simulation:
         planner_ms = (time.perf_counter() - t0) * 1e3
         self.command = (dec.u, dec.r)
         t_start = self.t
-        if dec.path is not None:
-            pts, times = [(s.x, s.y)], [self.t]
-            s, reached = self._follow_path(s, dec, pts, times)
-            xy, tt = np.asarray(pts), np.asarray(times)
-        else:
-            s, reached, xy, tt = self._track(s, dec.u, dec.r)
-        self.t = round(self.t, 9)
+        if dec.path is not None:  # a geometric planner's path, followed at speed u
+            mo = self.plant.follow_path(s, self.t, self.path_length, dec.path, dec.u,
+                                        self.n_sub)
+        else:  # the PI tracker and the dynamics (compiled substeps, or Python's)
+            mo = self.plant.track(s, self.t, self.path_length, dec.u, dec.r, self.n_sub)
+        s, reached, xy, tt = mo.state, mo.reached, mo.xy, mo.times
+        self.path_length, self.t = mo.length, round(mo.t, 9)
         clearance, hit = self.world.clearance(xy, tt)
         self.min_clearance = min(self.min_clearance, clearance)
         rec = StepRecord(self.k, t_start, obs.x, obs.y, obs.psi, obs.u, obs.r, dec,
@@ -335,118 +342,17 @@ class Simulation:
             self.status = "timeout"
         return rec
 
-    def _track(self, s: VehicleState, u_ref: float, r_ref: float
-               ) -> tuple[VehicleState, bool, np.ndarray, np.ndarray]:
-        """The PI tracker and the dynamics at simulation.dt for one planner step (n_sub
-        sim steps, fewer at the goal), drifting with the current. Returns (state,
-        reached, poses (m, 2), their times (m,)), the first the step's start. Compiled
-        (planner/vehicle/_kernel.py) unless numba is missing or the current is sampled;
-        `_track_python` is the reference, the same to the bit."""
-        if self._substeps is None:  # () for the Python substeps
-            self._substeps = ()
-            if find_spec("numba") is not None:
-                from planner.vehicle import _kernel as _vehicle_kernel
-
-                self._substeps = _vehicle_kernel.inputs(self.dyn, self.tracker, self.current,
-                                                        self.scenario.goal)
-        if not self._substeps:
-            pts, times = [(s.x, s.y)], [self.t]
-            s, reached = self._track_python(s, u_ref, r_ref, pts, times)
-            return s, reached, np.asarray(pts), np.asarray(times)
-        kernel, plant, tracker, current, goal = self._substeps
-        g = self.scenario.goal
-        gx, gy, tol = g.x, g.y, g.tolerance
-        n = self.n_sub
-        xy, times = np.empty((n + 1, 2)), np.empty(n + 1)
-        work = np.array([s.x, s.y, s.psi, s.u, s.r, self.tracker.iu, self.tracker.ir])
-        t, done, reached = self.t, 0, False
-        while done < n and not reached:  # the kernel stops early only near the goal
-            done += kernel(work, float(u_ref), float(r_ref), n - done, plant, tracker,
-                           self.sim_dt, current, goal, t, xy, times, done)
-            x, y, psi, u, r, self.tracker.iu, self.tracker.ir = work.tolist()
-            t = float(times[done])
-            reached = math.hypot(x - gx, y - gy) <= tol
-        pts = xy[:done + 1].tolist()
-        length = self.path_length
-        for (x0, y0), (x1, y1) in zip(pts[:-1], pts[1:], strict=True):
-            length += math.hypot(x1 - x0, y1 - y0)
-        self.path_length, self.t = length, t
-        return VehicleState(x, y, psi, u, r), reached, xy[:done + 1], times[:done + 1]
-
-    def _track_python(self, s: VehicleState, u_ref: float, r_ref: float, pts: list, times: list
-               ) -> tuple[VehicleState, bool]:
-        """The PI tracker and the dynamics at simulation.dt for one planner step (n_sub
-        sim steps, fewer at the goal), drifting with the current; every pose in `pts`,
-        `times`. Returns (state, reached). Locals, not attributes, in the loop: it runs
-        ten times a planner step."""
-        tracker, dyn, dt, current = self.tracker, self.dyn, self.sim_dt, self.current
-        g = self.scenario.goal
-        gx, gy, tol = g.x, g.y, g.tolerance
-        t, length = self.t, self.path_length
-        reached = False
-        for _ in range(self.n_sub):
-            fx, tz = tracker(u_ref, r_ref, s.u, s.r, dt)
-            nxt = integrate(s, fx, tz, dyn, dt)
-            if current is not None:  # (u, r) are relative to the water: drift with it
-                cx, cy = current_at(current, s.x, s.y)
-                nxt = dataclasses.replace(nxt, x=nxt.x + cx * dt, y=nxt.y + cy * dt)
-            length += math.hypot(nxt.x - s.x, nxt.y - s.y)
-            s = nxt
-            t += dt
-            pts.append((s.x, s.y))
-            times.append(t)
-            if math.hypot(s.x - gx, s.y - gy) <= tol:
-                reached = True
-                break
-        self.t, self.path_length = t, length
-        return s, reached
-
-    def _follow_path(self, s: VehicleState, dec: Decision, pts: list, times: list
-                     ) -> tuple[VehicleState, bool]:
-        """Kinematic path following for geometric planners: move along `dec.path` at
-        speed `dec.u` for one planner step (n_sub sim steps), recording every vertex
-        passed so the clearance is that of the path itself. Returns (state, reached)."""
-        path = np.asarray(dec.path, float)
-        seg = np.hypot(*np.diff(path, axis=0).T) if len(path) > 1 else np.zeros(0)
-        cum = np.concatenate([[0.0], np.cumsum(seg)])
-        g = self.scenario.goal
-        t0, done = self.t, 0.0
-        for _ in range(self.n_sub):
-            nxt = min(done + max(dec.u, 0.0) * self.sim_dt, cum[-1])
-            for k in np.flatnonzero((cum > done) & (cum < nxt)):
-                pts.append((path[k, 0], path[k, 1]))
-                times.append(t0 + cum[k] / dec.u)
-            k = min(int(np.searchsorted(cum, nxt, side="right")) - 1, len(seg) - 1)
-            if k >= 0:
-                frac = (nxt - cum[k]) / seg[k] if seg[k] > 0 else 0.0
-                x, y = path[k] + frac * (path[k + 1] - path[k])
-                psi = math.atan2(path[k + 1, 1] - path[k, 1], path[k + 1, 0] - path[k, 0])
-            else:
-                x, y, psi = s.x, s.y, s.psi
-            moving = nxt > done
-            self.path_length += nxt - done
-            done = nxt
-            self.t += self.sim_dt
-            s = VehicleState(float(x), float(y), psi if moving else s.psi,
-                             dec.u if moving else 0.0, 0.0)
-            pts.append((s.x, s.y))
-            times.append(self.t)
-            if math.hypot(s.x - g.x, s.y - g.y) <= g.tolerance:
-                return s, True
-        return s, False
-
     def field_snapshot(self, t: float | None = None, arrival: bool = True) -> FieldSnapshot:
         """The planner's arrival time (not with `arrival=False`: a lazy one costs a march)
         and barrier on the grid at time t (default: now), moving obstacles included;
-        planners without fields get MPC-FMCBF's."""
+        planners without fields get those of `DEFAULT_PLANNER` (MPC-FMCBF, its
+        defaults)."""
         t = self.t if t is None else t
         pl = self.planner
         refresh = not isinstance(pl, HasFields) or pl.barrier is None or pl.arrival is None
-        if not isinstance(pl, HasFields):  # a geometric planner: show MPC-FMCBF's
-            from planner.planners.mpc import FMCBFPlanner, MPCParams
-
-            if self._field_planner is None:
-                self._field_planner = FMCBFPlanner(MPCParams(), pl.world)
+        if not isinstance(pl, HasFields):  # a geometric planner: show the default's
+            if self._field_planner is None:  # (the paper's method), from the registry
+                self._field_planner = make_planner(DEFAULT_PLANNER, {}, pl.world)
             pl = self._field_planner
         if refresh:
             pl.update_fields(self.observation())

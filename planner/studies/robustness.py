@@ -22,7 +22,6 @@ robustness.png.
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import statistics
@@ -31,9 +30,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from planner.sensing.sonar import NOISE_HIGH, NOISE_MODERATE
+
 PLANNERS = ("mpc-fmcbf", "mpc-apfcbf")
-MODERATE = {"range_sigma": 0.2, "bearing_sigma": 0.01, "miss_rate": 0.05, "false_rate": 0.001}
-HIGH = {"range_sigma": 0.5, "bearing_sigma": 0.03, "miss_rate": 0.15, "false_rate": 0.005}
+MODERATE, HIGH = NOISE_MODERATE, NOISE_HIGH  # the sonar's named noise levels
 WALL_LIMIT_S = 300.0
 
 
@@ -324,47 +324,3 @@ def run_study(n_worlds: int, out: Path, workers: int, progress: bool = True,
     if progress:
         print(file=sys.stderr)
     return write_outputs(rows, out, factors)
-
-
-def cmd_study(args: argparse.Namespace) -> int:
-    from planner.cli.common import UsageError
-    from planner.sim.run import default_workers
-
-    n = 5 if args.quick else args.worlds
-    if not 1 <= n <= 200:
-        raise UsageError(f"--worlds: must be in [1, 200], got {n}")
-    if args.budget_min is not None and not 0 < args.budget_min <= 24 * 60:
-        raise UsageError(f"--budget-min: must be in (0, 1440], got {args.budget_min}")
-    budget = None if args.budget_min is None else 60.0 * args.budget_min
-    factors = None
-    if args.factors:
-        factors = frozenset(f.strip() for f in args.factors.split(","))
-        known = {s.factor for s in settings()}
-        if not factors <= known:
-            raise UsageError(f"--factors: unknown {sorted(factors - known)}; "
-                             f"one of {sorted(known)}")
-    summary, whole = run_study(n, Path(args.out), args.workers or default_workers(),
-                               not args.no_progress, budget, args.resume, factors)
-    print(markdown(summary, whole), end="")
-    if whole < n:
-        print(f"stopped by --budget-min after {whole} of {n} worlds")
-    print(f"wrote {Path(args.out) / 'summary.md'}, summary.json, results.json, robustness.png")
-    return 0
-
-
-def add_command(sub) -> None:
-    p = sub.add_parser("study", help="studies beyond the paper (robustness)")
-    p.add_argument("name", choices=["robustness"], help="the study to run")
-    p.add_argument("--worlds", type=int, default=50, help="generated worlds per setting")
-    p.add_argument("--quick", action="store_true", help="5 worlds per setting")
-    p.add_argument("--out", default="robustness-out", metavar="DIR")
-    p.add_argument("--workers", type=int, default=None)
-    p.add_argument("--no-progress", action="store_true")
-    p.add_argument("--budget-min", type=float, default=None, metavar="MIN",
-                   help="start no run after MIN minutes; the outputs hold the whole worlds")
-    p.add_argument("--factors", default=None, metavar="F,G",
-                   help="only these factors' settings (baseline, current, noise, tracking, "
-                        "model error, combined)")
-    p.add_argument("--resume", action="store_true",
-                   help="keep the whole worlds of DIR/results.json and run the rest")
-    p.set_defaults(func=cmd_study)

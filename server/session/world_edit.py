@@ -153,10 +153,11 @@ CURRENT_DIRECTIONS = {"across the route, to the right": -math.pi / 2,
 
 
 def noise_presets() -> dict[str, dict[str, float] | None]:
-    """Sonar noise levels of the World tab: the robustness study's own (one place)."""
-    from planner.studies.robustness import HIGH, MODERATE
+    """Sonar noise levels of the World tab: the sonar's named levels (one place, the
+    robustness study's too)."""
+    from planner.sensing.sonar import NOISE_HIGH, NOISE_MODERATE
 
-    return {"off": None, "moderate": dict(MODERATE), "high": dict(HIGH)}
+    return {"off": None, "moderate": dict(NOISE_MODERATE), "high": dict(NOISE_HIGH)}
 
 
 def current_speed(sc: Scenario) -> float:

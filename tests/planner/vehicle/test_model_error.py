@@ -17,12 +17,12 @@ def _with_error(name, mass, damping):
 def test_model_error_scales_the_plant_only():
     sim = Simulation(_with_error("moving-obstacles", 1.3, 0.7))
     nominal = Dynamics()
-    assert sim.dyn.m == pytest.approx(1.3 * nominal.m)
-    assert sim.dyn.Nr_dot == pytest.approx(1.3 * nominal.Nr_dot)
-    assert sim.dyn.Xuu == pytest.approx(0.7 * nominal.Xuu)
-    assert sim.dyn.Nrr == pytest.approx(0.7 * nominal.Nrr)
-    assert sim.tracker.dyn == nominal
-    assert Simulation(load_scenario("moving-obstacles")).dyn == nominal
+    assert sim.plant.dyn.m == pytest.approx(1.3 * nominal.m)
+    assert sim.plant.dyn.Nr_dot == pytest.approx(1.3 * nominal.Nr_dot)
+    assert sim.plant.dyn.Xuu == pytest.approx(0.7 * nominal.Xuu)
+    assert sim.plant.dyn.Nrr == pytest.approx(0.7 * nominal.Nrr)
+    assert sim.plant.tracker.dyn == nominal
+    assert Simulation(load_scenario("moving-obstacles")).plant.dyn == nominal
 
 
 @pytest.mark.parametrize(("mass", "damping"), [(0.7, 0.7), (1.3, 1.3), (1.3, 0.7)])
