@@ -8,8 +8,6 @@ import ast
 import importlib
 from pathlib import Path
 
-import pytest
-
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("planner", "server")
 
@@ -99,9 +97,17 @@ def test_the_library_never_imports_the_server():
     assert {m: d for m, d in bad.items() if d} == {}
 
 
-@pytest.mark.parametrize("name", sorted(m for m in _modules() if not m.endswith("__main__")))
-def test_every_module_imports(name):
-    importlib.import_module(name)
+def test_every_module_imports():
+    """Every module of planner/ and server/ imports (one test for all of them: a module
+    that fails is named with its error)."""
+    failed = {}
+    names = sorted(m for m in _modules() if not m.endswith("__main__"))
+    for name in names:
+        try:
+            importlib.import_module(name)
+        except Exception as exc:  # every failure named, not only the first
+            failed[name] = f"{type(exc).__name__}: {exc}"
+    assert len(names) > 100 and failed == {}
 
 
 def test_no_library_module_is_over_500_lines():

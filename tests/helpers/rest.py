@@ -12,14 +12,14 @@ import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import httpx
 import pytest
-from fastapi.testclient import TestClient
 
-from server.app import create_app
-from server.settings import Settings
+if TYPE_CHECKING:
+    from fastapi.testclient import TestClient
+
+    from server.settings import Settings
 
 TINY: dict[str, Any] = {
     "format": 1,
@@ -47,7 +47,9 @@ def test_settings(data_dir: Path, **overrides: Any) -> Settings:
                 plan_max_grid_cells=2000, max_grid_cells=20_000, fields_max_grid_cells=50_000,
                 max_sim_time=120.0, max_request_bytes=256 * 1024)
     base.update(overrides)
-    return Settings(**base)
+    from server.settings import Settings  # on first use: the library's tests collect
+
+    return Settings(**base)  # without importing the server
 
 
 test_settings.__test__ = False  # a helper, not a test
@@ -76,6 +78,10 @@ def settings(data_dir: Path) -> Settings:
 
 @pytest.fixture(scope="module")
 def client(settings: Settings) -> Iterator[TestClient]:
+    from fastapi.testclient import TestClient
+
+    from server.app import create_app
+
     with TestClient(create_app(settings)) as c:
         yield c
 
@@ -99,6 +105,8 @@ class ServerProcess:
         self.log = data_dir / f"server-{self.port}.log"
 
     def start(self, timeout: float = 30.0) -> ServerProcess:
+        import httpx
+
         out = open(self.log, "ab")  # noqa: SIM115 (kept open for the child)
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "planner", "api", "--host", "127.0.0.1",

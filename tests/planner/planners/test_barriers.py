@@ -7,19 +7,36 @@ import pytest
 
 from planner.planners.apfcbf import APFCBFPlanner
 from planner.planners.dc import DCPlanner, obstacle_circles
-from planner.planners.mpc import FMCBFPlanner, MPCParams
+from planner.planners.mpc import MPCParams
 from planner.sim.simulation import Simulation, World
 from tests.helpers.worlds import WALLS, small
 
 MPC_VARIANTS = ["mpc-fmcbf", "mpc-apfcbf", "mpc-dc"]
 
 
-def test_variants_share_objective_solver_and_parameters():
-    for cls in (APFCBFPlanner, DCPlanner):
-        assert issubclass(cls, FMCBFPlanner.__mro__[1])
-        assert issubclass(cls.Params, MPCParams)
-        for name in ("step", "evaluate", "sampled", "choose", "box", "update_fields"):
-            assert getattr(cls, name) is getattr(FMCBFPlanner, name)
+@pytest.mark.parametrize("cls", [APFCBFPlanner, DCPlanner])
+def test_variants_share_objective_solver_and_parameters(cls):
+    """Given MPC-FMCBF's barrier, a variant decides exactly as MPC-FMCBF does (the same
+    objective, constraints and search: only h differs), and its own barrier is not
+    MPC-FMCBF's; every MPC parameter is shared, with the same default."""
+    mpc = {f: getattr(MPCParams(), f) for f in MPCParams.__dataclass_fields__}
+    assert {f: getattr(cls.Params(), f) for f in mpc} == mpc
+    full = {"incremental_fields": False}  # T_C from scratch each scan: the same in both
+    sim = Simulation(small(WALLS, mode="local"), "mpc-fmcbf", full)
+    for _ in range(40):  # mid-run: walls seen, the vehicle under way
+        sim.step()
+    obs = sim.observation()
+    fmcbf = sim.planner
+    fmcbf.update_fields(obs)
+    variant = cls(cls.Params(**full), fmcbf.world)
+    variant.update_fields(obs)
+    assert not np.array_equal(variant.barrier.h, fmcbf.barrier.h)  # its own h
+    variant.fields.barrier = fmcbf.barrier  # ... replaced by MPC-FMCBF's
+    a, b = fmcbf.step(obs), variant.step(obs)
+    assert (a.u, a.r, a.fallback, a.iterations) == (b.u, b.r, b.fallback, b.iterations)
+    np.testing.assert_array_equal(a.predicted, b.predicted)
+    assert (a.cbf_margin, a.no_reversing_margin, a.h, a.t_c) == \
+        (b.cbf_margin, b.no_reversing_margin, b.h, b.t_c)
 
 
 @pytest.mark.parametrize("planner", MPC_VARIANTS)

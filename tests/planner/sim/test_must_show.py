@@ -6,12 +6,12 @@ import math
 
 import pytest
 
-from planner.contract.scenario import Simulation as SimulationSpec
 from planner.contract.scenario import load_scenario
+from planner.sensing.sonar import NOISE_MODERATE
 from planner.sim.simulation import Simulation
 from planner.worlds.generate import generate
 
-NOISE = {"range_sigma": 0.2, "bearing_sigma": 0.01, "miss_rate": 0.05, "false_rate": 0.001}
+NOISE = NOISE_MODERATE  # the robustness study's moderate sonar noise
 C = 0.3 / math.sqrt(2)  # 0.3 m/s across the diagonal route (4.8, 4.8) -> (55.2, 55.2)
 
 
@@ -38,11 +38,12 @@ def test_cross_current_noisy_sonar_and_tracked_movers_reached_without_collision(
 
 def test_the_naive_planner_on_the_same_world_is_measured(crossing_runs):
     """Measured (docs/beyond.md): the naive planner also reaches on this seed, with less
-    clearance and more time (1.05 m and 40.8 s against 1.71 m and 38.5 s)."""
+    clearance and more time (1.04 m and 40.5 s against 1.72 m and 38.5 s): ignoring the
+    current costs clearance and time, not the goal."""
     aware, naive = crossing_runs[True], crossing_runs[False]
-    assert naive.status in ("reached", "collided", "timeout")
+    assert naive.status == "reached" and not naive.collided, naive
     assert naive.travel_time > aware.travel_time
-    assert naive.min_clearance < aware.min_clearance
+    assert naive.min_clearance < aware.min_clearance - 0.3
 
 
 def coast_vortex(**simulation):
@@ -53,16 +54,20 @@ def coast_vortex(**simulation):
         simulation={**sc.simulation.model_dump(), **simulation})
 
 
-HAS_MODEL_ERROR = "model_error" in SimulationSpec.model_fields
+@pytest.fixture(scope="module")
+def vortex_runs():
+    plain = Simulation(coast_vortex()).run()
+    erred = Simulation(coast_vortex(model_error={"mass": 1.3, "damping": 0.7})).run()
+    return plain, erred
 
 
-def test_vortex_on_the_bundled_coast_reached_without_collision():
-    m = Simulation(coast_vortex()).run().metrics
+def test_vortex_on_the_bundled_coast_reached_without_collision(vortex_runs):
+    m = vortex_runs[0].metrics
     assert m.reached and not m.collided, m
 
 
-@pytest.mark.skipif(not HAS_MODEL_ERROR, reason="simulation.model_error not merged yet")
-def test_vortex_on_the_bundled_coast_with_model_error_reached_without_collision():
-    sc = coast_vortex(model_error={"mass": 1.3, "damping": 0.7})
-    m = Simulation(sc).run().metrics
+def test_vortex_on_the_bundled_coast_with_model_error_reached_without_collision(vortex_runs):
+    plain, erred = vortex_runs
+    m = erred.metrics
     assert m.reached and not m.collided, m
+    assert erred.trajectory.x != plain.trajectory.x  # the plant's model error was applied
