@@ -1,11 +1,13 @@
 """The house has one direction of dependency: no import circles in planner/ or server/
-(every import counts, also those inside functions and under TYPE_CHECKING), planner/
-never imports server/, and no module in planner/ is over 500 lines."""
+(every import counts, also those inside functions and under TYPE_CHECKING), every
+import points to the same or a lower floor of docs/architecture.md's floor table,
+planner/ never imports server/, and no module in planner/ is over 500 lines."""
 
 from __future__ import annotations
 
 import ast
 import importlib
+import re
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -89,6 +91,57 @@ def test_the_module_graph_has_no_import_circle():
 
 def test_the_cycle_check_finds_a_circle():
     assert _cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
+
+
+def _floor_rows(text: str) -> list[tuple[str, int]]:
+    """(path, floor) of every file or folder (a folder ends with /) named in backticks
+    in the floor table between docs/architecture.md's floor markers."""
+    body = text.split("<!-- floors: begin -->")[1].split("<!-- floors: end -->")[0]
+    rows = []
+    for line in body.splitlines():
+        m = re.match(r"\|\s*(\d+)\s*\|(.*?)\|", line)
+        if m:
+            rows += [(path, int(m.group(1))) for path in re.findall(r"`([^`]+)`", m.group(2))]
+    return rows
+
+
+def _floors(rows: list[tuple[str, int]], modules: dict[str, Path]) -> dict[str, int | None]:
+    """Each module's floor: that of the longest row path that names its file or a
+    folder holding it (None: no row holds it)."""
+    out = {}
+    for name, path in modules.items():
+        rel = path.relative_to(ROOT).as_posix()
+        hits = [(len(p), f) for p, f in rows
+                if rel == p or (p.endswith("/") and rel.startswith(p))]
+        out[name] = max(hits)[1] if hits else None
+    return out
+
+
+def _upward(graph: dict[str, set[str]], floors: dict[str, int | None]) -> list[str]:
+    return [f"{m} (floor {floors[m]}) imports {d} (floor {floors[d]})"
+            for m, deps in sorted(graph.items()) for d in sorted(deps)
+            if floors[d] > floors[m]]
+
+
+def test_every_import_points_to_its_own_floor_or_a_lower_one():
+    """docs/architecture.md states the floors; every module stands on one, and no
+    import points up."""
+    rows = _floor_rows((ROOT / "docs" / "architecture.md").read_text())
+    floors = _floors(rows, _modules())
+    assert [m for m, f in floors.items() if f is None] == []
+    assert floors["planner.world.geometry"] < floors["planner.planners.base"] \
+        < floors["planner.sim.simulation"] < floors["server.live.view"]
+    assert _upward(_graph(), floors) == []
+
+
+def test_the_floor_check_finds_an_import_that_points_up():
+    rows = [("planner/world/", 1), ("planner/sim/", 5)]
+    mods = {"planner.world.grid": ROOT / "planner/world/grid.py",
+            "planner.sim.run": ROOT / "planner/sim/run.py"}
+    floors = _floors(rows, mods)
+    assert floors == {"planner.world.grid": 1, "planner.sim.run": 5}
+    assert _upward({"planner.world.grid": {"planner.sim.run"}, "planner.sim.run": set()},
+                   floors) == ["planner.world.grid (floor 1) imports planner.sim.run (floor 5)"]
 
 
 def test_the_library_never_imports_the_server():
