@@ -223,14 +223,17 @@ def typed_params(cls: type) -> type:
 
 
 def _messages(exc: ValidationError) -> list[str]:
+    """pydantic's errors as `planner.params.<name>: <problem>` (a check across fields
+    names its own field in its message)."""
     out = []
     for e in exc.errors():
         msg = e["msg"].removeprefix("Value error, ")
         if e["type"] != "value_error" and not e["type"].startswith(("greater", "less")):
-            msg += f" (got {e['input']!r})"  # a wrong type or choice: say what came
+            got = repr(e["input"])  # a wrong type or choice: say what came
+            msg += f" (got {got if len(got) <= 60 else got[:57] + '...'})"
         loc = ".".join(str(p) for p in e["loc"])
-        out.append(f"planner.params.{loc}: {msg}" if loc else msg)  # a check across fields
-    return out  # names its own field
+        out.append(f"planner.params.{loc}: {msg}" if loc else msg)
+    return out
 
 
 def is_typed(params_cls: type) -> bool:
