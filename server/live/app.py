@@ -152,7 +152,7 @@ def live_router(live: Live) -> APIRouter:
             out.append({"id": s.id, "scenario": fr.scenario.name, "planner": fr.planner,
                         "runs": [r.planner for r in fr.runs], "playing": fr.playing,
                         "t": fr.main.t, "status": fr.main.status, "steps": fr.steps,
-                        "obstacles": len(fr.scenario.obstacles), "params": s.params})
+                        "obstacles": len(fr.scenario.obstacles), "params": s.runs.params})
         return out
 
     def _session(session_id: str):
@@ -165,7 +165,7 @@ def live_router(live: Live) -> APIRouter:
     def session_scenario(session_id: str) -> PlainTextResponse:
         """The session's current world in the scenario file format (send it to
         POST /api/jobs or save it)."""
-        return PlainTextResponse(_session(session_id).dumps(), media_type="application/json")
+        return PlainTextResponse(_session(session_id).world.dumps(), media_type="application/json")
 
     @router.get("/live/sessions/{session_id}/state")
     def session_state(session_id: str) -> dict[str, Any]:

@@ -121,13 +121,13 @@ class BeyondControls:
             c = sc.environment.current
             same_dir = c is None or c.kind != "uniform" or nearest_direction(sc) == d
             if abs(speed - we.current_speed(sc)) > 1e-6 or not same_dir:
-                s.edit(we.set_current, speed, d)
+                s.world.edit(we.set_current, speed, d)
 
         def noise_preset() -> None:
             level = self.noise_dd.value
             presets = we.noise_presets()
             if level in presets and level != noise_level(v.scenario):
-                s.edit(we.set_noise, presets[level])
+                s.world.edit(we.set_noise, presets[level])
 
         def noise_slider() -> None:
             n = v.scenario.sensing.noise
@@ -136,18 +136,18 @@ class BeyondControls:
             new = {**d, "range_sigma": float(self.sigma_sl.value),
                    "miss_rate": float(self.miss_sl.value)}
             if new != d:
-                s.edit(we.set_noise, None if not any(new.values()) else new)
+                s.world.edit(we.set_noise, None if not any(new.values()) else new)
 
         def track() -> None:
             on = bool(self.track_cb.value)
             if on != v.scenario.sensing.track_movers:
-                s.edit(we.set_track_movers, on)
+                s.world.edit(we.set_track_movers, on)
 
         def hull() -> None:
             r = float(self.hull_sl.value)
             if abs(r - v.scenario.vehicle.radius) > 1e-9:
                 try:
-                    s.edit(we.set_hull, r)
+                    s.world.edit(we.set_hull, r)
                 finally:
                     self.sync(v.frame())  # a refused hull springs back
         for h, fn in ((self.speed_sl, current), (self.dir_dd, current),

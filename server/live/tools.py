@@ -94,7 +94,7 @@ class PolygonTool(BaseTool):
         if why is not None:
             self.view.notify("Polygon refused", why, "red")
             return
-        self.view.session.add_obstacle({"kind": "polygon", "points": [list(p) for p in pts]})
+        self.view.session.world.add_obstacle({"kind": "polygon", "points": [list(p) for p in pts]})
 
     def cancel(self) -> None:
         self.points = []
@@ -120,7 +120,7 @@ class CircleTool(BaseTool):
 
     def _add(self, c: tuple[float, float], r: float) -> None:
         if r > 0:
-            self.view.session.add_obstacle({"kind": "circle", "center": [c[0], c[1]],
+            self.view.session.world.add_obstacle({"kind": "circle", "center": [c[0], c[1]],
                                             "radius": r})
 
     async def ground_drag(self, e) -> None:
@@ -147,7 +147,7 @@ class BrushTool(BaseTool):
         self.stroke: list[tuple[float, float]] = []
 
     def click(self, x: float, y: float) -> None:
-        self.view.session.paint([(x, y)], self.view.panel.brush_radius(), erase=self.erase)
+        self.view.session.world.paint([(x, y)], self.view.panel.brush_radius(), erase=self.erase)
 
     async def ground_drag(self, e) -> None:
         v = self.view
@@ -165,7 +165,7 @@ class BrushTool(BaseTool):
 
             def commit() -> None:
                 try:
-                    v.session.paint(dense, radius, erase=self.erase)
+                    v.session.world.paint(dense, radius, erase=self.erase)
                 finally:
                     v.scene.add_line_segments("/stroke", np.zeros((1, 2, 3), np.float32),
                                               (0, 0, 0), visible=False)

@@ -150,7 +150,7 @@ class ClientView:
             *beyond_layers(self.scene, self.panel.beyond),
         ]
         self.field_layer, self.cand_layer = self.layers[0], self.layers[4]
-        session.subscribe(self._on_session_event)
+        session.runs.subscribe(self._on_session_event)
 
         @self.scene.on_click()
         async def _(e: viser.SceneClickEvent) -> None:
@@ -217,7 +217,7 @@ class ClientView:
     def name_obstacles(self, text: str) -> str:
         """`obstacles[3]` in a message followed by what and where it is, as on the map."""
         return re.sub(r"obstacles\[(\d+)\]", lambda m: f"{m.group(0)} (#{m.group(1)}, "
-                      f"{self.session.describe_obstacle(int(m.group(1)))})", text, count=3)
+                      f"{self.session.world.describe_obstacle(int(m.group(1)))})", text, count=3)
 
     def notify(self, title: str, body: str, color: str = "blue",
                auto_close: float | None = 6.0) -> None:
@@ -246,7 +246,7 @@ class ClientView:
 
     def upload(self, name: str, content: bytes) -> None:
         try:
-            sc = self.session.load_text(content)
+            sc = self.session.world.load_text(content)
         except ScenarioError as exc:
             reasons = "\n".join(f"- `{e}`" for e in exc.errors[:12])
             self.notify(f"Upload refused: {name}", "The file is not a valid scenario; the "
@@ -258,7 +258,7 @@ class ClientView:
         self.notify("Loaded", f"{name}: {sc.name}", "green")
 
     def download(self) -> None:
-        text = self.session.dumps()
+        text = self.session.world.dumps()
         name = self.scenario.name or "scenario"
         self.client.send_file_download(f"{name}.json", text.encode("utf-8"),
                                        save_immediately=True)
@@ -366,7 +366,7 @@ class ClientView:
                 def commit() -> None:
                     before = self.session.frame().world_version
                     try:
-                        self.session.move_obstacle(index, dx, dy)
+                        self.session.world.move_obstacle(index, dx, dy)
                     finally:
                         if self.frame().world_version == before:  # refused: drawn back
                             e.target.position = (bx, by, 0.0)
@@ -388,12 +388,12 @@ class ClientView:
                 before = self.session.frame().world_version
                 try:
                     if which == "start":
-                        s.set_start(x, y)
+                        s.world.set_start(x, y)
                     elif which == "goal":
-                        s.set_goal(x, y)
+                        s.world.set_goal(x, y)
                     else:
                         st = self.scenario.start
-                        s.set_start(st.x, st.y, math.atan2(y - st.y, x - st.x))
+                        s.world.set_start(st.x, st.y, math.atan2(y - st.y, x - st.x))
                 finally:  # a refused drag is drawn back where it was
                     sc = self.frame().scenario
                     if sc is not None and self._frame.world_version == before:

@@ -21,8 +21,8 @@ def wire(p: Panel) -> None:
 
     @p.play_btns.on_click
     async def _(_e) -> None:
-        act = {"Play": s.play, "Pause": s.pause, "Step": s.step_once,
-               "Reset": s.reset}[p.play_btns.value]
+        act = {"Play": s.runs.play, "Pause": s.runs.pause, "Step": s.runs.step_once,
+               "Reset": s.runs.reset}[p.play_btns.value]
         sub(act)
 
     @p.tool_dd.on_update
@@ -41,41 +41,41 @@ def wire(p: Panel) -> None:
     async def _(_e) -> None:
         idx, vx, vy = v.state.selected, float(p.vx_in.value), float(p.vy_in.value)
         if idx is not None:
-            sub(lambda: s.set_velocity(idx, vx, vy))
+            sub(lambda: s.world.set_velocity(idx, vx, vy))
 
     @p.del_btn.on_click
     async def _(_e) -> None:
         idx = v.state.selected
         if idx is not None:
             v.state.selected = None
-            sub(lambda: (s.remove_obstacle(idx), p.show_selection()))
+            sub(lambda: (s.world.remove_obstacle(idx), p.show_selection()))
 
     @p.heading_slider.on_update
     async def _(_e) -> None:
         h = math.radians(p.heading_slider.value)
         st = v.scenario.start
         if abs(h - st.heading) > 1e-3:
-            sub(lambda: s.set_start(st.x, st.y, h))
+            sub(lambda: s.world.set_start(st.x, st.y, h))
 
     @p.tol_in.on_update
     async def _(_e) -> None:
         tol = float(p.tol_in.value)
         g = v.scenario.goal
         if abs(tol - g.tolerance) > 1e-9:
-            sub(lambda: s.set_goal(g.x, g.y, tol))
+            sub(lambda: s.world.set_goal(g.x, g.y, tol))
 
     @p.undo_btn.on_click
     async def _(_e) -> None:
-        sub(lambda: s.undo() or v.notify("Undo", "Nothing to undo."))
+        sub(lambda: s.world.undo() or v.notify("Undo", "Nothing to undo."))
 
     @p.load_btn.on_click
     async def _(_e) -> None:
         name = p.bundled_dd.value
-        sub(lambda: (s.load_bundled(name), v.after_load()))
+        sub(lambda: (s.world.load_bundled(name), v.after_load()))
 
     @p.new_btn.on_click
     async def _(_e) -> None:
-        sub(lambda: (s.new_world(), v.after_load()))
+        sub(lambda: (s.world.new_world(), v.after_load()))
 
     @p.upload_btn.on_upload
     async def _(_e) -> None:
@@ -90,7 +90,7 @@ def wire(p: Panel) -> None:
             def progress(msg: str) -> None:
                 p.rest_md.content = f"Importing the coast: {msg} ..."
             try:
-                sc = s.import_coast(bbox, size, progress)
+                sc = s.world.import_coast(bbox, size, progress)
             finally:
                 p.rest_md.content = ""
             v.after_load()
@@ -108,7 +108,7 @@ def wire(p: Panel) -> None:
     @p.speed_dd.on_update
     async def _(_e) -> None:
         sp = SPEEDS[p.speed_dd.value]
-        sub(lambda: s.set_speed(sp))
+        sub(lambda: s.runs.set_speed(sp))
 
     @p.planner_dd.on_update
     async def _(_e) -> None:
@@ -116,7 +116,7 @@ def wire(p: Panel) -> None:
 
         def apply() -> None:
             if name != v.frame().planner:  # not the echo of sync_inputs
-                s.set_planner(name)
+                s.runs.set_planner(name)
                 p.sync_inputs(v.frame())
         sub(apply)
 
@@ -129,7 +129,7 @@ def wire(p: Panel) -> None:
                     if v.frame().params.get(name) == value:
                         return
                     try:
-                        s.set_params({name: value})
+                        s.runs.set_params({name: value})
                     except ParamError:
                         p.sync_inputs(v.frame())
                         raise
@@ -141,13 +141,13 @@ def wire(p: Panel) -> None:
     async def _(_e) -> None:
         r = float(p.sonar_in.value)
         if abs(r - v.scenario.sensing.sonar_range) > 1e-9:
-            sub(lambda: s.set_sensing(sonar_range=r))
+            sub(lambda: s.world.set_sensing(sonar_range=r))
 
     @p.sensing_dd.on_update
     async def _(_e) -> None:
         mode = p.sensing_dd.value
         if mode != v.scenario.sensing.mode:
-            sub(lambda: s.set_sensing(mode=mode))
+            sub(lambda: s.world.set_sensing(mode=mode))
 
     @p.field_dd.on_update
     async def _(_e) -> None:
@@ -159,13 +159,13 @@ def wire(p: Panel) -> None:
         v.state.show_candidates = p.cand_cb.value
         v.state.changed()
         if v.state.show_candidates:
-            sub(s.pause)
+            sub(s.runs.pause)
         sub(v.set_camera)
 
     @p.seek_btn.on_click
     async def _(_e) -> None:
         def seek() -> None:
-            bad = s.seek_barrier_break()
+            bad = s.runs.seek_barrier_break()
             if bad is None:
                 v.notify("No barrier break found", "The run ended (or 600 steps passed) "
                          "without a step whose candidates break the barrier.", "orange")
@@ -190,4 +190,4 @@ def wire(p: Panel) -> None:
     @p.cmp_btn.on_click
     async def _(_e) -> None:
         names = [n for n, c in p.cmp_cb.items() if c.value and n != s.planner]
-        sub(lambda: s.set_compare(names))
+        sub(lambda: s.runs.set_compare(names))

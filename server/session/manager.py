@@ -35,13 +35,17 @@ class SessionManager:
             return load_scenario("narrow-waterway")
         return d() if callable(d) else d
 
-    def create(self, scenario: Scenario | None = None) -> Session:
+    def create(self, scenario: Scenario | None = None, trusted: bool = False) -> Session:
+        """A new session on `scenario` (checked against the limits unless `trusted`) or
+        on the default world (the operator's choice: never refused for its size)."""
         with self._lock:
             if len(self._sessions) >= self.max_sessions:
                 raise SessionLimitError(
                     f"the server already runs {self.max_sessions} live sessions; "
                     "close a tab or try again later")
-            s = Session(scenario or self._default_scenario(), self.limits)
+            if scenario is None:
+                scenario, trusted = self._default_scenario(), True
+            s = Session(scenario, self.limits, trusted=trusted)
             self._sessions[s.id] = s
             return s
 
@@ -61,7 +65,7 @@ class SessionManager:
         """Close sessions idle for longer than idle_timeout_s (playing counts as active)."""
         now = time.monotonic() if now is None else now
         stale = [s.id for s in self.list()
-                 if not s.playing and now - s.last_active > self.idle_timeout_s]
+                 if not s.runs.playing and now - s.last_active > self.idle_timeout_s]
         for sid in stale:
             self.close(sid)
         return stale

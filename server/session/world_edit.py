@@ -29,16 +29,25 @@ class WorldLimits:
     """Obstacles drawn or uploaded in the browser."""
 
 
-def cost_errors(sc: Scenario, limits: WorldLimits) -> list[str]:
-    """Reasons a world is too costly for a live session (empty when it is fine)."""
+def grid_nodes(sc: Scenario) -> int:
+    """The nodes of the world's field grid."""
+    ny, nx = sc.map.shape
+    return ny * nx
+
+
+def cost_errors(sc: Scenario, limits: WorldLimits, grid: bool = True) -> list[str]:
+    """Reasons a world is too costly for a live session (empty when it is fine), each
+    naming the server setting that bounds it; `grid=False` leaves the grid's size alone."""
     ny, nx = sc.map.shape
     errs = []
-    if ny * nx > limits.max_grid_nodes:
+    if grid and ny * nx > limits.max_grid_nodes:
         errs.append(
-            f"map: a {nx} x {ny} grid has more than {limits.max_grid_nodes} nodes; "
-            "use a coarser map.resolution for the live view")
+            f"map: a {nx} x {ny} grid has {ny * nx} nodes, more than the server's limit of "
+            f"{limits.max_grid_nodes} (AUV_MAX_GRID_CELLS); use a coarser map.resolution "
+            "or start the server with a larger AUV_MAX_GRID_CELLS")
     if len(sc.obstacles) > limits.max_obstacles:
-        errs.append(f"obstacles: more than {limits.max_obstacles} obstacles")
+        errs.append(f"obstacles: {len(sc.obstacles)} obstacles, more than the server's "
+                    f"limit of {limits.max_obstacles} (AUV_MAX_OBSTACLES)")
     return errs
 
 

@@ -112,26 +112,26 @@ def test_noise_and_tracking_edits_and_bad_values_name_the_field():
 
 def test_a_hull_overlapping_an_obstacle_at_the_start_is_refused_and_nothing_changes():
     s = Session(bundled("moving-obstacles"))
-    st = s.scenario.start
-    s.edit(we.add_obstacle, {"kind": "circle", "center": [st.x + 4.0, st.y], "radius": 1.0})
+    st = s.world.scenario.start
+    s.world.edit(we.add_obstacle, {"kind": "circle", "center": [st.x + 4.0, st.y], "radius": 1.0})
     before = s.frame().world_version
     with pytest.raises(ScenarioError, match="hull"):
-        s.edit(we.set_hull, 3.5)
-    assert s.frame().world_version == before and s.scenario.vehicle.radius == 0
+        s.world.edit(we.set_hull, 3.5)
+    assert s.frame().world_version == before and s.world.scenario.vehicle.radius == 0
 
 
 def test_world_tab_edits_are_undoable_and_a_running_world_takes_them():
     s = Session(bundled("moving-obstacles"))
     for _ in range(3):
-        s.step_once()
-    s.edit(we.set_current, 0.4)
-    s.edit(we.set_hull, 0.5)
-    assert s.main.sim.current is not None and s.main.sim.k == 3  # kept its state
-    assert s.main.sim.world.hull == 0.5
-    s.undo()
-    assert s.scenario.vehicle.radius == 0 and s.scenario.environment.current is not None
-    s.undo()
-    assert s.scenario.environment.current is None
+        s.runs.step_once()
+    s.world.edit(we.set_current, 0.4)
+    s.world.edit(we.set_hull, 0.5)
+    assert s.runs.main.sim.current is not None and s.runs.main.sim.k == 3  # kept its state
+    assert s.runs.main.sim.world.hull == 0.5
+    s.world.undo()
+    assert s.world.scenario.vehicle.radius == 0 and s.world.scenario.environment.current is not None
+    s.world.undo()
+    assert s.world.scenario.environment.current is None
 
 
 def test_current_lattice_samples_the_world_current():
@@ -157,7 +157,7 @@ def test_noisy_scans_reach_the_frame_and_reading_it_changes_no_trajectory():
     s = Session(sc)
     scans, last = set(), None
     for _ in range(120):
-        s.step_once()
+        s.runs.step_once()
         sf = s.frame().main.sensing
         scans.add(sf.scan)
         if last is not None and sf.scan == last.scan:
@@ -176,7 +176,7 @@ def test_noisy_scans_reach_the_frame_and_reading_it_changes_no_trajectory():
     sim = Simulation(sc)
     for _ in range(120):
         sim.step()
-    assert np.array_equal(sim.trajectory.x, s.main.sim.trajectory.x)
+    assert np.array_equal(sim.trajectory.x, s.runs.main.sim.trajectory.x)
 
 
 def test_evidence_image_is_clear_on_free_water_and_strong_above_the_threshold():
@@ -197,7 +197,7 @@ def test_layers_default_on_with_their_feature_and_send_nothing_when_nothing_chan
     scene, ctl = _Scene(), _Controls()
     layers = beyond_layers(scene, ctl)
     for _ in range(100):  # 10 s: mover 6 within the sonar's range, a track
-        s.step_once()
+        s.runs.step_once()
     fr = s.frame()
     assert fr.main.sensing.tracks
     assert all(ctl.overlays.shown(n, fr.scenario) for n in

@@ -144,7 +144,7 @@ def test_a_large_field_is_sent_as_tiles_and_only_the_changed_ones_again():
         sent = [layer.tiles_sent]
         for _ in range(6):  # the vehicle moves: its sonar disk sweeps new water
             for _ in range(3):
-                s.step_once()
+                s.runs.step_once()
             layer._time = 0.0  # past the layer's rate limit
             fr = s.frame(field=True)
             layer.update(fr)

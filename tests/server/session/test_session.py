@@ -22,116 +22,155 @@ def session():
 
 
 def test_step_advances_the_vehicle_and_records_history(session):
-    x0 = session.main.sim.state.x
+    x0 = session.runs.main.sim.state.x
     for _ in range(5):
-        session.step_once()
-    assert session.main.sim.k == 5
-    assert session.main.sim.state.x != x0
+        session.runs.step_once()
+    assert session.runs.main.sim.k == 5
+    assert session.runs.main.sim.state.x != x0
     t, speed, h, clearance = session.frame().history
     assert len(t) == 5 and len(speed) == 5 and len(clearance) == 5
     assert session.frame().readouts["solver_status"] in ("optimal", "infeasible")
 
 
-def test_play_runs_in_its_own_thread_and_pause_stops_it(session):
-    session.set_speed(20.0)
-    session.play()
-    time.sleep(0.6)
-    session.pause()
-    k = session.main.sim.k
-    assert k > 10
-    time.sleep(0.3)
-    assert session.main.sim.k == k
+class FakeClock:
+    """The wall clock a session paces on, moved by the test: playing is then exact."""
+
+    def __init__(self) -> None:
+        self.now = 0.0
+
+    def __call__(self) -> float:
+        return self.now
 
 
-def test_real_time_pacing_follows_the_speed_factor(session):
-    session.set_speed(1.0)
-    session.play()
-    time.sleep(1.0)
-    session.pause()
-    assert 0.6 <= session.main.sim.t <= 1.4
+def until(cond, timeout: float = 60.0) -> None:
+    """Wait for `cond()` (the run thread's progress); fails after `timeout` seconds."""
+    end = time.monotonic() + timeout
+    while not cond():
+        assert time.monotonic() < end, "the condition never came true"
+        time.sleep(0.002)
+
+
+@pytest.fixture
+def clocked():
+    clock = FakeClock()
+    s = Session(load_scenario("moving-obstacles"), clock=clock)
+    yield s, clock
+    s.close()
+
+
+def test_play_runs_in_its_own_thread_and_pause_stops_it(clocked):
+    s, clock = clocked
+    s.runs.set_speed(20.0)
+    s.runs.play()
+    clock.now = 1.0  # 20 s of simulated time are due
+    until(lambda: s.runs.main.sim.k > 10)
+    s.runs.pause()
+    assert s.runs.parked.wait(30.0)  # the run thread is back waiting for Play
+    k = s.runs.main.sim.k
+    clock.now = 100.0  # were it still playing, a thousand more steps would be due
+    assert s.runs.parked.is_set() and s.runs.main.sim.k == k
+    assert s.frame().playing is False and s.frame().main.k == k
+
+
+def test_real_time_pacing_follows_the_speed_factor(clocked):
+    """Simulated time follows the wall clock times the speed: every step due by the
+    clock is taken, and the next one waits."""
+    s, clock = clocked
+    dt = s.runs.main.sim.planner_dt
+    s.runs.set_speed(1.0)
+    s.runs.play()
+    clock.now = 1.0
+    until(lambda: s.runs.main.sim.t > 1.0 + 1e-9)
+    t1 = s.runs.main.sim.t
+    assert t1 <= 1.0 + dt + 1e-9  # the clock stands still: no step beyond the due one
+    s.runs.set_speed(4.0)  # re-anchored at (1.0 s wall, t1 simulated)
+    clock.now = 1.5  # 0.5 s of wall time at 4x: 2 s of simulated time
+    until(lambda: s.runs.main.sim.t > t1 + 2.0 + 1e-9)
+    assert s.runs.main.sim.t <= t1 + 2.0 + dt + 1e-9
+    s.runs.pause()
 
 
 def test_polygon_edit_reaches_the_scenario_and_the_running_simulation(session):
-    session.step_once()
-    n = len(session.scenario.obstacles)
+    session.runs.step_once()
+    n = len(session.world.scenario.obstacles)
     concave = [[50, 5], [60, 5], [60, 15], [55, 8], [50, 15]]
-    idx = session.add_obstacle({"kind": "polygon", "points": concave})
-    assert idx == n and session.scenario.obstacles[idx].kind == "polygon"
+    idx = session.world.add_obstacle({"kind": "polygon", "points": concave})
+    assert idx == n and session.world.scenario.obstacles[idx].kind == "polygon"
     # the running simulation sees the new world at its next step
-    assert session.main.sim.world.geometry.contains([52.0], [6.0])[0]
-    k = session.main.sim.k
-    session.step_once()
-    assert session.main.sim.k == k + 1
+    assert session.runs.main.sim.world.geometry.contains([52.0], [6.0])[0]
+    k = session.runs.main.sim.k
+    session.runs.step_once()
+    assert session.runs.main.sim.k == k + 1
 
 
 def test_invalid_edit_is_refused_and_the_world_kept(session):
-    before = session.dumps()
-    st = session.scenario.start
+    before = session.world.dumps()
+    st = session.world.scenario.start
     with pytest.raises(ScenarioError) as exc:
-        session.add_obstacle({"kind": "circle", "center": [st.x, st.y], "radius": 2.0})
+        session.world.add_obstacle({"kind": "circle", "center": [st.x, st.y], "radius": 2.0})
     assert "start" in str(exc.value)
-    assert session.dumps() == before
-    assert not session.can_undo
+    assert session.world.dumps() == before
+    assert not session.world.can_undo
 
 
 def test_invalid_upload_names_the_field_and_keeps_the_world(session):
-    before = session.dumps()
+    before = session.world.dumps()
     bad = before.replace('"radius": 5.0', '"radius": -1.0', 1)
     with pytest.raises(ScenarioError) as exc:
-        session.load_text(bad)
+        session.world.load_text(bad)
     assert any("radius" in e for e in exc.value.errors)
     with pytest.raises(ScenarioError):
-        session.load_text(b"\xff\xfe not json")
-    assert session.dumps() == before
+        session.world.load_text(b"\xff\xfe not json")
+    assert session.world.dumps() == before
 
 
 def test_undo_restores_the_previous_world(session):
-    before = session.dumps()
-    session.add_obstacle({"kind": "circle", "center": [60, 30], "radius": 2.0})
-    session.move_obstacle(0, 1.0, 0.0)
-    assert session.undo() and session.undo()
-    assert session.dumps() == before
-    assert not session.undo()
+    before = session.world.dumps()
+    session.world.add_obstacle({"kind": "circle", "center": [60, 30], "radius": 2.0})
+    session.world.move_obstacle(0, 1.0, 0.0)
+    assert session.world.undo() and session.world.undo()
+    assert session.world.dumps() == before
+    assert not session.world.undo()
 
 
 def test_move_velocity_delete_start_goal(session):
-    c0 = session.scenario.obstacles[0].center
-    session.move_obstacle(0, 2.0, -1.0)
-    assert session.scenario.obstacles[0].center == (c0[0] + 2.0, c0[1] - 1.0)
-    session.set_velocity(0, 0.3, 0.1)
-    assert session.scenario.obstacles[0].velocity == (0.3, 0.1)
-    assert any(m.index == 0 for m in session.main.sim.world.movers)
-    session.set_velocity(0, 0.0, 0.0)
-    assert session.scenario.obstacles[0].velocity is None
-    n = len(session.scenario.obstacles)
-    session.remove_obstacle(n - 1)
-    assert len(session.scenario.obstacles) == n - 1
-    session.set_start(5.0, 5.0, 1.0)
-    session.set_goal(90.0, 90.0)
-    assert session.main.sim.state.x == 5.0  # not started: the run restarts at the new start
-    assert (session.scenario.goal.x, session.scenario.goal.y) == (90.0, 90.0)
+    c0 = session.world.scenario.obstacles[0].center
+    session.world.move_obstacle(0, 2.0, -1.0)
+    assert session.world.scenario.obstacles[0].center == (c0[0] + 2.0, c0[1] - 1.0)
+    session.world.set_velocity(0, 0.3, 0.1)
+    assert session.world.scenario.obstacles[0].velocity == (0.3, 0.1)
+    assert any(m.index == 0 for m in session.runs.main.sim.world.movers)
+    session.world.set_velocity(0, 0.0, 0.0)
+    assert session.world.scenario.obstacles[0].velocity is None
+    n = len(session.world.scenario.obstacles)
+    session.world.remove_obstacle(n - 1)
+    assert len(session.world.scenario.obstacles) == n - 1
+    session.world.set_start(5.0, 5.0, 1.0)
+    session.world.set_goal(90.0, 90.0)
+    assert session.runs.main.sim.state.x == 5.0  # not started: the run restarts at the new start
+    assert (session.world.scenario.goal.x, session.world.scenario.goal.y) == (90.0, 90.0)
 
 
 def test_brush_paints_and_eraser_clears_raster_cells(session):
-    assert session.paint([(80.0, 20.0), (82.0, 20.0)], 1.5)
-    layer = session.scenario.obstacles[-1]
+    assert session.world.paint([(80.0, 20.0), (82.0, 20.0)], 1.5)
+    layer = session.world.scenario.obstacles[-1]
     assert layer.kind == "raster"
-    assert session.main.sim.world.geometry.contains([81.0], [20.0])[0]
-    assert session.paint([(81.0, 20.0)], 5.0, erase=True)
-    assert not session.main.sim.world.geometry.contains([81.0], [20.0])[0]
-    assert not session.paint([(10.0, 90.0)], 1.0, erase=True)  # nothing there
+    assert session.runs.main.sim.world.geometry.contains([81.0], [20.0])[0]
+    assert session.world.paint([(81.0, 20.0)], 5.0, erase=True)
+    assert not session.runs.main.sim.world.geometry.contains([81.0], [20.0])[0]
+    assert not session.world.paint([(10.0, 90.0)], 1.0, erase=True)  # nothing there
 
 
 def test_parameter_change_reaches_the_planner_next_step(session):
-    session.step_once()
-    session.set_params({"gamma": 0.2, "horizon": 10})
-    assert session.main.sim.planner.params.gamma == 0.2
-    session.step_once()
-    assert session.main.last.decision.predicted.shape[0] == 11
+    session.runs.step_once()
+    session.runs.set_params({"gamma": 0.2, "horizon": 10})
+    assert session.runs.main.sim.planner.params.gamma == 0.2
+    session.runs.step_once()
+    assert session.runs.main.last.decision.predicted.shape[0] == 11
     with pytest.raises(ParamError):
-        session.set_params({"gamma": 5.0})
-    assert session.main.sim.planner.params.gamma == 0.2
-    assert loads_scenario(session.dumps()).planner.params["gamma"] == 0.2
+        session.runs.set_params({"gamma": 5.0})
+    assert session.runs.main.sim.planner.params.gamma == 0.2
+    assert loads_scenario(session.world.dumps()).planner.params["gamma"] == 0.2
 
 
 def test_goal_reached_is_said_plainly():
@@ -140,38 +179,38 @@ def test_goal_reached_is_said_plainly():
                                                      "tolerance": 1.0},
                                 start={"x": sc.start.x, "y": sc.start.y, "heading": 0.0}))
     events = []
-    s.subscribe(events.append)
+    s.runs.subscribe(events.append)
     for _ in range(200):
-        if s.main.sim.done:
+        if s.runs.main.sim.done:
             break
-        s.step_once()
-    assert s.main.status == "reached"
+        s.runs.step_once()
+    assert s.runs.main.status == "reached"
     assert "reached" in events
-    assert s.message.startswith("Goal reached")
+    assert s.runs.message.startswith("Goal reached")
     s.close()
 
 
 def test_reset_returns_to_the_start(session):
     for _ in range(3):
-        session.step_once()
-    session.reset()
-    st = session.scenario.start
-    assert session.main.sim.k == 0
-    assert (session.main.sim.state.x, session.main.sim.state.y) == (st.x, st.y)
+        session.runs.step_once()
+    session.runs.reset()
+    st = session.world.scenario.start
+    assert session.runs.main.sim.k == 0
+    assert (session.runs.main.sim.state.x, session.runs.main.sim.state.y) == (st.x, st.y)
 
 
 def test_compare_runs_every_planner_on_the_same_world(session):
     from planner.planners.base import available
 
-    others = [p for p in available() if p != session.planner][:1] or [session.planner]
-    session.set_compare(others)
+    others = [p for p in available() if p != session.runs.planner][:1] or [session.runs.planner]
+    session.runs.set_compare(others)
     for _ in range(3):
-        session.step_once()
-    rows = session.metrics_table()
-    assert [r["planner"] for r in rows][0] == session.planner
-    assert all(run.sim.k == 3 for run in session.runs)
+        session.runs.step_once()
+    rows = session.runs.metrics_table()
+    assert [r["planner"] for r in rows][0] == session.runs.planner
+    assert all(run.sim.k == 3 for run in session.runs.runs)
     with pytest.raises(ParamError):
-        session.set_compare(["no-such-planner"])
+        session.runs.set_compare(["no-such-planner"])
 
 
 def test_inside_one_step_candidates_are_marked_by_the_barrier():
@@ -182,18 +221,18 @@ def test_inside_one_step_candidates_are_marked_by_the_barrier():
 
     s = Session(load_scenario("narrow-waterway"))  # static obstacles
     try:
-        bad = s.seek_barrier_break()
+        bad = s.runs.seek_barrier_break()
         assert bad is not None and bad > 0
-        k = s.main.sim.k
-        c = s.peek_candidates()
-        assert s.main.sim.k == k  # peeking does not advance the run
+        k = s.runs.main.sim.k
+        c = s.runs.peek_candidates()
+        assert s.runs.main.sim.k == k  # peeking does not advance the run
         assert s.frame().barrier_steps == (k,)
         X, Y, ok = c["x"], c["y"], c["cbf_ok"]
         assert X.shape[0] == len(ok) > 10
-        assert X.shape[1] == s.main.sim.planner.params.horizon + 1
+        assert X.shape[1] == s.runs.main.sim.planner.params.horizon + 1
         assert 0 <= c["chosen"] < len(ok)
-        snap = s.field()
-        gamma = s.main.sim.planner.params.gamma
+        snap = s.runs.field()
+        gamma = s.runs.main.sim.planner.params.gamma
         H = bilinear(snap.barrier, snap.grid, X, Y)
         margin = (H[:, 1:] - (1.0 - gamma) * H[:, :-1]).min(axis=1)
         assert np.allclose(margin, c["cbf_margin"], atol=1e-6)
@@ -205,9 +244,9 @@ def test_inside_one_step_candidates_are_marked_by_the_barrier():
 
 
 def test_field_snapshot_has_the_grid_shape(session):
-    f = session.field()
-    assert f.barrier.shape == session.scenario.map.shape
-    assert f.arrival_time.shape == session.scenario.map.shape
+    f = session.runs.field()
+    assert f.barrier.shape == session.world.scenario.map.shape
+    assert f.arrival_time.shape == session.world.scenario.map.shape
 
 
 def test_session_cost_is_bounded():
@@ -218,7 +257,7 @@ def test_session_cost_is_bounded():
     assert "map" in exc.value.errors[0]
     s = Session(sc, SessionLimits(max_runs=2))
     with pytest.raises(ParamError):
-        s.set_compare(["mpc-fmcbf", "a", "b"])
+        s.runs.set_compare(["mpc-fmcbf", "a", "b"])
     s.close()
 
 
@@ -226,10 +265,10 @@ def test_sessions_are_independent_and_bounded():
     mgr = SessionManager(load_scenario("convergence"), max_sessions=2)
     a, b = mgr.create(), mgr.create()
     assert a.id != b.id
-    a.add_obstacle({"kind": "circle", "center": [50, 50], "radius": 3.0})
-    assert len(a.scenario.obstacles) == len(b.scenario.obstacles) + 1
-    a.step_once()
-    assert b.main.sim.k == 0
+    a.world.add_obstacle({"kind": "circle", "center": [50, 50], "radius": 3.0})
+    assert len(a.world.scenario.obstacles) == len(b.world.scenario.obstacles) + 1
+    a.runs.step_once()
+    assert b.runs.main.sim.k == 0
     with pytest.raises(SessionLimitError):
         mgr.create()
     mgr.close(a.id)
@@ -250,22 +289,22 @@ def test_idle_sessions_are_closed():
 
 
 def test_new_world_and_bundled_load(session):
-    session.new_world(50.0, 40.0, 0.5)
-    assert session.scenario.obstacles == [] and session.scenario.map.width == 50.0
-    session.load_bundled("narrow-waterway")
-    assert session.scenario.name == "narrow-waterway"
-    assert session.undo() and session.scenario.name == "new-world"
+    session.world.new_world(50.0, 40.0, 0.5)
+    assert session.world.scenario.obstacles == [] and session.world.scenario.map.width == 50.0
+    session.world.load_bundled("narrow-waterway")
+    assert session.world.scenario.name == "narrow-waterway"
+    assert session.world.undo() and session.world.scenario.name == "new-world"
     assert math.isfinite(session.frame().readouts["distance_to_goal"])
 
 
 def test_load_bundled_takes_names_only_never_paths(session):
     for name in ("pyproject.toml", "../README.md", "/etc/hostname"):
         with pytest.raises(ScenarioError) as exc:
-            session.load_bundled(name)
+            session.world.load_bundled(name)
         assert "not a bundled scenario" in exc.value.errors[0]
-    assert session.scenario.name == "moving-obstacles"
-    session.load_bundled("coastal")
-    assert session.scenario.name == "coastal"
+    assert session.world.scenario.name == "moving-obstacles"
+    session.world.load_bundled("coastal")
+    assert session.world.scenario.name == "coastal"
 
 
 def test_a_finished_live_run_equals_the_cli_run_of_the_saved_world(session):
@@ -273,15 +312,15 @@ def test_a_finished_live_run_equals_the_cli_run_of_the_saved_world(session):
     saved file (same metrics), and the run is not marked as edited."""
     from planner.sim.simulation import run
 
-    session.add_obstacle({"kind": "circle", "center": [60.0, 40.0], "radius": 3.0})
-    session.set_params({"horizon": 15})
-    session.set_compare(["mpc-dc"])
+    session.world.add_obstacle({"kind": "circle", "center": [60.0, 40.0], "radius": 3.0})
+    session.runs.set_params({"horizon": 15})
+    session.runs.set_compare(["mpc-dc"])
     for _ in range(3000):
-        if all(r.over for r in session.runs):
+        if all(r.over for r in session.runs.runs):
             break
-        session.step_once()
-    saved = loads_scenario(session.dumps())
-    for row in session.metrics_table():
+        session.runs.step_once()
+    saved = loads_scenario(session.world.dumps())
+    for row in session.runs.metrics_table():
         assert row["edited"] is False
         cli = run(saved, row["planner"] if row["planner"] != saved.planner.name else None
                   ).metrics.to_dict()
@@ -292,20 +331,20 @@ def test_a_finished_live_run_equals_the_cli_run_of_the_saved_world(session):
 
 
 def test_an_edit_mid_run_marks_the_run(session):
-    session.step_once()
-    session.add_obstacle({"kind": "circle", "center": [60.0, 40.0], "radius": 3.0})
-    assert session.metrics_table()[0]["edited"] is True
-    session.reset()
-    assert session.metrics_table()[0]["edited"] is False
+    session.runs.step_once()
+    session.world.add_obstacle({"kind": "circle", "center": [60.0, 40.0], "radius": 3.0})
+    assert session.runs.metrics_table()[0]["edited"] is True
+    session.runs.reset()
+    assert session.runs.metrics_table()[0]["edited"] is False
 
 
 def test_an_edited_world_is_saved_under_a_new_name(session):
-    session.move_obstacle(0, 1.0, 0.0)
-    sc = loads_scenario(session.dumps())
+    session.world.move_obstacle(0, 1.0, 0.0)
+    sc = loads_scenario(session.world.dumps())
     assert sc.name == "moving-obstacles-edited"
     assert "Edited in the live sandbox from 'moving-obstacles'" in sc.description
-    session.move_obstacle(0, 1.0, 0.0)
-    assert loads_scenario(session.dumps()).name == "moving-obstacles-edited"
+    session.world.move_obstacle(0, 1.0, 0.0)
+    assert loads_scenario(session.world.dumps()).name == "moving-obstacles-edited"
 
 
 def test_world_edits_are_pure_functions():
@@ -353,13 +392,13 @@ def test_the_coast_form_loads_import_coast_s_world(session, monkeypatch):
     fake.import_coast = import_coast
     monkeypatch.setitem(sys.modules, "planner.worlds.coast", fake)
     msgs = []
-    sc = session.import_coast("15.2,43.8,15.21,43.81", 80.0, msgs.append)
+    sc = session.world.import_coast("15.2,43.8,15.21,43.81", 80.0, msgs.append)
     assert calls == [("15.2,43.8,15.21,43.81", 80.0)] and msgs == ["sampling"]
-    assert session.scenario.name == sc.name == "convergence"
+    assert session.world.scenario.name == sc.name == "convergence"
     with pytest.raises(ScenarioError) as exc:
-        session.import_coast("bad", 80.0)
+        session.world.import_coast("bad", 80.0)
     assert exc.value.errors == ["coast: bbox: expected four numbers"]
-    assert session.scenario.name == "convergence"
+    assert session.world.scenario.name == "convergence"
 
 
 def test_a_render_frame_does_not_wait_out_a_long_planner_step(session):
@@ -385,4 +424,4 @@ def test_a_render_frame_does_not_wait_out_a_long_planner_step(session):
         release.set()
         th.join()
     fr = session.frame(wait=0.01)
-    assert fr is not None and fr.main.k == session.main.sim.k
+    assert fr is not None and fr.main.k == session.runs.main.sim.k

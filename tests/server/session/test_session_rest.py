@@ -14,7 +14,7 @@ from tests.helpers.rest import test_settings, tiny, wait_job
 def test_a_session_world_runs_as_a_rest_job(tmp_path):
     session = Session(parse_scenario(tiny()))
     try:
-        session.set_compare(["mpc-dc"])
+        session.runs.set_compare(["mpc-dc"])
         body = session.job_request()
         assert body["planners"] == ["mpc-fmcbf", "mpc-dc"]
         with TestClient(create_app(test_settings(tmp_path))) as client:
