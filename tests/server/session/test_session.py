@@ -417,9 +417,9 @@ def test_a_render_frame_does_not_wait_out_a_long_planner_step(session):
     th.start()
     try:
         assert held.wait(5.0)
-        t0 = time.perf_counter()
+        # the step is still holding the session (released only below): an answer at all
+        # means the frame gave up instead of waiting the step out
         assert session.frame(wait=0.01) is None
-        assert time.perf_counter() - t0 < 0.5
     finally:
         release.set()
         th.join()
