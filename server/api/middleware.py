@@ -168,19 +168,57 @@ def is_loopback(host: str) -> bool:
         return False
 
 
+WILDCARD_BINDS = ("0.0.0.0", "::", "")
+
+
+def machine_addresses() -> list[str]:
+    """Every IP address of this machine's network interfaces (IPv4 first, then IPv6;
+    loopback included, link-local IPv6 without its zone), as a Host header names them."""
+    import psutil
+
+    v4, v6 = [], []
+    for addrs in psutil.net_if_addrs().values():
+        for a in addrs:
+            if a.family == socket.AF_INET:
+                v4.append(a.address)
+            elif a.family == socket.AF_INET6:
+                v6.append(a.address.partition("%")[0].lower())
+    return list(dict.fromkeys(v4 + v6))
+
+
+def lan_names(bound: str) -> list[str]:
+    """What a machine on the network types to reach a server bound to `bound`: for a
+    wildcard bind every non-loopback address of this machine (IPv4 first, link-local IPv6
+    left out) and its host name; otherwise the bound address itself (when not loopback)."""
+    if bound not in WILDCARD_BINDS:
+        return [] if is_loopback(bound) else [bound.strip("[]")]
+    out = []
+    for addr in machine_addresses():
+        ip = ipaddress.ip_address(addr)
+        if not (ip.is_loopback or ip.is_link_local):
+            out.append(addr)
+    host = socket.gethostname()
+    if host and not is_loopback(host):
+        out.append(host)
+    return out
+
+
 def accepted_hosts(bound: str, extra: str = "") -> frozenset[str] | None:
     """Host header names a server bound to `bound` answers (None: any). Loopback names
     always (a loopback client reaches every bind); the bound address, and for a bind
-    beyond loopback the machine's names and addresses; then AUV_ALLOWED_HOSTS."""
+    beyond loopback the machine's names, and for a wildcard bind every address of every
+    interface (what a student on the LAN types); then AUV_ALLOWED_HOSTS. The same rule
+    guards the live view's own port (server/live/guard.py)."""
     names = {"localhost", "127.0.0.1", "::1", bound.strip("[]").lower()}
     if not is_loopback(bound):
         host = socket.gethostname()
         names |= {host.lower(), socket.getfqdn().lower()}
-        if bound in ("0.0.0.0", "::", ""):
+        if bound in WILDCARD_BINDS:
             try:
                 names |= {str(info[4][0]).lower() for info in socket.getaddrinfo(host, None)}
             except OSError:
                 pass
+            names |= {a.lower() for a in machine_addresses()}
     for item in extra.split(","):
         item = item.strip().lower()
         if item == "*":

@@ -20,6 +20,8 @@ from fastapi.responses import HTMLResponse, PlainTextResponse
 from fastapi.staticfiles import StaticFiles
 
 from planner.contract.scenario import Scenario, bundled_names
+from server.api.middleware import accepted_hosts
+from server.live.rest_jobs import InProcessJobs
 from server.live.view import LiveServer
 from server.session.manager import SessionManager
 from server.session.session import SessionLimits
@@ -62,8 +64,12 @@ class Live:
                                           idle_timeout_s=self.idle_timeout_s,
                                           limits=limits)
             self.manager.start()
+            st = getattr(app.state, "settings", None)
+            hosts = (accepted_hosts(self.host, st.allowed_hosts) if st is not None
+                     else accepted_hosts(self.host))
             self.server = LiveServer(self.manager, self.host, self.viser_port, self.fps,
-                                     self.rest_url, submit_job=job_submitter(app))
+                                     self.rest_url, submit_job=job_submitter(app),
+                                     hosts=hosts)
             self.server.start()
             app.state.live = self
             if self.server.port != self.viser_port:
@@ -79,22 +85,12 @@ class Live:
         return lifespan()
 
 
-def job_submitter(app: FastAPI) -> Callable[[dict[str, Any]], dict[str, Any]] | None:
-    """The job service called in-process (`submit_job`, what `POST /api/jobs` calls, with
-    the same validation and limits): `submit(body) -> job` as the API answers it; raises
-    its ProblemError (or a pydantic ValidationError) on a refused body. None when the app
-    has no job service."""
+def job_submitter(app: FastAPI) -> InProcessJobs | None:
+    """The job service called in-process under the token rule (`InProcessJobs`), or None
+    when the app has no job service."""
     if not hasattr(app.state, "store"):
         return None
-    from server.api.models import JobCreate
-    from server.api.routes.jobs import job_public, submit_job
-
-    def submit(body: dict[str, Any]) -> dict[str, Any]:
-        st = app.state
-        job_id, _ = submit_job(JobCreate.model_validate(body), st.store, st.runner,
-                               st.settings)
-        return job_public(st.store.get_job(job_id)).model_dump(mode="json")
-    return submit
+    return InProcessJobs(app)
 
 
 def live_router(live: Live) -> APIRouter:

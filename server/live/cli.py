@@ -15,7 +15,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--viser-port", type=int, default=8080,
                    help="live view websocket port (default: %(default)s; the next free one "
                         "if busy)")
-    p.add_argument("--max-sessions", type=int, default=16,
+    p.add_argument("--max-sessions", type=int, default=40,
                    help="browser tabs served at once (default: %(default)s)")
     p.add_argument("--idle-minutes", type=float, default=30.0,
                    help="close a tab's session after this long without use (default: "
@@ -29,11 +29,11 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
 def cmd_serve(args: argparse.Namespace) -> int:
     import uvicorn
 
-    from planner.contract.scenario import ScenarioError, load_scenario
+    from planner.contract.scenario import ScenarioError
     from server.live.app import Live, build_app
 
     try:
-        scenario = load_scenario(args.scenario)
+        scenario = default_world(args.scenario)
     except ScenarioError as exc:
         print("auv-sandbox serve: error: " + "; ".join(exc.errors), file=sys.stderr)
         return 2
@@ -51,17 +51,14 @@ def cmd_serve(args: argparse.Namespace) -> int:
     if bad:
         print("auv-sandbox serve: error: " + "; ".join(bad), file=sys.stderr)
         return 2
-    shown = "127.0.0.1" if args.host in ("0.0.0.0", "::") else args.host
-    url = f"http://{shown}:{args.port}"
+    urls = serve_urls(args.host, args.port)
+    url = urls[0]
 
     def ready(live: Live) -> None:
         # after viser's own box (its websocket port: nothing to open there), ours, last
         sys.stderr.flush()
         sys.stdout.flush()
-        bar = "=" * 78
-        print(f"{bar}\nAUV sandbox: open {url}/  (live view on port {live.server.port}, "
-              f"API docs at {url}/docs)\n  Open the first address in a browser; the box "
-              f"above is the live view's websocket, used by that page.\n{bar}", flush=True)
+        print(banner(urls, live.server.port, settings), flush=True)
 
     # Compile the MPC kernel (or load it from numba's cache) in a child process while the
     # server starts, so the first Play does not wait for it; it ends by itself.
@@ -76,3 +73,40 @@ def cmd_serve(args: argparse.Namespace) -> int:
     app = build_app(live, settings)
     uvicorn.run(app, host=args.host, port=args.port, log_level="warning")
     return 0
+
+
+def default_world(name_or_path: str):
+    """`--scenario`: a bundled name is the bundled world, even when a file of that name
+    sits in the working directory (pass ./NAME for the file); anything else is a path."""
+    from planner.contract.scenario import bundled_names, load_scenario
+    from server.api.bundled import bundled
+
+    if name_or_path in bundled_names():
+        return bundled(name_or_path)
+    return load_scenario(name_or_path)
+
+
+def serve_urls(host: str, port: int) -> list[str]:
+    """The addresses to open: this machine's first, then, bound beyond loopback, every
+    one a machine on the network can type (each non-loopback address, the host name)."""
+    from server.api.middleware import WILDCARD_BINDS, is_loopback, lan_names
+
+    local = "127.0.0.1" if host in WILDCARD_BINDS or is_loopback(host) else host
+    names = [local] + [n for n in lan_names(host) if n != local]
+    return [f"http://{f'[{n}]' if ':' in n else n}:{port}" for n in names]
+
+
+def banner(urls: list[str], viser_port: int, settings) -> str:
+    bar = "=" * 78
+    lines = [bar, f"AUV sandbox: open {urls[0]}/  (API docs at {urls[0]}/docs)"]
+    if len(urls) > 1:
+        lines.append("  From other machines on the network, any of:")
+        lines += [f"    {u}/" for u in urls[1:]]
+        token = settings is not None and settings.api_token is not None
+        lines.append("  Creating jobs (REST, 'Send to REST'): " + (
+            "needs the token (AUV_API_TOKEN)" if token else
+            "open to anyone who reaches this address (AUV_API_TOKEN is not set)"))
+    lines.append(f"  The live view's websocket is on port {viser_port} (the box above); "
+                 "open the address above, not that port.")
+    lines.append(bar)
+    return "\n".join(lines)

@@ -146,6 +146,10 @@ class Panel:
                 "Upload scenario file", icon=viser.Icon.UPLOAD,
                 mime_type=".json,.yaml,.yml,application/json")
             self.save_btn = gui.add_button("Save / download", icon=viser.Icon.DOWNLOAD)
+            jobs = self.view.live.submit_job
+            self.token_in = gui.add_text(
+                "API token", "", visible=bool(getattr(jobs, "needs_token", False)),
+                hint="This server needs its AUV_API_TOKEN to create jobs")
             self.rest_btn = gui.add_button("Send to REST API as batch job",
                                            icon=viser.Icon.SEND,
                                            disabled=self.view.live.submit_job is None)

@@ -31,7 +31,9 @@ import viser
 from planner.contract.scenario import Scenario, ScenarioError
 from planner.planners.base import ParamError
 from planner.world.geometry import obstacle_geometry
-from server.live import render
+from server.api.middleware import accepted_hosts
+from server.live import render, rest_jobs
+from server.live.guard import guarded_viser
 from server.live.layers import Z_MARK, ViewState, camera_view, draw_tol
 from server.live.layers.candidates import CandidatesLayer
 from server.live.layers.current import beyond_layers
@@ -48,6 +50,7 @@ from server.session.session import Session
 PANEL_PERIOD_S = 0.25  # the panel's texts are refreshed at most this often
 PLOT_PERIOD_S = 1.0
 LOCK_WAIT_S = 0.01  # a render tick waits this long for a planner step to end, then draws on
+BOUND_HOSTS = object()  # LiveServer(hosts=...) default: the names of the address it binds
 
 
 class LiveServer:
@@ -58,8 +61,12 @@ class LiveServer:
 
     def __init__(self, manager: SessionManager, host: str = "127.0.0.1", port: int = 8080,
                  fps: float = 12.5, rest_url: str | None = None,
-                 submit_job: Callable[[dict[str, Any]], dict[str, Any]] | None = None):
+                 submit_job: Callable[[dict[str, Any]], dict[str, Any]] | None = None,
+                 hosts: frozenset[str] | None | object = BOUND_HOSTS):
         self.manager = manager
+        # the Host names (and websocket Origins) the port answers, by the API's rule
+        # (server.api.middleware.accepted_hosts; None: any); by default the bound host's
+        self.hosts = accepted_hosts(host) if hosts is BOUND_HOSTS else hosts
         self.host, self.requested_port = host, port
         self.fps = fps
         self.rest_url = rest_url
@@ -72,8 +79,8 @@ class LiveServer:
         return self.server.get_port() if self.server else self.requested_port
 
     def start(self) -> None:
-        srv = viser.ViserServer(host=self.host, port=self.requested_port,
-                                label="AUV sandbox", verbose=False)
+        srv = guarded_viser(self.hosts, host=self.host, port=self.requested_port,
+                            label="AUV sandbox", verbose=False)
         self.server = srv
         srv.gui.configure_theme(control_layout="fixed", control_width="large",
                                 show_logo=False, show_share_button=False,
@@ -131,6 +138,7 @@ class ClientView:
         self.live, self.client, self.session = live, client, session
         self.scene = client.scene
         self.closed = False
+        self.api_token: str | None = None  # AUV_API_TOKEN once this tab gave it
         self.frames_sent = 0
         self.ticks: deque[tuple[float, float]] = deque(maxlen=200)  # (wall, cpu) ms
         self.tick_count = 0
@@ -264,19 +272,9 @@ class ClientView:
                                        save_immediately=True)
 
     def send_job(self) -> None:
-        """Queue this world with this tab's planners as a REST batch job, in-process."""
-        if self.live.submit_job is None:
-            self.panel.rest_md.content = "No REST API in this process."
-            return
-        try:
-            job = self.live.submit_job(self.session.job_request())
-        except Exception as exc:  # a refusal of the job service, shown in words
-            detail = getattr(exc, "detail", None) or str(exc)
-            self.panel.rest_md.content = f"The REST API refused the job: {detail}"[:400]
-            return
-        jid = job["id"]
-        url = f"{self.live.rest_url or ''}/api/jobs/{jid}"
-        self.panel.rest_md.content = f"Job **{jid}** queued: [{url}]({url})"
+        """Queue this world with this tab's planners as a REST batch job, in-process, and
+        show its status until it ends (server/live/rest_jobs.py)."""
+        rest_jobs.send(self)
 
     # -- camera ---------------------------------------------------------------------------
     def _camera_goal(self) -> tuple[np.ndarray, np.ndarray]:

@@ -6,7 +6,7 @@ import threading
 import time
 from collections.abc import Callable
 
-from planner.contract.scenario import Scenario, load_scenario
+from planner.contract.scenario import Scenario
 from server.session.session import Session, SessionLimits
 
 
@@ -32,7 +32,9 @@ class SessionManager:
     def _default_scenario(self) -> Scenario:
         d = self._default
         if d is None:
-            return load_scenario("narrow-waterway")
+            from server.api.bundled import bundled
+
+            return bundled("narrow-waterway")
         return d() if callable(d) else d
 
     def create(self, scenario: Scenario | None = None, trusted: bool = False) -> Session:

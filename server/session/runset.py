@@ -52,6 +52,7 @@ class RunSet:
         self.closed = False
         self.last_step_wall = time.perf_counter()
         self._listeners: list[Callable[[str], None]] = []
+        self._end_listeners: list[Callable[[int, Run], None]] = []
         self._thread: threading.Thread | None = None
         self.parked = threading.Event()  # set while the run thread waits for Play
         self._table: tuple[Any, tuple[dict[str, Any], ...]] = (None, ())
@@ -78,6 +79,18 @@ class RunSet:
     def unsubscribe(self, fn: Callable[[str], None]) -> None:
         if fn in self._listeners:
             self._listeners.remove(fn)
+
+    def on_run_end(self, fn: Callable[[int, Run], None]) -> None:
+        """`fn(index, run)` once when a run (main: 0, or a compare run) ends: reached,
+        collided, timed out or failed (from the run thread, under the session's lock)."""
+        self._end_listeners.append(fn)
+
+    def _ended(self, index: int, run: Run) -> None:
+        for fn in list(self._end_listeners):
+            try:
+                fn(index, run)
+            except Exception:  # a broken listener must not stop the run
+                pass
 
     def _emit(self, event: str) -> None:
         for fn in list(self._listeners):
@@ -241,13 +254,16 @@ class RunSet:
                 run.error = f"{type(exc).__name__}: {exc}"
                 if i == 0:
                     self._finish(run)
+                self._ended(i, run)
                 continue
             any_ran = True
             self.steps_taken += 1
             self.last_step_wall = time.perf_counter()
             run.record(rec)
-            if i == 0 and run.sim.done:
-                self._finish(run)
+            if run.sim.done:
+                if i == 0:
+                    self._finish(run)
+                self._ended(i, run)
         if not any_ran:
             self.player.pause()
         return any_ran
