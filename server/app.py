@@ -20,7 +20,7 @@ from fastapi_offline import FastAPIOffline
 
 from server.api.middleware import BodyLimit, CrashGuard, HostCheck, accepted_hosts, is_loopback
 from server.api.problems import install_handlers
-from server.api.routes import coast, fields, jobs, meta, plan, scenarios
+from server.api.routes import classes, coast, fields, jobs, meta, plan, scenarios
 from server.jobs.execution import make_executor
 from server.jobs.fieldwork import FieldsPool
 from server.jobs.runner import JobRunner
@@ -106,6 +106,6 @@ def create_app(settings: Settings | None = None, *,
     app.add_middleware(CrashGuard)  # innermost: sees every unexpected error first
     app.add_middleware(BodyLimit, max_bytes=settings.max_request_bytes)
     app.add_middleware(HostCheck, hosts=accepted_hosts(settings.host, settings.allowed_hosts))
-    for module in (plan, scenarios, coast, fields, jobs, meta):
+    for module in (plan, scenarios, coast, fields, jobs, meta, classes):
         app.include_router(module.router)
     return app

@@ -23,8 +23,10 @@ from planner.contract.scenario import Scenario, bundled_names
 from server.api.middleware import accepted_hosts
 from server.live.rest_jobs import InProcessJobs
 from server.live.view import LiveServer
+from server.session.classroom import Classroom
 from server.session.manager import SessionManager
 from server.session.session import SessionLimits
+from server.session.shares import Shares
 
 log = logging.getLogger("server.live")
 
@@ -53,6 +55,8 @@ class Live:
         self.on_ready = on_ready
         self.manager: SessionManager | None = None
         self.server: LiveServer | None = None
+        self.classroom = Classroom()
+        self.shares = Shares()
 
     def hook(self, app: FastAPI):
         @asynccontextmanager
@@ -64,12 +68,14 @@ class Live:
                                           idle_timeout_s=self.idle_timeout_s,
                                           limits=limits)
             self.manager.start()
+            app.state.classroom = self.classroom  # the class boards' REST routes read it
             st = getattr(app.state, "settings", None)
             hosts = (accepted_hosts(self.host, st.allowed_hosts) if st is not None
                      else accepted_hosts(self.host))
             self.server = LiveServer(self.manager, self.host, self.viser_port, self.fps,
                                      self.rest_url, submit_job=job_submitter(app),
-                                     hosts=hosts)
+                                     hosts=hosts, classroom=self.classroom,
+                                     shares=self.shares)
             self.server.start()
             app.state.live = self
             if self.server.port != self.viser_port:

@@ -32,7 +32,7 @@ from planner.contract.scenario import Scenario, ScenarioError
 from planner.planners.base import ParamError
 from planner.world.geometry import obstacle_geometry
 from server.api.middleware import accepted_hosts
-from server.live import render, rest_jobs
+from server.live import render, rest_jobs, roles
 from server.live.guard import guarded_viser
 from server.live.layers import Z_MARK, ViewState, camera_view, draw_tol
 from server.live.layers.candidates import CandidatesLayer
@@ -44,8 +44,10 @@ from server.live.layers.world import WorldLayer, knob_xy
 from server.live.panel import Panel
 from server.live.tools import DRAFT, TOOLS, Tool
 from server.session.frame import Frame
-from server.session.manager import SessionLimitError, SessionManager
+from server.session.classroom import Classroom
+from server.session.manager import SessionManager
 from server.session.session import Session
+from server.session.shares import Shares
 
 PANEL_PERIOD_S = 0.25  # the panel's texts are refreshed at most this often
 PLOT_PERIOD_S = 1.0
@@ -62,8 +64,11 @@ class LiveServer:
     def __init__(self, manager: SessionManager, host: str = "127.0.0.1", port: int = 8080,
                  fps: float = 12.5, rest_url: str | None = None,
                  submit_job: Callable[[dict[str, Any]], dict[str, Any]] | None = None,
-                 hosts: frozenset[str] | None | object = BOUND_HOSTS):
+                 hosts: frozenset[str] | None | object = BOUND_HOSTS,
+                 classroom: Classroom | None = None, shares: Shares | None = None):
         self.manager = manager
+        self.classroom = classroom or Classroom()  # classes and share links: roles.py
+        self.shares = shares or Shares()
         # the Host names (and websocket Origins) the port answers, by the API's rule
         # (server.api.middleware.accepted_hosts; None: any); by default the bound host's
         self.hosts = accepted_hosts(host) if hosts is BOUND_HOSTS else hosts
@@ -92,19 +97,11 @@ class LiveServer:
 
         @srv.on_client_connect
         def _connect(client: viser.ClientHandle) -> None:
-            try:
-                session = self.manager.create()
-            except SessionLimitError as exc:
-                client.gui.add_markdown(f"**The sandbox is full.** {exc}")
-                return
-            self.views[client.client_id] = ClientView(self, client, session)
+            roles.connect(self, client)  # own tab, fork, follower, student: roles.py
 
         @srv.on_client_disconnect
         def _disconnect(client: viser.ClientHandle) -> None:
-            view = self.views.pop(client.client_id, None)
-            if view is not None:
-                view.close()
-                self.manager.close(view.session.id)
+            roles.disconnect(self, client)
 
     def stop(self) -> None:
         for view in list(self.views.values()):
