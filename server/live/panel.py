@@ -116,7 +116,7 @@ class Panel:
         gui, sc = self.gui, fr.scenario
         self.tool_dd = gui.add_dropdown("Tool", tuple(t.value for t in Tool),
                                         initial_value=Tool.SELECT.value)
-        self.tool_hint = gui.add_markdown(self.view.tool.hint)
+        self.tool_hint = gui.add_markdown(self.view.editor.tool.hint)
         with gui.add_folder("Drawing"):
             self.close_btn = gui.add_button("Close polygon", icon=viser.Icon.POLYGON)
             self.cancel_btn = gui.add_button("Cancel drawing", color="gray")

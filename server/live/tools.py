@@ -54,7 +54,7 @@ class BaseTool:
         pass
 
     def cancel(self) -> None:
-        self.view.clear_draft()
+        self.view.editor.clear_draft()
 
 
 class SelectTool(BaseTool):
@@ -63,7 +63,7 @@ class SelectTool(BaseTool):
 
     def click(self, x: float, y: float) -> None:
         v = self.view
-        v.state.selected = v.hit(x, y)
+        v.state.selected = v.editor.hit(x, y)
         v.state.changed()
         v.panel.show_selection()
 
@@ -83,16 +83,16 @@ class PolygonTool(BaseTool):
             self.close()
             return
         self.points.append((x, y))
-        self.view.draw_polyline(self.points)
+        self.view.editor.draw_polyline(self.points)
 
     def close(self) -> None:
         pts, self.points = list(self.points), []
-        self.view.clear_draft()
+        self.view.editor.clear_draft()
         if not pts:
             return
         why = render.simple_polygon(pts)
         if why is not None:
-            self.view.notify("Polygon refused", why, "red")
+            self.view.notices.notify("Polygon refused", why, "red")
             return
         self.view.session.add_obstacle({"kind": "polygon", "points": [list(p) for p in pts]})
 
@@ -112,10 +112,10 @@ class CircleTool(BaseTool):
     def click(self, x: float, y: float) -> None:
         if self.centre is None:
             self.centre = (x, y)
-            self.view.draw_ring(self.centre, 0.01 * self.view.scenario.map.width, None)
+            self.view.editor.draw_ring(self.centre, 0.01 * self.view.scenario.map.width, None)
             return
         c, self.centre = self.centre, None
-        self.view.clear_draft()
+        self.view.editor.clear_draft()
         self._add(c, math.dist(c, (x, y)))
 
     def _add(self, c: tuple[float, float], r: float) -> None:
@@ -127,11 +127,11 @@ class CircleTool(BaseTool):
         c = (e.start_position[0], e.start_position[1])
         r = math.dist(c, (e.end_position[0], e.end_position[1]))
         if e.phase != "end":
-            self.view.draw_ring(c, r, f"r = {r:.1f} m")
+            self.view.editor.draw_ring(c, r, f"r = {r:.1f} m")
             return
         self.centre = None
         view = self.view
-        view.submit(lambda: (view.clear_draft(), self._add(c, r)))
+        view.submit(lambda: (view.editor.clear_draft(), self._add(c, r)))
 
     def cancel(self) -> None:
         self.centre = None

@@ -16,31 +16,29 @@ otherwise draws on from its last snapshot, poses extrapolated.
 from __future__ import annotations
 
 import dataclasses
-import math
 import queue
-import re
 import threading
 import time
 from collections import deque
 from collections.abc import Callable
 from typing import Any
 
-import numpy as np
 import viser
 
 from planner.contract.scenario import Scenario, ScenarioError
 from planner.planners.base import ParamError
-from planner.world.geometry import obstacle_geometry
-from server.live import render
-from server.live.layers import Z_MARK, ViewState, camera_view, draw_tol
+from server.live.camera import Camera
+from server.live.editor import MapEditor
+from server.live.files import WorldFiles
+from server.live.layers import ViewState
 from server.live.layers.candidates import CandidatesLayer
 from server.live.layers.current import beyond_layers
 from server.live.layers.field import FieldLayer
 from server.live.layers.runs import RunsLayer
 from server.live.layers.sonar import SonarLayer
-from server.live.layers.world import WorldLayer, knob_xy
+from server.live.layers.world import WorldLayer
+from server.live.notices import Notices
 from server.live.panel import Panel
-from server.live.tools import DRAFT, TOOLS, Tool
 from server.session.frame import Frame
 from server.session.manager import SessionLimitError, SessionManager
 from server.session.session import Session
@@ -125,7 +123,9 @@ class LiveServer:
 
 
 class ClientView:
-    """The map, the editor and the panel of one browser tab, on one session."""
+    """One browser tab on one session: the composition of its parts (the panel, the
+    map's layers, the editor, the camera, the notices, the files), the worker thread
+    that carries out the tab's intents in order, and the render loop."""
 
     def __init__(self, live: LiveServer, client: viser.ClientHandle, session: Session):
         self.live, self.client, self.session = live, client, session
@@ -137,34 +137,31 @@ class ClientView:
         self.state = ViewState()
         self._jobs: queue.Queue[Callable[[], None] | None] = queue.Queue()
         self._frame, self._frame_t = session.frame(), time.perf_counter()
-        self.tool = TOOLS[Tool.SELECT](self)
-        self._drag: dict[str, Any] = {}
-        self._camera_updates = 0
+        self.notices = Notices(self)
+        self.editor = MapEditor(self)
+        self.files = WorldFiles(self)
+        self.camera = Camera(self)
         self.panel = Panel(self, self._frame)
+        ed = self.editor
+        self.field_layer = FieldLayer(self.scene, self.state, ed.ground_drag,
+                                      self.panel.legend)
+        self.cand_layer = CandidatesLayer(self.scene, self.state)
         self.layers = [
-            FieldLayer(self.scene, self.state, self._ground_drag, self.panel.legend),
-            WorldLayer(self.scene, self.state, self._obstacle_drag, self._marker_drag),
+            self.field_layer,
+            WorldLayer(self.scene, self.state, ed.obstacle_drag, ed.marker_drag),
             RunsLayer(self.scene, self.state),
             SonarLayer(self.scene, self.state),
-            CandidatesLayer(self.scene, self.state),
+            self.cand_layer,
             *beyond_layers(self.scene, self.panel.beyond),
         ]
-        self.field_layer, self.cand_layer = self.layers[0], self.layers[4]
-        session.subscribe(self._on_session_event)
 
         @self.scene.on_click()
         async def _(e: viser.SceneClickEvent) -> None:
             xy = _ground(e.ray_origin, e.ray_direction)
             if xy is not None:
-                self.submit(lambda: self._click(*xy))
+                self.submit(lambda: ed.click(*xy))
 
-        @client.camera.on_update
-        async def _(cam) -> None:
-            self._camera_updates += 1
-            if self._camera_updates > 3 and self._camera_off(cam):
-                self.set_camera()
-
-        self.set_camera()
+        self.camera.set()
         self._worker = threading.Thread(target=self._work, name="view-worker", daemon=True)
         self._worker.start()
         self._render = threading.Thread(target=self._render_loop, name="view-render",
@@ -195,6 +192,11 @@ class ClientView:
         return fr
 
     @property
+    def last_frame(self) -> Frame:
+        """The last snapshot taken (no new read of the session)."""
+        return self._frame
+
+    @property
     def scenario(self) -> Scenario:
         return self._frame.scenario
 
@@ -207,205 +209,12 @@ class ClientView:
                 self.frame()
                 fn()
             except ScenarioError as exc:
-                self.notify("Edit refused", "; ".join(self.name_obstacles(e)
-                                                      for e in exc.errors), "red")
+                self.notices.notify("Edit refused", "; ".join(
+                    self.notices.name_obstacles(e) for e in exc.errors), "red")
             except ParamError as exc:
-                self.notify("Parameter refused", str(exc), "red")
+                self.notices.notify("Parameter refused", str(exc), "red")
             except Exception as exc:  # show it rather than lose the tab's worker
-                self.notify("Error", f"{type(exc).__name__}: {exc}", "red")
-
-    def name_obstacles(self, text: str) -> str:
-        """`obstacles[3]` in a message followed by what and where it is, as on the map."""
-        return re.sub(r"obstacles\[(\d+)\]", lambda m: f"{m.group(0)} (#{m.group(1)}, "
-                      f"{self.session.describe_obstacle(int(m.group(1)))})", text, count=3)
-
-    def notify(self, title: str, body: str, color: str = "blue",
-               auto_close: float | None = 6.0) -> None:
-        try:
-            self.client.add_notification(title, body, color=color,
-                                         auto_close_seconds=auto_close)
-        except Exception:
-            pass
-
-    def _on_session_event(self, event: str) -> None:
-        if event == "infeasible":
-            return  # shown in the readouts; a notification per step would flood the page
-        colour = {"reached": "green", "collided": "red"}.get(event, "orange")
-        title = {"reached": "Goal reached", "collided": "Collision", "timeout": "Time up",
-                 "error": "Planner failed"}.get(event, event)
-        self.notify(title, self.session.frame().message, colour, auto_close=None)
-
-    # -- files, REST ----------------------------------------------------------------------
-    def after_load(self) -> None:
-        self.state.selected = None
-        self.tool.cancel()
-        fr = self.frame()
-        self.panel.show_selection()
-        self.panel.sync_inputs(fr)
-        self.set_camera()
-
-    def upload(self, name: str, content: bytes) -> None:
-        try:
-            sc = self.session.load_text(content)
-        except ScenarioError as exc:
-            reasons = "\n".join(f"- `{e}`" for e in exc.errors[:12])
-            self.notify(f"Upload refused: {name}", "The file is not a valid scenario; the "
-                        f"current world is kept.\n{reasons}", "red", auto_close=None)
-            self.panel.rest_md.content = f"**Upload refused ({name}):**\n{reasons}"
-            return
-        self.panel.rest_md.content = ""
-        self.after_load()
-        self.notify("Loaded", f"{name}: {sc.name}", "green")
-
-    def download(self) -> None:
-        text = self.session.dumps()
-        name = self.scenario.name or "scenario"
-        self.client.send_file_download(f"{name}.json", text.encode("utf-8"),
-                                       save_immediately=True)
-
-    def send_job(self) -> None:
-        """Queue this world with this tab's planners as a REST batch job, in-process."""
-        if self.live.submit_job is None:
-            self.panel.rest_md.content = "No REST API in this process."
-            return
-        try:
-            job = self.live.submit_job(self.session.job_request())
-        except Exception as exc:  # a refusal of the job service, shown in words
-            detail = getattr(exc, "detail", None) or str(exc)
-            self.panel.rest_md.content = f"The REST API refused the job: {detail}"[:400]
-            return
-        jid = job["id"]
-        url = f"{self.live.rest_url or ''}/api/jobs/{jid}"
-        self.panel.rest_md.content = f"Job **{jid}** queued: [{url}]({url})"
-
-    # -- camera ---------------------------------------------------------------------------
-    def _camera_goal(self) -> tuple[np.ndarray, np.ndarray]:
-        cx, cy, span = camera_view(self._frame, self.state)
-        dist = span / (2 * math.tan(math.radians(16) / 2))
-        return np.array([cx, cy - 0.1, dist]), np.array([cx, cy, 0.0])
-
-    def set_camera(self) -> None:
-        pos, look = self._camera_goal()
-        cam = self.client.camera
-        with self.client.atomic():
-            cam.fov = math.radians(16)
-            # the narrow view puts the camera 3.6 map-heights up: past viser's default far
-            # plane (1,000 m) for a map over ~270 m, which would then draw nothing
-            far = max(1000.0, 2.0 * float(pos[2]))
-            if cam.far != far:
-                cam.far = far
-            cam.up_direction = (0.0, 0.0, 1.0)
-            cam.position = tuple(pos)
-            cam.look_at = tuple(look)
-
-    def _camera_off(self, cam) -> bool:
-        pos, look = self._camera_goal()
-        return (np.linalg.norm(np.asarray(cam.position) - pos) > 0.02 * pos[2]
-                or np.linalg.norm(np.asarray(cam.look_at) - look) > 0.02 * pos[2])
-
-    # -- tools and drafts -----------------------------------------------------------------
-    def set_tool(self, tool: Tool) -> None:
-        self.tool.cancel()
-        self.tool = TOOLS[tool](self)
-        self.panel.tool_hint.content = self.tool.hint
-
-    def _click(self, x: float, y: float) -> None:
-        m = self.scenario.map
-        if 0 <= x <= m.width and 0 <= y <= m.height:
-            self.tool.click(x, y)
-
-    def hit(self, x: float, y: float) -> int | None:
-        """The topmost polygon or circle within ~1 % of the map of (x, y), where it is now."""
-        from shapely.geometry import Point
-
-        fr = self._frame
-        sc, t, p = fr.scenario, fr.main.t, Point(x, y)
-        tol = 0.01 * max(sc.map.width, sc.map.height)
-        for i in range(len(sc.obstacles) - 1, -1, -1):
-            o = sc.obstacles[i]
-            if o.kind != "raster" and obstacle_geometry(o, t).distance(p) <= tol:
-                return i
-        return None
-
-    def draw_polyline(self, pts: list[tuple[float, float]]) -> None:
-        a = np.asarray(pts, float).reshape(-1, 2)
-        self.scene.add_line_segments("/draft", render.polyline_segments(a, Z_MARK), DRAFT,
-                                     thickness=3.0, thickness_units="screen")
-        self.scene.add_point_cloud(
-            "/draft_pts", np.column_stack([a, np.full(len(a), Z_MARK)]).astype(np.float32),
-            colors=DRAFT, point_size=0.012 * self.scenario.map.width, point_shape="circle")
-
-    def draw_ring(self, c: tuple[float, float], r: float, label: str | None) -> None:
-        self.scene.add_line_segments("/draft", render.ring_segments(
-            max(r, 1e-3), z=Z_MARK, tol=draw_tol(self._frame, self.state))
-            + np.array([c[0], c[1], 0], np.float32), DRAFT,
-                                     thickness=3.0, thickness_units="screen")
-        self.scene.add_label("/draft_label", label or "", position=(c[0] + r, c[1], Z_MARK),
-                             visible=label is not None, anchor="center-left")
-
-    def clear_draft(self) -> None:
-        for name in ("/draft", "/draft_pts", "/draft_label"):
-            self.scene.add_line_segments(name, np.zeros((1, 2, 3), np.float32), DRAFT,
-                                         visible=False)
-
-    def _obstacle_drag(self, index: int):
-        async def cb(e: viser.SceneNodeDragEvent) -> None:
-            if not isinstance(self.tool, TOOLS[Tool.SELECT]):
-                return
-            key = f"obst{index}"
-            st = self._drag.setdefault(key, {"grab": e.start_position,
-                                             "base": tuple(e.target.position)})
-            dx = e.end_position[0] - st["grab"][0]
-            dy = e.end_position[1] - st["grab"][1]
-            bx, by, _ = st["base"]
-            e.target.position = (bx + dx, by + dy, 0.0)
-            if e.phase == "end":
-                self._drag.pop(key, None)
-                self.state.selected = index
-
-                def commit() -> None:
-                    before = self.session.frame().world_version
-                    try:
-                        self.session.move_obstacle(index, dx, dy)
-                    finally:
-                        if self.frame().world_version == before:  # refused: drawn back
-                            e.target.position = (bx, by, 0.0)
-                        self.panel.show_selection()
-                self.submit(commit)
-        return cb
-
-    def _marker_drag(self, which: str):
-        async def cb(e: viser.SceneNodeDragEvent) -> None:
-            x, y = e.end_position[0], e.end_position[1]
-            m = self.scenario.map
-            x, y = min(max(x, 0.0), m.width), min(max(y, 0.0), m.height)
-            e.target.position = (x, y, 0.0)
-            if e.phase != "end":
-                return
-            s = self.session
-
-            def commit() -> None:
-                before = self.session.frame().world_version
-                try:
-                    if which == "start":
-                        s.set_start(x, y)
-                    elif which == "goal":
-                        s.set_goal(x, y)
-                    else:
-                        st = self.scenario.start
-                        s.set_start(st.x, st.y, math.atan2(y - st.y, x - st.x))
-                finally:  # a refused drag is drawn back where it was
-                    sc = self.frame().scenario
-                    if sc is not None and self._frame.world_version == before:
-                        st = sc.start
-                        back = {"start": (st.x, st.y), "goal": (sc.goal.x, sc.goal.y),
-                                "heading": knob_xy(sc, st.x, st.y, st.heading)}[which]
-                        e.target.position = (back[0], back[1], 0.0)
-            self.submit(commit)
-        return cb
-
-    async def _ground_drag(self, e: viser.SceneNodeDragEvent) -> None:
-        await self.tool.ground_drag(e)
+                self.notices.notify("Error", f"{type(exc).__name__}: {exc}", "red")
 
     # -- the render loop ------------------------------------------------------------------
     def _render_loop(self) -> None:

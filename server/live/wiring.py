@@ -1,6 +1,7 @@
 """What each panel widget does: a session intent queued on the tab's worker, or a change
 of the tab's `ViewState`. Callbacks are `async` (run in order on viser's loop) and only
-read their widget and queue the work."""
+read their widget and queue the work. One function per part of the panel: the run
+buttons on top, then one per tab."""
 
 from __future__ import annotations
 
@@ -16,8 +17,15 @@ Panel = Any
 
 
 def wire(p: Panel) -> None:
-    v = p.view
-    s, sub = v.session, v.submit
+    wire_run_buttons(p)
+    wire_world_tab(p)
+    wire_run_tab(p)
+    wire_view_tab(p)
+    wire_compare_tab(p)
+
+
+def wire_run_buttons(p: Panel) -> None:
+    s, sub = p.view.session, p.view.submit
 
     @p.play_btns.on_click
     async def _(_e) -> None:
@@ -25,17 +33,33 @@ def wire(p: Panel) -> None:
                "Reset": s.reset}[p.play_btns.value]
         sub(act)
 
+
+def wire_world_tab(p: Panel) -> None:
+    _wire_tools(p)
+    _wire_selection(p)
+    _wire_start_goal(p)
+    _wire_files(p)
+
+
+def _wire_tools(p: Panel) -> None:
+    v, sub = p.view, p.view.submit
+    ed = v.editor
+
     @p.tool_dd.on_update
     async def _(_e) -> None:
-        sub(lambda: v.set_tool(Tool(p.tool_dd.value)))
+        sub(lambda: ed.set_tool(Tool(p.tool_dd.value)))
 
     @p.close_btn.on_click
     async def _(_e) -> None:
-        sub(lambda: v.tool.close() if hasattr(v.tool, "close") else None)
+        sub(lambda: ed.tool.close() if hasattr(ed.tool, "close") else None)
 
     @p.cancel_btn.on_click
     async def _(_e) -> None:
-        sub(v.tool.cancel)
+        sub(lambda: ed.tool.cancel())
+
+
+def _wire_selection(p: Panel) -> None:
+    v, s, sub = p.view, p.view.session, p.view.submit
 
     @p.vel_btn.on_click
     async def _(_e) -> None:
@@ -49,6 +73,10 @@ def wire(p: Panel) -> None:
         if idx is not None:
             v.state.selected = None
             sub(lambda: (s.remove_obstacle(idx), p.show_selection()))
+
+
+def _wire_start_goal(p: Panel) -> None:
+    v, s, sub = p.view, p.view.session, p.view.submit
 
     @p.heading_slider.on_update
     async def _(_e) -> None:
@@ -64,23 +92,28 @@ def wire(p: Panel) -> None:
         if abs(tol - g.tolerance) > 1e-9:
             sub(lambda: s.set_goal(g.x, g.y, tol))
 
+
+def _wire_files(p: Panel) -> None:
+    v, s, sub = p.view, p.view.session, p.view.submit
+    files, notify = v.files, v.notices.notify
+
     @p.undo_btn.on_click
     async def _(_e) -> None:
-        sub(lambda: s.undo() or v.notify("Undo", "Nothing to undo."))
+        sub(lambda: s.undo() or notify("Undo", "Nothing to undo."))
 
     @p.load_btn.on_click
     async def _(_e) -> None:
         name = p.bundled_dd.value
-        sub(lambda: (s.load_bundled(name), v.after_load()))
+        sub(lambda: (s.load_bundled(name), files.after_load()))
 
     @p.new_btn.on_click
     async def _(_e) -> None:
-        sub(lambda: (s.new_world(), v.after_load()))
+        sub(lambda: (s.new_world(), files.after_load()))
 
     @p.upload_btn.on_upload
     async def _(_e) -> None:
         f = p.upload_btn.value
-        sub(lambda: v.upload(f.name, f.content))
+        sub(lambda: files.upload(f.name, f.content))
 
     @p.coast_btn.on_click
     async def _(_e) -> None:
@@ -93,17 +126,28 @@ def wire(p: Panel) -> None:
                 sc = s.import_coast(bbox, size, progress)
             finally:
                 p.rest_md.content = ""
-            v.after_load()
-            v.notify("Coast loaded", f"{sc.name}: {size:g} x {size:g} m", "green")
+            files.after_load()
+            notify("Coast loaded", f"{sc.name}: {size:g} x {size:g} m", "green")
         sub(run)
 
     @p.save_btn.on_click
     async def _(_e) -> None:
-        sub(v.download)
+        sub(files.download)
 
     @p.rest_btn.on_click
     async def _(_e) -> None:
-        sub(v.send_job)
+        sub(files.send_job)
+
+
+def wire_run_tab(p: Panel) -> None:
+    _wire_planner(p)
+    _wire_params(p)
+    _wire_sensing(p)
+    _wire_candidates(p)
+
+
+def _wire_planner(p: Panel) -> None:
+    v, s, sub = p.view, p.view.session, p.view.submit
 
     @p.speed_dd.on_update
     async def _(_e) -> None:
@@ -120,22 +164,31 @@ def wire(p: Panel) -> None:
                 p.sync_inputs(v.frame())
         sub(apply)
 
-    for name, handle in p.param_in.items():
-        def make(name=name, handle=handle):
-            async def cb(_e) -> None:
-                value = int(handle.value) if name == "horizon" else handle.value
 
-                def apply() -> None:
-                    if v.frame().params.get(name) == value:
-                        return
-                    try:
-                        s.set_params({name: value})
-                    except ParamError:
-                        p.sync_inputs(v.frame())
-                        raise
-                sub(apply)
-            return cb
-        handle.on_update(make())
+def _wire_params(p: Panel) -> None:
+    v, s, sub = p.view, p.view.session, p.view.submit
+
+    def make(name: str, handle):
+        async def cb(_e) -> None:
+            value = int(handle.value) if name == "horizon" else handle.value
+
+            def apply() -> None:
+                if v.frame().params.get(name) == value:
+                    return
+                try:
+                    s.set_params({name: value})
+                except ParamError:
+                    p.sync_inputs(v.frame())
+                    raise
+            sub(apply)
+        return cb
+
+    for name, handle in p.param_in.items():
+        handle.on_update(make(name, handle))
+
+
+def _wire_sensing(p: Panel) -> None:
+    v, s, sub = p.view, p.view.session, p.view.submit
 
     @p.sonar_in.on_update
     async def _(_e) -> None:
@@ -149,10 +202,9 @@ def wire(p: Panel) -> None:
         if mode != v.scenario.sensing.mode:
             sub(lambda: s.set_sensing(mode=mode))
 
-    @p.field_dd.on_update
-    async def _(_e) -> None:
-        v.state.field = FieldKind(p.field_dd.value)
-        v.state.changed()
+
+def _wire_candidates(p: Panel) -> None:
+    v, s, sub = p.view, p.view.session, p.view.submit
 
     @p.cand_cb.on_update
     async def _(_e) -> None:
@@ -160,23 +212,33 @@ def wire(p: Panel) -> None:
         v.state.changed()
         if v.state.show_candidates:
             sub(s.pause)
-        sub(v.set_camera)
+        sub(v.camera.set)
 
     @p.seek_btn.on_click
     async def _(_e) -> None:
         def seek() -> None:
             bad = s.seek_barrier_break()
             if bad is None:
-                v.notify("No barrier break found", "The run ended (or 600 steps passed) "
-                         "without a step whose candidates break the barrier.", "orange")
+                v.notices.notify("No barrier break found", "The run ended (or 600 steps "
+                                 "passed) without a step whose candidates break the "
+                                 "barrier.", "orange")
             else:
                 if not v.state.show_candidates:
                     p.cand_cb.value = True
                     v.state.show_candidates = True
                     v.state.changed()
                 v.frame()
-                v.set_camera()  # onto the vehicle where it is now
+                v.camera.set()  # onto the vehicle where it is now
         sub(seek)
+
+
+def wire_view_tab(p: Panel) -> None:
+    v = p.view
+
+    @p.field_dd.on_update
+    async def _(_e) -> None:
+        v.state.field = FieldKind(p.field_dd.value)
+        v.state.changed()
 
     async def switches(_e) -> None:
         st = v.state
@@ -186,6 +248,10 @@ def wire(p: Panel) -> None:
 
     for cb in (p.pred_cb, p.sonar_cb, p.trail_cb, p.numbers_cb):
         cb.on_update(switches)
+
+
+def wire_compare_tab(p: Panel) -> None:
+    s, sub = p.view.session, p.view.submit
 
     @p.cmp_btn.on_click
     async def _(_e) -> None:

@@ -109,7 +109,7 @@ class Live:
 
     def to_px(self, x, y):
         """Screen pixel of world (x, y): the camera spans max(H, W/1.25) * 1.06 m
-        vertically, centred on the map (see ClientView._camera_goal)."""
+        vertically, centred on the map (see server/live/camera.py, Camera._goal)."""
         sc = self.scenario()
         W, H = sc["map"]["width"], sc["map"]["height"]
         box = self.canvas_box()

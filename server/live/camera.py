@@ -1,0 +1,54 @@
+"""The tab's camera: top-down over the map (or zoomed onto the vehicle in the
+inside-one-step view), held there: if the user orbits it, it snaps back."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from server.live.layers import camera_view
+
+# The view (server/live/view.py) owns the camera, so it is typed here by name only.
+ClientView = Any
+
+FOV_DEG = 16.0
+
+
+class Camera:
+    def __init__(self, view: ClientView):
+        self.view = view
+        self._updates = 0
+        cam = view.client.camera
+
+        @cam.on_update
+        async def _(c) -> None:
+            self._updates += 1
+            if self._updates > 3 and self._off(c):
+                self.set()
+
+    def _goal(self) -> tuple[np.ndarray, np.ndarray]:
+        cx, cy, span = camera_view(self.view.last_frame, self.view.state)
+        dist = span / (2 * math.tan(math.radians(FOV_DEG) / 2))
+        return np.array([cx, cy - 0.1, dist]), np.array([cx, cy, 0.0])
+
+    def set(self) -> None:
+        pos, look = self._goal()
+        client = self.view.client
+        cam = client.camera
+        with client.atomic():
+            cam.fov = math.radians(FOV_DEG)
+            # the narrow view puts the camera 3.6 map-heights up: past viser's default far
+            # plane (1,000 m) for a map over ~270 m, which would then draw nothing
+            far = max(1000.0, 2.0 * float(pos[2]))
+            if cam.far != far:
+                cam.far = far
+            cam.up_direction = (0.0, 0.0, 1.0)
+            cam.position = tuple(pos)
+            cam.look_at = tuple(look)
+
+    def _off(self, cam) -> bool:
+        pos, look = self._goal()
+        return (np.linalg.norm(np.asarray(cam.position) - pos) > 0.02 * pos[2]
+                or np.linalg.norm(np.asarray(cam.look_at) - look) > 0.02 * pos[2])
