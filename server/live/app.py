@@ -23,7 +23,7 @@ from planner.contract.scenario import Scenario, bundled_names
 from server.api.middleware import accepted_hosts
 from server.live.rest_jobs import InProcessJobs
 from server.live.view import LiveServer
-from server.session.classroom import Classroom
+from server.session.classroom import ClassError, Classroom
 from server.session.manager import SessionManager
 from server.session.session import SessionLimits
 from server.session.shares import Shares
@@ -111,6 +111,19 @@ def live_router(live: Live) -> APIRouter:
             for n in bundled_names())
         return HTMLResponse(page.replace("{{VISER_PORT}}", str(port))
                             .replace("{{SCENARIOS}}", items))
+
+    @router.get("/class/{code}", response_class=HTMLResponse, include_in_schema=False)
+    def board(code: str) -> HTMLResponse:
+        """A class's board: its students' finished runs, a table and a scatter of
+        clearance against time, updated live (from GET /api/classes/{code}/runs)."""
+        try:
+            c = live.classroom.get(code)
+        except ClassError as exc:
+            return HTMLResponse(f"<!doctype html><title>No such class</title><p>"
+                                f"{html.escape(str(exc))}</p><p><a href='/'>The sandbox</a>"
+                                "</p>", status_code=404)
+        page = (static_dir() / "board.html").read_text(encoding="utf-8")
+        return HTMLResponse(page.replace("{{CODE}}", html.escape(c.code)))
 
     @router.get("/live/config")
     def config() -> dict[str, Any]:

@@ -98,7 +98,8 @@ def serve_urls(host: str, port: int) -> list[str]:
 
 def banner(urls: list[str], viser_port: int, settings) -> str:
     bar = "=" * 78
-    lines = [bar, f"AUV sandbox: open {urls[0]}/  (API docs at {urls[0]}/docs)"]
+    lines = [bar, f"AUV sandbox: open {urls[0]}/  (live view on port {viser_port}, API "
+                  f"docs at {urls[0]}/docs)"]
     if len(urls) > 1:
         lines.append("  From other machines on the network, any of:")
         lines += [f"    {u}/" for u in urls[1:]]
@@ -106,7 +107,7 @@ def banner(urls: list[str], viser_port: int, settings) -> str:
         lines.append("  Creating jobs (REST, 'Send to REST'): " + (
             "needs the token (AUV_API_TOKEN)" if token else
             "open to anyone who reaches this address (AUV_API_TOKEN is not set)"))
-    lines.append(f"  The live view's websocket is on port {viser_port} (the box above); "
-                 "open the address above, not that port.")
+    lines.append("  Open an address above in a browser; the box before is the live view's "
+                 "websocket, used by that page.")
     lines.append(bar)
     return "\n".join(lines)

@@ -38,3 +38,21 @@ def api_base(request: Any | None, rest_url: str | None) -> str:
     fallback = u.hostname or "127.0.0.1"
     port = f":{u.port}" if u.port else ""
     return f"{u.scheme or 'http'}://{browser_host(request, fallback)}{port}"
+
+
+def landing_base(request: Any | None, rest_url: str | None, bound: str) -> str:
+    """The landing page's address for a link meant for other machines: the host this
+    tab's browser used, unless that is a loopback name while the server is bound beyond
+    loopback (the teacher on the server machine): then the machine's first LAN name."""
+    from server.api.middleware import is_loopback, lan_names
+
+    base = api_base(request, rest_url)
+    host = urlsplit(base).hostname or ""
+    if is_loopback(host):
+        names = lan_names(bound)
+        if names:
+            u = urlsplit(base)
+            name = names[0]
+            return f"{u.scheme}://{f'[{name}]' if ':' in name else name}" + (
+                f":{u.port}" if u.port else "")
+    return base

@@ -107,6 +107,10 @@ class Panel:
             self.cmp_btn = gui.add_button("Apply (restarts the runs)",
                                           icon=viser.Icon.ARROWS_SPLIT)
             self.cmp_md = gui.add_markdown("")
+        with tabs.add_tab("Share", icon=viser.Icon.SHARE):  # links, class: classroom.py
+            from server.live.classroom import ShareControls
+
+            self.share = ShareControls(view)
         from server.live.wiring import wire
 
         wire(self)
@@ -116,7 +120,7 @@ class Panel:
         gui, sc = self.gui, fr.scenario
         self.tool_dd = gui.add_dropdown("Tool", tuple(t.value for t in Tool),
                                         initial_value=Tool.SELECT.value)
-        self.tool_hint = gui.add_markdown(self.view.tool.hint)
+        self.tool_hint = gui.add_markdown(self.view.editor.tool.hint)
         with gui.add_folder("Drawing"):
             self.close_btn = gui.add_button("Close polygon", icon=viser.Icon.POLYGON)
             self.cancel_btn = gui.add_button("Cancel drawing", color="gray")

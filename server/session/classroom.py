@@ -121,15 +121,16 @@ class Classroom:
         return list(self._classes.values())
 
     # -- students -------------------------------------------------------------------------
-    def join(self, code: str, session: Session, name: str | None) -> Class:
+    def join(self, code: str, session: Session, name: str | None,
+             load_world: bool = True) -> Class:
         """`session` joins the class as `name`: it gets the class's world (if one was
-        sent) and each of its runs that ends is written on the board."""
+        sent and `load_world`) and each of its runs that ends is written on the board."""
         c = self.get(code)
         with self._lock:
             label = clean_name(name, f"student {len(c.students) + 1}")
             c.students[session.id] = (label, session)
             world = c.world
-        if world is not None:
+        if world is not None and load_world:
             session.world.load(world, trusted=True)
         session.runs.on_run_end(lambda i, run: self._record(c, session, run))
         return c
