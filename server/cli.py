@@ -72,6 +72,9 @@ def cmd_api(args: argparse.Namespace) -> int:
     bad = problems(settings, args.host, args.port)
     if bad:
         raise UsageError("; ".join(bad))
+    from server.warmup import Warmup
+
+    Warmup().start()  # the kernels compile in the background; the reference runs meanwhile
     app = create_app(settings)
     print(f"auv-sandbox API on http://{args.host}:{args.port} (docs at /docs), data in "
           f"{settings.data_dir}", flush=True)

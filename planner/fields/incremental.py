@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from planner import kernels
 from planner.fields.barrier import BarrierField, fmm_static_barrier
 from planner.world.grid import Grid, seed_phi
 
@@ -119,7 +120,8 @@ class IncrementalBarrier:
         g = self.grid
         if s is None or s.sd is not sd or s.occ.shape != occ.shape:
             return self._full(occ, sd)
-        from planner.fields._distance_kernel import new_nodes, remarch  # numba
+        dk = kernels.module("planner.fields._distance_kernel")  # compiled, or its Python
+        new_nodes, remarch = dk.new_nodes, dk.remarch
 
         flat = new_nodes(s.occ.ravel(), np.ascontiguousarray(occ).ravel())
         if flat is None:  # a node became free
@@ -131,7 +133,7 @@ class IncrementalBarrier:
         # phi is pointwise in (occ, sd): only the new nodes change
         s.phi.flat[flat] = seed_phi(occ.flat[flat], sd.flat[flat], res)
         if self.d_clip is None:  # max(d) only lowers, and only if a new node is nearer
-            from planner.fields import _max_kernel  # numba: on first use
+            _max_kernel = kernels.module("planner.fields._max_kernel")
 
             s.bounds.add(rows, cols)  # every new node, for later checks
             nearest = _max_kernel.nearest(s.top_at, occ.shape[1], res, flat)
@@ -163,8 +165,7 @@ class IncrementalBarrier:
         if last is not None and last[0] == d_clip:
             h = last[1].copy()
         else:
-            from planner.fields._distance_kernel import clip_h
-
+            clip_h = kernels.module("planner.fields._distance_kernel").clip_h
             h = clip_h(s.d.ravel(), d_clip).reshape(s.d.shape)
         self._h = (d_clip, h)
         return h
@@ -203,8 +204,7 @@ def _lower_max(s: _State, at_top: float, occ: np.ndarray, res: float
     `fields/_max_kernel.lower_max` checks the nodes whose bound exceeds it from the
     largest bound down, until one's bound is exact; a fresh transform when the lag or
     the checks grow large."""
-    from planner.fields import _max_kernel  # numba: on first use
-
+    _max_kernel = kernels.module("planner.fields._max_kernel")  # compiled, or its Python
     b = s.bounds
     lower = min(s.top, at_top)
     if b.lag_n <= PENDING_MAX:

@@ -18,6 +18,7 @@ from importlib.util import find_spec
 
 import numpy as np
 
+from planner import kernels
 from planner.fields.arrival_time import (
     EXTEND_CELLS,
     ArrivalTime,
@@ -31,6 +32,13 @@ READ_MARGIN_CELLS = EXTEND_CELLS + 2
 """Cells of the read set beyond the horizon's reach: the bilinear stencil and
 `descent_at`'s one cell (2), and the finish's continuation into the obstacles, which reads
 the bare times up to EXTEND_CELLS further."""
+
+
+def _k(name: str, *attrs: str):
+    """Attributes of a kernel module: compiled, or its Python (planner/kernels.py)."""
+    m = kernels.module(name)
+    out = tuple(getattr(m, a) for a in attrs)
+    return out[0] if len(out) == 1 else out
 
 
 def read_cells(grid: Grid, reach: float) -> int:
@@ -113,8 +121,8 @@ class IncrementalArrival:
         b0 = self._blocked
         if b0 is None or b0.shape != blocked.shape or find_spec("numba") is None:
             return self._full(blocked)
-        from planner.fields._fmm_finish import mark_near, newly_blocked
-        from planner.fields._fmm_kernel import remarch
+        mark_near, newly_blocked = _k("planner.fields._fmm_finish", "mark_near", "newly_blocked")
+        remarch = _k("planner.fields._fmm_kernel", "remarch")
 
         ny, nx = blocked.shape
         w = self._work
@@ -141,7 +149,7 @@ class IncrementalArrival:
         w = self._work
         if not self.lazy or self._last is None or w is None or not w.nu:
             return self._last
-        from planner.fields._fmm_kernel import box_state, remarch
+        box_state, remarch = _k("planner.fields._fmm_kernel", "box_state", "remarch")
 
         box = self._box(x, y, reach)
         if box_state(self._T, w.st, self.grid.shape[1], box)[0] == 0:
@@ -162,8 +170,8 @@ class IncrementalArrival:
                              "complete the planner's current one")
         if self._completed is not None and self._completed[0] == self._generation:
             return self._completed[1]
-        from planner.fields._fmm_finish import finite_max
-        from planner.fields._fmm_kernel import remarch
+        finite_max = _k("planner.fields._fmm_finish", "finite_max")
+        remarch = _k("planner.fields._fmm_kernel", "remarch")
 
         g, w = self.grid, self._work
         ny, nx = g.shape
@@ -196,8 +204,8 @@ class IncrementalArrival:
         self._top = None
         self._generation += 1
         if find_spec("numba") is not None:
-            from planner.fields._fmm_finish import mark_near
-            from planner.fields._fmm_kernel import Work
+            mark_near = _k("planner.fields._fmm_finish", "mark_near")
+            Work = _k("planner.fields._fmm_kernel", "Work")
 
             if self._work is None:
                 self._work = Work(raw.size)
@@ -226,7 +234,7 @@ class IncrementalArrival:
             self._last = self._partial(self._finish_onto(self._T, self._work, changed,
                                                          unreachable), unreachable)
             return self._last
-        from planner.fields._fmm_finish import changed_max, finite_max
+        changed_max, finite_max = _k("planner.fields._fmm_finish", "changed_max", "finite_max")
 
         top = (finite_max(self._T) if self._top is None
                else changed_max(self._T, changed, self._work.told, self._top))
@@ -253,7 +261,7 @@ class IncrementalArrival:
                      ) -> np.ndarray:
         """A copy of the last map (frame snapshots keep theirs) with finish_arrival's
         values written at the changed nodes and the obstacle nodes near them."""
-        from planner.fields._fmm_finish import finish_changed
+        finish_changed = _k("planner.fields._fmm_finish", "finish_changed")
 
         g = self.grid
         ny, nx = g.shape

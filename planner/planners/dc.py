@@ -28,6 +28,7 @@ from typing import Literal
 
 import numpy as np
 
+from planner import kernels
 from planner.fields.barrier import BarrierField, MovingTerm, max_distance
 from planner.planners.base import check_range, register
 from planner.planners.mpc import MPCParams, MPCPlanner
@@ -126,8 +127,7 @@ def circle_distance(circles: np.ndarray, grid: Grid, band: float | None = None,
     the nodes within radius + band of its centre: what h = clip(d / d_clip) needs).
     `compiled`: the same band field from the numba loop (_dc_kernel.py), bit for bit."""
     if band is not None and compiled and len(circles):
-        from planner.planners._dc_kernel import circle_min
-
+        circle_min = kernels.module("planner.planners._dc_kernel").circle_min
         return circle_min(np.ascontiguousarray(circles, float), grid.shape[0], grid.shape[1],
                           float(grid.x0), float(grid.y0), float(grid.res), float(band))
     X, Y = grid.mesh()
@@ -214,7 +214,8 @@ class DCPlanner(MPCPlanner):
         if ellipse:
             d = ellipses_distance(self.circles, g, d_clip)
         else:
-            d = circle_distance(self.circles, g, d_clip, compiled=p.kernel == "numba")
+            compiled = kernels.use_compiled(p.kernel == "numba", "dc")
+            d = circle_distance(self.circles, g, d_clip, compiled=compiled)
         return BarrierField(g, np.clip(d / d_clip, -1.0, 1.0), d_clip)
 
     def build_moving_terms(self, tracks: list, d_clip: float) -> list:

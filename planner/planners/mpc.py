@@ -30,6 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from planner import kernels
 from planner.fields.arrival_time import ArrivalTime, arrival_time, goal_phi
 from planner.fields.barrier import BarrierField, fmm_static_barrier, moving_term
 from planner.fields.incremental import IncrementalBarrier
@@ -214,8 +215,9 @@ class MPCPlanner:
 
     def evaluate(self, obs: Observation, u: np.ndarray, r: np.ndarray) -> Evaluation:
         """Roll every candidate out over the horizon and score cost and constraints
-        (the compiled kernel or the numpy reference, `MPCParams.kernel`)."""
-        if self.params.kernel == "numba":
+        (the compiled kernel or the numpy reference, `MPCParams.kernel`; the reference
+        also while the compiled kernels are not ready, planner/kernels.py)."""
+        if kernels.use_compiled(self.params.kernel == "numba"):
             return self.evaluate_compiled(obs, u, r)
         return self.evaluate_numpy(obs, u, r)
 
@@ -309,7 +311,7 @@ class MPCPlanner:
         neither found a feasible candidate, the rescue: the whole box on a
         `rescue_samples` grid (the whole search in the compiled kernel, or the numpy
         reference, `MPCParams.kernel`). Iterations: 1, 2, or 3 when the rescue ran."""
-        if self.params.kernel != "numba":
+        if not kernels.use_compiled(self.params.kernel == "numba"):
             return self.sampled_numpy(obs, box)
         p = self.params
         kernel, cfg, movers, mu = self._kernel_inputs(obs)

@@ -13,11 +13,11 @@ import math
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
-from importlib.util import find_spec
 from typing import Any
 
 import numpy as np
 
+from planner import kernels
 from planner.contract.scenario import Scenario
 from planner.planners.base import Decision, HasFields, Observation, WorldSpec, make_planner
 from planner.sensing.sonar import Sonar
@@ -343,12 +343,13 @@ class Simulation:
         (planner/vehicle/_kernel.py) unless numba is missing or the current is sampled;
         `_track_python` is the reference, the same to the bit."""
         if self._substeps is None:  # () for the Python substeps
-            self._substeps = ()
-            if find_spec("numba") is not None:
-                from planner.vehicle import _kernel as _vehicle_kernel
-
-                self._substeps = _vehicle_kernel.inputs(self.dyn, self.tracker, self.current,
-                                                        self.scenario.goal)
+            if not kernels.ready("vehicle"):  # the reference until the compiled kernels are ready
+                pts, times = [(s.x, s.y)], [self.t]
+                s, reached = self._track_python(s, u_ref, r_ref, pts, times)
+                return s, reached, np.asarray(pts), np.asarray(times)
+            _vehicle_kernel = kernels.module("planner.vehicle._kernel")
+            self._substeps = _vehicle_kernel.inputs(self.dyn, self.tracker, self.current,
+                                                    self.scenario.goal)
         if not self._substeps:
             pts, times = [(s.x, s.y)], [self.t]
             s, reached = self._track_python(s, u_ref, r_ref, pts, times)

@@ -28,6 +28,7 @@ from importlib.util import find_spec
 
 import numpy as np
 
+from planner import kernels
 from planner.world.geometry import StaticGeometry
 
 BUCKET = 8.0  # m: a planner step (u_max dt = 0.2 m) mostly stays in one bucket
@@ -70,11 +71,8 @@ class StaticClearance:
             g = self.geometry
             return (float(g.boundary_distance(xy[:, 0], xy[:, 1])[0]),
                     bool(g.inside(xy[:, 0], xy[:, 1])[0]))
-        if self._kernel is None:
-            from planner.world import _clearance_kernel
-
-            self._kernel = _clearance_kernel.polyline_distance
-            self._span = _clearance_kernel.bucket_span
+        k = kernels.module("planner.world._clearance_kernel")  # compiled, or its Python
+        self._kernel, self._span = k.polyline_distance, k.bucket_span
         b = self.bucket
         xy = np.ascontiguousarray(xy, float)
         ix0, ix1, iy0, iy1 = self._span(xy, b)
@@ -120,10 +118,7 @@ class MovingClearance:
         if len(xy) == 1 or not len(self._circles):  # one point: no numba at start-up
             return min((float(m.signed_distance(xy[:, 0], xy[:, 1], t).min())
                         for m in self.movers), default=math.inf)
-        if self._kernel is None:
-            from planner.world import _clearance_kernel
-
-            self._kernel = _clearance_kernel.circles_distance
+        self._kernel = kernels.module("planner.world._clearance_kernel").circles_distance
         best = self._kernel(np.ascontiguousarray(xy, float), np.ascontiguousarray(t, float),
                             self._circles)
         for m in self._others:

@@ -27,6 +27,7 @@ from server.session.classroom import ClassError, Classroom
 from server.session.manager import SessionManager
 from server.session.session import SessionLimits
 from server.session.shares import Shares
+from server.warmup import Warmup
 
 log = logging.getLogger("server.live")
 
@@ -47,12 +48,14 @@ class Live:
                  rest_url: str | None, max_sessions: int = 16,
                  idle_timeout_s: float = 30 * 60, fps: float = 12.5,
                  limits: SessionLimits | None = None,
-                 on_ready: Callable[[Live], None] | None = None):
+                 on_ready: Callable[[Live], None] | None = None,
+                 warmup: Warmup | None = None):
         self.scenario = scenario
         self.host, self.viser_port, self.rest_url = host, viser_port, rest_url
         self.max_sessions, self.idle_timeout_s, self.fps = max_sessions, idle_timeout_s, fps
         self.limits = limits
         self.on_ready = on_ready
+        self.warmup = warmup  # the kernels' background compile (server/warmup.py)
         self.manager: SessionManager | None = None
         self.server: LiveServer | None = None
         self.classroom = Classroom()
@@ -76,6 +79,7 @@ class Live:
                                      self.rest_url, submit_job=job_submitter(app),
                                      hosts=hosts, classroom=self.classroom,
                                      shares=self.shares)
+            self.server.warmup = self.warmup
             self.server.start()
             app.state.live = self
             if self.server.port != self.viser_port:
@@ -88,6 +92,8 @@ class Live:
             finally:
                 self.server.stop()
                 self.manager.stop()
+                if self.warmup is not None:
+                    self.warmup.stop()
         return lifespan()
 
 
@@ -124,6 +130,15 @@ def live_router(live: Live) -> APIRouter:
                                 "</p>", status_code=404)
         page = (static_dir() / "board.html").read_text(encoding="utf-8")
         return HTMLResponse(page.replace("{{CODE}}", html.escape(c.code)))
+
+    @router.get("/live/kernels")
+    def kernels_state() -> dict[str, Any]:
+        """Whether the compiled kernels are ready (on a fresh machine they compile in the
+        background for a minute or two; runs use the reference code meanwhile)."""
+        if live.warmup is None:
+            return {"ready": True, "loaded": {}, "pending": [], "compiling": False,
+                    "seconds": 0.0, "error": None, "text": None}
+        return {**live.warmup.status(), "text": live.warmup.text()}
 
     @router.get("/live/config")
     def config() -> dict[str, Any]:

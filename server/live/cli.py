@@ -60,16 +60,15 @@ def cmd_serve(args: argparse.Namespace) -> int:
         sys.stdout.flush()
         print(banner(urls, live.server.port, settings), flush=True)
 
-    # Compile the MPC kernel (or load it from numba's cache) in a child process while the
-    # server starts, so the first Play does not wait for it; it ends by itself.
-    import subprocess
+    # The kernels compile in a child process while the server already answers, on the
+    # reference code meanwhile (the same results): no compile before the URL answers.
+    from server.warmup import Warmup
 
-    subprocess.Popen([sys.executable, "-m", "planner.planners._kernel"],
-                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    warmup = Warmup().start()
     live = Live(scenario, args.host, args.viser_port, rest_url=url,
                 max_sessions=args.max_sessions, idle_timeout_s=60 * args.idle_minutes,
                 fps=min(max(args.fps, 1.0), 60.0),
-                on_ready=ready)
+                on_ready=ready, warmup=warmup)
     app = build_app(live, settings)
     uvicorn.run(app, host=args.host, port=args.port, log_level="warning")
     return 0

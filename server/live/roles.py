@@ -110,6 +110,9 @@ def _own(live: Any, client: Any, view_cls: type, role: Role) -> None:
     from server.live.classroom import attach as class_panel
 
     class_panel(view)
+    text = live.warmup.text() if getattr(live, "warmup", None) is not None else None
+    if text:  # a fresh machine: the kernels still compile, the reference runs meanwhile
+        view.notices.notify("Preparing the fast kernels", text, "yellow", auto_close=20.0)
 
 
 def disconnect(live: Any, client: Any) -> None:

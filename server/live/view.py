@@ -73,6 +73,7 @@ class LiveServer:
         self.shares = shares or Shares()
         self.follow_hubs: dict[str, Any] = {}  # follow.py: one hub per followed session
         self.follow_lock = threading.Lock()
+        self.warmup: Any = None  # the kernels' background compile (server/warmup.py)
         self.host, self.requested_port = host, port
         self.fps = fps
         self.rest_url = rest_url
