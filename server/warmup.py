@@ -12,6 +12,7 @@ where it is, for the page.
 from __future__ import annotations
 
 import logging
+import os
 import subprocess
 import sys
 import threading
@@ -22,6 +23,7 @@ from planner import kernels
 
 log = logging.getLogger("server")
 POLL_S = 0.5
+NICE = 10  # the compile child's niceness
 LIMIT_S = 30 * 60.0  # the loader gives up after this long (the reference stays in use)
 
 
@@ -44,9 +46,10 @@ class Warmup:
             return self
         missing = [g for g in kernels.GROUPS if not kernels.stamp_path(g).exists()]
         if missing:
+            # at a lower priority: the server's own requests and runs come first
             self.proc = subprocess.Popen(
-                self.command, stdin=subprocess.DEVNULL,
-                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+                self.command, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                stderr=subprocess.PIPE, text=True, preexec_fn=lambda: os.nice(NICE))
             self._spawn(self._reap, "kernels-compile-reaper")
         self._spawn(self._load, "kernels-loader")
         return self
@@ -117,3 +120,19 @@ class Warmup:
         self._stop.set()
         if self.proc is not None and self.returncode is None:
             self.proc.terminate()
+
+
+def preload(_payload: object = None) -> bool:
+    """Run in a job worker at start-up (submitted once per worker): the planner imported
+    and, while the kernels compile, their reference copies loaded, so a first
+    `POST /api/plan` does not pay for them."""
+    import planner.sim.simulation  # noqa: F401
+    from planner.planners.base import available
+
+    available()
+    if kernels.mode() == "when-ready":
+        for name in kernels.KERNELS:
+            if name != "planner.planners._kernel" and not kernels.ready(
+                    kernels.GROUP_OF[name]):
+                kernels.reference(name)
+    return True

@@ -72,6 +72,8 @@ class Live:
                                           limits=limits)
             self.manager.start()
             app.state.classroom = self.classroom  # the class boards' REST routes read it
+            if self.warmup is not None:
+                prestart_workers(app)
             st = getattr(app.state, "settings", None)
             hosts = (accepted_hosts(self.host, st.allowed_hosts) if st is not None
                      else accepted_hosts(self.host))
@@ -95,6 +97,19 @@ class Live:
                 if self.warmup is not None:
                     self.warmup.stop()
         return lifespan()
+
+
+def prestart_workers(app: FastAPI) -> None:
+    """Start the job workers now, with the planner (and, while the kernels compile, its
+    reference code) loaded, instead of at the first plan or job."""
+    runner = getattr(app.state, "runner", None)
+    ex = getattr(runner, "executor", None)
+    if ex is None or getattr(ex, "kind", "") != "local":
+        return
+    from server.warmup import preload
+
+    for _ in range(ex.capacity()):
+        ex.submit(preload, None)
 
 
 def job_submitter(app: FastAPI) -> InProcessJobs | None:
