@@ -425,3 +425,35 @@ def test_a_render_frame_does_not_wait_out_a_long_planner_step(session):
         th.join()
     fr = session.frame(wait=0.01)
     assert fr is not None and fr.main.k == session.runs.main.sim.k
+
+
+def test_limits_name_their_setting_for_uploads_and_edits_and_spare_bundled_worlds():
+    """A world bigger than AUV_MAX_GRID_CELLS is refused from an upload with the
+    setting's name; a bundled world opens whatever the limit (as archipelago-500m's
+    1,001 x 1,001 grid does under the default 250,000: tests/server/live/browser/
+    test_large_world.py), and its edits are accepted as long as they do not grow the
+    grid; obstacles past AUV_MAX_OBSTACLES are refused with that name."""
+    from planner.contract.scenario import dumps_scenario
+
+    lim = SessionLimits(max_grid_nodes=30_000, max_obstacles=12)
+    s = Session(load_scenario("convergence"), lim, trusted=True)  # as serve's default world
+    try:
+        big = load_scenario("convergence").with_changes(
+            map={"width": 400.0, "height": 400.0, "resolution": 0.5})
+        with pytest.raises(ScenarioError) as exc:
+            s.world.load_text(dumps_scenario(big))
+        assert "AUV_MAX_GRID_CELLS" in exc.value.errors[0] and "801 x 801" in exc.value.errors[0]
+        assert s.world.scenario.name == "convergence"
+        s.world.load_bundled("narrow-waterway")  # 201 x 201 nodes: over this limit
+        assert s.world.scenario.map.shape == (201, 201)
+        st = s.world.scenario.start
+        s.world.set_start(st.x + 5.0, st.y + 5.0)  # an edit of an accepted world
+        assert s.world.scenario.start.x == st.x + 5.0
+        for i in range(12 - len(s.world.scenario.obstacles)):
+            s.world.add_obstacle({"kind": "circle", "center": [40.0 + 6 * i, 95.0],
+                                  "radius": 1.0})
+        with pytest.raises(ScenarioError) as exc:
+            s.world.add_obstacle({"kind": "circle", "center": [10.0, 95.0], "radius": 1.0})
+        assert "AUV_MAX_OBSTACLES" in exc.value.errors[0]
+    finally:
+        s.close()
