@@ -45,17 +45,18 @@ class Live:
     """What the hook starts: the manager and the viser server (filled in at startup)."""
 
     def __init__(self, scenario: Scenario | None, host: str, viser_port: int,
-                 rest_url: str | None, max_sessions: int = 16,
+                 rest_url: str | None, max_sessions: int = 40,
                  idle_timeout_s: float = 30 * 60, fps: float = 12.5,
                  limits: SessionLimits | None = None,
                  on_ready: Callable[[Live], None] | None = None,
-                 warmup: Warmup | None = None):
+                 warmup: Warmup | None = None, memory_mb: float | None = None):
         self.scenario = scenario
         self.host, self.viser_port, self.rest_url = host, viser_port, rest_url
         self.max_sessions, self.idle_timeout_s, self.fps = max_sessions, idle_timeout_s, fps
         self.limits = limits
         self.on_ready = on_ready
         self.warmup = warmup  # the kernels' background compile (server/warmup.py)
+        self.memory_mb = memory_mb  # the live sessions' memory budget (None: half the RAM)
         self.manager: SessionManager | None = None
         self.server: LiveServer | None = None
         self.classroom = Classroom()
@@ -69,7 +70,7 @@ class Live:
                 limits = SessionLimits.from_settings(app.state.settings)
             self.manager = SessionManager(self.scenario, max_sessions=self.max_sessions,
                                           idle_timeout_s=self.idle_timeout_s,
-                                          limits=limits)
+                                          limits=limits, memory_mb=self.memory_mb)
             self.manager.start()
             app.state.classroom = self.classroom  # the class boards' REST routes read it
             if self.warmup is not None:

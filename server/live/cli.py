@@ -17,6 +17,9 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                         "if busy)")
     p.add_argument("--max-sessions", type=int, default=40,
                    help="browser tabs served at once (default: %(default)s)")
+    p.add_argument("--live-memory-mb", type=float, default=None, metavar="MB",
+                   help="memory the live sessions may take together, estimated from their "
+                        "worlds' grids and runs (default: half the machine's memory)")
     p.add_argument("--idle-minutes", type=float, default=30.0,
                    help="close a tab's session after this long without use (default: "
                         "%(default)s)")
@@ -68,7 +71,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
     live = Live(scenario, args.host, args.viser_port, rest_url=url,
                 max_sessions=args.max_sessions, idle_timeout_s=60 * args.idle_minutes,
                 fps=min(max(args.fps, 1.0), 60.0),
-                on_ready=ready, warmup=warmup)
+                on_ready=ready, warmup=warmup, memory_mb=args.live_memory_mb)
     app = build_app(live, settings)
     uvicorn.run(app, host=args.host, port=args.port, log_level="warning")
     return 0

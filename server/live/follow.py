@@ -70,6 +70,12 @@ class Follower:
         self.title_md = gui.add_markdown("**Following** ... (read only)")
         self.follow_cam = gui.add_checkbox("Follow the presenter's camera", True,
                                            hint="Off: the whole map, as your own tab")
+        self.camera_md = gui.add_markdown("Camera: the presenter's.")
+
+        @self.follow_cam.on_update
+        async def _(_e) -> None:  # said by the server: what the camera follows now
+            self.camera_md.content = ("Camera: the presenter's." if self.follow_cam.value
+                                      else "Camera: the whole map (your own).")
         self.status_md = gui.add_markdown("")
         self.readout_md = gui.add_markdown("")
         self.legend_md = gui.add_markdown("")
@@ -221,7 +227,6 @@ class FollowHub:
         return fr
 
     def _loop(self) -> None:
-        period = 1.0 / self.live.fps
         while True:
             t0 = time.perf_counter()
             with self._lock:
@@ -235,6 +240,7 @@ class FollowHub:
                 for f in followers:
                     f.say(f"Render error: {type(exc).__name__}: {exc}")
                 time.sleep(0.5)
+            period = self.live.budget.period()  # shared by the tabs: live/pacing.py
             time.sleep(max(0.0, period - (time.perf_counter() - t0)))
 
     def _tick(self, followers: list[Follower], now: float) -> None:

@@ -41,6 +41,7 @@ from server.live.layers.runs import RunsLayer
 from server.live.layers.sonar import SonarLayer
 from server.live.layers.world import WorldLayer
 from server.live.notices import Notices
+from server.live.pacing import RenderBudget
 from server.live.panel import Panel
 from server.session.classroom import Classroom
 from server.session.frame import Frame
@@ -74,6 +75,7 @@ class LiveServer:
         self.follow_hubs: dict[str, Any] = {}  # follow.py: one hub per followed session
         self.follow_lock = threading.Lock()
         self.warmup: Any = None  # the kernels' background compile (server/warmup.py)
+        self.budget = RenderBudget(self)  # each tab's batch period (pacing.py)
         self.host, self.requested_port = host, port
         self.fps = fps
         self.rest_url = rest_url
@@ -227,7 +229,6 @@ class ClientView:
 
     # -- the render loop ------------------------------------------------------------------
     def _render_loop(self) -> None:
-        period = 1.0 / self.live.fps
         tick, plot_time, panel_time = 0, 0.0, 0.0
         while not self.closed:
             t0, c0 = time.perf_counter(), time.thread_time()
@@ -259,6 +260,7 @@ class ClientView:
                 self.panel.status_md.content = f"Render error: {type(exc).__name__}: {exc}"
                 time.sleep(0.5)
             tick += 1
+            period = self.live.budget.period()  # shared by the tabs: live/pacing.py
             time.sleep(max(0.0, period - (time.perf_counter() - t0)))
 
 

@@ -41,6 +41,8 @@ class WorldEditor:
         self.version = 0
         self._history = we.History()
         self.listener: WorldListener | None = None
+        # `admit(world) -> reason | None`: the server's memory budget (SessionManager)
+        self.admit: Callable[[Scenario], str | None] | None = None
 
     # -- applying a world -----------------------------------------------------------------
     def apply(self, scenario: Scenario, undoable: bool = True, loaded: bool = False,
@@ -52,6 +54,10 @@ class WorldEditor:
             grew = we.grid_nodes(scenario) > we.grid_nodes(self.scenario)
             errs = we.cost_errors(scenario, self.limits,
                                   grid=not trusted and (grew or loaded))
+            if not errs and grew and self.admit is not None:
+                why = self.admit(scenario)
+                if why:
+                    errs = [f"map: {why}"]
             if errs:
                 raise ScenarioError(errs)
             self._touch()

@@ -55,6 +55,9 @@ class RunSet:
         self._end_listeners: list[Callable[[int, Run], None]] = []
         self._thread: threading.Thread | None = None
         self.parked = threading.Event()  # set while the run thread waits for Play
+        # `admit(runs) -> reason | None`: the server's memory budget (SessionManager)
+        self.admit: Callable[[int], str | None] | None = None
+        self.lag_s = 0.0  # how late the steps come at a real-time-ish speed (smoothed), s
         self._table: tuple[Any, tuple[dict[str, Any], ...]] = (None, ())
         world.listener = self.world_changed
         self._rebuild()
@@ -186,6 +189,9 @@ class RunSet:
             raise ParamError(f"planner.name: unknown planner(s) {unknown}")
         if 1 + len(extra) > self.max_runs:
             raise ParamError(f"compare: at most {self.max_runs} runs at once")
+        why = self.admit(1 + len(extra)) if self.admit is not None else None
+        if why:
+            raise ParamError(f"compare: {why}")
         with self._lock:
             self._touch()
             self.compare = extra
@@ -305,6 +311,10 @@ class RunSet:
                 if self.closed:
                     return
                 wait = self._pace()
+                if self.player.smooth:
+                    self.lag_s = 0.8 * self.lag_s + 0.2 * max(0.0, -wait)
+                else:
+                    self.lag_s = 0.0
                 newly_infeasible = False
                 if wait <= 0:
                     before = self.main.infeasible_steps

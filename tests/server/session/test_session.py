@@ -457,3 +457,28 @@ def test_limits_name_their_setting_for_uploads_and_edits_and_spare_bundled_world
         assert "AUV_MAX_OBSTACLES" in exc.value.errors[0]
     finally:
         s.close()
+
+
+def test_the_sessions_memory_is_bounded_with_a_message_naming_the_option():
+    from server.session.manager import session_mb
+
+    small = load_scenario("convergence")
+    one = session_mb(small)
+    mgr = SessionManager(small, max_sessions=40, memory_mb=2.4 * one)
+    try:
+        a, b = mgr.create(), mgr.create()
+        with pytest.raises(SessionLimitError) as exc:
+            mgr.create()
+        assert "--live-memory-mb" in str(exc.value)
+        with pytest.raises(ParamError) as exc:  # a compare run doubles a's fields
+            a.runs.set_compare(["mpc-dc"])
+        assert "--live-memory-mb" in str(exc.value)
+        big = small.with_changes(map={"width": 150.0, "height": 150.0, "resolution": 0.5})
+        with pytest.raises(ScenarioError) as exc:  # a larger world into a session
+            b.world.load(big, trusted=True)
+        assert "--live-memory-mb" in exc.value.errors[0]
+        assert b.world.scenario.name == small.name
+        mgr.close(a.id)
+        b.runs.set_compare(["mpc-dc"])  # room again
+    finally:
+        mgr.stop()
