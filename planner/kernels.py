@@ -119,11 +119,11 @@ _here = threading.local()
 
 def ready(group: str = "search") -> bool:
     """Whether `group`'s compiled kernels may be used now (see the modes)."""
+    m = _mode or mode()
+    if m == "compiled":  # the library's default: the fast path of every kernel call
+        return available()
     if getattr(_here, "forced", None) == group:
         return True
-    m = mode()
-    if m == "compiled":
-        return available()
     if m == "reference" or not available():
         return False
     if group in _ready:
@@ -180,7 +180,7 @@ def use_compiled(wanted: bool = True, group: str = "search") -> bool:
 def module(name: str) -> ModuleType:
     """The kernel module `name`: compiled when its group is ready, else its Python
     copy."""
-    if ready(GROUP_OF[name]):
+    if (_mode == "compiled" and available()) or ready(GROUP_OF[name]):
         mod = sys.modules.get(name)
         if mod is None:
             with _lock:  # never while a reference copy is being loaded
