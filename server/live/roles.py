@@ -10,13 +10,19 @@ the tab's role (server/live/links.py):
 - `/class/CODE?name=NAME`    its own session, joined to a class (a student);
 - `/teach/CODE?key=KEY`      its own session, presenting a class (the teacher, again).
 
-A role that cannot be honoured (an unknown link or class, a full server, a world that
-fails to open) is said on the page, never only in the log.
+Each may carry `tab=ID` (the landing page draws one per browser tab and keeps it for the
+tab's life): a tab whose connection drops (a Wi-Fi blip, a reload, a server too busy to
+answer its pings) gets its own session back when it reconnects within `GRACE_S`; the
+session is closed only after that. A role that cannot be honoured (an unknown link or
+class, a full server, a world that fails to open) is said on the page, never only in
+the log.
 """
 
 from __future__ import annotations
 
 import logging
+import threading
+import time
 from dataclasses import dataclass
 from typing import Any
 from urllib.parse import parse_qs, urlsplit
@@ -28,6 +34,7 @@ from server.session.manager import SessionLimitError
 from server.session.shares import ShareError
 
 log = logging.getLogger("server.live")
+GRACE_S = 120.0  # a disconnected tab's session waits this long for it to come back
 
 
 @dataclass(frozen=True)
@@ -36,6 +43,7 @@ class Role:
     arg: str = ""  # the token, session id or class code
     name: str = ""  # a student's name
     key: str = ""  # a teacher's key
+    tab: str = ""  # the browser tab's id (its session survives a reconnect)
 
 
 def parse(path: str | None) -> Role:
@@ -43,17 +51,18 @@ def parse(path: str | None) -> Role:
     u = urlsplit(path or "/")
     parts = [p for p in u.path.split("/") if p]
     q = {k: v[0] for k, v in parse_qs(u.query).items() if v}
+    tab = "".join(ch for ch in q.get("tab", "") if ch.isalnum())[:32]
     if len(parts) == 2 and parts[0] == "fork":
-        return Role("fork", parts[1])
+        return Role("fork", parts[1], tab=tab)
     if len(parts) == 2 and parts[0] == "follow":
         return Role("follow", parts[1])
     if len(parts) == 3 and parts[:2] == ["follow", "class"]:
         return Role("follow-class", parts[2])
     if len(parts) == 2 and parts[0] == "class":
-        return Role("class", parts[1], name=q.get("name", ""))
+        return Role("class", parts[1], name=q.get("name", ""), tab=tab)
     if len(parts) == 2 and parts[0] == "teach":
-        return Role("teach", parts[1], key=q.get("key", ""))
-    return Role("own")
+        return Role("teach", parts[1], key=q.get("key", ""), tab=tab)
+    return Role("own", tab=tab)
 
 
 def refuse(client: Any, title: str, text: str) -> None:
@@ -86,7 +95,46 @@ def connect(live: Any, client: Any, view_cls: type) -> None:
         refuse(client, "The live view failed to open.", f"`{type(exc).__name__}: {exc}`")
 
 
+def _detached(live: Any) -> dict[str, tuple[Any, float]]:
+    """Sessions of tabs that lost their connection, by tab id: (session, since)."""
+    d = getattr(live, "detached", None)
+    if d is None:
+        d = live.detached = {}
+    return d
+
+
+def _purge(live: Any) -> None:
+    """Close the sessions whose tabs did not come back within GRACE_S."""
+    now = time.monotonic()
+    d = _detached(live)
+    for tab, (session, since) in list(d.items()):
+        if now - since >= GRACE_S and d.get(tab, (None,))[0] is session:
+            d.pop(tab, None)
+            live.classroom.leave(session.id)
+            live.manager.close(session.id)
+
+
+def _back(live: Any, role: Role) -> Any | None:
+    """The session a reconnecting tab had, if it is waiting for it."""
+    if not role.tab:
+        return None
+    got = _detached(live).pop(role.tab, None)
+    if got is None or got[0].closed:
+        return None
+    return got[0]
+
+
 def _own(live: Any, client: Any, view_cls: type, role: Role) -> None:
+    _purge(live)
+    back = _back(live, role)
+    if back is not None:  # the same tab again: its own session, as it left it
+        view = view_cls(live, client, back)
+        view.role = role
+        live.views[client.client_id] = view
+        from server.live.classroom import attach as class_panel
+
+        class_panel(view)
+        return
     room, scenario = live.classroom, None
     if role.kind == "fork":
         scenario = live.shares.get(role.arg)
@@ -121,6 +169,17 @@ def disconnect(live: Any, client: Any) -> None:
         return
     view.close()
     session = getattr(view, "session", None)
-    if session is not None and getattr(view, "owns_session", True):
-        live.classroom.leave(session.id)
-        live.manager.close(session.id)
+    if session is None or not getattr(view, "owns_session", True):
+        return
+    listener = getattr(getattr(view, "notices", None), "_on_session_event", None)
+    if listener is not None:  # the closed tab's notices no longer listen to the runs
+        session.runs.unsubscribe(listener)
+    tab = getattr(getattr(view, "role", None), "tab", "")
+    if tab and not session.closed:  # it may come back: the session waits GRACE_S
+        _detached(live)[tab] = (session, time.monotonic())
+        timer = threading.Timer(GRACE_S + 1.0, _purge, args=(live,))
+        timer.daemon = True
+        timer.start()
+        return
+    live.classroom.leave(session.id)
+    live.manager.close(session.id)

@@ -184,3 +184,28 @@ def test_a_link_that_cannot_be_honoured_says_so_on_the_page(browser, server):
         assert "unknown or has expired" in t.page.inner_text("body")
     finally:
         ctx.close()
+
+
+def test_a_reloaded_tab_keeps_its_session(browser, server):
+    """The landing page gives each browser tab an id: a reload (or a dropped connection)
+    brings back the same session, world and all."""
+    ctx, t = _tab(browser, server)
+    try:
+        page = t.page
+        page.goto(server["base"] + "/")
+        frame = page.frame_locator("iframe#live")
+
+        def session_id():
+            m = re.search(r"session ([0-9a-f]{8})", frame.locator("body").inner_text())
+            return m and m.group(1)
+        sid = t.poll(session_id, timeout=60, what="the session")
+        t.id = sid
+        frame.get_by_role("combobox", name="Bundled scenario").click()
+        frame.get_by_role("option", name="convergence", exact=True).click()
+        frame.get_by_role("button", name="Load bundled").click()
+        t.poll(lambda: t.scenario()["name"] == "convergence", what="the world loaded")
+        page.reload()
+        assert t.poll(session_id, timeout=60, what="the session after the reload") == sid
+        assert t.scenario()["name"] == "convergence"
+    finally:
+        ctx.close()
