@@ -189,19 +189,31 @@ def students_part(pw, args, port, vport, api) -> dict:
         rss_open = api.get("/live/stats").json()["rss_mb"]
         for p in pages:
             p.get_by_role("button", name="Play").click()
+        # every session playing (a click on a page that is slow to answer is repeated)
+        end = time.time() + 300
+        while time.time() < end:
+            ss = api.get("/live/sessions").json()
+            idle = {s["id"] for s in ss if not s["playing"]}
+            if not idle:
+                break
+            for p in pages:
+                m = re.search(r"session ([0-9a-f]{8})", p.inner_text("body"))
+                if m and m.group(1) in idle:
+                    p.get_by_role("button", name="Play").click()
+            time.sleep(2.0)
         time.sleep(3.0)
         s0, t0 = {s["id"]: s["t"] for s in api.get("/live/sessions").json()}, \
             time.perf_counter()
         fps = fps_all(pages, args.seconds)
-        s1 = {s["id"]: (s["t"], s["status"]) for s in api.get("/live/sessions").json()}
+        s1 = {s["id"]: (s["t"], s["playing"]) for s in api.get("/live/sessions").json()}
         t1 = time.perf_counter()
-        speeds = [(s1[k][0] - s0[k]) / (t1 - t0) for k in s0 if k in s1
-                  and s1[k][1] == "running"]
+        # the runs that played the whole window (a run that reached its goal stops)
+        speeds = [(s1[k][0] - s0[k]) / (t1 - t0) for k in s0 if k in s1 and s1[k][1]]
         st = api.get("/live/stats").json()
         return {"tabs": len(pages), "fps_median": statistics.median(fps), "fps_min": min(fps),
                 "fps_max": max(fps), "realtime_min": min(speeds) if speeds else float("nan"),
                 "realtime_median": statistics.median(speeds) if speeds else float("nan"),
-                "running": len(speeds), "sessions": len(s1),
+                "playing": len(speeds), "sessions": len(s1),
                 "rss_mb_before": base_rss, "rss_mb_open": rss_open,
                 "rss_mb_playing": st["rss_mb"],
                 "mb_per_session": (rss_open - base_rss) / max(len(s1), 1),
@@ -249,7 +261,7 @@ def main() -> int:
                 print(f"students: {s['tabs']} sessions each playing at 1x: page frames/s "
                       f"median {s['fps_median']:.1f}, min {s['fps_min']:.1f} (target >= 5); "
                       f"simulated s per wall s min {s['realtime_min']:.2f}, median "
-                      f"{s['realtime_median']:.2f} over {s['running']} running (target "
+                      f"{s['realtime_median']:.2f} over {s['playing']} playing (target "
                       f">= 1x); server RSS {s['rss_mb_before']:.0f} MB before, "
                       f"{s['rss_mb_open']:.0f} MB with {s['sessions']} sessions open = "
                       f"{s['mb_per_session']:.1f} MB a session "
