@@ -30,7 +30,6 @@ import json
 import os
 import re
 import statistics
-import subprocess
 import sys
 import tempfile
 import time
@@ -41,24 +40,14 @@ import httpx
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 from bench.bench_live import COUNT_FRAMES, WATCH_ANSWER  # noqa: E402
-from tests.server.live.browser.conftest import ARGS, CHROMIUM, VIEWPORT, free_port  # noqa: E402
+from tests.helpers.serve import Serve  # noqa: E402
+from tests.server.live.browser.conftest import ARGS, CHROMIUM, VIEWPORT  # noqa: E402
 
 
-def start_server(max_sessions: int) -> tuple[subprocess.Popen, int, int]:
-    port, vport = free_port(), free_port()
-    env = {**os.environ, "AUV_DATA_DIR": tempfile.mkdtemp(prefix="auv-bench-"),
-           "AUV_WORKERS": "1"}
-    proc = subprocess.Popen([sys.executable, "-m", "planner", "serve", "--scenario",
-                             "moving-obstacles", "--port", str(port), "--viser-port",
-                             str(vport), "--max-sessions", str(max_sessions)],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                            env=env, cwd=ROOT)
-    line = ""
-    while "AUV sandbox: open" not in line:
-        line = proc.stdout.readline()
-        if not line and proc.poll() is not None:
-            raise SystemExit("serve did not start")
-    return proc, port, int(re.search(r"live view on port (\d+)", line).group(1))
+def start_server(max_sessions: int) -> Serve:
+    return Serve(["--scenario", "moving-obstacles", "--max-sessions", str(max_sessions)],
+                 env={"AUV_DATA_DIR": tempfile.mkdtemp(prefix="auv-bench-"),
+                      "AUV_WORKERS": "1"})
 
 
 def landing_src(browser, port: int, vport: int, query: str = "") -> str:
@@ -236,7 +225,8 @@ def main() -> int:
 
     out: dict = {}
     loads = [os.getloadavg()[0]]
-    proc, port, vport = start_server(max(args.students, 1) + 10)
+    srv = start_server(max(args.students, 1) + 10)
+    port, vport = srv.port, srv.viser_port
     api = httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=30.0)
     try:
         wait_all(api, "the kernels", lambda: api.get("/live/kernels").json()["ready"], 900)
@@ -268,11 +258,7 @@ def main() -> int:
                       f"({s['mb_per_session_playing']:.1f} MB playing); load "
                       f"{loads[-1]:.1f}", flush=True)
     finally:
-        proc.terminate()
-        try:
-            proc.wait(timeout=30)
-        except subprocess.TimeoutExpired:
-            proc.kill()
+        srv.stop()
     out["load_average"] = max(loads)
     out["load_averages"] = loads
     print(json.dumps(out))

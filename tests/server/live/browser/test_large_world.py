@@ -4,44 +4,22 @@ AUV_MAX_GRID_CELLS) serves its live view: the map is drawn, no setting needed; a
 
 from __future__ import annotations
 
-import os
 import re
-import subprocess
-import sys
-import time
 
 import numpy as np
 import pytest
 
-from tests.helpers.rest import free_port
-from tests.server.live.browser.conftest import ROOT, VIEWPORT, Live
+from tests.helpers.serve import Serve
+from tests.server.live.browser.conftest import VIEWPORT, Live
 
 
 @pytest.fixture(scope="module")
 def large_server(sync_api, tmp_path_factory):
-    port, vport = free_port(), free_port()
-    env = {k: v for k, v in os.environ.items() if k != "AUV_MAX_GRID_CELLS"}
-    env.update(AUV_DATA_DIR=str(tmp_path_factory.mktemp("data")), AUV_WORKERS="1")
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "planner", "serve", "--scenario", "archipelago-500m",
-         "--port", str(port), "--viser-port", str(vport)],
-        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env, cwd=ROOT)
-    deadline, line = time.time() + 90, ""
-    while time.time() < deadline:
-        line = proc.stdout.readline()
-        if "AUV sandbox: open" in line or (not line and proc.poll() is not None):
-            break
-    m = re.search(r"live view on port (\d+)", line)
-    if not m:
-        proc.kill()
-        pytest.fail(f"serve did not start: {line!r}")
-    yield {"base": f"http://127.0.0.1:{port}", "viser": f"http://127.0.0.1:{m.group(1)}/",
-           "proc": proc}
-    proc.terminate()
-    try:
-        proc.wait(timeout=15)
-    except subprocess.TimeoutExpired:
-        proc.kill()
+    srv = Serve(["--scenario", "archipelago-500m"], drop_env=("AUV_MAX_GRID_CELLS",),
+                env={"AUV_DATA_DIR": str(tmp_path_factory.mktemp("data")),
+                     "AUV_WORKERS": "1"})
+    yield {"base": srv.base, "viser": srv.viser, "proc": srv.proc}
+    srv.stop()
 
 
 def test_the_large_coast_opens_in_the_live_view(browser, large_server):
