@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from planner import kernels
 from planner.fields.arrival_time import ArrivalTime
 from planner.fields.barrier import BarrierField, moving_term
 from planner.planners.base import Decision, Observation, WorldSpec, register
@@ -106,8 +107,11 @@ class MPCPlanner:
 
     # -- the optimisation: the evaluators' -----------------------------------------------
     def evaluator(self, kernel: str | None = None) -> NumpyEvaluator | CompiledEvaluator:
-        """The evaluator of `kernel` (default `MPCParams.kernel`), made on first use."""
+        """The evaluator of `kernel` (default `MPCParams.kernel`), made on first use; the
+        numpy reference while the compiled kernels are not ready (planner/kernels.py)."""
         kernel = kernel or self.params.kernel
+        if kernel == "numba" and not kernels.use_compiled():  # not ready yet: planner/kernels.py
+            kernel = "numpy"
         ev = self._evaluators.get(kernel)
         if ev is None:
             ev = self._evaluators[kernel] = (CompiledEvaluator(self.grid) if kernel == "numba"

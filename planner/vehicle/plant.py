@@ -14,11 +14,11 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from importlib.util import find_spec
 from typing import Any, Protocol
 
 import numpy as np
 
+from planner import kernels
 from planner.vehicle.dynamics import Dynamics, VehicleState, VelocityTracker, integrate
 from planner.world.currents import at as current_at
 
@@ -72,10 +72,12 @@ class Plant:
 
     def _inputs(self) -> tuple:
         if self._substeps is None:  # () for the Python substeps
-            self._substeps = ()
-            if find_spec("numba") is not None:
-                from planner.vehicle import _kernel as _vehicle_kernel
-
+            if not kernels.available():
+                self._substeps = ()
+            elif not kernels.ready("vehicle"):  # the reference until the compiled kernels are
+                return ()  # ready (planner/kernels.py), then decided again
+            else:
+                _vehicle_kernel = kernels.module("planner.vehicle._kernel")
                 self._substeps = _vehicle_kernel.inputs(self.dyn, self.tracker, self.current,
                                                         self.goal)
         return self._substeps

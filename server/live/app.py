@@ -20,9 +20,14 @@ from fastapi.responses import HTMLResponse, PlainTextResponse
 from fastapi.staticfiles import StaticFiles
 
 from planner.contract.scenario import Scenario, bundled_names
+from server.api.middleware import accepted_hosts
+from server.live.rest_jobs import InProcessJobs
 from server.live.view import LiveServer
+from server.session.classroom import ClassError, Classroom
 from server.session.manager import SessionManager
 from server.session.session import SessionLimits
+from server.session.shares import Shares
+from server.warmup import Warmup
 
 log = logging.getLogger("server.live")
 
@@ -40,17 +45,22 @@ class Live:
     """What the hook starts: the manager and the viser server (filled in at startup)."""
 
     def __init__(self, scenario: Scenario | None, host: str, viser_port: int,
-                 rest_url: str | None, max_sessions: int = 16,
+                 rest_url: str | None, max_sessions: int = 40,
                  idle_timeout_s: float = 30 * 60, fps: float = 12.5,
                  limits: SessionLimits | None = None,
-                 on_ready: Callable[[Live], None] | None = None):
+                 on_ready: Callable[[Live], None] | None = None,
+                 warmup: Warmup | None = None, memory_mb: float | None = None):
         self.scenario = scenario
         self.host, self.viser_port, self.rest_url = host, viser_port, rest_url
         self.max_sessions, self.idle_timeout_s, self.fps = max_sessions, idle_timeout_s, fps
         self.limits = limits
         self.on_ready = on_ready
+        self.warmup = warmup  # the kernels' background compile (server/warmup.py)
+        self.memory_mb = memory_mb  # the live sessions' memory budget (None: half the RAM)
         self.manager: SessionManager | None = None
         self.server: LiveServer | None = None
+        self.classroom = Classroom()
+        self.shares = Shares()
 
     def hook(self, app: FastAPI):
         @asynccontextmanager
@@ -60,10 +70,19 @@ class Live:
                 limits = SessionLimits.from_settings(app.state.settings)
             self.manager = SessionManager(self.scenario, max_sessions=self.max_sessions,
                                           idle_timeout_s=self.idle_timeout_s,
-                                          limits=limits)
+                                          limits=limits, memory_mb=self.memory_mb)
             self.manager.start()
+            app.state.classroom = self.classroom  # the class boards' REST routes read it
+            if self.warmup is not None:
+                prestart_workers(app)
+            st = getattr(app.state, "settings", None)
+            hosts = (accepted_hosts(self.host, st.allowed_hosts) if st is not None
+                     else accepted_hosts(self.host))
             self.server = LiveServer(self.manager, self.host, self.viser_port, self.fps,
-                                     self.rest_url, submit_job=job_submitter(app))
+                                     self.rest_url, submit_job=job_submitter(app),
+                                     hosts=hosts, classroom=self.classroom,
+                                     shares=self.shares)
+            self.server.warmup = self.warmup
             self.server.start()
             app.state.live = self
             if self.server.port != self.viser_port:
@@ -76,25 +95,30 @@ class Live:
             finally:
                 self.server.stop()
                 self.manager.stop()
+                if self.warmup is not None:
+                    self.warmup.stop()
         return lifespan()
 
 
-def job_submitter(app: FastAPI) -> Callable[[dict[str, Any]], dict[str, Any]] | None:
-    """The job service called in-process (`submit_job`, what `POST /api/jobs` calls, with
-    the same validation and limits): `submit(body) -> job` as the API answers it; raises
-    its ProblemError (or a pydantic ValidationError) on a refused body. None when the app
-    has no job service."""
+def prestart_workers(app: FastAPI) -> None:
+    """Start the job workers now, with the planner (and, while the kernels compile, its
+    reference code) loaded, instead of at the first plan or job."""
+    runner = getattr(app.state, "runner", None)
+    ex = getattr(runner, "executor", None)
+    if ex is None or getattr(ex, "kind", "") != "local":
+        return
+    from server.warmup import preload
+
+    for _ in range(ex.capacity()):
+        ex.submit(preload, None)
+
+
+def job_submitter(app: FastAPI) -> InProcessJobs | None:
+    """The job service called in-process under the token rule (`InProcessJobs`), or None
+    when the app has no job service."""
     if not hasattr(app.state, "store"):
         return None
-    from server.api.models import JobCreate
-    from server.api.routes.jobs import job_public, submit_job
-
-    def submit(body: dict[str, Any]) -> dict[str, Any]:
-        st = app.state
-        job_id, _ = submit_job(JobCreate.model_validate(body), st.store, st.runner,
-                               st.settings)
-        return job_public(st.store.get_job(job_id)).model_dump(mode="json")
-    return submit
+    return InProcessJobs(app)
 
 
 def live_router(live: Live) -> APIRouter:
@@ -109,6 +133,28 @@ def live_router(live: Live) -> APIRouter:
             for n in bundled_names())
         return HTMLResponse(page.replace("{{VISER_PORT}}", str(port))
                             .replace("{{SCENARIOS}}", items))
+
+    @router.get("/class/{code}", response_class=HTMLResponse, include_in_schema=False)
+    def board(code: str) -> HTMLResponse:
+        """A class's board: its students' finished runs, a table and a scatter of
+        clearance against time, updated live (from GET /api/classes/{code}/runs)."""
+        try:
+            c = live.classroom.get(code)
+        except ClassError as exc:
+            return HTMLResponse(f"<!doctype html><title>No such class</title><p>"
+                                f"{html.escape(str(exc))}</p><p><a href='/'>The sandbox</a>"
+                                "</p>", status_code=404)
+        page = (static_dir() / "board.html").read_text(encoding="utf-8")
+        return HTMLResponse(page.replace("{{CODE}}", html.escape(c.code)))
+
+    @router.get("/live/kernels")
+    def kernels_state() -> dict[str, Any]:
+        """Whether the compiled kernels are ready (on a fresh machine they compile in the
+        background for a minute or two; runs use the reference code meanwhile)."""
+        if live.warmup is None:
+            return {"ready": True, "loaded": {}, "pending": [], "compiling": False,
+                    "seconds": 0.0, "error": None, "text": None}
+        return {**live.warmup.status(), "text": live.warmup.text()}
 
     @router.get("/live/config")
     def config() -> dict[str, Any]:
@@ -152,7 +198,7 @@ def live_router(live: Live) -> APIRouter:
             out.append({"id": s.id, "scenario": fr.scenario.name, "planner": fr.planner,
                         "runs": [r.planner for r in fr.runs], "playing": fr.playing,
                         "t": fr.main.t, "status": fr.main.status, "steps": fr.steps,
-                        "obstacles": len(fr.scenario.obstacles), "params": s.params})
+                        "obstacles": len(fr.scenario.obstacles), "params": s.runs.params})
         return out
 
     def _session(session_id: str):
@@ -165,7 +211,7 @@ def live_router(live: Live) -> APIRouter:
     def session_scenario(session_id: str) -> PlainTextResponse:
         """The session's current world in the scenario file format (send it to
         POST /api/jobs or save it)."""
-        return PlainTextResponse(_session(session_id).dumps(), media_type="application/json")
+        return PlainTextResponse(_session(session_id).world.dumps(), media_type="application/json")
 
     @router.get("/live/sessions/{session_id}/state")
     def session_state(session_id: str) -> dict[str, Any]:

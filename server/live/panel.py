@@ -95,6 +95,10 @@ class Panel:
             self.cmp_btn = gui.add_button("Apply (restarts the runs)",
                                           icon=viser.Icon.ARROWS_SPLIT)
             self.cmp_md = gui.add_markdown("")
+        with tabs.add_tab("Share", icon=viser.Icon.SHARE):  # links, class: classroom.py
+            from server.live.classroom import ShareControls
+
+            self.share = ShareControls(view)
         from server.live.wiring import wire
 
         wire(self)
@@ -104,7 +108,7 @@ class Panel:
         gui, sc = self.gui, fr.scenario
         self.tool_dd = gui.add_dropdown("Tool", tuple(t.value for t in Tool),
                                         initial_value=Tool.SELECT.value)
-        self.tool_hint = gui.add_markdown(self.view.tool.hint)
+        self.tool_hint = gui.add_markdown(self.view.editor.tool.hint)
         with gui.add_folder("Drawing"):
             self.close_btn = gui.add_button("Close polygon", icon=viser.Icon.POLYGON)
             self.cancel_btn = gui.add_button("Cancel drawing", color="gray")
@@ -134,6 +138,10 @@ class Panel:
                 "Upload scenario file", icon=viser.Icon.UPLOAD,
                 mime_type=".json,.yaml,.yml,application/json")
             self.save_btn = gui.add_button("Save / download", icon=viser.Icon.DOWNLOAD)
+            jobs = self.view.live.submit_job
+            self.token_in = gui.add_text(
+                "API token", "", visible=bool(getattr(jobs, "needs_token", False)),
+                hint="This server needs its AUV_API_TOKEN to create jobs")
             self.rest_btn = gui.add_button("Send to REST API as batch job",
                                            icon=viser.Icon.SEND,
                                            disabled=self.view.live.submit_job is None)

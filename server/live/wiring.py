@@ -1,6 +1,7 @@
 """What each panel widget does: a session intent queued on the tab's worker, or a change
 of the tab's `ViewState`. Callbacks are `async` (run in order on viser's loop) and only
-read their widget and queue the work."""
+read their widget and queue the work. One function per part of the panel: the run
+buttons on top, then one per tab."""
 
 from __future__ import annotations
 
@@ -16,71 +17,103 @@ Panel = Any
 
 
 def wire(p: Panel) -> None:
-    v = p.view
-    s, sub = v.session, v.submit
+    wire_run_buttons(p)
+    wire_world_tab(p)
+    wire_run_tab(p)
+    wire_view_tab(p)
+    wire_compare_tab(p)
+
+
+def wire_run_buttons(p: Panel) -> None:
+    s, sub = p.view.session, p.view.submit
 
     @p.play_btns.on_click
     async def _(_e) -> None:
-        act = {"Play": s.play, "Pause": s.pause, "Step": s.step_once,
-               "Reset": s.reset}[p.play_btns.value]
+        act = {"Play": s.runs.play, "Pause": s.runs.pause, "Step": s.runs.step_once,
+               "Reset": s.runs.reset}[p.play_btns.value]
         sub(act)
+
+
+def wire_world_tab(p: Panel) -> None:
+    _wire_tools(p)
+    _wire_selection(p)
+    _wire_start_goal(p)
+    _wire_files(p)
+
+
+def _wire_tools(p: Panel) -> None:
+    v, sub = p.view, p.view.submit
+    ed = v.editor
 
     @p.tool_dd.on_update
     async def _(_e) -> None:
-        sub(lambda: v.set_tool(Tool(p.tool_dd.value)))
+        sub(lambda: ed.set_tool(Tool(p.tool_dd.value)))
 
     @p.close_btn.on_click
     async def _(_e) -> None:
-        sub(lambda: v.tool.close() if hasattr(v.tool, "close") else None)
+        sub(lambda: ed.tool.close() if hasattr(ed.tool, "close") else None)
 
     @p.cancel_btn.on_click
     async def _(_e) -> None:
-        sub(v.tool.cancel)
+        sub(lambda: ed.tool.cancel())
+
+
+def _wire_selection(p: Panel) -> None:
+    v, s, sub = p.view, p.view.session, p.view.submit
 
     @p.vel_btn.on_click
     async def _(_e) -> None:
         idx, vx, vy = v.state.selected, float(p.vx_in.value), float(p.vy_in.value)
         if idx is not None:
-            sub(lambda: s.set_velocity(idx, vx, vy))
+            sub(lambda: s.world.set_velocity(idx, vx, vy))
 
     @p.del_btn.on_click
     async def _(_e) -> None:
         idx = v.state.selected
         if idx is not None:
             v.state.selected = None
-            sub(lambda: (s.remove_obstacle(idx), p.show_selection()))
+            sub(lambda: (s.world.remove_obstacle(idx), p.show_selection()))
+
+
+def _wire_start_goal(p: Panel) -> None:
+    v, s, sub = p.view, p.view.session, p.view.submit
 
     @p.heading_slider.on_update
     async def _(_e) -> None:
         h = math.radians(p.heading_slider.value)
         st = v.scenario.start
         if abs(h - st.heading) > 1e-3:
-            sub(lambda: s.set_start(st.x, st.y, h))
+            sub(lambda: s.world.set_start(st.x, st.y, h))
 
     @p.tol_in.on_update
     async def _(_e) -> None:
         tol = float(p.tol_in.value)
         g = v.scenario.goal
         if abs(tol - g.tolerance) > 1e-9:
-            sub(lambda: s.set_goal(g.x, g.y, tol))
+            sub(lambda: s.world.set_goal(g.x, g.y, tol))
+
+
+def _wire_files(p: Panel) -> None:
+    v, s, sub = p.view, p.view.session, p.view.submit
+    files, notify = v.files, v.notices.notify
 
     @p.undo_btn.on_click
     async def _(_e) -> None:
-        sub(lambda: s.undo() or v.notify("Undo", "Nothing to undo."))
+        sub(lambda: s.world.undo() or notify("Undo", "Nothing to undo."))
 
     @p.load_btn.on_click
     async def _(_e) -> None:
         name = p.bundled_dd.value
-        sub(lambda: (s.load_bundled(name), v.after_load()))
+        sub(lambda: (s.world.load_bundled(name), files.after_load()))
 
     @p.new_btn.on_click
     async def _(_e) -> None:
-        sub(lambda: (s.new_world(), v.after_load()))
+        sub(lambda: (s.world.new_world(), files.after_load()))
 
     @p.upload_btn.on_upload
     async def _(_e) -> None:
         f = p.upload_btn.value
-        sub(lambda: v.upload(f.name, f.content))
+        sub(lambda: files.upload(f.name, f.content))
 
     @p.coast_btn.on_click
     async def _(_e) -> None:
@@ -90,25 +123,36 @@ def wire(p: Panel) -> None:
             def progress(msg: str) -> None:
                 p.rest_md.content = f"Importing the coast: {msg} ..."
             try:
-                sc = s.import_coast(bbox, size, progress)
+                sc = s.world.import_coast(bbox, size, progress)
             finally:
                 p.rest_md.content = ""
-            v.after_load()
-            v.notify("Coast loaded", f"{sc.name}: {size:g} x {size:g} m", "green")
+            files.after_load()
+            notify("Coast loaded", f"{sc.name}: {size:g} x {size:g} m", "green")
         sub(run)
 
     @p.save_btn.on_click
     async def _(_e) -> None:
-        sub(v.download)
+        sub(files.download)
 
     @p.rest_btn.on_click
     async def _(_e) -> None:
-        sub(v.send_job)
+        sub(files.send_job)
+
+
+def wire_run_tab(p: Panel) -> None:
+    _wire_planner(p)
+    _wire_params(p)
+    _wire_sensing(p)
+    _wire_candidates(p)
+
+
+def _wire_planner(p: Panel) -> None:
+    v, s, sub = p.view, p.view.session, p.view.submit
 
     @p.speed_dd.on_update
     async def _(_e) -> None:
         sp = SPEEDS[p.speed_dd.value]
-        sub(lambda: s.set_speed(sp))
+        sub(lambda: s.runs.set_speed(sp))
 
     @p.planner_dd.on_update
     async def _(_e) -> None:
@@ -116,67 +160,85 @@ def wire(p: Panel) -> None:
 
         def apply() -> None:
             if name != v.frame().planner:  # not the echo of sync_inputs
-                s.set_planner(name)
+                s.runs.set_planner(name)
                 p.sync_inputs(v.frame())
         sub(apply)
 
-    for name, handle in p.param_in.items():
-        def make(name=name, handle=handle):
-            async def cb(_e) -> None:
-                value = int(handle.value) if name == "horizon" else handle.value
 
-                def apply() -> None:
-                    if v.frame().params.get(name) == value:
-                        return
-                    try:
-                        s.set_params({name: value})
-                    except ParamError:
-                        p.sync_inputs(v.frame())
-                        raise
-                sub(apply)
-            return cb
-        handle.on_update(make())
+def _wire_params(p: Panel) -> None:
+    v, s, sub = p.view, p.view.session, p.view.submit
+
+    def make(name: str, handle):
+        async def cb(_e) -> None:
+            value = int(handle.value) if name == "horizon" else handle.value
+
+            def apply() -> None:
+                if v.frame().params.get(name) == value:
+                    return
+                try:
+                    s.runs.set_params({name: value})
+                except ParamError:
+                    p.sync_inputs(v.frame())
+                    raise
+            sub(apply)
+        return cb
+
+    for name, handle in p.param_in.items():
+        handle.on_update(make(name, handle))
+
+
+def _wire_sensing(p: Panel) -> None:
+    v, s, sub = p.view, p.view.session, p.view.submit
 
     @p.sonar_in.on_update
     async def _(_e) -> None:
         r = float(p.sonar_in.value)
         if abs(r - v.scenario.sensing.sonar_range) > 1e-9:
-            sub(lambda: s.set_sensing(sonar_range=r))
+            sub(lambda: s.world.set_sensing(sonar_range=r))
 
     @p.sensing_dd.on_update
     async def _(_e) -> None:
         mode = p.sensing_dd.value
         if mode != v.scenario.sensing.mode:
-            sub(lambda: s.set_sensing(mode=mode))
+            sub(lambda: s.world.set_sensing(mode=mode))
 
-    @p.field_dd.on_update
-    async def _(_e) -> None:
-        v.state.field = FieldKind(p.field_dd.value)
-        v.state.changed()
+
+def _wire_candidates(p: Panel) -> None:
+    v, s, sub = p.view, p.view.session, p.view.submit
 
     @p.cand_cb.on_update
     async def _(_e) -> None:
         v.state.show_candidates = p.cand_cb.value
         v.state.changed()
         if v.state.show_candidates:
-            sub(s.pause)
-        sub(v.set_camera)
+            sub(s.runs.pause)
+        sub(v.camera.set)
 
     @p.seek_btn.on_click
     async def _(_e) -> None:
         def seek() -> None:
-            bad = s.seek_barrier_break()
+            bad = s.runs.seek_barrier_break()
             if bad is None:
-                v.notify("No barrier break found", "The run ended (or 600 steps passed) "
-                         "without a step whose candidates break the barrier.", "orange")
+                v.notices.notify("No barrier break found", "The run ended (or 600 steps "
+                                 "passed) without a step whose candidates break the "
+                                 "barrier.", "orange")
             else:
                 if not v.state.show_candidates:
                     p.cand_cb.value = True
                     v.state.show_candidates = True
                     v.state.changed()
                 v.frame()
-                v.set_camera()  # onto the vehicle where it is now
+                v.camera.set()  # onto the vehicle where it is now
         sub(seek)
+
+
+def wire_view_tab(p: Panel) -> None:
+    v = p.view
+
+    @p.field_dd.on_update
+    async def _(_e) -> None:
+        v.state.field = FieldKind(p.field_dd.value)
+        v.state.changed()
 
     async def switches(_e) -> None:
         st = v.state
@@ -187,7 +249,11 @@ def wire(p: Panel) -> None:
     for cb in (p.pred_cb, p.sonar_cb, p.trail_cb, p.numbers_cb):
         cb.on_update(switches)
 
+
+def wire_compare_tab(p: Panel) -> None:
+    s, sub = p.view.session, p.view.submit
+
     @p.cmp_btn.on_click
     async def _(_e) -> None:
-        names = [n for n, c in p.cmp_cb.items() if c.value and n != s.planner]
-        sub(lambda: s.set_compare(names))
+        names = [n for n, c in p.cmp_cb.items() if c.value and n != s.runs.planner]
+        sub(lambda: s.runs.set_compare(names))
