@@ -37,7 +37,6 @@ class WorldLayer:
         self._obstacle_drag, self._marker_drag = obstacle_drag, marker_drag
         self._world: tuple | None = None  # (world version, drawing tolerance) drawn
         self._map_key: tuple | None = None
-        self._nodes: list[Any] = []
         self._meshes: dict[int, Any] = {}
         self._movers: dict[int, tuple[Any, list[Any], tuple[float, float]]] = {}
         self._selected: int | None = None
@@ -45,6 +44,8 @@ class WorldLayer:
         self._numbers: list[Any] = []
         self._numbers_on: bool | None = None
         self._mover_t = -1.0
+        self._draws = 0  # world drawings so far: each has its own node names (root)
+        self._root: Any = None
 
     def update(self, fr: Frame) -> bool:
         sent = False
@@ -84,9 +85,11 @@ class WorldLayer:
         return True
 
     def _clear(self) -> None:
-        for h in self._nodes:
-            h.remove()
-        self._nodes, self._meshes, self._movers, self._numbers = [], {}, {}, []
+        """Every node of the last drawing goes (removed with their root)."""
+        if self._root is not None:
+            self._root.remove()
+            self._root = None
+        self._meshes, self._movers, self._numbers = {}, {}, []
         self._sel_node = None
         self._mover_t = -1.0
 
@@ -94,6 +97,12 @@ class WorldLayer:
         sc, scene = fr.scenario, self.scene
         m = sc.map
         self._clear()
+        # Each drawing names its nodes afresh (/world/<n>/...): a browser keeps a node's
+        # pose across a re-add of the same name, so an obstacle just dragged (its mesh
+        # moved by the drag) would be drawn moved twice once redrawn at its new place.
+        self._draws += 1
+        root = f"/world/{self._draws}"
+        self._root = scene.add_frame(root, show_axes=False)
         if self._map_key != (m.width, m.height):
             self._map_key = (m.width, m.height)
             scene.add_line_segments("/border", render.polyline_segments(
@@ -102,12 +111,16 @@ class WorldLayer:
         size = map_size(sc)
         for i, o in enumerate(sc.obstacles):
             geom = obstacle_geometry(o)
+            if geom.is_empty:  # e.g. a raster with every cell erased: nothing to draw
+                continue
             c = geom.centroid
+            label = None
             if i < MAX_NUMBERS:
-                self._numbers.append(scene.add_label(
-                    f"/num/{i}", f"#{i}", position=(c.x, c.y, Z_MARK),
+                label = scene.add_label(
+                    f"{root}/num/{i}", f"#{i}", position=(c.x, c.y, Z_MARK),
                     visible=self.state.show_numbers, font_size_mode="screen",
-                    font_screen_scale=0.8, anchor="center-center"))
+                    font_screen_scale=0.8, anchor="center-center")
+                self._numbers.append(label)
             if o.kind == "raster":
                 continue  # drawn in the ground image, cell by cell
             v, f = render.triangulate(geom)
@@ -115,56 +128,56 @@ class WorldLayer:
                 continue
             v[:, 2] = Z_OBST
             moving = getattr(o, "moving", False)
-            h = scene.add_mesh_simple(f"/obst/{i}", v, f, color=MOVING if moving else STATIC,
-                                      opacity=0.55, cast_shadow=False, receive_shadow=False,
+            h = scene.add_mesh_simple(f"{root}/obst/{i}", v, f,
+                                      color=MOVING if moving else STATIC, opacity=0.55,
+                                      cast_shadow=False, receive_shadow=False,
                                       side="front")  # faces point up (triangulate)
-            outline = scene.add_line_segments(f"/obst/{i}/outline", render.obstacle_outline(
-                o, geom, Z_LINE, tol), (30, 30, 40), thickness=1.5, thickness_units="screen")
+            scene.add_line_segments(  # a child of the mesh: removed and moved with it
+                f"{root}/obst/{i}/outline", render.obstacle_outline(o, geom, Z_LINE, tol),
+                (30, 30, 40), thickness=1.5, thickness_units="screen")
             h.on_drag("left")(self._obstacle_drag(i))
             self._meshes[i] = h
-            self._nodes.append(h)
             if moving:
                 vx, vy = o.velocity
                 arrow = scene.add_line_segments(
-                    f"/mover{i}/arrow", render.arrow_segments(c.x, c.y, vx * 5, vy * 5, Z_MARK),
+                    f"{root}/mover{i}/arrow",
+                    render.arrow_segments(c.x, c.y, vx * 5, vy * 5, Z_MARK),
                     (20, 60, 220), thickness=3.0, thickness_units="screen")
                 ghosts = [render.obstacle_outline(
                     o, shapely.affinity.translate(geom, vx * tt, vy * tt), Z_LINE, tol)
                     for tt in np.linspace(fr.horizon_s / 4, fr.horizon_s, 4)]
-                gh = scene.add_line_segments(f"/mover{i}/ghosts", np.concatenate(ghosts),
+                gh = scene.add_line_segments(f"{root}/mover{i}/ghosts", np.concatenate(ghosts),
                                              (70, 110, 200), thickness=1.0,
                                              thickness_units="screen")
-                self._nodes += [arrow, gh]
                 extra = [(arrow, (0.0, 0.0, 0.0)), (gh, (0.0, 0.0, 0.0))]
-                if i < MAX_NUMBERS:
-                    extra.append((self._numbers[i], (c.x, c.y, Z_MARK)))
+                if label is not None:
+                    extra.append((label, (c.x, c.y, Z_MARK)))
                 self._movers[i] = (h, extra, (vx, vy))
-            del outline  # a child of the mesh: removed with it
-        self._nodes += self._numbers
         st, g = sc.start, sc.goal
         v, f = render.disc_mesh(1.2 * size, z=Z_MARK)
-        start = scene.add_mesh_simple("/start", v, f, color=(30, 170, 60),
+        start = scene.add_mesh_simple(f"{root}/start", v, f, color=(30, 170, 60),
                                       position=(st.x, st.y, 0.0), cast_shadow=False,
                                       receive_shadow=False)
         start.on_drag("left")(self._marker_drag("start"))
         kx, ky = knob_xy(sc, st.x, st.y, st.heading)
-        line = scene.add_line_segments(
-            "/start_line", render.polyline_segments(np.array([[st.x, st.y], [kx, ky]]), Z_MARK),
+        scene.add_line_segments(
+            f"{root}/start_line",
+            render.polyline_segments(np.array([[st.x, st.y], [kx, ky]]), Z_MARK),
             (30, 140, 50), thickness=3.0, thickness_units="screen")
         v, f = render.disc_mesh(0.7 * size, z=Z_MARK)
-        knob = scene.add_mesh_simple("/start_knob", v, f, color=(20, 110, 40),
+        knob = scene.add_mesh_simple(f"{root}/start_knob", v, f, color=(20, 110, 40),
                                      position=(kx, ky, 0.0), cast_shadow=False,
                                      receive_shadow=False)
         knob.on_drag("left")(self._marker_drag("heading"))
         r = max(g.tolerance, 1.2 * size)
         v, f = render.disc_mesh(r, z=Z_MARK)
-        goal = scene.add_mesh_simple("/goal", v, f, color=(220, 40, 40), opacity=0.8,
+        goal = scene.add_mesh_simple(f"{root}/goal", v, f, color=(220, 40, 40), opacity=0.8,
                                      position=(g.x, g.y, 0.0), cast_shadow=False,
                                      receive_shadow=False)
-        scene.add_line_segments("/goal/ring", render.ring_segments(r * 1.6, z=Z_MARK, tol=tol),
-                                (160, 20, 20), thickness=2.0, thickness_units="screen")
+        scene.add_line_segments(f"{root}/goal/ring",
+                                render.ring_segments(r * 1.6, z=Z_MARK, tol=tol), (160, 20, 20),
+                                thickness=2.0, thickness_units="screen")
         goal.on_drag("left")(self._marker_drag("goal"))
-        self._nodes += [start, line, knob, goal]
 
     def _select(self, fr: Frame, index: int | None) -> None:
         """A strong highlight: the mesh in opaque yellow and a thick yellow outline."""
@@ -183,7 +196,11 @@ class WorldLayer:
                 self._meshes[index].color = SELECTED
                 self._meshes[index].opacity = 0.9
             geom = obstacle_geometry(sc.obstacles[index])
-            parent = f"/obst/{index}" if index in self._meshes else ""
+            root = self._root.name if self._root is not None else ""
+            parent = f"{root}/obst/{index}" if index in self._meshes else root
+            if geom.is_empty:
+                self._selected = index
+                return
             self._sel_node = self.scene.add_line_segments(
                 f"{parent}/selected", render.obstacle_outline(
                     sc.obstacles[index], geom, Z_MARK, draw_tol(fr, self.state)), SELECTED,

@@ -258,7 +258,7 @@ def test_obstacle_outlines_follow_the_circles_and_are_redrawn_finer_when_zoomed(
     assert circles
     coarse = {}
     for i, o in circles:
-        s = scene.lines[f"/obst/{i}/outline"]
+        s = scene.lines[f"/world/1/obst/{i}/outline"]
         c = np.asarray(o.center)
         ends = np.hypot(*(s[:, :, :2] - c).reshape(-1, 2).T)
         mids = np.hypot(*(s[:, :, :2].mean(axis=1) - c).T)
@@ -269,4 +269,4 @@ def test_obstacle_outlines_follow_the_circles_and_are_redrawn_finer_when_zoomed(
     assert draw_tol(fr, state) < tol / 4
     layer.update(fr)
     for i, _ in circles:
-        assert len(scene.lines[f"/obst/{i}/outline"]) > coarse[i]
+        assert len(scene.lines[f"/world/2/obst/{i}/outline"]) > coarse[i]  # a new drawing

@@ -1,0 +1,125 @@
+"""The live view's defects found trying the sandbox as a teacher would (issue 18, point
+8), each checked in what a person sees: pixels in a region of a screenshot, what a
+control shows, or what the page asks the network for."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from tests.server.live.browser.test_live_defects import RUNS, SELECTED, _dismiss, _near, _region
+
+
+def _drag(live, a, b, steps=15, pause=40):
+    m = live.page.mouse
+    x0, y0 = live.to_px(*a)
+    x1, y1 = live.to_px(*b)
+    m.move(x0, y0)
+    m.down()
+    for k in range(1, steps + 1):
+        m.move(x0 + (x1 - x0) * k / steps, y0 + (y1 - y0) * k / steps)
+        live.page.wait_for_timeout(pause)
+    m.up()
+
+
+def _dark(a):
+    """An obstacle's grey fill (76, 81, 96) or its outline, not water (dimmed (153, 166,
+    175) or seen (205, 228, 244)) nor the selection's yellow."""
+    return int((a.astype(int).max(axis=2) < 120).sum())
+
+
+def _yellow(a):
+    return int(_near(a, SELECTED, 60).sum())
+
+
+def test_a_dragged_obstacle_is_drawn_where_it_went_and_leaves_no_phantom(live):
+    live.open()
+    live.tab("View")
+    live.select("Field layer", "none")
+    live.page.get_by_label("Obstacle numbers").uncheck()
+    live.tab("World")
+    live.page.wait_for_timeout(800)
+    before = live.scenario()["obstacles"][4]["points"]
+    _drag(live, (60.0, 87.5), (75.0, 87.5))  # obstacles[4], the box at x 55-65, by 15 m
+    live.poll(lambda: live.scenario()["obstacles"][4]["points"] != before, what="the move")
+    pts = np.array(live.scenario()["obstacles"][4]["points"])
+    assert abs(pts[:, 0].mean() - 75.0) < 1.0
+    live.page.wait_for_timeout(1500)
+    img = live.pixels()
+    live.shot("drag-obstacle-4")
+    at_new, at_double = _region(live, img, 75.0, 87.5, 2.0), _region(live, img, 90.0, 87.5, 4.0)
+    assert _yellow(at_new) > 100, _yellow(at_new)  # selected, where it is in the world
+    assert _yellow(at_double) + _dark(at_double) < 10  # not drawn moved twice
+    live.page.mouse.click(*live.to_px(90.0, 8.0))  # deselect: a click on open water
+    live.poll(lambda: "Nothing selected" in live.page.inner_text("body"), what="deselect")
+    live.page.wait_for_timeout(1500)
+    img = live.pixels()
+    live.shot("drag-obstacle-4-deselected")
+    assert _dark(_region(live, img, 75.0, 87.5, 2.0)) > 100  # grey again
+    for x in (60.0, 75.0, 90.0):  # no yellow left; nothing where it was or was drawn
+        assert _yellow(_region(live, img, x, 87.5, 5.0)) < 10, x
+    for x in (60.0, 90.0):
+        assert _dark(_region(live, img, x, 87.5, 5.0)) < 10, x
+
+
+START, GOAL = (37, 168, 65), (215, 60, 60)  # the start and goal discs on the map
+
+
+def _poll_pixels(live, ok, what, timeout=20.0):
+    """The first screenshot for which ok(img) holds (polled)."""
+    box = []
+    live.poll(lambda: ok(img := live.pixels()) and not box.append(img) or bool(box),
+              timeout=timeout, what=what)
+    return box[0]
+
+
+def _disc(live, img, x, y, rgb, r_m=1.0):
+    return int(_near(_region(live, img, x, y, r_m), rgb, 60).sum())
+
+
+def test_a_world_whose_only_raster_is_erased_still_draws_and_plays(live):
+    """Brush one dot, erase it: the world keeps a raster obstacle with no cells (as the
+    Real coast form's default box, all water, gives); it and a world with no obstacles
+    at all are drawn, and a run plays on screen."""
+    live.open()
+    live.tab("View")
+    live.select("Field layer", "none")
+    live.page.get_by_label("Trail").uncheck()
+    live.tab("World")
+    n = len(live.scenario()["obstacles"])
+    live.select("Tool", "Brush")
+    live.page.mouse.click(*live.to_px(70.0, 30.0))
+    live.poll(lambda: len(live.scenario()["obstacles"]) == n + 1, what="the painted dot")
+    live.select("Tool", "Eraser")
+    live.page.mouse.click(*live.to_px(70.0, 30.0))
+    live.poll(lambda: "#" not in "".join(live.scenario()["obstacles"][-1]["rows"]),
+              what="the dot erased")
+    _dismiss(live)
+    sc = live.scenario()
+    st, g = sc["start"], sc["goal"]
+    img = _poll_pixels(live, lambda i: _disc(live, i, st["x"], st["y"], START) > 20,
+                       "the start")
+    live.shot("erased-dot")
+    assert "Render error" not in live.page.inner_text("body")
+    assert _disc(live, img, g["x"], g["y"], GOAL) > 20
+    live.tab("Run")
+    live.select("Speed", "5x")
+    live.page.get_by_role("button", name="Play").click()
+    live.poll(lambda: live.state()["readouts"]["t"] > 8.0, timeout=60, what="8 s of run")
+    live.page.get_by_role("button", name="Pause").click()
+    live.poll(lambda: not live.state()["playing"], what="paused")
+    s = live.state()
+    assert math.dist((s["x"], s["y"]), (st["x"], st["y"])) > 5.0
+    _poll_pixels(live, lambda i: _disc(live, i, s["x"], s["y"], RUNS[0], 1.5) > 15,
+                 "the vehicle drawn where it is")
+    live.shot("erased-dot-played")
+    assert "Render error" not in live.page.inner_text("body")
+    live.tab("World")
+    live.page.get_by_role("button", name="New empty world").click()
+    live.poll(lambda: live.scenario()["obstacles"] == [], what="the empty world")
+    sc = live.scenario()
+    st, g = sc["start"], sc["goal"]
+    _poll_pixels(live, lambda i: _disc(live, i, st["x"], st["y"], START) > 20
+                 and _disc(live, i, g["x"], g["y"], GOAL) > 20, "the empty world's markers")
+    assert "Render error" not in live.page.inner_text("body")
