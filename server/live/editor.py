@@ -81,6 +81,8 @@ class MapEditor:
 
         async def cb(e: viser.SceneNodeDragEvent) -> None:
             if not isinstance(self.tool, TOOLS[Tool.SELECT]):
+                # a stroke or a circle may begin over an obstacle: the drag is the tool's
+                await self.tool.ground_drag(e)
                 return
             key = f"obst{index}"
             st = self._drag.setdefault(key, {"grab": e.start_position,

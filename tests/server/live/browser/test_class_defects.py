@@ -123,3 +123,35 @@ def test_a_world_whose_only_raster_is_erased_still_draws_and_plays(live):
     _poll_pixels(live, lambda i: _disc(live, i, st["x"], st["y"], START) > 20
                  and _disc(live, i, g["x"], g["y"], GOAL) > 20, "the empty world's markers")
     assert "Render error" not in live.page.inner_text("body")
+
+
+def _cell_at(sc, x, y):
+    """Whether the world's raster obstacles have a land cell at (x, y)."""
+    for o in sc["obstacles"]:
+        if o["kind"] == "raster":
+            col = int((x - o["origin"][0]) // o["cell"])
+            row = int((y - o["origin"][1]) // o["cell"])
+            rows = o["rows"]
+            if 0 <= row < len(rows) and 0 <= col < len(rows[row]) \
+                    and rows[len(rows) - 1 - row][col] == "#":
+                return True
+    return False
+
+
+def test_a_stroke_or_a_circle_drag_may_begin_over_an_obstacle(live):
+    live.open()
+    n = len(live.scenario()["obstacles"])
+    live.select("Tool", "Circle")
+    _drag(live, (36.0, 16.0), (42.0, 16.0), steps=10, pause=60)  # from obstacles[1]
+    sc = live.poll(lambda: (s := live.scenario()) and len(s["obstacles"]) > n and s,
+                   what="the circle")
+    ob = sc["obstacles"][-1]
+    assert ob["kind"] == "circle" and math.dist(ob["center"], (36.0, 16.0)) < 0.6
+    assert abs(ob["radius"] - 6.0) < 0.6
+    live.select("Tool", "Brush")
+    _drag(live, (77.0, 54.5), (77.0, 72.0), steps=12, pause=60)  # from obstacles[3]
+    sc = live.poll(lambda: (s := live.scenario()) and _cell_at(s, 77.0, 68.0) and s,
+                   what="the stroke painted")
+    assert _cell_at(sc, 77.0, 64.0) and not _cell_at(sc, 90.0, 68.0)
+    live.page.wait_for_timeout(1000)
+    live.shot("stroke-over-obstacle")
