@@ -275,4 +275,4 @@ class Panel:
         if self.view.state.show_candidates:
             shown = self.view.cand_layer.shown
             self._set(self.cand_md, "cand", candidates_text(
-                shown if shown is not None and not fr.playing else fr))
+                shown if shown is not None and not fr.playing else fr, fr.barrier_steps))

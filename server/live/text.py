@@ -60,7 +60,9 @@ def metrics_markdown(rows) -> str:
     return "\n".join(lines)
 
 
-def candidates_text(fr: Frame) -> str:
+def candidates_text(fr: Frame, barrier_steps: tuple[int, ...] | None = None) -> str:
+    """What the candidates drawn from `fr` show; `barrier_steps`: the steps found breaking
+    the barrier so far (the session's, newer than `fr`'s when the drawing is older)."""
     if fr.playing:
         return "Pause to see the candidates of one step."
     if fr.candidates_error:
@@ -71,7 +73,8 @@ def candidates_text(fr: Frame) -> str:
     ok, nr = c["cbf_ok"], c["no_reversing_ok"]
     if len(ok) == 0:
         return "This planner returned no candidates."
-    seen = ", ".join(str(k) for k in fr.barrier_steps[-8:])
+    steps = fr.barrier_steps if barrier_steps is None else barrier_steps
+    seen = ", ".join(str(k) for k in steps[-8:])
     found = f" Steps found breaking the barrier: {seen}." if seen else ""
     return (
         f"Step {c['k']} at t = {c['t']:.1f} s: **{len(ok)}** candidate (u, r) rollouts. "

@@ -217,6 +217,9 @@ def _wire_candidates(p: Panel) -> None:
     @p.seek_btn.on_click
     async def _(_e) -> None:
         def seek() -> None:
+            if v.frame().main.status == "running":
+                # the next break, not the one shown: the search starts one step ahead
+                s.step_once()
             bad = s.seek_barrier_break()
             if bad is None:
                 v.notices.notify("No barrier break found", "The run ended (or 600 steps "

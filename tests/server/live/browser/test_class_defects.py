@@ -155,3 +155,24 @@ def test_a_stroke_or_a_circle_drag_may_begin_over_an_obstacle(live):
     assert _cell_at(sc, 77.0, 64.0) and not _cell_at(sc, 90.0, 68.0)
     live.page.wait_for_timeout(1000)
     live.shot("stroke-over-obstacle")
+
+
+def test_jump_ahead_goes_on_from_a_step_that_already_breaks_the_barrier(live):
+    live.open()
+    live.tab("Run")
+    live.page.get_by_label("Show candidate rollouts").check()
+    jump = live.page.get_by_role("button", name="Jump ahead to a barrier break")
+    found = []
+    for _ in range(3):
+        k0 = live.state()["readouts"]["k"]
+        jump.click()
+        k = live.poll(lambda k0=k0: (k := live.state()["readouts"]["k"]) > k0 and k,
+                      timeout=90,
+                      what="the run stepped on to a barrier break")
+        found.append(k)
+        seen = ", ".join(str(j) for j in found)
+        live.poll(lambda seen=seen: f"Steps found breaking the barrier: {seen}." in
+                  live.page.inner_text("body"), timeout=30, what=f"steps found {seen}")
+        assert live.poll(lambda: live.state()["barrier_steps"] == found, what="the list")
+    _dismiss(live)
+    live.shot("jump-ahead")
