@@ -135,6 +135,8 @@ class MapEditor:
                         back = {"start": (st.x, st.y), "goal": (sc.goal.x, sc.goal.y),
                                 "heading": knob_xy(sc, st.x, st.y, st.heading)}[which]
                         e.target.position = (back[0], back[1], 0.0)
+                    if sc is not None and which == "heading":
+                        v.panel.sync_start(sc)  # the panel's heading is the knob's
             v.submit(commit)
         return cb
 

@@ -231,6 +231,10 @@ class Panel:
         vel = getattr(o, "velocity", None) or (0.0, 0.0)
         self.vx_in.value, self.vy_in.value = float(vel[0]), float(vel[1])
 
+    def sync_start(self, sc) -> None:
+        """The start heading's slider to the world's (after a drag of the knob)."""
+        self.heading_slider.value = heading_deg(sc.start.heading)
+
     def sync_inputs(self, fr: Frame) -> None:
         """Widgets back to the session's values (after a load or a refused value)."""
         for name, handle in self.param_in.items():
@@ -240,7 +244,7 @@ class Panel:
         if self.planner_dd.value != fr.planner:
             self.planner_dd.value = fr.planner
         sc = fr.scenario
-        self.heading_slider.value = heading_deg(sc.start.heading)
+        self.sync_start(sc)
         self.tol_in.value = sc.goal.tolerance
         self.sonar_in.value = sc.sensing.sonar_range
         self.sensing_dd.value = sc.sensing.mode

@@ -176,3 +176,24 @@ def test_jump_ahead_goes_on_from_a_step_that_already_breaks_the_barrier(live):
         assert live.poll(lambda: live.state()["barrier_steps"] == found, what="the list")
     _dismiss(live)
     live.shot("jump-ahead")
+
+
+def _slider(live, label):
+    """The value a slider shows (its thumb's aria-valuenow)."""
+    return float(live.page.evaluate("""label => {
+        const l = [...document.querySelectorAll('label')].find(e => e.textContent === label);
+        return document.getElementById(l.htmlFor).querySelector('[role=slider]')
+            .getAttribute('aria-valuenow'); }""", label))
+
+
+def test_dragging_the_heading_knob_sets_the_panels_heading(live):
+    live.open()
+    st = live.scenario()["start"]
+    L = 100.0 / 18.0  # the knob's distance from the start (layers/world.py knob_xy)
+    knob = (st["x"] + L * math.cos(st["heading"]), st["y"] + L * math.sin(st["heading"]))
+    _drag(live, knob, (st["x"] + L, st["y"] - L), steps=12, pause=60)  # to -45 degrees
+    h = live.poll(lambda: abs((h := live.scenario()["start"]["heading"]) - st["heading"])
+                  > 0.3 and h, what="the new heading")
+    assert abs(math.degrees(h) + 45.0) < 3.0, math.degrees(h)
+    live.poll(lambda: abs(_slider(live, "Start heading (deg)") - math.degrees(h)) < 0.6,
+              what="the panel's heading at the knob's")
