@@ -20,6 +20,7 @@ from fastapi_offline import FastAPIOffline
 
 from server.api.middleware import BodyLimit, CrashGuard, HostCheck, accepted_hosts, is_loopback
 from server.api.problems import install_handlers
+from server.api.redoc import install_redoc
 from server.api.routes import coast, fields, jobs, meta, plan, scenarios
 from server.jobs.execution import make_executor
 from server.jobs.fieldwork import FieldsPool
@@ -94,6 +95,7 @@ def create_app(settings: Settings | None = None, *,
     # The docs pages' JavaScript and CSS come from the fastapi-offline package, served at
     # /static-offline-docs on this server: /docs works in an offline classroom.
     app = FastAPIOffline(
+        redoc_url=None,  # /redoc: server/api/redoc.py (ReDoc's own logo, offline too)
         title="AUV sandbox API",
         version=__version__,
         summary="Plan AUV runs with MPC-FMCBF and the planners it is compared with.",
@@ -102,6 +104,7 @@ def create_app(settings: Settings | None = None, *,
         lifespan=lifespan,
     )
     app.state.settings = settings
+    install_redoc(app)
     install_handlers(app)
     app.add_middleware(CrashGuard)  # innermost: sees every unexpected error first
     app.add_middleware(BodyLimit, max_bytes=settings.max_request_bytes)

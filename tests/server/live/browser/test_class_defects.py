@@ -197,3 +197,21 @@ def test_dragging_the_heading_knob_sets_the_panels_heading(live):
     assert abs(math.degrees(h) + 45.0) < 3.0, math.degrees(h)
     live.poll(lambda: abs(_slider(live, "Start heading (deg)") - math.degrees(h)) < 0.6,
               what="the panel's heading at the knob's")
+
+
+def test_the_api_docs_pages_ask_no_outside_host(live, server):
+    """An offline classroom: /redoc and /docs load everything from this server (/redoc
+    asked cdn.redoc.ly for Redocly's logo)."""
+    from urllib.parse import urlsplit
+
+    page, asked = live.page, []
+    page.on("request", lambda r: asked.append(r.url))
+    for path, title in (("/redoc", "AUV sandbox API"), ("/docs", "AUV sandbox API")):
+        page.goto(server["base"] + path)
+        live.poll(lambda title=title: title in page.inner_text("body"), timeout=30,
+                  what=f"{path} rendered")
+        page.wait_for_load_state("networkidle")
+    outside = [u for u in asked if urlsplit(u).scheme in ("http", "https", "ws", "wss")
+               and urlsplit(u).hostname not in ("127.0.0.1", "localhost")]
+    assert not outside, outside
+    assert any(u.endswith("/openapi.json") for u in asked)
