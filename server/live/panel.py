@@ -26,8 +26,18 @@ from server.session.frame import Frame
 ClientView = Any
 
 PARAMS = ("gamma", "alpha_clip", "horizon", "u_max", "r_max")
-# hide viser's own "File uploaded successfully." (a refused file must show only the refusal)
-CSS = ("<style>.mantine-Notification-root:has(.tabler-icon-check){display:none!important}"
+# The panel's own CSS, in an html block that is the panel's first element (#auv-top marks
+# it): hide viser's own "File uploaded successfully." (a refused file must show only the
+# refusal); keep the run buttons (the next element) on top while the panel scrolls. The
+# panel's collapsible wrapper (three levels up) clips with `overflow: hidden`, which
+# would make it the buttons' scroll container and so never stick; `clip` clips alike
+# without being one.
+CSS = ("<span id='auv-top' hidden></span><style>"
+       ".mantine-Notification-root:has(.tabler-icon-check){display:none!important}"
+       "div:has(> #auv-top) + div{position:sticky;top:0;z-index:20;"
+       "background:var(--mantine-color-body);padding-top:var(--mantine-spacing-xs);"
+       "margin-top:calc(-1 * var(--mantine-spacing-xs))}"
+       "div:has(> div > div > div > #auv-top){overflow:clip!important}"
        "</style>")
 
 

@@ -215,3 +215,33 @@ def test_the_api_docs_pages_ask_no_outside_host(live, server):
                and urlsplit(u).hostname not in ("127.0.0.1", "localhost")]
     assert not outside, outside
     assert any(u.endswith("/openapi.json") for u in asked)
+
+
+def test_play_pause_and_step_stay_on_screen_when_the_panel_scrolls(live):
+    live.open()
+    page = live.page
+    play = page.get_by_role("button", name="Play")
+    before = play.bounding_box()
+    crop = {k: int(before[k]) for k in ("x", "y", "width", "height")}
+
+    def row(img):
+        return img[crop["y"]:crop["y"] + crop["height"], crop["x"]:crop["x"] + crop["width"]]
+
+    _dismiss(live)
+    img0 = row(live.pixels())
+    scrolled = play.evaluate("""b => { let p = b;
+        while (p && getComputedStyle(p).overflowY !== 'scroll') p = p.parentElement;
+        p.scrollTop = p.scrollHeight; return p.scrollTop; }""")
+    assert scrolled > 200  # the World tab is longer than the window
+    page.wait_for_timeout(500)
+    live.shot("panel-scrolled")
+    after = play.bounding_box()
+    assert abs(after["y"] - before["y"]) < 1 and abs(after["x"] - before["x"]) < 1
+    on_top = page.evaluate("""([x, y]) => document.elementFromPoint(x, y)
+        .closest('button')?.textContent.trim()""", [after["x"] + after["width"] / 2,
+                                                    after["y"] + after["height"] / 2])
+    assert on_top == "Play"
+    diff = np.abs(row(live.pixels()).astype(int) - img0.astype(int)).sum(axis=2)
+    assert (diff > 60).mean() < 0.05  # the same button, drawn in the same place
+    page.get_by_role("button", name="Step").click()  # and it still works from there
+    live.poll(lambda: live.state()["readouts"]["k"] >= 1, what="a step")
