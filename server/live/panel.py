@@ -31,13 +31,13 @@ PARAMS = ("gamma", "alpha_clip", "horizon", "u_max", "r_max")
 # refusal); keep the run buttons (the next element) on top while the panel scrolls. The
 # panel's collapsible wrapper (three levels up) clips with `overflow: hidden`, which
 # would make it the buttons' scroll container and so never stick; `clip` clips alike
-# without being one.
+# without being one (min-width 0: as a grid item it would otherwise grow to a wide table).
 CSS = ("<span id='auv-top' hidden></span><style>"
        ".mantine-Notification-root:has(.tabler-icon-check){display:none!important}"
        "div:has(> #auv-top) + div{position:sticky;top:0;z-index:20;"
        "background:var(--mantine-color-body);padding-top:var(--mantine-spacing-xs);"
        "margin-top:calc(-1 * var(--mantine-spacing-xs))}"
-       "div:has(> div > div > div > #auv-top){overflow:clip!important}"
+       "div:has(> div > div > div > #auv-top){overflow:clip!important;min-width:0}"
        "</style>")
 
 
