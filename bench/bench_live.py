@@ -17,6 +17,12 @@ the barrier field layer on, as a person sees it in headless Chromium:
 
     python bench/bench_live.py [--seconds 10] [--clicks 12] [--sessions 10] [--fps F]
         [--scenario NAME|FILE] [--speed 1x] [--page landing|full] [--layers]
+        [--switches N]
+
+With --switches N, it also chooses the View tab's Field layer N times while playing and
+N times paused, and times each from the pointer's press on the option to the map showing
+the new layer (half the map's pixels changed, sampled from the canvas); target <= 200 ms
+(issue 18: 575-1017 ms on archipelago-500m).
 
 A scenario without a static polygon or circle to click (a raster coast) is measured
 without pointer answers. A world over the REST API's default grid limit is served with
@@ -99,6 +105,55 @@ UNHIDE = """() => { for (const o of window.__hidden || []) o.visible = true;
 LAYER_KINDS = {"ground": "the ground image", "lines": "every line-segments node",
                "meshes": "obstacles, markers and vehicles (meshes)",
                "labels": "the labels (obstacle numbers)", "all": "everything"}
+
+
+# --switches: from the pointerdown on a Field layer option to the first animation frame
+# whose map (a 48 x 48 sample of the WebGL canvas over the map's rectangle) differs from
+# the one before the click in at least half its pixels; window.__switch (-1 after 10 s)
+WATCH_SWITCH = """([x0, y0, x1, y1]) => { window.__switch = null;
+  const gl = [...document.querySelectorAll('canvas')].find(c => c.dataset.engine);
+  const r = gl.getBoundingClientRect(), k = gl.width / r.width, n = 48;
+  const c = document.createElement('canvas'); c.width = n; c.height = n;
+  const cx = c.getContext('2d', {willReadFrequently: true});
+  const sample = () => { cx.drawImage(gl, (x0 - r.x) * k, (y0 - r.y) * k, (x1 - x0) * k,
+                                      (y1 - y0) * k, 0, 0, n, n);
+                         return cx.getImageData(0, 0, n, n).data; };
+  const base = sample(); let t0 = null, frames = 0;
+  document.addEventListener('pointerdown', () => { t0 = performance.now(); },
+                            {capture: true, once: true});
+  const deadline = performance.now() + 10000;
+  const poll = () => {
+    if (t0 !== null) { const s = sample(); let changed = 0; frames++;
+      for (let i = 0; i < s.length; i += 4)
+        if (Math.abs(s[i] - base[i]) + Math.abs(s[i + 1] - base[i + 1])
+            + Math.abs(s[i + 2] - base[i + 2]) > 40) changed++;
+      if (changed >= n * n / 2) { window.__switch = [performance.now() - t0, frames];
+                                  return; } }
+    if (performance.now() > deadline) { window.__switch = [-1, frames]; return; }
+    requestAnimationFrame(poll); };
+  requestAnimationFrame(poll); }"""
+SWITCH_KINDS = ("arrival time t_c", "barrier h", "none", "barrier h")
+
+
+def field_switches(page, n: int, W: float, H: float) -> list[tuple[float, int]]:
+    """(milliseconds, page frames) from choosing a Field layer (View tab) to the map
+    showing it, for `n` choices in turn (t_c, h, none, h, ...); a switch not shown within
+    10 s is left out."""
+    page.get_by_role("tab", name="View").click()
+    (x0, y1), (x1, y0) = to_px(page, 0.0, 0.0, W, H), to_px(page, W, H, W, H)
+    out = []
+    for k in range(n):
+        page.get_by_role("combobox", name="Field layer").click()
+        page.wait_for_timeout(300)
+        page.evaluate(WATCH_SWITCH, [x0, y0, x1, y1])
+        page.get_by_role("option", name=SWITCH_KINDS[k % len(SWITCH_KINDS)],
+                         exact=True).click()
+        page.wait_for_function("() => window.__switch !== null", timeout=15_000)
+        ms, frames = page.evaluate("() => window.__switch")
+        if ms >= 0:
+            out.append((ms, frames))
+        page.wait_for_timeout(1500)
+    return out
 
 
 def layer_costs(page, reps: int = 3, seconds: float = 2.5) -> dict[str, dict[str, float]]:
@@ -202,6 +257,9 @@ def main() -> int:
                     help="after the run, paused, redraw continuously and time a redraw "
                     "with each kind of drawable hidden in turn (ground image, lines, "
                     "meshes, labels)")
+    ap.add_argument("--switches", type=int, default=0,
+                    help="choose the Field layer this many times (t_c, h, none, h, ...) "
+                    "while playing and as many paused, timing each until the map shows it")
     args = ap.parse_args()
     from playwright.sync_api import sync_playwright
 
@@ -302,8 +360,14 @@ def main() -> int:
             out["pointer_ms_p90"] = ms[int(0.9 * (len(ms) - 1))] if ms else float("nan")
             out["still_playing"] = api.get("/live/stats").json()["sessions"] == 1 and \
                 bool(api.get("/live/sessions").json()[0]["playing"])
+            W, H = sc.map.width, sc.map.height
+            if args.switches:
+                out["switch_ms_playing"] = field_switches(page, args.switches, W, H)
             page.get_by_role("tab", name="Run").click()
             page.get_by_role("button", name="Pause").click()
+            if args.switches:
+                page.wait_for_timeout(1500)
+                out["switch_ms_paused"] = field_switches(page, args.switches, W, H)
             if args.layers:
                 out["layers"] = layer_costs(page)
             print(json.dumps(out), flush=True)
@@ -362,6 +426,15 @@ def main() -> int:
           f"meanwhile: median {out['api_latency_ms_median']:.1f} ms, "
           f"p95 {out['api_latency_ms_p95']:.1f} ms; load average "
           f"{out['load_average']:.1f}")
+    for when in ("playing", "paused"):
+        sw = out.get(f"switch_ms_{when}")
+        if sw is not None:
+            ms = [m for m, _ in sw]
+            print(f"field layer switches {when}: " + (
+                f"median {statistics.median(ms):.0f} ms, max {max(ms):.0f} ms over "
+                f"{len(ms)} of {args.switches} (target <= 200); each (ms/page frames): "
+                + ", ".join(f"{m:.0f}/{f}" for m, f in sw) if sw else
+                "none shown within 10 s"))
     if "sessions" in out:
         print(f"server RSS: {out['rss_mb_no_session']:.0f} MB idle, "
               f"{out['rss_mb_with_sessions']:.0f} MB with {out['sessions']} sessions = "

@@ -134,7 +134,8 @@ class ClientView:
         self.frames_sent = 0
         self.ticks: deque[tuple[float, float]] = deque(maxlen=200)  # (wall, cpu) ms
         self.tick_count = 0
-        self.state = ViewState()
+        self._wake = threading.Event()  # the render loop's sleep, cut short by a change
+        self.state = ViewState(listener=self._wake.set)
         self._jobs: queue.Queue[Callable[[], None] | None] = queue.Queue()
         self._frame, self._frame_t = session.frame(), time.perf_counter()
         self.notices = Notices(self)
@@ -172,6 +173,7 @@ class ClientView:
     def close(self) -> None:
         self.closed = True
         self._jobs.put(None)
+        self._wake.set()
 
     def submit(self, fn: Callable[[], None]) -> None:
         self._jobs.put(fn)
@@ -229,7 +231,7 @@ class ClientView:
             try:
                 prev = self._frame
                 fr = self.frame(field=self.field_layer.wants_field(prev),
-                                arrival=self.field_layer.wants_arrival(),
+                                arrival=self.field_layer.wants_arrival(prev),
                                 candidates=self.cand_layer.wants_candidates(prev),
                                 wait=LOCK_WAIT_S)
                 with self.client.atomic():
@@ -250,7 +252,8 @@ class ClientView:
                 self.panel.status_md.content = f"Render error: {type(exc).__name__}: {exc}"
                 time.sleep(0.5)
             tick += 1
-            time.sleep(max(0.0, period - (time.perf_counter() - t0)))
+            self._wake.wait(max(0.0, period - (time.perf_counter() - t0)))
+            self._wake.clear()
 
 
 def _ground(origin, direction) -> tuple[float, float] | None:

@@ -8,7 +8,9 @@ switches); layers read it, tools and the panel change it.
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from enum import Enum
 from typing import Protocol
@@ -37,9 +39,14 @@ class ViewState:
     show_numbers: bool = True
     show_candidates: bool = False
     version: int = 0  # bumped on every change, so layers redraw what depends on it
+    # called on every change (the tab's render loop draws it at once, not a tick later)
+    listener: Callable[[], None] | None = dataclasses.field(default=None, repr=False,
+                                                            compare=False)
 
     def changed(self) -> None:
         self.version += 1
+        if self.listener is not None:
+            self.listener()
 
 
 def camera_view(fr: Frame, state: ViewState) -> tuple[float, float, float]:

@@ -8,6 +8,13 @@ redrawn only when what it shows changed, at most `1 / PERIOD_S` times a second. 
 image is split into tiles of `render.TILE_PX` (501 x 501: 4 x 4), and only the tiles whose
 pixels changed are sent: while a run plays on a large map, that is the few tiles the
 sonar's disk swept, until the fields change.
+
+Each field kind (h, t_c, none) has its own tile nodes, shown one kind at a time: choosing
+another kind shows its nodes at once (no image to encode, send and decode; on a large map
+that took 0.5-1 s), then brings them up to date, sending only the tiles that changed.
+While the run is paused and the shown image has been current for `PREFETCH_IDLE_S`, the
+hidden kinds are drawn too, one a tick, so that a switch while paused shows the current
+image at once; while playing a switch first shows the kind as it was last drawn.
 """
 
 from __future__ import annotations
@@ -15,6 +22,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -23,110 +31,191 @@ from server.live.layers import FieldKind, ViewState
 from server.session.frame import Frame
 
 PERIOD_S = 0.25
+PREFETCH_IDLE_S = 1.0  # the shown image current this long, paused: draw the hidden kinds
+
+
+@dataclass
+class _TileSet:
+    """One field kind's tile nodes and what they show."""
+
+    tiles: list[tuple[slice, slice, object]] = field(default_factory=list)
+    sent: list[np.ndarray | None] = field(default_factory=list)  # each tile's pixels
+    key: tuple | None = None  # what the image shows (`FieldLayer.key`)
+    fkey: tuple | None = None  # what its whole image was last computed from
+    vr: tuple | None = None  # its colour range
+    visible: bool = False
 
 
 class FieldLayer:
     def __init__(self, scene, state: ViewState, on_drag: Callable, on_legend: Callable):
         self.scene, self.state = scene, state
         self._on_drag, self._on_legend = on_drag, on_legend
-        self.tiles: list[tuple[slice, slice, object]] = []  # (rows, cols, image node)
-        self._sent: list[np.ndarray | None] = []  # the pixels each tile shows
-        self.tiles_sent = 0  # tile images sent so far (benchmarks, tests)
+        self._sets: dict[FieldKind, _TileSet] = {}
+        self.tiles_sent = 0  # tile images of the shown kind sent so far (benchmarks, tests)
+        self.tiles_prefetched = 0  # tile images of hidden kinds sent so far
         self._legend: tuple | None = None
-        self._fkey: tuple | None = None  # what the whole image was last computed from
-        self._vr: tuple | None = None
         self._seen_box: tuple | None = None
         self._map_key: tuple | None = None
-        self._key: tuple | None = None
-        self._time = 0.0
+        self._map, self._stride = None, 1
+        self._time = 0.0  # when the shown kind was last drawn
+        self._current_since = 0.0  # since when the shown kind's image is current
+        self._last_drawn: FieldKind | None = None  # the kind `_seen_box` was taken for
         self._seen: np.ndarray | None = None
         self._seen_key: tuple | None = None
         self._seen_upto = 0
 
-    def key(self, fr: Frame) -> tuple:
-        """What the image shows; it is redrawn when this changes."""
+    @property
+    def tiles(self) -> list[tuple[slice, slice, object]]:
+        """The shown kind's tiles: (rows, cols, image node)."""
+        ts = self._sets.get(self.state.field)
+        return ts.tiles if ts is not None else []
+
+    def key(self, fr: Frame, kind: FieldKind | None = None) -> tuple:
+        """What the image of `kind` (the shown one by default) shows; it is redrawn when
+        this changes."""
+        kind = self.state.field if kind is None else kind
         local = fr.scenario.sensing.mode == "local"
         moving = any(getattr(o, "moving", False) for o in fr.scenario.obstacles)
-        per_step = local or (moving and self.state.field is FieldKind.BARRIER)
-        return (self.state.field, fr.world_version, fr.run_version, fr.known_version,
+        per_step = local or (moving and kind is FieldKind.BARRIER)
+        return (kind, fr.world_version, fr.run_version, fr.known_version,
                 fr.steps if per_step else 0)
 
+    def _stale(self, fr: Frame, kind: FieldKind) -> bool:
+        ts = self._sets.get(kind)
+        return ts is None or ts.key != self.key(fr, kind)
+
+    def _due(self, fr: Frame) -> bool:
+        """The shown kind is to be drawn: stale, and a switch or past the rate limit."""
+        ts = self._sets.get(self.state.field)
+        return self._stale(fr, self.state.field) and (
+            ts is None or ts.key is None or self._last_drawn is not self.state.field
+            or time.perf_counter() - self._time >= PERIOD_S)
+
+    def _prefetch_kind(self, fr: Frame) -> FieldKind | None:
+        """The hidden kind to draw now (paused, the shown image current for a while)."""
+        if fr.playing or self._stale(fr, self.state.field) or \
+                time.perf_counter() - self._current_since < PREFETCH_IDLE_S:
+            return None
+        return next((k for k in FieldKind if k is not self.state.field
+                     and self._stale(fr, k)), None)
+
     def wants_field(self, fr: Frame | None) -> bool:
-        """Whether the next frame should carry the fields (the image is due)."""
+        """Whether the next frame should carry the fields (an image is due)."""
         if fr is None:
             return True
-        return (self._needs_field(fr) and self.key(fr) != self._key
-                and time.perf_counter() - self._time >= PERIOD_S)
+        kind = self._prefetch_kind(fr) if not self._due(fr) else self.state.field
+        return kind is not None and self._needs_field(fr, kind)
 
-    def wants_arrival(self) -> bool:
-        """Whether the fields must carry T_C (shown): a lazy T_C is completed for it."""
-        return self.state.field is FieldKind.ARRIVAL
+    def wants_arrival(self, fr: Frame | None = None) -> bool:
+        """Whether the fields must carry T_C (shown, or drawn hidden while paused): a lazy
+        T_C is completed for it."""
+        return self.state.field is FieldKind.ARRIVAL or (
+            fr is not None and self._prefetch_kind(fr) is FieldKind.ARRIVAL)
 
-    def _needs_field(self, fr: Frame) -> bool:
+    @staticmethod
+    def _needs_field(fr: Frame, kind: FieldKind) -> bool:
         # local sensing shows the known cells, which come with the fields
-        return self.state.field is not FieldKind.NONE or fr.scenario.sensing.mode == "local"
+        return kind is not FieldKind.NONE or fr.scenario.sensing.mode == "local"
+
+    def _has_field(self, fr: Frame, kind: FieldKind) -> bool:
+        return not self._needs_field(fr, kind) or (fr.field is not None and not (
+            kind is FieldKind.ARRIVAL and fr.field.arrival_time is None))
 
     def update(self, fr: Frame) -> bool:
         m = fr.scenario.map
-        stride = render.image_stride(m.shape)
         if self._map_key != (m.width, m.height, m.resolution):
             self._map_key = (m.width, m.height, m.resolution)
-            self._build_tiles(m, stride)
-            self._key = self._legend = self._fkey = None
-        key = self.key(fr)
-        if key == self._key or (self._key is not None and
-                                time.perf_counter() - self._time < PERIOD_S):
-            return False
+            self._reset(m)
         kind = self.state.field
-        if self._needs_field(fr) and (fr.field is None or (
-                kind is FieldKind.ARRIVAL and fr.field.arrival_time is None)):
-            return False  # the fields come with a later frame
-        self._key, self._time = key, time.perf_counter()
-        local = fr.scenario.sensing.mode == "local"
-        seen = self._update_seen(fr) if local else None
-        fkey = self._fields_key(fr)
-        partial = fkey == self._fkey and local  # only the swept water changed
-        if partial:  # redraw only the tiles the new sonar disks meet
-            box, vr, rgb = self._seen_box, self._vr, None
-            todo = [k for k, (rows, cols, _) in enumerate(self.tiles)
-                    if box is not None and _meets(box, rows, cols, stride)]
-        else:
-            rgb, vr = self._image(fr, seen, stride, slice(None), slice(None), None)
-            self._fkey, self._vr = fkey, vr
-            todo = list(range(len(self.tiles)))
-        sent = False
-        for k in todo:
-            rows, cols, node = self.tiles[k]
-            if rgb is None:
-                tile = self._image(fr, seen, stride, slice(rows.start * stride,
-                                                           rows.stop * stride),
-                                   slice(cols.start * stride, cols.stop * stride), vr)[0]
-            else:
-                tile = rgb[rows, cols]
-            if self._sent[k] is None or not np.array_equal(tile, self._sent[k]):
-                node.image = np.ascontiguousarray(tile)
-                self._sent[k] = tile.copy()
-                self.tiles_sent += 1
-                sent = True
-        if (kind, vr) != self._legend:
-            self._legend = (kind, vr)
-            self._on_legend(kind, vr)
+        sent = self._show(kind)
+        if self._due(fr):
+            if not self._has_field(fr, kind):
+                return sent  # the fields come with a later frame
+            sent |= self._draw(fr, kind)
+            self._time = self._current_since = time.perf_counter()
+        elif (hidden := self._prefetch_kind(fr)) is not None and self._has_field(fr, hidden):
+            self._draw(fr, hidden)  # not shown: nothing on the map changed
+        ts = self._sets.get(kind)
+        if ts is not None and ts.key is not None and (kind, ts.vr) != self._legend:
+            self._legend = (kind, ts.vr)
+            self._on_legend(kind, ts.vr)
             sent = True
         return sent
 
-    def _fields_key(self, fr: Frame) -> tuple:
+    def _reset(self, m) -> None:
+        for ts in self._sets.values():
+            for _, _, node in ts.tiles:
+                node.remove()
+        self._sets = {}
+        self._map, self._stride = m, render.image_stride(m.shape)
+        self._legend = None
+        self._last_drawn = None
+
+    def _show(self, kind: FieldKind) -> bool:
+        """Only `kind`'s tiles visible (its nodes made on first use); whether any changed."""
+        changed = False
+        if kind not in self._sets:
+            self._sets[kind] = self._build_tiles(kind)
+        for k, ts in self._sets.items():
+            if ts.visible != (k is kind):
+                ts.visible = k is kind
+                for _, _, node in ts.tiles:
+                    node.visible = ts.visible
+                changed = True
+        return changed
+
+    def _draw(self, fr: Frame, kind: FieldKind) -> bool:
+        """Bring `kind`'s tiles up to `fr`, sending the tiles whose pixels changed."""
+        if kind not in self._sets:
+            self._sets[kind] = self._build_tiles(kind)
+        ts, stride = self._sets[kind], self._stride
+        ts.key = self.key(fr, kind)
+        local = fr.scenario.sensing.mode == "local"
+        seen = self._update_seen(fr) if local else None
+        fkey = self._fields_key(fr, kind)
+        # only the swept water changed since this kind's last drawing, the last one made
+        partial = fkey == ts.fkey and local and self._last_drawn is kind
+        self._last_drawn = kind
+        if partial:  # redraw only the tiles the new sonar disks meet
+            box, vr, rgb = self._seen_box, ts.vr, None
+            todo = [k for k, (rows, cols, _) in enumerate(ts.tiles)
+                    if box is not None and _meets(box, rows, cols, stride)]
+        else:
+            rgb, vr = self._image(fr, kind, seen, slice(None), slice(None), None)
+            ts.fkey, ts.vr = fkey, vr
+            todo = list(range(len(ts.tiles)))
+        sent = False
+        for k in todo:
+            rows, cols, node = ts.tiles[k]
+            if rgb is None:
+                tile = self._image(fr, kind, seen, slice(rows.start * stride,
+                                                         rows.stop * stride),
+                                   slice(cols.start * stride, cols.stop * stride), vr)[0]
+            else:
+                tile = rgb[rows, cols]
+            if ts.sent[k] is None or not np.array_equal(tile, ts.sent[k]):
+                node.image = np.ascontiguousarray(tile)
+                ts.sent[k] = tile.copy()
+                if ts.visible:
+                    self.tiles_sent += 1
+                else:
+                    self.tiles_prefetched += 1
+                sent = True
+        return sent and ts.visible
+
+    def _fields_key(self, fr: Frame, kind: FieldKind) -> tuple:
         """What the image shows apart from the swept water (which `_update_seen` tracks):
         the fields (the planner and its parameters make them) and the obstacle cells
         (moving obstacles move them every step)."""
         moving = any(getattr(o, "moving", False) for o in fr.scenario.obstacles)
-        return (self.state.field, fr.world_version, fr.run_version, fr.known_version,
+        return (kind, fr.world_version, fr.run_version, fr.known_version,
                 fr.steps if moving else 0, fr.planner, repr(sorted(fr.params.items())))
 
-    def _image(self, fr: Frame, seen: np.ndarray | None, stride: int, rows: slice,
+    def _image(self, fr: Frame, kind: FieldKind, seen: np.ndarray | None, rows: slice,
                cols: slice, vr: tuple | None) -> tuple[np.ndarray, tuple | None]:
         """The ground image of the nodes [rows, cols] (block-aligned), and the field's
         colour range (`vr`, or found from these nodes when None)."""
-        kind = self.state.field
+        stride = self._stride
         local = fr.scenario.sensing.mode == "local"
         occ = render.pool(fr.occ[rows, cols], stride, "any")
         known = render.pool(fr.field.known[rows, cols], stride, "any") \
@@ -141,28 +230,29 @@ class FieldLayer:
         sw = render.pool(seen[rows, cols], stride, "any") if seen is not None else None
         return render.ground_image(occ, known, sw, vals, vr), vr
 
-    def _build_tiles(self, m, stride: int) -> None:
-        """The ground as tiles of the (ny, nx) image, each an image node placed where its
-        pixels lie on the map (one node for a small map)."""
-        for _, _, node in self.tiles:
-            node.remove()
+    def _build_tiles(self, kind: FieldKind) -> _TileSet:
+        """`kind`'s ground as tiles of the (ny, nx) image, each an image node placed where
+        its pixels lie on the map (one node for a small map), hidden until shown."""
+        m, stride = self._map, self._stride
         ny, nx = -(-m.shape[0] // stride), -(-m.shape[1] // stride)
         px_w, px_h = m.width / nx, m.height / ny  # metres per image pixel
         ey, ex = render.tile_edges(ny), render.tile_edges(nx)
         one = len(ey) == 2 and len(ex) == 2
-        self.tiles, self._sent = [], []
+        ts = _TileSet()
+        name = kind.name.lower()
         for y0, y1 in zip(ey[:-1], ey[1:], strict=True):
             for x0, x1 in zip(ex[:-1], ex[1:], strict=True):
                 node = self.scene.add_image(
-                    "/ground" if one else f"/ground_{y0 // render.TILE_PX}_"
+                    f"/ground/{name}" if one else f"/ground/{name}_{y0 // render.TILE_PX}_"
                     f"{x0 // render.TILE_PX}", np.zeros((y1 - y0, x1 - x0, 3), np.uint8),
                     render_width=(x1 - x0) * px_w, render_height=(y1 - y0) * px_h,
                     position=((x0 + x1) / 2 * px_w, (y0 + y1) / 2 * px_h, 0.0),
                     format="jpeg", jpeg_quality=90, cast_shadow=False,
-                    receive_shadow=False)
+                    receive_shadow=False, visible=False)
                 node.on_drag("left")(self._on_drag)
-                self.tiles.append((slice(y0, y1), slice(x0, x1), node))
-                self._sent.append(None)
+                ts.tiles.append((slice(y0, y1), slice(x0, x1), node))
+                ts.sent.append(None)
+        return ts
 
     def _update_seen(self, fr: Frame) -> np.ndarray:
         """Water the sonar has swept: disks along the main run's trail, added up."""
