@@ -98,7 +98,7 @@ class MapEditor:
                 def commit() -> None:
                     before = v.session.frame().world_version
                     try:
-                        v.session.move_obstacle(index, dx, dy)
+                        v.session.world.move_obstacle(index, dx, dy)
                     finally:
                         if v.frame().world_version == before:  # refused: drawn back
                             e.target.position = (bx, by, 0.0)
@@ -122,12 +122,12 @@ class MapEditor:
                 before = s.frame().world_version
                 try:
                     if which == "start":
-                        s.set_start(x, y)
+                        s.world.set_start(x, y)
                     elif which == "goal":
-                        s.set_goal(x, y)
+                        s.world.set_goal(x, y)
                     else:
                         st = v.scenario.start
-                        s.set_start(st.x, st.y, math.atan2(y - st.y, x - st.x))
+                        s.world.set_start(st.x, st.y, math.atan2(y - st.y, x - st.x))
                 finally:  # a refused drag is drawn back where it was
                     sc = v.frame().scenario
                     if sc is not None and v.last_frame.world_version == before:

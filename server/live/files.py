@@ -6,6 +6,7 @@ from __future__ import annotations
 from typing import Any
 
 from planner.contract.scenario import ScenarioError
+from server.live import rest_jobs
 
 # The view (server/live/view.py) owns this, so it is typed here by name only.
 ClientView = Any
@@ -27,7 +28,7 @@ class WorldFiles:
     def upload(self, name: str, content: bytes) -> None:
         v = self.view
         try:
-            sc = v.session.load_text(content)
+            sc = v.session.world.load_text(content)
         except ScenarioError as exc:
             reasons = "\n".join(f"- `{e}`" for e in exc.errors[:12])
             v.notices.notify(f"Upload refused: {name}", "The file is not a valid scenario; "
@@ -40,24 +41,12 @@ class WorldFiles:
 
     def download(self) -> None:
         v = self.view
-        text = v.session.dumps()
+        text = v.session.world.dumps()
         name = v.scenario.name or "scenario"
         v.client.send_file_download(f"{name}.json", text.encode("utf-8"),
                                     save_immediately=True)
 
     def send_job(self) -> None:
-        """Queue this world with this tab's planners as a REST batch job, in-process."""
-        v = self.view
-        live, md = v.live, v.panel.rest_md
-        if live.submit_job is None:
-            md.content = "No REST API in this process."
-            return
-        try:
-            job = live.submit_job(v.session.job_request())
-        except Exception as exc:  # a refusal of the job service, shown in words
-            detail = getattr(exc, "detail", None) or str(exc)
-            md.content = f"The REST API refused the job: {detail}"[:400]
-            return
-        jid = job["id"]
-        url = f"{live.rest_url or ''}/api/jobs/{jid}"
-        md.content = f"Job **{jid}** queued: [{url}]({url})"
+        """Queue this world with this tab's planners as a REST batch job, in-process, and
+        show its status until it ends (server/live/rest_jobs.py)."""
+        rest_jobs.send(self.view)

@@ -17,13 +17,13 @@ EVENT_COLOURS = {"reached": "green", "collided": "red"}
 class Notices:
     def __init__(self, view: ClientView):
         self.view = view
-        view.session.subscribe(self._on_session_event)
+        view.session.runs.subscribe(self._on_session_event)
 
     def name_obstacles(self, text: str) -> str:
         """`obstacles[3]` in a message followed by what and where it is, as on the map."""
         s = self.view.session
         return re.sub(r"obstacles\[(\d+)\]", lambda m: f"{m.group(0)} (#{m.group(1)}, "
-                      f"{s.describe_obstacle(int(m.group(1)))})", text, count=3)
+                      f"{s.world.describe_obstacle(int(m.group(1)))})", text, count=3)
 
     def notify(self, title: str, body: str, color: str = "blue",
                auto_close: float | None = 6.0) -> None:

@@ -27,9 +27,12 @@ import viser
 
 from planner.contract.scenario import Scenario, ScenarioError
 from planner.planners.base import ParamError
+from server.api.middleware import accepted_hosts
+from server.live import roles
 from server.live.camera import Camera
 from server.live.editor import MapEditor
 from server.live.files import WorldFiles
+from server.live.guard import guarded_viser
 from server.live.layers import ViewState
 from server.live.layers.candidates import CandidatesLayer
 from server.live.layers.current import beyond_layers
@@ -39,13 +42,16 @@ from server.live.layers.sonar import SonarLayer
 from server.live.layers.world import WorldLayer
 from server.live.notices import Notices
 from server.live.panel import Panel
+from server.session.classroom import Classroom
 from server.session.frame import Frame
-from server.session.manager import SessionLimitError, SessionManager
+from server.session.manager import SessionManager
 from server.session.session import Session
+from server.session.shares import Shares
 
 PANEL_PERIOD_S = 0.25  # the panel's texts are refreshed at most this often
 PLOT_PERIOD_S = 1.0
 LOCK_WAIT_S = 0.01  # a render tick waits this long for a planner step to end, then draws on
+BOUND_HOSTS = object()  # LiveServer(hosts=...) default: the names of the address it binds
 
 
 class LiveServer:
@@ -56,8 +62,18 @@ class LiveServer:
 
     def __init__(self, manager: SessionManager, host: str = "127.0.0.1", port: int = 8080,
                  fps: float = 12.5, rest_url: str | None = None,
-                 submit_job: Callable[[dict[str, Any]], dict[str, Any]] | None = None):
+                 submit_job: Callable[[dict[str, Any]], dict[str, Any]] | None = None,
+                 hosts: frozenset[str] | None | object = BOUND_HOSTS,
+                 classroom: Classroom | None = None, shares: Shares | None = None):
         self.manager = manager
+        # the Host names (and websocket Origins) the port answers, by the API's rule
+        # (server.api.middleware.accepted_hosts; None: any); by default the bound host's
+        self.hosts = accepted_hosts(host) if hosts is BOUND_HOSTS else hosts
+        self.classroom = classroom or Classroom()  # classes and share links: roles.py
+        self.shares = shares or Shares()
+        self.follow_hubs: dict[str, Any] = {}  # follow.py: one hub per followed session
+        self.follow_lock = threading.Lock()
+        self.warmup: Any = None  # the kernels' background compile (server/warmup.py)
         self.host, self.requested_port = host, port
         self.fps = fps
         self.rest_url = rest_url
@@ -70,8 +86,8 @@ class LiveServer:
         return self.server.get_port() if self.server else self.requested_port
 
     def start(self) -> None:
-        srv = viser.ViserServer(host=self.host, port=self.requested_port,
-                                label="AUV sandbox", verbose=False)
+        srv = guarded_viser(self.hosts, host=self.host, port=self.requested_port,
+                            label="AUV sandbox", verbose=False)
         self.server = srv
         srv.gui.configure_theme(control_layout="fixed", control_width="large",
                                 show_logo=False, show_share_button=False,
@@ -83,19 +99,11 @@ class LiveServer:
 
         @srv.on_client_connect
         def _connect(client: viser.ClientHandle) -> None:
-            try:
-                session = self.manager.create()
-            except SessionLimitError as exc:
-                client.gui.add_markdown(f"**The sandbox is full.** {exc}")
-                return
-            self.views[client.client_id] = ClientView(self, client, session)
+            roles.connect(self, client, ClientView)  # own, fork, follower, class: roles.py
 
         @srv.on_client_disconnect
         def _disconnect(client: viser.ClientHandle) -> None:
-            view = self.views.pop(client.client_id, None)
-            if view is not None:
-                view.close()
-                self.manager.close(view.session.id)
+            roles.disconnect(self, client)
 
     def stop(self) -> None:
         for view in list(self.views.values()):
@@ -131,6 +139,7 @@ class ClientView:
         self.live, self.client, self.session = live, client, session
         self.scene = client.scene
         self.closed = False
+        self.api_token: str | None = None  # AUV_API_TOKEN once this tab gave it
         self.frames_sent = 0
         self.ticks: deque[tuple[float, float]] = deque(maxlen=200)  # (wall, cpu) ms
         self.tick_count = 0

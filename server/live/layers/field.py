@@ -91,13 +91,15 @@ class FieldLayer:
             ts is None or ts.key is None or self._last_drawn is not self.state.field
             or time.perf_counter() - self._time >= PERIOD_S)
 
-    def _prefetch_kind(self, fr: Frame) -> FieldKind | None:
-        """The hidden kind to draw now (paused, the shown image current for a while)."""
+    def _prefetch_kind(self, fr: Frame, drawable: bool = False) -> FieldKind | None:
+        """The hidden kind to draw now (paused, the shown image current for a while);
+        with `drawable`, the first that `fr` carries the fields for."""
         if fr.playing or self._stale(fr, self.state.field) or \
                 time.perf_counter() - self._current_since < PREFETCH_IDLE_S:
             return None
         return next((k for k in FieldKind if k is not self.state.field
-                     and self._stale(fr, k)), None)
+                     and self._stale(fr, k) and (not drawable or self._has_field(fr, k))),
+                    None)
 
     def wants_field(self, fr: Frame | None) -> bool:
         """Whether the next frame should carry the fields (an image is due)."""
@@ -133,7 +135,7 @@ class FieldLayer:
                 return sent  # the fields come with a later frame
             sent |= self._draw(fr, kind)
             self._time = self._current_since = time.perf_counter()
-        elif (hidden := self._prefetch_kind(fr)) is not None and self._has_field(fr, hidden):
+        elif (hidden := self._prefetch_kind(fr, drawable=True)) is not None:
             self._draw(fr, hidden)  # not shown: nothing on the map changed
         ts = self._sets.get(kind)
         if ts is not None and ts.key is not None and (kind, ts.vr) != self._legend:

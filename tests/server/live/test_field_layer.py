@@ -68,7 +68,7 @@ def test_a_switch_shows_the_kinds_tiles_and_paused_sends_nothing(session, monkey
     legends = []
     layer = FieldLayer(scene, state, None, lambda kind, vr: legends.append((kind, vr)))
     for _ in range(3):
-        s.step_once()
+        s.runs.step_once()
 
     def frame():
         return s.frame(field=True, arrival=layer.wants_arrival(s.frame()))
@@ -98,7 +98,7 @@ def test_a_switch_shows_the_kinds_tiles_and_paused_sends_nothing(session, monkey
     assert layer.tiles_sent == 1  # no image sent for the three switches
     # the world moves on: the shown kind is redrawn; a switch shows the other kind as it
     # was, then brings it up to date
-    s.step_once()
+    s.runs.step_once()
     fr = frame()
     assert layer.update(fr) and layer.tiles_sent == 2
     state.field = FieldKind.ARRIVAL
