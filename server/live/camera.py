@@ -1,5 +1,7 @@
 """The tab's camera: top-down over the map (or zoomed onto the vehicle in the
-inside-one-step view), held there: if the user orbits it, it snaps back."""
+inside-one-step view; in presenter mode zoomed in and following the vehicle), held
+there: if the user orbits it, it snaps back. `track()`, every render tick, re-aims it
+when where it should look moved by about a pixel (the vehicle it follows, a zoom)."""
 
 from __future__ import annotations
 
@@ -20,6 +22,7 @@ class Camera:
     def __init__(self, view: ClientView):
         self.view = view
         self._updates = 0
+        self._aimed: np.ndarray | None = None  # (x, y, height) it was last set to
         cam = view.client.camera
 
         @cam.on_update
@@ -33,8 +36,16 @@ class Camera:
         dist = span / (2 * math.tan(math.radians(FOV_DEG) / 2))
         return np.array([cx, cy - 0.1, dist]), np.array([cx, cy, 0.0])
 
+    def track(self) -> None:
+        """Re-aim if the goal moved by more than about a pixel (span / 1000)."""
+        pos, look = self._goal()
+        now = np.array([look[0], look[1], pos[2]])
+        if self._aimed is None or np.abs(now - self._aimed).max() > 1e-3 * pos[2]:
+            self.set()
+
     def set(self) -> None:
         pos, look = self._goal()
+        self._aimed = np.array([look[0], look[1], pos[2]])
         client = self.view.client
         cam = client.camera
         with client.atomic():

@@ -18,7 +18,8 @@ class WorldFiles:
 
     def after_load(self) -> None:
         v = self.view
-        v.state.selected = None
+        v.state.selected = v.state.probe = None
+        v.state.changed()
         v.editor.tool.cancel()
         fr = v.frame()
         v.panel.show_selection()

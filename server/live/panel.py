@@ -18,7 +18,10 @@ from planner.contract.scenario import bundled_names
 from planner.planners.base import ParamError, available, planner_class
 from server.live import render
 from server.live.beyond_panel import BeyondControls
-from server.live.layers import SPEEDS, FieldKind
+from server.live.layers import SPEEDS, FieldKind, pixel_m
+from server.live.layers.palette import palette
+from server.live.legend import field_legend, map_key
+from server.live.presenter import PresenterControls
 from server.live.tools import Tool
 from server.session.frame import Frame
 
@@ -101,6 +104,7 @@ class Panel:
         self.play_btns = gui.add_button_group("Run", ("Play", "Pause", "Step", "Reset"))
         self.status_md = gui.add_markdown("")
         self.beyond = BeyondControls(view)
+        self.presenter = PresenterControls(view)
         tabs = gui.add_tab_group()
         with tabs.add_tab("World", icon=viser.Icon.PENCIL):
             self._world_tab(fr)
@@ -131,6 +135,7 @@ class Panel:
         self.tool_dd = gui.add_dropdown("Tool", tuple(t.value for t in Tool),
                                         initial_value=Tool.SELECT.value)
         self.tool_hint = gui.add_markdown(self.view.editor.tool.hint)
+        self.probe_md = gui.add_markdown("")  # the read-out at a clicked point
         with gui.add_folder("Drawing"):
             self.close_btn = gui.add_button("Close polygon", icon=viser.Icon.POLYGON)
             self.cancel_btn = gui.add_button("Cancel drawing", color="gray")
@@ -213,6 +218,7 @@ class Panel:
 
     def _view_tab(self) -> None:
         gui = self.gui
+        self.presenter.section(self.view.last_frame)
         self.field_dd = gui.add_dropdown("Field layer", tuple(k.value for k in FieldKind),
                                          initial_value=FieldKind.BARRIER.value)
         self.legend_img = gui.add_image(render.colour_bar(), label="colour map", format="png")
@@ -222,13 +228,7 @@ class Panel:
         self.trail_cb = gui.add_checkbox("Trail", True)
         self.numbers_cb = gui.add_checkbox("Obstacle numbers", True)
         self.beyond.view_section()
-        gui.add_markdown(
-            "**Map key.** Orange cells: obstacles the sonar has found. Dark cells: obstacles "
-            "not yet seen. Dimmed water: not yet seen. Grey shapes: true obstacle outlines, "
-            "numbered as in the file (`#3` is `obstacles[3]`); blue arrows and ghosts: moving "
-            "obstacles' velocity and positions over the horizon. Green disc: start (drag it; "
-            "drag the small knob to turn the heading). Red ring: goal (drag it). A red cross: "
-            "where a run collided.")
+        self.key_md = gui.add_markdown("")  # the map key, from the frame (legend.py)
 
     # -- reading the widgets ---------------------------------------------------------------
     def brush_radius(self) -> float:
@@ -268,16 +268,13 @@ class Panel:
         self.sensing_dd.value = sc.sensing.mode
 
     def legend(self, kind: FieldKind, vr: tuple[float, float] | None) -> None:
-        if vr is None:
-            self.legend_md.content = "No field layer: plain water."
-            self.legend_img.visible = False
-            return
-        self.legend_img.visible = True
-        unit = "" if kind is FieldKind.BARRIER else " m (arrival distance, as the paper's t_c)"
-        self.legend_md.content = (
-            f"**{kind.value}**: {vr[0]:.2f} (left, dark) to {vr[1]:.2f} (right, yellow){unit}. "
-            + ("h is 0 on obstacles and grows to 1 beyond the clip distance."
-               if kind is FieldKind.BARRIER else "Low near the goal."))
+        self.legend_img.visible = vr is not None
+        v = self.view
+        self.legend_md.content = field_legend(kind, vr, v.field_layer.d_clip,
+                                              pixel_m(v.last_frame, v.state))
+
+    def probe_text(self, text: str) -> None:
+        self.probe_md.content = text
 
     # -- showing a frame -------------------------------------------------------------------
     def _set(self, handle, key: str, text: str) -> None:
@@ -293,6 +290,8 @@ class Panel:
         if plot and len(fr.history[0]) >= 2:
             self.plot.data = fr.history
         self._set(self.cmp_md, "table", metrics_markdown(fr.table))
+        st = self.view.state
+        self._set(self.key_md, "key", map_key(fr, st, palette(st)))
         self.beyond.update(fr)
         if self.view.state.show_candidates:
             shown = self.view.cand_layer.shown

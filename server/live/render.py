@@ -52,11 +52,38 @@ def field_range(kind: str, values: np.ndarray) -> tuple[float, float]:
 DIM = (np.arange(256, dtype=np.uint16) * 5 // 9 + 40).astype(np.uint8)  # unseen water
 
 
+CONTOUR = np.array([25, 20, 30], np.uint8)  # the barrier's d = d_clip line
+
+
+def clip_contour(h: np.ndarray) -> np.ndarray:
+    """A line two nodes wide just outside the barrier's band: the nodes where h is flat
+    at 1 beside a node where h < 1, and their flat neighbours (d = d_clip for MPC-FMCBF's
+    h = min(d / d_clip, 1); for the APF barrier, flat beyond rho0, one cell by default,
+    a ring one to two cells from the obstacles: its band itself lies between a boundary
+    node and its neighbour, too thin for any pixel)."""
+    band = np.isfinite(h) & (h < 1.0 - 1e-9)
+    flat = np.isfinite(h) & ~band
+    edge = _beside(flat, band)
+    return edge | _beside(flat, edge)
+
+
+def _beside(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Nodes of `a` with a 4-neighbour in `b`."""
+    out = np.zeros(a.shape, bool)
+    out[1:, :] |= a[1:, :] & b[:-1, :]
+    out[:-1, :] |= a[:-1, :] & b[1:, :]
+    out[:, 1:] |= a[:, 1:] & b[:, :-1]
+    out[:, :-1] |= a[:, :-1] & b[:, 1:]
+    return out
+
+
 def ground_image(occ: np.ndarray, known: np.ndarray | None = None,
                  seen: np.ndarray | None = None, field: np.ndarray | None = None,
-                 vrange: tuple[float, float] | None = None) -> np.ndarray:
+                 vrange: tuple[float, float] | None = None,
+                 contour: np.ndarray | None = None) -> np.ndarray:
     """The map as an RGB image (ny, nx, 3): water or a colour-mapped field, obstacle
-    cells, the cells the sonar has revealed, and unseen water dimmed."""
+    cells, the cells the sonar has revealed, unseen water dimmed and the `contour`
+    pixels (the barrier's d_clip line) dark."""
     if field is not None:
         lo, hi = vrange if vrange is not None else (float(np.nanmin(field)),
                                                     float(np.nanmax(field)))
@@ -67,6 +94,8 @@ def ground_image(occ: np.ndarray, known: np.ndarray | None = None,
     # whole-array selects: faster than boolean-mask assignment on a 501 x 501 image
     if seen is not None:
         rgb = np.where(seen[..., None], rgb, DIM[rgb])
+    if contour is not None:
+        rgb = np.where(contour[..., None], CONTOUR, rgb)
     rgb = np.where(occ[..., None], np.array(OBSTACLE, np.uint8), rgb)
     if known is not None:
         rgb = np.where((known & occ)[..., None], np.array(KNOWN, np.uint8), rgb)

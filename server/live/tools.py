@@ -59,11 +59,12 @@ class BaseTool:
 
 class SelectTool(BaseTool):
     hint = ("Click an obstacle to select it (yellow); drag it to move it. Drag the start, "
-            "its heading knob or the goal.")
+            "its heading knob or the goal. A click also shows h, T_C and d at that point.")
 
     def click(self, x: float, y: float) -> None:
         v = self.view
         v.state.selected = v.editor.hit(x, y)
+        v.state.probe = (round(x, 2), round(y, 2))  # the read-out (layers/probe.py)
         v.state.changed()
         v.panel.show_selection()
 

@@ -37,11 +37,14 @@ from server.live.layers import ViewState
 from server.live.layers.candidates import CandidatesLayer
 from server.live.layers.current import beyond_layers
 from server.live.layers.field import FieldLayer
+from server.live.layers.probe import ProbeLayer
 from server.live.layers.runs import RunsLayer
 from server.live.layers.sonar import SonarLayer
 from server.live.layers.world import WorldLayer
+from server.live.links import handshake
 from server.live.notices import Notices
 from server.live.panel import Panel
+from server.live.presenter import options as presenter_options
 from server.session.classroom import Classroom
 from server.session.frame import Frame
 from server.session.manager import SessionManager
@@ -144,7 +147,8 @@ class ClientView:
         self.ticks: deque[tuple[float, float]] = deque(maxlen=200)  # (wall, cpu) ms
         self.tick_count = 0
         self._wake = threading.Event()  # the render loop's sleep, cut short by a change
-        self.state = ViewState(listener=self._wake.set)
+        self.state = ViewState()
+        self.state.listener = self._wake.set
         self._jobs: queue.Queue[Callable[[], None] | None] = queue.Queue()
         self._frame, self._frame_t = session.frame(), time.perf_counter()
         self.notices = Notices(self)
@@ -156,12 +160,14 @@ class ClientView:
         self.field_layer = FieldLayer(self.scene, self.state, ed.ground_drag,
                                       self.panel.legend)
         self.cand_layer = CandidatesLayer(self.scene, self.state)
+        self.probe_layer = ProbeLayer(self.scene, self.state, self.panel.probe_text)
         self.layers = [
             self.field_layer,
             WorldLayer(self.scene, self.state, ed.obstacle_drag, ed.marker_drag),
             RunsLayer(self.scene, self.state),
             SonarLayer(self.scene, self.state),
             self.cand_layer,
+            self.probe_layer,
             *beyond_layers(self.scene, self.panel.beyond),
         ]
 
@@ -171,6 +177,9 @@ class ClientView:
             if xy is not None:
                 self.submit(lambda: ed.click(*xy))
 
+        # presenter mode as the page's address asks (its websocket's query: presenter.py)
+        request = handshake(live.server, client.client_id) if live.server else None
+        self.panel.presenter.start(presenter_options(getattr(request, "path", None)))
         self.camera.set()
         self._worker = threading.Thread(target=self._work, name="view-worker", daemon=True)
         self._worker.start()
@@ -239,12 +248,17 @@ class ClientView:
                 return
             try:
                 prev = self._frame
-                fr = self.frame(field=self.field_layer.wants_field(prev),
-                                arrival=self.field_layer.wants_arrival(prev),
+                probe = self.probe_layer
+                fr = self.frame(field=self.field_layer.wants_field(prev)
+                                or probe.wants_field(prev),
+                                arrival=self.field_layer.wants_arrival(prev)
+                                or probe.wants_arrival(),
                                 candidates=self.cand_layer.wants_candidates(prev),
                                 wait=LOCK_WAIT_S)
                 with self.client.atomic():
                     sent = [layer.update(fr) for layer in self.layers]
+                    self.camera.track()  # the vehicle followed, a zoom, a focus
+                    self.notices.update(fr.run_version)  # a run's end goes on Reset
                     if t0 - panel_time >= PANEL_PERIOD_S:
                         panel_time = t0
                         plot = t0 - plot_time >= PLOT_PERIOD_S

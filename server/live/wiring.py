@@ -258,5 +258,5 @@ def wire_compare_tab(p: Panel) -> None:
 
     @p.cmp_btn.on_click
     async def _(_e) -> None:
-        names = [n for n, c in p.cmp_cb.items() if c.value and n != s.planner]
+        names = [n for n, c in p.cmp_cb.items() if c.value and n != s.runs.planner]
         sub(lambda: s.runs.set_compare(names))

@@ -63,6 +63,9 @@ class FieldLayer:
         self._seen: np.ndarray | None = None
         self._seen_key: tuple | None = None
         self._seen_upto = 0
+        self._contour_key: tuple | None = None
+        self._contour_nodes = np.zeros((0, 0), bool)
+        self.d_clip: float | None = None  # the barrier's clip distance last drawn (m)
 
     @property
     def tiles(self) -> list[tuple[slice, slice, object]]:
@@ -78,7 +81,7 @@ class FieldLayer:
         moving = any(getattr(o, "moving", False) for o in fr.scenario.obstacles)
         per_step = local or (moving and kind is FieldKind.BARRIER)
         return (kind, fr.world_version, fr.run_version, fr.known_version,
-                fr.steps if per_step else 0)
+                fr.steps if per_step else 0, fr.planner, repr(sorted(fr.params.items())))
 
     def _stale(self, fr: Frame, kind: FieldKind) -> bool:
         ts = self._sets.get(kind)
@@ -138,8 +141,9 @@ class FieldLayer:
         elif (hidden := self._prefetch_kind(fr, drawable=True)) is not None:
             self._draw(fr, hidden)  # not shown: nothing on the map changed
         ts = self._sets.get(kind)
-        if ts is not None and ts.key is not None and (kind, ts.vr) != self._legend:
-            self._legend = (kind, ts.vr)
+        if ts is not None and ts.key is not None and \
+                (kind, ts.vr, self.d_clip) != self._legend:
+            self._legend = (kind, ts.vr, self.d_clip)
             self._on_legend(kind, ts.vr)
             sent = True
         return sent
@@ -222,15 +226,26 @@ class FieldLayer:
         occ = render.pool(fr.occ[rows, cols], stride, "any")
         known = render.pool(fr.field.known[rows, cols], stride, "any") \
             if local and fr.field else None
-        vals = None
+        vals = contour = None
         if kind is FieldKind.BARRIER:
             vals = render.pool(fr.field.barrier[rows, cols], stride, "min")
+            contour = render.pool(self._contour(fr)[rows, cols], stride, "any")
         elif kind is FieldKind.ARRIVAL:
             vals = render.pool(fr.field.arrival_time[rows, cols], stride, "first")
         if vals is not None and vr is None:
             vr = render.field_range("h" if kind is FieldKind.BARRIER else "t_c", vals)
         sw = render.pool(seen[rows, cols], stride, "any") if seen is not None else None
-        return render.ground_image(occ, known, sw, vals, vr), vr
+        return render.ground_image(occ, known, sw, vals, vr, contour), vr
+
+    def _contour(self, fr: Frame) -> np.ndarray:
+        """The barrier's d_clip line on the node grid (render.clip_contour), kept while
+        the fields it comes from are the same."""
+        key = self._fields_key(fr, FieldKind.BARRIER)
+        if self._contour_key != key:
+            self._contour_key, self._contour_nodes = key, render.clip_contour(
+                fr.field.barrier)
+            self.d_clip = fr.field.d_clip
+        return self._contour_nodes
 
     def _build_tiles(self, kind: FieldKind) -> _TileSet:
         """`kind`'s ground as tiles of the (ny, nx) image, each an image node placed where

@@ -17,9 +17,8 @@ import math
 import numpy as np
 
 from server.live import render
-from server.live.layers import Z_VEH
+from server.live.layers import Z_VEH, drawn_pose, pixel_m
 from server.live.layers.overlays import Overlays
-from server.live.layers.runs import drawn_pose, pixel_m
 from server.live.layers.world import map_size
 from server.session.frame import Frame, TrackFrame
 

@@ -12,11 +12,10 @@ import shapely.affinity
 
 from planner.world.geometry import obstacle_geometry
 from server.live import render
-from server.live.layers import Z_LINE, Z_MARK, Z_OBST, ViewState, draw_tol
+from server.live.layers import Z_LINE, Z_MARK, Z_OBST, ViewState, draw_tol, pixel_m
+from server.live.layers.palette import look, palette
 from server.session.frame import Frame
 
-SELECTED = (255, 214, 0)
-STATIC, MOVING = (90, 96, 110), (70, 110, 200)
 MAX_NUMBERS = 60  # obstacles numbered on the map (more would hide it)
 
 
@@ -49,7 +48,8 @@ class WorldLayer:
 
     def update(self, fr: Frame) -> bool:
         sent = False
-        world = (fr.world_version, draw_tol(fr, self.state))  # finer when zoomed in
+        # finer when zoomed in; in presenter mode's colours and label size
+        world = (fr.world_version, draw_tol(fr, self.state), look(self.state))
         if world != self._world:
             self._draw(fr, world[1])
             self._world = world
@@ -75,7 +75,7 @@ class WorldLayer:
             m.status == "running" else 0.0
         t = m.t + ahead
         vmax = max(math.hypot(*v) for _, _, v in self._movers.values())
-        px = max(fr.scenario.map.width, fr.scenario.map.height) / render.SCREEN_PX
+        px = pixel_m(fr, self.state)
         if abs(t - self._mover_t) * vmax < px and self._mover_t >= 0:
             return False
         self._mover_t = t
@@ -103,11 +103,12 @@ class WorldLayer:
         self._draws += 1
         root = f"/world/{self._draws}"
         self._root = scene.add_frame(root, show_axes=False)
-        if self._map_key != (m.width, m.height):
-            self._map_key = (m.width, m.height)
+        pal, lw = palette(self.state), palette(self.state).line_scale
+        if self._map_key != (m.width, m.height, pal.name):
+            self._map_key = (m.width, m.height, pal.name)
             scene.add_line_segments("/border", render.polyline_segments(
                 np.array([[0, 0], [m.width, 0], [m.width, m.height], [0, m.height], [0, 0]]),
-                Z_LINE), (40, 40, 40), thickness=2.0, thickness_units="screen")
+                Z_LINE), pal.border, thickness=2.0 * lw, thickness_units="screen")
         size = map_size(sc)
         for i, o in enumerate(sc.obstacles):
             geom = obstacle_geometry(o)
@@ -119,7 +120,7 @@ class WorldLayer:
                 label = scene.add_label(
                     f"{root}/num/{i}", f"#{i}", position=(c.x, c.y, Z_MARK),
                     visible=self.state.show_numbers, font_size_mode="screen",
-                    font_screen_scale=0.8, anchor="center-center")
+                    font_screen_scale=0.8 * self.state.label_scale, anchor="center-center")
                 self._numbers.append(label)
             if o.kind == "raster":
                 continue  # drawn in the ground image, cell by cell
@@ -129,12 +130,13 @@ class WorldLayer:
             v[:, 2] = Z_OBST
             moving = getattr(o, "moving", False)
             h = scene.add_mesh_simple(f"{root}/obst/{i}", v, f,
-                                      color=MOVING if moving else STATIC, opacity=0.55,
+                                      color=pal.moving if moving else pal.static,
+                                      opacity=pal.fill_opacity,
                                       cast_shadow=False, receive_shadow=False,
                                       side="front")  # faces point up (triangulate)
             scene.add_line_segments(  # a child of the mesh: removed and moved with it
                 f"{root}/obst/{i}/outline", render.obstacle_outline(o, geom, Z_LINE, tol),
-                (30, 30, 40), thickness=1.5, thickness_units="screen")
+                pal.outline, thickness=1.5 * lw, thickness_units="screen")
             h.on_drag("left")(self._obstacle_drag(i))
             self._meshes[i] = h
             if moving:
@@ -142,12 +144,12 @@ class WorldLayer:
                 arrow = scene.add_line_segments(
                     f"{root}/mover{i}/arrow",
                     render.arrow_segments(c.x, c.y, vx * 5, vy * 5, Z_MARK),
-                    (20, 60, 220), thickness=3.0, thickness_units="screen")
+                    pal.mover_arrow, thickness=3.0 * lw, thickness_units="screen")
                 ghosts = [render.obstacle_outline(
                     o, shapely.affinity.translate(geom, vx * tt, vy * tt), Z_LINE, tol)
                     for tt in np.linspace(fr.horizon_s / 4, fr.horizon_s, 4)]
                 gh = scene.add_line_segments(f"{root}/mover{i}/ghosts", np.concatenate(ghosts),
-                                             (70, 110, 200), thickness=1.0,
+                                             pal.ghosts, thickness=1.0 * lw,
                                              thickness_units="screen")
                 extra = [(arrow, (0.0, 0.0, 0.0)), (gh, (0.0, 0.0, 0.0))]
                 if label is not None:
@@ -155,7 +157,7 @@ class WorldLayer:
                 self._movers[i] = (h, extra, (vx, vy))
         st, g = sc.start, sc.goal
         v, f = render.disc_mesh(1.2 * size, z=Z_MARK)
-        start = scene.add_mesh_simple(f"{root}/start", v, f, color=(30, 170, 60),
+        start = scene.add_mesh_simple(f"{root}/start", v, f, color=pal.start,
                                       position=(st.x, st.y, 0.0), cast_shadow=False,
                                       receive_shadow=False)
         start.on_drag("left")(self._marker_drag("start"))
@@ -163,37 +165,37 @@ class WorldLayer:
         scene.add_line_segments(
             f"{root}/start_line",
             render.polyline_segments(np.array([[st.x, st.y], [kx, ky]]), Z_MARK),
-            (30, 140, 50), thickness=3.0, thickness_units="screen")
+            pal.start_line, thickness=3.0 * lw, thickness_units="screen")
         v, f = render.disc_mesh(0.7 * size, z=Z_MARK)
-        knob = scene.add_mesh_simple(f"{root}/start_knob", v, f, color=(20, 110, 40),
+        knob = scene.add_mesh_simple(f"{root}/start_knob", v, f, color=pal.knob,
                                      position=(kx, ky, 0.0), cast_shadow=False,
                                      receive_shadow=False)
         knob.on_drag("left")(self._marker_drag("heading"))
         r = max(g.tolerance, 1.2 * size)
         v, f = render.disc_mesh(r, z=Z_MARK)
-        goal = scene.add_mesh_simple(f"{root}/goal", v, f, color=(220, 40, 40), opacity=0.8,
+        goal = scene.add_mesh_simple(f"{root}/goal", v, f, color=pal.goal, opacity=0.8,
                                      position=(g.x, g.y, 0.0), cast_shadow=False,
                                      receive_shadow=False)
         scene.add_line_segments(f"{root}/goal/ring",
-                                render.ring_segments(r * 1.6, z=Z_MARK, tol=tol), (160, 20, 20),
-                                thickness=2.0, thickness_units="screen")
+                                render.ring_segments(r * 1.6, z=Z_MARK, tol=tol), pal.goal_ring,
+                                thickness=2.0 * lw, thickness_units="screen")
         goal.on_drag("left")(self._marker_drag("goal"))
 
     def _select(self, fr: Frame, index: int | None) -> None:
         """A strong highlight: the mesh in opaque yellow and a thick yellow outline."""
-        sc = fr.scenario
+        sc, pal = fr.scenario, palette(self.state)
         old = self._selected
         if old in self._meshes:
             moving = getattr(sc.obstacles[old], "moving", False) if old < len(sc.obstacles) \
                 else False
-            self._meshes[old].color = MOVING if moving else STATIC
-            self._meshes[old].opacity = 0.55
+            self._meshes[old].color = pal.moving if moving else pal.static
+            self._meshes[old].opacity = pal.fill_opacity
         if self._sel_node is not None:
             self._sel_node.remove()
             self._sel_node = None
         if index is not None and index < len(sc.obstacles):
             if index in self._meshes:
-                self._meshes[index].color = SELECTED
+                self._meshes[index].color = pal.selected
                 self._meshes[index].opacity = 0.9
             geom = obstacle_geometry(sc.obstacles[index])
             root = self._root.name if self._root is not None else ""
@@ -203,6 +205,6 @@ class WorldLayer:
                 return
             self._sel_node = self.scene.add_line_segments(
                 f"{parent}/selected", render.obstacle_outline(
-                    sc.obstacles[index], geom, Z_MARK, draw_tol(fr, self.state)), SELECTED,
-                thickness=5.0, thickness_units="screen")
+                    sc.obstacles[index], geom, Z_MARK, draw_tol(fr, self.state)), pal.selected,
+                thickness=5.0 * pal.line_scale, thickness_units="screen")
         self._selected = index

@@ -46,7 +46,8 @@ def _expected(fr, layer, kind):
             FieldKind.NONE: None}[kind]
     vr = None if vals is None else render.field_range(
         "h" if kind is FieldKind.BARRIER else "t_c", vals)
-    return render.ground_image(occ, known, seen, vals, vr)
+    contour = render.clip_contour(fr.field.barrier) if kind is FieldKind.BARRIER else None
+    return render.ground_image(occ, known, seen, vals, vr, contour)
 
 
 def _shown(scene):

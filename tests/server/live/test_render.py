@@ -137,7 +137,9 @@ def test_a_large_field_is_sent_as_tiles_and_only_the_changed_ones_again():
             full = render.ground_image(render.pool(fr.occ, 2, "any"),
                                        render.pool(fr.field.known, 2, "any"),
                                        render.pool(layer._seen, 2, "any"), h,
-                                       render.field_range("h", h))
+                                       render.field_range("h", h),
+                                       render.pool(render.clip_contour(fr.field.barrier), 2,
+                                                   "any"))
             assert np.array_equal(whole, full)
 
         tiles_make_the_whole_image(fr)
