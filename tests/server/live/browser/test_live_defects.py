@@ -212,15 +212,21 @@ def test_velocity_boxes_are_labelled_and_a_saved_edit_is_renamed(live, tmp_path)
     assert "Edited in the live sandbox" in saved["description"]
 
 
-def test_compare_mode_shows_every_path_and_marks_a_collision(live):
+def start_compare(live, planners=("astar", "mpc-dc")):
+    """A fresh tab, no field layer, the runs of `planners` beside the main one."""
     live.open()
     live.tab("View")
     live.select("Field layer", "none")
     live.tab("Compare")
-    live.page.get_by_label("astar", exact=True).check()
-    live.page.get_by_label("mpc-dc", exact=True).check()
+    for name in planners:
+        live.page.get_by_label(name, exact=True).check()
     live.page.get_by_role("button", name="Apply (restarts the runs)").click()
-    live.poll(lambda: len(live.state()["runs"]) == 3, what="three runs")
+    live.poll(lambda: len(live.state()["runs"]) == 1 + len(planners),
+              what=f"{1 + len(planners)} runs")
+
+
+def test_compare_mode_shows_every_path_and_marks_a_collision(live):
+    start_compare(live)
     live.tab("Run")
     live.select("Speed", "10x")
     live.page.get_by_role("button", name="Play").click()

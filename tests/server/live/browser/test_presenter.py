@@ -10,7 +10,7 @@ import re
 
 import numpy as np
 
-from tests.server.live.browser.test_live_defects import RUNS, _dismiss, _near
+from tests.server.live.browser.test_live_defects import RUNS, _dismiss, _near, start_compare
 
 BREAKS = (243, 94, 86)  # a rollout breaking the barrier, (240, 20, 20) as drawn on the map
 WHOLE = 100.0 * 1.06  # the default camera's span on a 100 m map (layers.whole_span)
@@ -193,14 +193,7 @@ def test_read_out_legend_and_the_barriers_clip_line(live):
 
 
 def test_compare_vehicles_nest_and_the_main_one_shows(live):
-    live.open()
-    live.tab("View")
-    live.select("Field layer", "none")
-    live.tab("Compare")
-    live.page.get_by_label("astar", exact=True).check()
-    live.page.get_by_label("mpc-dc", exact=True).check()
-    live.page.get_by_role("button", name="Apply (restarts the runs)").click()
-    live.poll(lambda: len(live.state()["runs"]) == 3, what="three runs")
+    start_compare(live)
     _dismiss(live)
     live.page.wait_for_timeout(1500)
     img = live.pixels()
