@@ -45,6 +45,19 @@ def _ink(a):
     return int((inner.max(axis=2) < 110).sum())
 
 
+def _undo_notice(live):
+    """Where a notification shows: "Nothing to undo." (World tab, Undo last edit)."""
+    _dismiss(live)
+    live.tab("World")
+    live.page.get_by_role("button", name="Undo last edit").click()
+    note = live.page.locator(".mantine-Notification-root", has_text="Nothing to undo")
+    note.first.wait_for(timeout=10_000)
+    live.page.wait_for_timeout(500)  # its entrance transition
+    box = note.first.bounding_box()
+    _dismiss(live)
+    return box
+
+
 def test_presenter_mode_from_the_address(live, server):
     # the landing page passes ?presenter=1&labels=2&zoom=3 to the tab's websocket
     live.page.route("**/*", lambda route: route.abort()
@@ -72,9 +85,8 @@ def test_presenter_mode_from_the_address(live, server):
     on_ink = _ink(_around(img, b1, 40))
     box = _around(img, _cam_px(live, 33.0, 18.5, *cam), 12)  # inside the box, off the label
     assert box.max(axis=2).mean() < 60, box.mean(axis=(0, 1))  # high contrast: near black
-    note = page.locator("#webgl-software-rendering").bounding_box()
     canvas = live.canvas_box()
-    assert note["x"] >= canvas["x"] + canvas["width"] - 5  # beside the panel, off the map
+    assert _undo_notice(live)["x"] >= canvas["x"] + canvas["width"] - 5  # off the map
     # the camera follows the vehicle: once it is well inside the map, at the centre
     live.tab("Run")
     live.select("Speed", "10x")
@@ -102,6 +114,7 @@ def test_presenter_mode_from_the_address(live, server):
     box = _around(img, live.to_px(33.0, 18.5), 4)
     assert box.max(axis=2).mean() > 70  # the plain grey
     assert not page.get_by_role("checkbox", name="Follow the vehicle").is_checked()
+    assert _undo_notice(live)["x"] < canvas["x"] + 100  # back at the map's top left
 
 
 def _readout(live):
