@@ -138,7 +138,9 @@ def test_a_large_field_is_sent_as_tiles_and_only_the_changed_ones_again():
             full = render.ground_image(render.pool(fr.occ, 2, "any"),
                                        render.pool(fr.field.known, 2, "any"),
                                        render.pool(layer._seen, 2, "any"), h,
-                                       render.field_range("h", h))
+                                       render.field_range("h", h),
+                                       render.pool(render.clip_contour(fr.field.barrier), 2,
+                                                   "any"))
             assert np.array_equal(whole, full)
 
         tiles_make_the_whole_image(fr)
@@ -259,7 +261,7 @@ def test_obstacle_outlines_follow_the_circles_and_are_redrawn_finer_when_zoomed(
     assert circles
     coarse = {}
     for i, o in circles:
-        s = scene.lines[f"/obst/{i}/outline"]
+        s = scene.lines[f"/world/1/obst/{i}/outline"]
         c = np.asarray(o.center)
         ends = np.hypot(*(s[:, :, :2] - c).reshape(-1, 2).T)
         mids = np.hypot(*(s[:, :, :2].mean(axis=1) - c).T)
@@ -270,4 +272,4 @@ def test_obstacle_outlines_follow_the_circles_and_are_redrawn_finer_when_zoomed(
     assert draw_tol(fr, state) < tol / 4
     layer.update(fr)
     for i, _ in circles:
-        assert len(scene.lines[f"/obst/{i}/outline"]) > coarse[i]
+        assert len(scene.lines[f"/world/2/obst/{i}/outline"]) > coarse[i]  # a new drawing
