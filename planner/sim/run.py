@@ -22,9 +22,7 @@ import itertools
 import logging
 import math
 import multiprocessing as mp
-import os
 import threading
-import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
@@ -39,6 +37,7 @@ from planner.contract.scenario import (
 )
 from planner.planners.base import HasStats, ParamError, param_names, parse_params, planner_class
 from planner.sim.bounds import MAX_RUNS, MAX_WORKERS, WALL_LIMIT_S, default_workers  # noqa: F401
+from planner.sim.lifeline import watch_parent  # the pools' initializer (light: stdlib only)
 
 if TYPE_CHECKING:  # a type only; planner.sim.simulation imports nothing from here
     from planner.sim.simulation import Simulation, StepRecord
@@ -274,22 +273,6 @@ def with_seeds(world: Scenario, seeds: Sequence[int]) -> list[Scenario]:
 
 
 # -- the process pool --------------------------------------------------------------------
-def watch_parent() -> None:
-    """Pool initializer: import the library once, and exit when the parent process dies
-    (a SIGKILL leaves no one to stop the pool)."""
-    import planner.sim.simulation  # noqa: F401  (warm import: the first run is not slower)
-
-    parent = os.getppid()
-
-    def watch() -> None:
-        while True:
-            time.sleep(1.0)
-            if os.getppid() != parent:
-                os._exit(1)
-
-    threading.Thread(target=watch, daemon=True, name="parent-watch").start()
-
-
 class WorkerPool:
     """`workers` spawned processes (so no state leaks in from the parent) that run
     `submit(fn, arg)` calls; a pool broken by a dead worker is replaced on the next

@@ -13,8 +13,8 @@ import time
 from collections.abc import Callable
 from typing import Any, Protocol
 
+from planner.sim.lifeline import watch_parent
 from planner.sim.run import WorkerPool
-from server.jobs.worker import init_worker
 from server.settings import Settings
 
 
@@ -42,7 +42,7 @@ class LocalPool:
 
     def __init__(self, workers: int):
         self.workers = workers
-        self._pool = WorkerPool(workers, initializer=init_worker)
+        self._pool = WorkerPool(workers, initializer=watch_parent)
 
     def capacity(self) -> int:
         return self.workers

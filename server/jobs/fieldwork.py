@@ -20,7 +20,8 @@ from typing import Any
 
 import numpy as np
 
-from server.jobs.worker import field_arrays, init_worker
+from planner.sim.lifeline import watch_parent
+from server.jobs.worker import field_arrays
 
 
 def _array(a: np.ndarray) -> dict[str, Any]:
@@ -90,7 +91,7 @@ class FieldsPool:
         if self._pool is None:  # on first use: a server that never draws fields pays nothing
             self._pool = cf.ProcessPoolExecutor(
                 max_workers=self.workers, mp_context=mp.get_context("spawn"),
-                initializer=init_worker)
+                initializer=watch_parent)
         return self._pool
 
     def submit(self, payload: dict[str, Any]) -> cf.Future:

@@ -16,6 +16,9 @@ def problems(settings: Settings, host: str, port: int) -> list[str]:
     out = []
     try:
         with socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET) as s:
+            # as uvicorn binds: a TIME-WAIT socket of the last run does not hold the port,
+            # a listening server still does
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
             s.bind((host, port))
     except OSError as exc:
         out.append(f"--port {port}: cannot listen on {host}:{port} ({exc.strerror})")

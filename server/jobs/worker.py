@@ -12,11 +12,9 @@ import os
 import traceback
 from typing import Any
 
-from planner.sim.run import RunTask, clean, run_to_end, watch_parent
+from planner.sim.run import RunTask, clean, run_to_end
 
-__all__ = ["clean", "execute_run", "field_arrays", "init_worker", "run_payload_task"]
-
-init_worker = watch_parent  # the pool's initializer (planner/sim/run.py's one pool)
+__all__ = ["clean", "execute_run", "field_arrays", "run_payload_task"]
 
 
 def run_payload_task(payload: dict[str, Any]) -> RunTask:

@@ -31,14 +31,14 @@ def test_real_uvicorn_on_loopback(server_factory):
         job = _wait(srv.url, r.json()["id"], lambda j: j["status"] in TERMINAL)
         assert job["status"] == "succeeded"
         assert http.get("/api/nope").headers["content-type"] == "application/problem+json"
-        # the API answers while a job runs
-        job_id = http.post("/api/jobs", json={"scenario": tiny(), "seeds": list(range(6))}
+        # the API answers while a job runs: 20 reads, each answered before the job ends
+        job_id = http.post("/api/jobs", json={"scenario": tiny(), "seeds": list(range(30))}
                            ).json()["id"]
-        t0 = time.monotonic()
-        for _ in range(20):
-            assert http.get(f"/api/jobs/{job_id}").status_code == 200
-        assert (time.monotonic() - t0) / 20 < 0.25
-        http.delete(f"/api/jobs/{job_id}")
+        _wait(srv.url, job_id, lambda j: j["status"] == "running")
+        seen = [http.get(f"/api/jobs/{job_id}").json() for _ in range(20)]
+        assert all(j["status"] == "running" for j in seen), [j["status"] for j in seen]
+        assert seen[-1]["progress"]["done"] < 30
+        assert http.delete(f"/api/jobs/{job_id}").json()["status"] == "cancelled"
 
 
 def test_sigkill_mid_job_loses_no_finished_run(server_factory, tmp_path):
@@ -62,7 +62,7 @@ def test_sigkill_mid_job_loses_no_finished_run(server_factory, tmp_path):
 
     srv2 = server_factory(tmp_path).start()
     job = _wait(srv2.url, job_id, lambda j: j["status"] in TERMINAL)
-    assert job["status"] == "succeeded" or (job["status"] == "failed" and job["error"])
+    assert job["status"] == "succeeded", job
     assert job["progress"]["done"] == len(seeds)
     after = {r["index"]: r for r in
              httpx.get(f"{srv2.url}/api/jobs/{job_id}/results", timeout=10).json()["runs"]}
@@ -76,3 +76,32 @@ def test_sigkill_mid_job_loses_no_finished_run(server_factory, tmp_path):
     rerun = [r for r in after.values() if r["note"] and "interrupted" in r["note"]]
     assert rerun, "the run in flight at the kill should have been run again"
     assert all(r["status"] == "succeeded" and r["attempts"] == 2 for r in rerun)
+
+
+def _pool_worker(server: psutil.Process) -> psutil.Process | None:
+    for p in server.children(recursive=True):
+        try:
+            cmd = " ".join(p.cmdline())
+        except psutil.NoSuchProcess:
+            continue
+        if "spawn_main" in cmd and "resource_tracker" not in cmd:
+            return p
+    return None
+
+
+def test_a_server_killed_while_its_first_worker_starts_leaves_no_process(server_factory):
+    """SIGKILL right after the first job is submitted, while the pool's worker is still
+    importing the library: the worker (and the resource tracker it keeps alive) exits by
+    itself instead of living on with PPID 1 (issue 20, point 6)."""
+    srv = server_factory().start()
+    server = psutil.Process(srv.proc.pid)
+    assert _pool_worker(server) is None  # spawned on the first submission
+    httpx.post(f"{srv.url}/api/jobs", json={"scenario": tiny()}, timeout=10)
+    deadline = time.monotonic() + 30
+    while (worker := _pool_worker(server)) is None:
+        assert time.monotonic() < deadline, "no pool worker was started"
+        time.sleep(0.005)
+    family = server.children(recursive=True)
+    srv.kill()
+    _, alive = psutil.wait_procs([worker, *family], timeout=20)
+    assert not alive, [(p.pid, p.cmdline()) for p in alive]
