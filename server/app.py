@@ -63,7 +63,8 @@ def create_app(settings: Settings | None = None, *,
                         "cancel jobs; set it to require 'Authorization: Bearer <token>'",
                         settings.host)
         try:
-            store = Store(settings.db_path)
+            store = Store(settings.db_path, settings.store_wait_s,
+                          fresh=settings.fresh_store, max_run_bytes=settings.max_run_result_bytes)
             summary = store.recover(settings.max_run_attempts)
             if summary["interrupted_runs"]:
                 log.warning("recovered %d runs interrupted by the last shutdown",

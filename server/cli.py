@@ -38,6 +38,9 @@ def add_commands(sub: Any) -> None:
     p.add_argument("--data-dir", help="folder of the job store (AUV_DATA_DIR)")
     p.add_argument("--dask-scheduler", metavar="ADDRESS",
                    help="run jobs on this Dask scheduler (AUV_DASK_SCHEDULER)")
+    p.add_argument("--fresh-store", action="store_true", default=None,
+                   help="start with an empty job store although the last one held jobs and "
+                   "is now missing or empty (AUV_FRESH_STORE)")
     p.add_argument("--log-level", default="info",
                    choices=["critical", "error", "warning", "info", "debug"])
     p.set_defaults(func=cmd_api)
@@ -52,6 +55,7 @@ def load_settings(args: argparse.Namespace):
 
     overrides = {k: v for k, v in (("workers", args.workers), ("data_dir", args.data_dir),
                                    ("dask_scheduler", args.dask_scheduler),
+                                   ("fresh_store", getattr(args, "fresh_store", None)),
                                    ("host", getattr(args, "host", None))) if v is not None}
     try:
         return Settings(**overrides)

@@ -80,6 +80,25 @@ class Settings(BaseSettings):
                                   "server restart or a lost worker before it is failed.")
     page_size_max: int = Field(100, ge=1, description="Largest `limit` of GET /api/jobs.")
 
+    # -- results, the store and connections (issue 20) --------------------------------
+    max_run_result_bytes: int = Field(
+        32 * 2**20, ge=64 * 1024, description="What one run may store: its metrics and its "
+        "trajectory (8 bytes a value); a longer trajectory is kept thinned to fit.")
+    max_job_result_bytes: int = Field(
+        4 * 2**30, ge=1024 * 1024, description="Results one job may store, estimated at "
+        "submission from each run's max_time / dt (at most AUV_MAX_RUN_RESULT_BYTES a run).")
+    max_json_values: int = Field(
+        100_000, ge=1000, description="Values (numbers, strings, keys' values, items) in "
+        "one JSON request body; bounds the cost of decoding and validating it.")
+    store_wait_s: float = Field(3.0, gt=0, le=60, description="Longest a write waits for "
+                                "the job store's lock (held from outside); then 503 with "
+                                "Retry-After, nothing written.")
+    fresh_store: bool = Field(False, description="Start with an empty job store although "
+                              "the last one held jobs and is now missing or empty.")
+    header_timeout_s: float = Field(10.0, gt=0, le=3600, description="A connection that has "
+                                    "not sent a request's headers within this time is "
+                                    "closed (408).")
+
     @property
     def db_path(self) -> Path:
         return self.data_dir / "jobs.sqlite3"

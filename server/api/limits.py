@@ -73,30 +73,37 @@ def size_errors(sc: Scenario, settings: Settings, prefix: str = "", *,
     return errs
 
 
-def job_work(specs: Sequence[RunSpec]) -> tuple[int, int]:
-    """(scenario bytes, grid nodes) summed over a job's runs; runs sharing one scenario
-    object cost one encoding."""
+def job_work(specs: Sequence[RunSpec], run_result_cap: int | None = None
+             ) -> tuple[int, int, int]:
+    """(scenario bytes, grid nodes, result bytes) summed over a job's runs; runs sharing
+    one scenario object cost one encoding. A run's result is estimated from its
+    `max_time / dt` (records.estimate_bytes), at most `run_result_cap`."""
     from planner.world.grid import node_shape
+    from server.jobs.records import estimate_bytes
 
-    seen: dict[int, tuple[int, int]] = {}
-    total_bytes = total_cells = 0
+    seen: dict[int, tuple[int, int, int]] = {}
+    total_bytes = total_cells = total_results = 0
     for spec in specs:
         key = id(spec.scenario)
         if key not in seen:
-            m = spec.scenario["map"]
+            m, sim = spec.scenario["map"], spec.scenario["simulation"]
             ny, nx = node_shape(m["width"], m["height"], m["resolution"])
             size = len(json.dumps(spec.scenario, separators=(",", ":")).encode())
-            seen[key] = (size, ny * nx)
-        size, cells = seen[key]
+            result = estimate_bytes(sim["max_time"], sim["dt"])
+            if run_result_cap is not None:
+                result = min(result, run_result_cap)
+            seen[key] = (size, ny * nx, result)
+        size, cells, result = seen[key]
         total_bytes += size
         total_cells += cells
-    return total_bytes, total_cells
+        total_results += result
+    return total_bytes, total_cells, total_results
 
 
 def work_errors(specs: Sequence[RunSpec], settings: Settings, field: str) -> list[FieldError]:
     """The job's total work (runs x scenario size) against AUV_MAX_JOB_BYTES and
-    AUV_MAX_JOB_CELLS."""
-    nbytes, cells = job_work(specs)
+    AUV_MAX_JOB_CELLS, and what its results may store against AUV_MAX_JOB_RESULT_BYTES."""
+    nbytes, cells, results = job_work(specs, settings.max_run_result_bytes)
     errs = []
     if nbytes > settings.max_job_bytes:
         errs.append(FieldError(field=field, message=(
@@ -108,6 +115,13 @@ def work_errors(specs: Sequence[RunSpec], settings: Settings, field: str) -> lis
             f"{len(specs)} runs x their grids = {cells} grid nodes, more than the limit "
             f"{settings.max_job_cells} (AUV_MAX_JOB_CELLS); use fewer runs or seeds per job, "
             "or a coarser resolution")))
+    if results > settings.max_job_result_bytes:
+        errs.append(FieldError(field=field, message=(
+            f"{len(specs)} runs may store {results / 2**20:,.0f} MiB of results (a "
+            "trajectory sample each simulation.dt up to simulation.max_time, 48 bytes "
+            f"each), more than the limit {settings.max_job_result_bytes / 2**20:,.0f} MiB "
+            "(AUV_MAX_JOB_RESULT_BYTES); use fewer runs or seeds per job, or a shorter "
+            "simulation.max_time")))
     return errs
 
 

@@ -105,12 +105,26 @@ class TrajectoryPublic(BaseModel):
     """The vehicle's true state, arrays of equal length (t in s, x/y in m, heading in
     rad, u in m/s, r in rad/s)."""
 
-    t: list[float]
-    x: list[float]
-    y: list[float]
-    heading: list[float]
-    u: list[float]
-    r: list[float]
+    model_config = ConfigDict(extra="allow")
+
+    t: list[float | None]
+    x: list[float | None]
+    y: list[float | None]
+    heading: list[float | None]
+    u: list[float | None]
+    r: list[float | None]
+
+
+class TrajectoryPage(BaseModel):
+    """Which samples of the stored trajectory `trajectory` holds."""
+
+    offset: int = Field(description="Index of its first sample.")
+    limit: int = Field(description="Most samples asked for.")
+    samples: int = Field(description="Samples stored for this run.")
+    stride: int = Field(description="1, or the run recorded more than AUV_MAX_RUN_RESULT_"
+                        "BYTES holds and every stride-th sample (and the last) was kept.")
+    recorded: int = Field(description="Samples the run recorded.")
+    next: str | None = Field(None, description="URL of the next page, if any.")
 
 
 class PlanPublic(BaseModel):
@@ -202,7 +216,9 @@ class RunPublic(BaseModel):
 
 class RunDetail(RunPublic):
     scenario: dict[str, Any]
-    trajectory: TrajectoryPublic | None = None
+    trajectory: TrajectoryPublic | None = Field(
+        None, description="Samples offset .. offset + limit of the trajectory (a page).")
+    trajectory_page: TrajectoryPage | None = None
 
 
 class JobLinks(BaseModel):
@@ -244,6 +260,9 @@ class StoreHealth(BaseModel):
     state: Literal["ok", "damaged"]
     detail: str | None = Field(None, description="What is wrong and what to do.")
     schema_version: int
+    notes: list[str] = Field(default_factory=list, description="Said at start: a store "
+                             "that rolled back commits, or a fresh store in place of one "
+                             "that held jobs.")
 
 
 class Health(BaseModel):

@@ -170,16 +170,25 @@ def install_handlers(app: FastAPI) -> None:
 
     @app.exception_handler(sqlite3.DatabaseError)
     async def _store(request: Request, exc: sqlite3.DatabaseError):
+        from server.jobs.sqlite import RecordDamaged, is_damage
+
         store = getattr(request.app.state, "store", None)
         if store is not None:
             store.note_error(exc)
-        if store is not None and store.state == "ok":  # busy: locked from outside
+        if isinstance(exc, RecordDamaged):
+            msg = (f"the job store is damaged: {exc}; the rest of it can still be read; the "
+                   "operator should restore the store from a backup (or resubmit the job)")
+        elif is_damage(exc):
+            msg = (f"the job store is damaged ({exc}); the operator must stop the server, "
+                   "move the store file aside and start again with --fresh-store, or "
+                   "restore a backup")
+        else:  # busy: its lock held from outside
             msg = f"the job store is busy ({exc}); retry in a few seconds"
             return problem_response(request, 503, msg, [FieldError(field="(store)",
-                                    message=msg)], headers={"Retry-After": "5"})
-        msg = (f"the job store is damaged ({exc}); the operator must stop the server, move "
-               "the store file aside and start again, or restore a backup")
-        return problem_response(request, 503, msg, [FieldError(field="(store)", message=msg)])
+                                    message=msg)], type_="store-busy",
+                                    headers={"Retry-After": "5"})
+        return problem_response(request, 503, msg, [FieldError(field="(store)", message=msg)],
+                                type_="store-damaged")
 
     # Unexpected errors are answered by server.api.middleware.CrashGuard, not here: a handler
     # for Exception runs in Starlette's outermost middleware, which re-raises after

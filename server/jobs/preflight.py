@@ -8,7 +8,7 @@ import os
 import socket
 from urllib.parse import urlparse
 
-from server.jobs.store import StoreDamaged, check_file
+from server.jobs.store import StoreDamaged, check_store
 from server.settings import Settings
 
 
@@ -35,7 +35,7 @@ def problems(settings: Settings, host: str, port: int) -> list[str]:
     except OSError as exc:
         out.append(f"AUV_DATA_DIR={settings.data_dir}: {exc.strerror}")
     try:
-        check_file(settings.db_path)
+        check_store(settings.db_path, settings.fresh_store)
     except StoreDamaged as exc:
         out.append(str(exc))
     if settings.dask_scheduler:

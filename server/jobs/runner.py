@@ -19,7 +19,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from server.jobs.execution import Executor
-from server.jobs.store import Store
+from server.jobs.store import Store, StoreBusy
 from server.jobs.worker import execute_run
 from server.settings import Settings
 
@@ -111,6 +111,9 @@ class JobRunner:
                 self._abort_foreign()
                 self._check_timeouts()
                 self._dispatch()
+            except StoreBusy as exc:  # locked from outside: said in a line, tried again
+                log.warning("job runner: %s; trying again", exc)
+                time.sleep(1.0)
             except Exception:  # keep serving: a store hiccup must not end the runner
                 log.exception("job runner iteration failed")
                 time.sleep(1.0)
@@ -121,6 +124,9 @@ class JobRunner:
         free = self.executor.capacity() - len(self._inflight)
         for job_id, idx, payload in self.store.claim_runs(free):
             key = (job_id, idx)
+            if "error" in payload:  # its stored scenario is damaged: nothing to run
+                self._save(key, {"error": payload["error"]})
+                continue
             try:
                 fut = self.executor.submit(execute_run, payload)
             except Exception as exc:

@@ -7,18 +7,23 @@ flight. `recover()` at startup puts those back in the queue (or fails them after
 
 One writer: every write goes through a single thread with its own connection, in short
 transactions, so the API's request threads and the job runner never contend for the
-write lock; a lock held from outside (another process on the file) is waited for
-(`busy_timeout`) and retried, never dropped. Reads open their own short connections
-(WAL readers never wait for the writer).
+write lock; a lock held from outside (another process on the file) is waited for at
+most `busy_timeout_s` (AUV_STORE_WAIT_S), then the write is dropped with StoreBusy (503
+with Retry-After). Reads open their own short connections (WAL readers never wait for
+the writer).
 
 A job's scenario is stored once (`scenarios`), not once per run: a run names its
 scenario and its seed, and the seed is set in the scenario when the run is claimed.
+Results are stored as server/jobs/records.py says (trajectories as float64 columns,
+read a page at a time), each with a checksum: a damaged record is RecordDamaged when
+read. The ledger beside the file (server/jobs/ledger.py) tells a store that vanished
+or rolled back from a new one.
 """
 
 from __future__ import annotations
 
 import hashlib
-import json
+import logging
 import sqlite3
 import time
 import uuid
@@ -28,67 +33,25 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from server.jobs.sqlite import StoreDamaged, Writer, check_file, is_damage
+from server.jobs import ledger, schema
+from server.jobs.records import crc, dumps, encode, loads, page
+from server.jobs.sqlite import (
+    RecordDamaged,
+    StoreBusy,
+    StoreDamaged,
+    Writer,
+    check_file,
+    is_damage,
+)
 
-__all__ = ["JobConflict", "JobNotFound", "RunSpec", "Store", "StoreDamaged", "check_file"]
+__all__ = ["JobConflict", "JobNotFound", "RecordDamaged", "RunSpec", "Store", "StoreBusy",
+           "StoreDamaged", "check_file", "check_store"]
 
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = schema.SCHEMA_VERSION
 TERMINAL = ("succeeded", "failed", "cancelled")
-
-_SCHEMA = """
-CREATE TABLE IF NOT EXISTS jobs (
-    id TEXT PRIMARY KEY,
-    label TEXT,
-    status TEXT NOT NULL,              -- queued | running | succeeded | failed | cancelled
-    total INTEGER NOT NULL,
-    error TEXT,
-    request TEXT NOT NULL,             -- the submitted body's summary (JSON)
-    idempotency_key TEXT UNIQUE,
-    body_hash TEXT,
-    created_at REAL NOT NULL,
-    started_at REAL,
-    finished_at REAL
-);
-CREATE INDEX IF NOT EXISTS jobs_created ON jobs(created_at);
-CREATE TABLE IF NOT EXISTS runs (
-    job_id TEXT NOT NULL REFERENCES jobs(id),
-    idx INTEGER NOT NULL,
-    status TEXT NOT NULL,              -- queued | running | succeeded | failed | cancelled
-    planner TEXT NOT NULL,
-    params TEXT NOT NULL,              -- overrides on top of the scenario's (JSON)
-    seed INTEGER NOT NULL,             -- set as simulation.seed of its scenario
-    scenario_id INTEGER NOT NULL REFERENCES scenarios(id),
-    attempts INTEGER NOT NULL DEFAULT 0,
-    error TEXT,
-    note TEXT,
-    metrics TEXT,
-    trajectory TEXT,
-    worker TEXT,
-    started_at REAL,
-    finished_at REAL,
-    PRIMARY KEY (job_id, idx)
-);
-CREATE INDEX IF NOT EXISTS runs_status ON runs(status);
-CREATE TABLE IF NOT EXISTS scenarios (
-    id INTEGER PRIMARY KEY,
-    job_id TEXT NOT NULL REFERENCES jobs(id),
-    body TEXT NOT NULL                 -- the scenario (JSON), shared by the job's runs
-);
-CREATE INDEX IF NOT EXISTS scenarios_job ON scenarios(job_id);
-"""
-
-# Version 1 kept the whole scenario in every run; moved to `scenarios`, one row per run.
-_MIGRATE_1 = """
-CREATE TABLE IF NOT EXISTS scenarios (id INTEGER PRIMARY KEY, job_id TEXT NOT NULL
-    REFERENCES jobs(id), body TEXT NOT NULL);
-CREATE INDEX IF NOT EXISTS scenarios_job ON scenarios(job_id);
-ALTER TABLE runs ADD COLUMN scenario_id INTEGER REFERENCES scenarios(id);
-INSERT INTO scenarios (id, job_id, body) SELECT rowid, job_id, scenario FROM runs;
-UPDATE runs SET scenario_id = rowid;
-ALTER TABLE runs DROP COLUMN scenario;
-"""
-
-
+STATUSES = ("queued", "running", *TERMINAL)
+MAX_RUN_RESULT_BYTES = 32 * 2**20  # default of AUV_MAX_RUN_RESULT_BYTES
+log = logging.getLogger("server")
 
 
 class JobNotFound(LookupError):
@@ -109,41 +72,54 @@ class RunSpec:
     seed: int = 0  # the run's simulation.seed (overrides the scenario's)
 
 
-def _dumps(v: Any) -> str:
-    return json.dumps(v, separators=(",", ":"), allow_nan=False)
-
-
-def _loads(v: str | None) -> Any:
-    return None if v is None else json.loads(v)
-
-
 def _seeded(scenario: dict[str, Any], seed: int) -> dict[str, Any]:
     scenario.setdefault("simulation", {})["seed"] = seed
     return scenario
 
 
+def check_store(path: Path, fresh: bool = False) -> None:
+    """The checks made before a store is opened: StoreDamaged (one line) for a file that
+    fails its integrity check, StoreVanished for one that held jobs and is now missing or
+    empty (unless `fresh`)."""
+    check_file(path)
+    ledger.check_vanished(path, ledger.file_state(path), fresh)
+
+
 class Store:
-    def __init__(self, path: Path, busy_timeout_s: float = 5.0):
+    def __init__(self, path: Path, busy_timeout_s: float = 3.0, *, fresh: bool = False,
+                 max_run_bytes: int = MAX_RUN_RESULT_BYTES):
         self.path = Path(path)
         self.busy_timeout_s = busy_timeout_s
+        self.max_run_bytes = max_run_bytes
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        check_file(self.path)
+        check_store(self.path, fresh)
         self.state = "ok"  # or "damaged: <reason>" once a read or write finds it so
+        self.notes: list[str] = []  # said once at start: a rollback, a fresh store
+        seen = ledger.read(self.path)
         try:
             with self.connect() as db:
                 db.execute("PRAGMA journal_mode=WAL")
-                version = db.execute("PRAGMA user_version").fetchone()[0]
-                has_runs = db.execute("SELECT 1 FROM sqlite_master WHERE name='runs'"
-                                      ).fetchone()
-                if has_runs and version == 1:
-                    db.executescript("BEGIN IMMEDIATE;" + _MIGRATE_1 + "COMMIT;")
-                db.executescript(_SCHEMA)
-                db.execute(f"PRAGMA user_version={SCHEMA_VERSION}")
+                if not schema.has_tables(db):
+                    ledger.check_vanished(self.path, "without its tables", fresh)
+                schema.migrate(db, max_run_bytes)
+                now = schema.counts(db)
         except sqlite3.DatabaseError as exc:
             if is_damage(exc):
-                raise StoreDamaged(self.path, str(exc)) from None
+                raise StoreDamaged(self.path, str(exc).splitlines()[0]) from None
             raise
-        self._writer = Writer(self._open)
+        note = ledger.rollback_note(seen, now)
+        if note is None and fresh and seen is not None and seen.store_id != now.store_id:
+            note = (f"started an empty job store (--fresh-store); the last one held "
+                    f"{seen.jobs} jobs")
+        if note:
+            self.notes.append(note)
+            log.warning("%s", note)
+        self._ledger = ledger.LedgerFile(self.path)
+        self._ledger.write(now)
+        self._writer = Writer(self._open, after_commit=self._witness)
+
+    def _witness(self, db: sqlite3.Connection) -> None:
+        self._ledger.write(schema.counts(db))
 
     def _open(self) -> sqlite3.Connection:
         db = sqlite3.connect(self.path, timeout=self.busy_timeout_s, isolation_level=None,
@@ -156,18 +132,25 @@ class Store:
 
     def close(self) -> None:
         self._writer.close()
+        self._ledger.close()
 
     def note_error(self, exc: sqlite3.DatabaseError) -> None:
-        """Remember a damaged file, so /api/health reports it."""
+        """Remember a damaged file or record, so /api/health reports it."""
         if is_damage(exc):
             self.state = f"damaged: {exc}"
 
     @contextmanager
-    def connect(self) -> Iterator[sqlite3.Connection]:
-        """A short reading connection (writes go through `write`)."""
+    def connect(self, what: str = "the job store") -> Iterator[sqlite3.Connection]:
+        """A short reading connection (writes go through `write`); text that does not
+        decode is RecordDamaged naming `what`."""
         db = self._open()
         try:
             yield db
+        except sqlite3.OperationalError as exc:
+            if "could not decode" in str(exc).lower():
+                exc = RecordDamaged(what, "its text is not UTF-8")
+            self.note_error(exc)
+            raise exc from None
         except sqlite3.DatabaseError as exc:
             self.note_error(exc)
             raise
@@ -175,9 +158,15 @@ class Store:
             db.close()
 
     def write(self, fn: Callable[[sqlite3.Connection], Any]) -> Any:
-        """Run `fn(db)` as one transaction on the writer thread; its result or error."""
+        """Run `fn(db)` as one transaction on the writer thread; its result or error.
+        StoreBusy when the write lock is not had within `busy_timeout_s`."""
+        def counted(db: sqlite3.Connection) -> Any:
+            out = fn(db)
+            schema.bump(db, "writes")
+            return out
+
         try:
-            return self._writer.call(fn)
+            return self._writer.call(counted, self.busy_timeout_s)
         except sqlite3.DatabaseError as exc:
             self.note_error(exc)
             raise
@@ -194,7 +183,7 @@ class Store:
         texts: dict[int, str] = {}
         for r in runs:  # encoded before the transaction: the write lock is held briefly
             if id(r.scenario) not in texts:
-                texts[id(r.scenario)] = _dumps(r.scenario)
+                texts[id(r.scenario)] = dumps(r.scenario)
         by_digest: dict[str, str] = {}
         for key, text in texts.items():  # equal scenarios from different objects: one row
             texts[key] = by_digest.setdefault(hashlib.sha256(text.encode()).hexdigest(), text)
@@ -213,37 +202,44 @@ class Store:
             db.execute(
                 "INSERT INTO jobs (id, label, status, total, request, idempotency_key, "
                 "body_hash, created_at) VALUES (?, ?, 'queued', ?, ?, ?, ?, ?)",
-                (job_id, label, len(runs), _dumps(request), idempotency_key, body_hash, now))
+                (job_id, label, len(runs), dumps(request), idempotency_key, body_hash, now))
             ids = []
             for body in bodies:
-                cur = db.execute("INSERT INTO scenarios (job_id, body) VALUES (?, ?)",
-                                 (job_id, body))
+                cur = db.execute("INSERT INTO scenarios (job_id, body, crc) VALUES (?, ?, ?)",
+                                 (job_id, body, crc(body)))
                 ids.append(cur.lastrowid)
             db.executemany(
                 "INSERT INTO runs (job_id, idx, status, planner, params, seed, scenario_id) "
                 "VALUES (?, ?, 'queued', ?, ?, ?, ?)",
-                [(job_id, i, r.planner, _dumps(r.params), r.seed,
+                [(job_id, i, r.planner, dumps(r.params), r.seed,
                   ids[slot[texts[id(r.scenario)]]]) for i, r in enumerate(runs)])
+            schema.bump(db, "jobs")
             return job_id, True
 
         return self.write(insert)
 
     def _counts(self, db: sqlite3.Connection, job_id: str) -> dict[str, int]:
-        counts = dict.fromkeys(("queued", "running", "succeeded", "failed", "cancelled"), 0)
+        counts = dict.fromkeys(STATUSES, 0)
         for row in db.execute("SELECT status, count(*) AS n FROM runs WHERE job_id=? "
                               "GROUP BY status", (job_id,)):
+            if row["status"] not in counts:
+                raise RecordDamaged(f"a run of job {job_id}",
+                                    f"its status is {row['status']!r}"[:120])
             counts[row["status"]] = row["n"]
         return counts
 
     def _job_dict(self, db: sqlite3.Connection, row: sqlite3.Row) -> dict[str, Any]:
         d = dict(row)
-        d["request"] = _loads(d["request"])
+        what = f"job {row['id']}"
+        d["request"] = loads(d["request"], what)
+        if d["status"] not in STATUSES:
+            raise RecordDamaged(what, f"its status is {d['status']!r}"[:120])
         d.pop("body_hash", None)
         d["counts"] = self._counts(db, row["id"])
         return d
 
     def get_job(self, job_id: str) -> dict[str, Any]:
-        with self.connect() as db:
+        with self.connect(f"job {job_id}") as db:
             row = db.execute("SELECT * FROM jobs WHERE id=?", (job_id,)).fetchone()
             if row is None:
                 raise JobNotFound(job_id)
@@ -252,7 +248,7 @@ class Store:
     def list_jobs(self, limit: int, offset: int,
                   status: str | None = None) -> tuple[list[dict[str, Any]], int]:
         where, args = ("WHERE status=?", [status]) if status else ("", [])
-        with self.connect() as db:
+        with self.connect("a job in the list") as db:
             total = db.execute(f"SELECT count(*) FROM jobs {where}", args).fetchone()[0]
             rows = db.execute(
                 f"SELECT * FROM jobs {where} ORDER BY created_at DESC, id LIMIT ? OFFSET ?",
@@ -280,32 +276,58 @@ class Store:
 
     # -- runs ---------------------------------------------------------------------------
 
-    def runs(self, job_id: str, trajectory: bool = False) -> list[dict[str, Any]]:
-        cols = "*" if trajectory else ("job_id, idx, status, planner, params, seed, attempts, "
-                                       "error, note, metrics, worker, started_at, finished_at")
-        with self.connect() as db:
-            rows = db.execute(f"SELECT {cols} FROM runs WHERE job_id=? ORDER BY idx",
+    _RUN_COLS = ("job_id, idx, status, planner, params, seed, attempts, error, note, metrics, "
+                 "crc, worker, started_at, finished_at")
+
+    def runs(self, job_id: str) -> list[dict[str, Any]]:
+        """A job's runs with their metrics (no trajectories), in order."""
+        with self.connect(f"a run of job {job_id}") as db:
+            rows = db.execute(f"SELECT {self._RUN_COLS} FROM runs WHERE job_id=? ORDER BY idx",
                               (job_id,)).fetchall()
         return [self._run_dict(r) for r in rows]
 
-    def run(self, job_id: str, idx: int) -> dict[str, Any] | None:
-        """One run with its trajectory and its scenario (its seed set)."""
-        with self.connect() as db:
-            row = db.execute("SELECT r.*, s.body AS scenario FROM runs r JOIN scenarios s "
-                             "ON s.id = r.scenario_id WHERE r.job_id=? AND r.idx=?",
-                             (job_id, idx)).fetchone()
+    def run(self, job_id: str, idx: int, offset: int = 0,
+            limit: int | None = None) -> dict[str, Any] | None:
+        """One run with its scenario (its seed set) and samples [offset, offset + limit)
+        of its trajectory (`trajectory`, and `page` saying which: see records.page)."""
+        what = f"run {idx} of job {job_id}"
+        with self.connect(what) as db:
+            row = db.execute(
+                f"SELECT {', '.join('r.' + c.strip() for c in self._RUN_COLS.split(','))}, "
+                "r.trajectory, r.traj, r.traj_keys, r.samples, r.traj_stride, r.recorded, "
+                "r.traj_crc, s.body AS scenario, s.crc AS scenario_crc FROM runs r "
+                "JOIN scenarios s ON s.id = r.scenario_id WHERE r.job_id=? AND r.idx=?",
+                (job_id, idx)).fetchone()
         if row is None:
             return None
         d = self._run_dict(row)
-        d["scenario"] = _seeded(d["scenario"], d["seed"])
+        try:
+            d["scenario"] = _seeded(loads(row["scenario"], f"the scenario of {what}",
+                                          row["scenario_crc"]), d["seed"])
+            d["trajectory"], d["page"] = page(dict(row), what, offset,
+                                              limit if limit is not None else 2**62)
+        except RecordDamaged as exc:
+            self.note_error(exc)
+            raise
+        for k in ("traj", "traj_keys", "samples", "traj_stride", "recorded", "traj_crc",
+                  "scenario_crc"):
+            d.pop(k, None)
         return d
 
-    @staticmethod
-    def _run_dict(row: sqlite3.Row) -> dict[str, Any]:
+    def _run_dict(self, row: sqlite3.Row) -> dict[str, Any]:
         d = dict(row)
-        for k in ("params", "metrics", "trajectory", "scenario"):
-            if k in d:
-                d[k] = _loads(d[k])
+        what = f"run {d.get('idx')} of job {d.get('job_id')}"
+        try:
+            if d["status"] not in STATUSES:
+                raise RecordDamaged(what, f"its status is {d['status']!r}"[:120])
+            d["params"] = loads(d["params"], what)
+            d["metrics"] = loads(d["metrics"], what, d.pop("crc", None))
+            if not isinstance(d["params"], dict) or not isinstance(d["metrics"], dict | None):
+                raise RecordDamaged(what, "its parameters or metrics are not objects")
+        except RecordDamaged as exc:
+            self.note_error(exc)
+            raise
+        d.pop("trajectory", None)
         return d
 
     def claim_runs(self, n: int) -> list[tuple[str, int, dict[str, Any]]]:
@@ -328,35 +350,53 @@ class Store:
             return rows
 
         rows = self.write(claim)
-        bodies: dict[int, str] = {}
+        bodies: dict[int, tuple[str, int | None]] = {}
         if rows:
-            with self.connect() as db:
+            with self.connect("a claimed run's scenario") as db:
                 for sid in {r["scenario_id"] for r in rows}:
-                    bodies[sid] = db.execute("SELECT body FROM scenarios WHERE id=?",
-                                             (sid,)).fetchone()[0]
-        return [(r["job_id"], r["idx"], {"scenario": _seeded(_loads(bodies[r["scenario_id"]]),
-                                                             r["seed"]),
-                                         "planner": r["planner"],
-                                         "params": _loads(r["params"])}) for r in rows]
+                    body, check = db.execute("SELECT body, crc FROM scenarios WHERE id=?",
+                                             (sid,)).fetchone()
+                    bodies[sid] = (body, check)
+        out = []
+        for r in rows:
+            what = f"the scenario of run {r['idx']} of job {r['job_id']}"
+            try:
+                body, check = bodies[r["scenario_id"]]
+                payload = {"scenario": _seeded(loads(body, what, check), r["seed"]),
+                           "planner": r["planner"], "params": loads(r["params"], what)}
+            except RecordDamaged as exc:  # the run fails with the reason; the rest go on
+                self.note_error(exc)
+                payload = {"error": f"the job store is damaged: {exc}"}
+            out.append((r["job_id"], r["idx"], payload))
+        return out
 
     def finish_run(self, job_id: str, idx: int, result: dict[str, Any]) -> None:
         """Record a run's result ({"metrics", "trajectory"} or {"error"}) in one commit,
-        and close the job when it was its last run."""
+        and close the job when it was its last run. The trajectory is kept within
+        `max_run_bytes` (thinned beyond: records.encode)."""
         now = time.time()
-        metrics = trajectory = None
+        metrics = enc = None
         if "error" not in result:
-            metrics, trajectory = _dumps(result["metrics"]), _dumps(result["trajectory"])
+            metrics = dumps(result["metrics"])
+            enc = encode(result["trajectory"], max(0, self.max_run_bytes - len(metrics)))
 
         def finish(db: sqlite3.Connection) -> None:
             if metrics is None:
-                db.execute("UPDATE runs SET status='failed', error=?, finished_at=?, worker=? "
-                           "WHERE job_id=? AND idx=? AND status='running'",
-                           (result["error"], now, result.get("worker"), job_id, idx))
+                cur = db.execute(
+                    "UPDATE runs SET status='failed', error=?, finished_at=?, worker=? "
+                    "WHERE job_id=? AND idx=? AND status='running'",
+                    (result["error"], now, result.get("worker"), job_id, idx))
             else:
-                db.execute("UPDATE runs SET status='succeeded', error=NULL, metrics=?, "
-                           "trajectory=?, finished_at=?, worker=? "
-                           "WHERE job_id=? AND idx=? AND status='running'",
-                           (metrics, trajectory, now, result.get("worker"), job_id, idx))
+                cur = db.execute(
+                    "UPDATE runs SET status='succeeded', error=NULL, metrics=?, crc=?, "
+                    "trajectory=?, traj=?, traj_keys=?, samples=?, traj_stride=?, recorded=?, "
+                    "traj_crc=?, finished_at=?, worker=? "
+                    "WHERE job_id=? AND idx=? AND status='running'",
+                    (metrics, crc(metrics), enc.json_text, enc.block, enc.keys, enc.samples,
+                     enc.stride, enc.recorded, crc(enc.block), now, result.get("worker"),
+                     job_id, idx))
+            if cur.rowcount:
+                schema.bump(db, "finished")
             self._close_if_done(db, job_id, now)
 
         self.write(finish)

@@ -220,11 +220,20 @@ def job_results(
     return JSONResponse(body.model_dump(mode="json"))
 
 
-@router.get("/{job_id}/runs/{index}", response_model=RunDetail, responses=responses(404),
-            summary="One run with its scenario and trajectory")
-def job_run(job_id: JobId, index: Annotated[int, Path(ge=0, le=10**9)],
-            store: StoreDep) -> RunDetail:
-    r = store.run(job_id, index)
+PAGE_SAMPLES = 2000  # default samples of a trajectory page
+MAX_PAGE_SAMPLES = 20_000  # about 1.7 MB of JSON
+
+
+@router.get("/{job_id}/runs/{index}", response_model=RunDetail, responses=responses(404, 503),
+            summary="One run with its scenario and a page of its trajectory")
+def job_run(job_id: JobId, index: Annotated[int, Path(ge=0, le=10**9)], store: StoreDep,
+            offset: Annotated[int, Query(ge=0, le=10**9, description="First trajectory "
+                                         "sample of the page.")] = 0,
+            limit: Annotated[int, Query(ge=1, le=MAX_PAGE_SAMPLES, description="Samples "
+                                        "in the page.")] = PAGE_SAMPLES):
+    """`trajectory` holds samples `offset` to `offset + limit` of the run's trajectory;
+    `trajectory_page.next` links the next page (null on the last)."""
+    r = store.run(job_id, index, offset, limit)
     if r is None:
         try:
             store.get_job(job_id)
@@ -233,4 +242,11 @@ def job_run(job_id: JobId, index: Annotated[int, Path(ge=0, le=10**9)],
         msg = f"job '{job_id}' has no run {index}"
         raise ProblemError(404, msg, [FieldError(field="index", message=msg)])
     pub = _run(r)
-    return RunDetail(**pub.model_dump(), scenario=r["scenario"], trajectory=r["trajectory"])
+    info = r["page"]
+    if info is not None:
+        more = offset + limit < info["samples"]
+        info = {**info, "next": (f"/api/jobs/{job_id}/runs/{index}?offset={offset + limit}"
+                                 f"&limit={limit}") if more else None}
+    body = RunDetail(**pub.model_dump(), scenario=r["scenario"], trajectory=r["trajectory"],
+                     trajectory_page=info)
+    return JSONResponse(body.model_dump(mode="json"))

@@ -25,12 +25,13 @@ def health(runner: RunnerDep, store: StoreDep) -> Health:
 
     damaged = store.state != "ok"
     detail = (f"{store.state.removeprefix('damaged: ')}; stop the server, move "
-              f"{store.path.name} aside and start again, or restore a backup"
+              f"{store.path.name} aside and start again with --fresh-store, or restore a "
+              "backup"
               if damaged else None)
     return Health(status="degraded" if damaged else "ok", version=__version__,
                   executor=runner.executor.describe(), runs_in_flight=runner.in_flight,
                   store=StoreHealth(state="damaged" if damaged else "ok", detail=detail,
-                                    schema_version=SCHEMA_VERSION))
+                                    schema_version=SCHEMA_VERSION, notes=store.notes))
 
 
 @router.get("/planners", response_model=PlannerList,

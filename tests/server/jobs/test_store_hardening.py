@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import sqlite3
 import subprocess
 import sys
@@ -14,7 +15,7 @@ from fastapi.testclient import TestClient
 from server.app import create_app
 from server.jobs.preflight import problems
 from server.jobs.runner import JobRunner
-from server.jobs.store import RunSpec, Store, StoreDamaged, check_file
+from server.jobs.store import RunSpec, Store, StoreBusy, StoreDamaged, check_file
 from tests.helpers.rest import free_port, test_settings, tiny
 
 
@@ -25,9 +26,9 @@ def _claimed_job(store: Store, n: int) -> tuple[str, list]:
 
 
 def test_runs_finish_while_a_large_submission_is_being_written(tmp_path):
-    # a busy timeout far shorter than the big write: with two writers in contention the
-    # finishing runs would get "database is locked"; with one writer they queue behind it
-    store = Store(tmp_path / "jobs.sqlite3", busy_timeout_s=0.02)
+    # one writer: the finishing runs queue behind the big write instead of contending
+    # with it for SQLite's lock ("database is locked")
+    store = Store(tmp_path / "jobs.sqlite3", busy_timeout_s=5.0)
     job_id, claimed = _claimed_job(store, 30)
     big = [RunSpec(tiny(name=f"big-{i}", metadata={"blob": "x" * 100_000}), "mpc-fmcbf", {}, 0)
            for i in range(150)]  # 150 distinct 100 kB scenarios: a 15 MB transaction
@@ -49,16 +50,67 @@ def test_runs_finish_while_a_large_submission_is_being_written(tmp_path):
     assert store.list_jobs(10, 0)[1] == 2
 
 
-def test_a_write_waits_out_a_lock_held_from_outside(tmp_path):
-    store = Store(tmp_path / "jobs.sqlite3", busy_timeout_s=0.05)
-    job_id, claimed = _claimed_job(store, 1)
-    other = sqlite3.connect(tmp_path / "jobs.sqlite3", isolation_level=None,
-                            check_same_thread=False)
-    other.execute("BEGIN IMMEDIATE")  # another process writing for longer than the timeout
-    threading.Timer(0.5, lambda: other.execute("COMMIT")).start()
-    store.finish_run(job_id, 0, {"metrics": {"reached": True}, "trajectory": {}})
-    assert store.get_job(job_id)["status"] == "succeeded"
+def _outside_lock(path):
+    """Another program holding the store's write lock (`BEGIN EXCLUSIVE`)."""
+    other = sqlite3.connect(path, isolation_level=None, check_same_thread=False)
+    other.execute("BEGIN EXCLUSIVE")
+    return other
+
+
+def _answer(fn, bound: float = 10.0):
+    """fn() in a thread: its result or exception, or an AssertionError if it hangs."""
+    out: dict = {}
+
+    def call() -> None:
+        try:
+            out["value"] = fn()
+        except BaseException as exc:  # noqa: BLE001
+            out["error"] = exc
+
+    t = threading.Thread(target=call, daemon=True)
+    t.start()
+    t.join(timeout=bound)
+    assert not t.is_alive(), f"no answer within {bound} s"
+    return out
+
+
+def test_a_write_gives_up_while_a_lock_is_held_from_outside_and_writes_nothing(tmp_path):
+    """Point 5 of issue 20: within its wait (here 0.3 s), not 8 busy timeouts and their
+    back-off; the write is dropped, never applied later."""
+    path = tmp_path / "jobs.sqlite3"
+    store = Store(path, busy_timeout_s=0.3)
+    other = _outside_lock(path)
+    out = _answer(lambda: store.create_job([RunSpec(tiny(), "mpc-fmcbf", {}, 0)],
+                                           {"form": "runs"}), bound=3.0)
+    assert isinstance(out.get("error"), StoreBusy), out
+    assert store.list_jobs(10, 0)[1] == 0  # reads go on meanwhile
+    other.execute("COMMIT")
     other.close()
+    # writes are done in order: had the refused one been kept, it would land before this
+    store.create_job([RunSpec(tiny(), "mpc-fmcbf", {}, 0)], {"form": "runs"})
+    assert store.list_jobs(10, 0)[1] == 1
+
+
+def test_post_and_delete_answer_503_busy_while_a_lock_is_held_from_outside(tmp_path):
+    with TestClient(create_app(test_settings(tmp_path, store_wait_s=0.3))) as client:
+        job_id = client.post("/api/jobs", json={"runs": [tiny()] * 2}).json()["id"]
+        client.delete(f"/api/jobs/{job_id}")
+        other = _outside_lock(tmp_path / "jobs.sqlite3")
+        try:
+            post = _answer(lambda: client.post("/api/jobs", json={"runs": [tiny()]}), 5.0)
+            delete = _answer(lambda: client.delete(f"/api/jobs/{job_id}"), 5.0)
+            for r in (post["value"], delete["value"]):
+                assert r.status_code == 503, r.text
+                assert r.headers["retry-after"] == "5"
+                assert r.json()["type"].endswith("/store-busy")
+                assert r.json()["errors"][0]["field"] == "(store)"
+            assert client.get("/api/jobs").json()["total"] == 1  # reads are answered
+            assert client.get("/api/health").json()["store"]["state"] == "ok"
+        finally:
+            other.execute("COMMIT")
+            other.close()
+        assert client.post("/api/jobs", json={"runs": [tiny()]}).status_code == 202
+        assert client.get("/api/jobs").json()["total"] == 2
 
 
 def test_the_runner_keeps_a_result_the_store_could_not_take_and_writes_it_later(tmp_path,
@@ -193,6 +245,16 @@ def test_a_version_1_store_is_migrated_with_its_runs(tmp_path):
         db.execute("INSERT INTO runs (job_id, idx, status, planner, params, seed, scenario) "
                    "VALUES ('j', 0, 'queued', 'mpc-fmcbf', '{}', 7, ?)",
                    ('{"name": "old", "simulation": {"seed": 7}}',))
+        traj = {"t": [0.0, 0.01, 0.02], "x": [1.0, 1.5, 2.0], "y": [0.0, 0.0, 0.25]}
+        db.execute("INSERT INTO runs (job_id, idx, status, planner, params, seed, scenario, "
+                   "metrics, trajectory) VALUES ('j', 1, 'succeeded', 'mpc-fmcbf', '{}', 8, ?, "
+                   "'{\"reached\": true}', ?)",
+                   ('{"name": "old", "simulation": {"seed": 8}}', json.dumps(traj)))
     store = Store(path)
     (_, _, payload), = store.claim_runs(1)
     assert payload["scenario"]["name"] == "old" and payload["scenario"]["simulation"]["seed"] == 7
+    run = store.run("j", 1)  # the JSON trajectory, moved to float64 columns
+    assert run["trajectory"] == traj and run["metrics"] == {"reached": True}
+    with sqlite3.connect(path) as db:
+        assert db.execute("SELECT trajectory IS NULL, samples FROM runs WHERE idx=1"
+                          ).fetchone() == (1, 3)

@@ -1,0 +1,134 @@
+"""How a run's result is stored and read back: metrics as JSON, the trajectory as one
+binary block of float64 columns, each with a CRC-32 so that a damaged record is found
+when it is read (and said to be damaged, not busy).
+
+A trajectory `{"t": [...], "x": [...], ...}` of n samples in k columns is stored as
+`traj_keys` (the column names), `samples` (n) and `traj` (k*n little-endian float64,
+column after column). Reading a page of it (`offset`, `limit`) slices that block: no
+JSON of the whole trajectory is ever decoded or built. A trajectory over the run's
+storage bound (AUV_MAX_RUN_RESULT_BYTES) is kept thinned to every `stride`-th sample
+(and the last); `stride` says so.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import zlib
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from server.jobs.sqlite import RecordDamaged
+
+F8 = np.dtype("<f8")
+
+
+def dumps(v: Any) -> str:
+    return json.dumps(v, separators=(",", ":"), allow_nan=False)
+
+
+def crc(data: str | bytes | None) -> int | None:
+    if data is None:
+        return None
+    return zlib.crc32(data.encode() if isinstance(data, str) else data)
+
+
+def loads(text: str | bytes | None, what: str, checksum: int | None = None) -> Any:
+    """Decoded JSON of a stored column, or RecordDamaged naming `what`."""
+    if text is None:
+        return None
+    if isinstance(text, bytes):  # read with the bytes text factory
+        try:
+            text = text.decode("utf-8")
+        except UnicodeDecodeError:
+            raise RecordDamaged(what, "not UTF-8 text") from None
+    if checksum is not None and crc(text) != checksum:
+        raise RecordDamaged(what, "it does not match its checksum")
+    try:
+        return json.loads(text)
+    except ValueError:
+        raise RecordDamaged(what, "not valid JSON") from None
+
+
+@dataclass
+class Encoded:
+    """A trajectory ready for the store."""
+
+    keys: str | None  # JSON list of column names; None: kept as JSON in `json_text`
+    block: bytes | None
+    samples: int
+    stride: int
+    recorded: int  # samples the run recorded (samples x stride, about)
+    json_text: str | None = None
+
+    @property
+    def nbytes(self) -> int:
+        return len(self.block or b"") + len(self.json_text or "")
+
+
+def encode(traj: dict[str, Any] | None, max_bytes: int) -> Encoded:
+    """A trajectory as columns of float64, thinned to fit `max_bytes`."""
+    if not traj:
+        return Encoded("[]", b"", 0, 1, 0)
+    keys = list(traj)
+    columns = [traj[k] for k in keys]
+    n = len(columns[0]) if isinstance(columns[0], list) else -1
+    try:
+        if n < 0 or any(not isinstance(c, list) or len(c) != n for c in columns):
+            raise ValueError("ragged")
+        a = np.asarray(columns, dtype=F8)
+    except (ValueError, TypeError):  # not columns of numbers: kept as it is
+        text = dumps(traj)
+        return Encoded(None, None, 0, 1, 0, json_text=text)
+    stride = 1
+    per_sample = 8 * len(keys)
+    if n * per_sample > max_bytes:
+        keep = max(2, max_bytes // per_sample)
+        stride = math.ceil((n - 1) / (keep - 1))
+        idx = np.arange(0, n, stride)
+        if idx[-1] != n - 1:
+            idx = np.append(idx[: keep - 1], n - 1)
+        a = a[:, idx]
+    return Encoded(dumps(keys), np.ascontiguousarray(a).tobytes(), a.shape[1], stride, n)
+
+
+def page(row: dict[str, Any], what: str, offset: int, limit: int
+         ) -> tuple[dict[str, list[float | None]] | None, dict[str, Any] | None]:
+    """Samples [offset, offset + limit) of a stored trajectory and what the page is:
+    {"offset", "limit", "samples", "stride", "recorded"}; (None, None) without one."""
+    if row.get("traj_keys") is not None:
+        keys = loads(row["traj_keys"], what)
+        block = row.get("traj") or b""
+        n = row.get("samples") or 0
+        if row.get("traj_crc") is not None and crc(block) != row["traj_crc"]:
+            raise RecordDamaged(what, "its trajectory does not match its checksum")
+        if not isinstance(keys, list) or len(block) != 8 * n * len(keys):
+            raise RecordDamaged(what, "its trajectory has the wrong size")
+        if not keys:
+            return None, None
+        a = np.frombuffer(block, dtype=F8).reshape(len(keys), n)
+        part = {k: _finite(a[i, offset:offset + limit].tolist()) for i, k in enumerate(keys)}
+        info = {"offset": offset, "limit": limit, "samples": n,
+                "stride": row.get("traj_stride") or 1, "recorded": row.get("recorded") or n}
+        return part, info
+    traj = loads(row.get("trajectory"), what)  # a store written before version 3
+    if not traj:
+        return None, None
+    n = max((len(v) for v in traj.values() if isinstance(v, list)), default=0)
+    part = {k: (v[offset:offset + limit] if isinstance(v, list) else v) for k, v in traj.items()}
+    return part, {"offset": offset, "limit": limit, "samples": n, "stride": 1, "recorded": n}
+
+
+def _finite(values: list[float]) -> list[float | None]:
+    return [v if math.isfinite(v) else None for v in values]
+
+
+def estimate_bytes(max_time: float, dt: float, columns: int = 6) -> int:
+    """The most a run of `max_time / dt` dynamics steps can store: one sample a step
+    (and the first), `columns` float64 each, plus its metrics."""
+    return (int(max_time / dt) + 2) * 8 * columns + METRICS_BYTES
+
+
+METRICS_BYTES = 4096  # a run's metrics as JSON, generously
