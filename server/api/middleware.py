@@ -11,18 +11,19 @@ import socket
 from collections.abc import Callable
 from typing import Any
 
+import anyio
 from fastapi.routing import APIRoute
+from pydantic import TypeAdapter
 from starlette.exceptions import HTTPException
 from starlette.requests import Request
 from starlette.responses import Response
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
-from planner.contract.jsonvalue import MAX_JSON_DEPTH, json_value_errors
+from server.api import bodies
 from server.api.problems import (
     PROBLEM_MEDIA,
     TYPE_BASE,
     FieldError,
-    ProblemError,
     problem_response,
 )
 
@@ -127,36 +128,70 @@ class CrashGuard:
 
 
 class CheckedRequest(Request):
-    """A request whose JSON body holds only what a scenario file can: no nesting deeper
-    than MAX_JSON_DEPTH, no lone surrogates, no NaN or Infinity. Anything else is a 422
-    naming the field, before any model sees (or later fails to serialize) it."""
+    """A request whose JSON body was decoded, checked and validated off the event loop
+    by its route (server/api/bodies.py): `json()` answers that value."""
 
     async def json(self) -> Any:
-        if not hasattr(self, "_json"):
+        if not hasattr(self, "_json"):  # a route without a declared body
             body = await self.body()
-            try:
-                data = json.loads(body)
-            except RecursionError:
-                msg = f"nested more than {MAX_JSON_DEPTH} levels deep"
-                raise ProblemError(422, f"(body): {msg}", [f"(body): {msg}"]) from None
-            bad = json_value_errors(data)
-            if bad:
-                raise ProblemError(422, bad[0] + (f" (and {len(bad) - 1} more)"
-                                                  if len(bad) > 1 else ""), bad)
-            self._json = data
+            self._json = await anyio.to_thread.run_sync(
+                bodies.prepare, body, None, _max_values(self))
         return self._json
 
 
+def _max_values(request: Request) -> int:
+    return request.app.state.settings.max_json_values
+
+
+def _is_json(request: Request) -> bool:
+    """Whether FastAPI would read this body as JSON (no content type, or a JSON one)."""
+    ctype = request.headers.get("content-type")
+    if not ctype:
+        return True
+    main = ctype.partition(";")[0].strip().lower()
+    return main.startswith("application/") and (main.endswith("/json")
+                                                 or main.endswith("+json"))
+
+
 class CheckedRoute(APIRoute):
-    """The route class of every API router: JSON bodies are read by CheckedRequest."""
+    """The route class of every API router: a JSON body is decoded, checked (depth, lone
+    surrogates, non-finite numbers, AUV_MAX_JSON_VALUES) and validated against the
+    route's body model in a worker thread, at most BODY_THREADS at once per process, so
+    a large or hostile body never holds the event loop. FastAPI then gets the validated
+    model (which it does not validate again)."""
 
     def get_route_handler(self) -> Callable:
         handler = super().get_route_handler()
+        adapter = None
+        params = self.dependant.body_params
+        if self.body_field is not None and len(params) == 1 and \
+                not getattr(self, "_embed_body_fields", False) and \
+                not getattr(params[0].field_info, "embed", False):
+            adapter = TypeAdapter(self.body_field.field_info.annotation)
 
         async def checked(request: Request) -> Response:
-            return await handler(CheckedRequest(request.scope, request.receive))
+            req = CheckedRequest(request.scope, request.receive)
+            if self.body_field is not None and _is_json(req):
+                raw = await req.body()
+                if raw:
+                    req._json = await anyio.to_thread.run_sync(
+                        bodies.prepare, raw, adapter, _max_values(req),
+                        limiter=_body_limiter(req))
+            return await handler(req)
 
         return checked
+
+
+BODY_THREADS = 2
+
+
+def _body_limiter(request: Request) -> anyio.CapacityLimiter:
+    """The app's limiter of bodies decoded at once (made on first use: it needs the
+    running event loop)."""
+    state = request.app.state
+    if not hasattr(state, "body_limiter"):
+        state.body_limiter = anyio.CapacityLimiter(BODY_THREADS)
+    return state.body_limiter
 
 
 def is_loopback(host: str) -> bool:

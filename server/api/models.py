@@ -156,7 +156,8 @@ class ScenarioList(BaseModel):
 
 class ValidationPublic(BaseModel):
     valid: bool
-    errors: list[FieldError] = Field(default_factory=list)
+    errors: list[FieldError] = Field(default_factory=list, description="The first 20.")
+    error_count: int = Field(0, description="How many errors were found.")
     notes: list[str] = Field(default_factory=list,
                              description="Fine but worth knowing, e.g. 'too large for "
                              "POST /api/plan; submit it as a job'.")

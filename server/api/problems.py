@@ -20,6 +20,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from planner.contract.scenario import error_messages
 
+MAX_REPORTED = 20  # errors listed in one problem; `error_count` says how many there were
 PROBLEM_MEDIA = "application/problem+json"
 TYPE_BASE = "https://auv-sandbox.invalid/problems/"  # stable identifiers, not fetchable pages
 log = logging.getLogger("server")
@@ -49,7 +50,10 @@ class Problem(BaseModel):
     status: int
     detail: str
     instance: str | None = None
-    errors: list[FieldError] = Field(default_factory=list)
+    errors: list[FieldError] = Field(default_factory=list, description=f"The fields at "
+                                     f"fault: the first {MAX_REPORTED}.")
+    error_count: int = Field(0, description="How many errors were found (more than "
+                             "`errors` lists when over its cap).")
 
 
 class ProblemError(StarletteHTTPException):
@@ -63,6 +67,7 @@ class ProblemError(StarletteHTTPException):
         self.status = status
         self.errors = [e if isinstance(e, FieldError) else split_error(e) for e in errors]
         self.type = type_ or _TYPES.get(status, "error")
+        self.error_count = len(self.errors)
 
 
 def split_error(text: str, prefix: str = "") -> FieldError:
@@ -107,17 +112,34 @@ def clean_text(text: str) -> str:
     return text.encode("utf-8", "backslashreplace").decode("utf-8")
 
 
+def invalid_problem(errors: list[dict[str, Any]], total: int | None = None) -> ProblemError:
+    """A 422 from pydantic errors (`loc` starting with body/query/path/header), the first
+    MAX_REPORTED of them formatted, `total` (default: len(errors)) counted."""
+    formatted = validation_errors(errors[:MAX_REPORTED])
+    total = max(total if total is not None else len(errors), len(formatted))
+    first = formatted[0] if formatted else None
+    detail = f"{first.field}: {first.message}" if first else "invalid request"
+    if total > 1:
+        detail += f" (and {total - 1:,} more)"
+    out = ProblemError(422, detail, formatted)
+    out.error_count = total
+    return out
+
+
 def problem_response(request: Request | None, status: int, detail: str,
                      errors: Sequence[FieldError] = (), type_: str | None = None,
-                     headers: dict[str, str] | None = None) -> JSONResponse:
+                     headers: dict[str, str] | None = None,
+                     error_count: int | None = None) -> JSONResponse:
+    """The problem body; at most MAX_REPORTED errors listed, `error_count` all of them."""
     body = Problem(
         type=TYPE_BASE + (type_ or _TYPES.get(status, "error")),
         title=_TITLES.get(status, "Error"),
         status=status,
-        detail=clean_text(detail),
+        detail=clean_text(detail[:2000]),
         instance=clean_text(str(request.url.path)) if request is not None else None,
-        errors=[FieldError(field=clean_text(e.field), message=clean_text(e.message))
-                for e in errors],
+        errors=[FieldError(field=clean_text(e.field[:500]), message=clean_text(e.message[:2000]))
+                for e in list(errors)[:MAX_REPORTED]],
+        error_count=max(error_count or 0, len(errors)),
     )
     return JSONResponse(body.model_dump(), status_code=status, media_type=PROBLEM_MEDIA,
                         headers=headers)
@@ -127,16 +149,12 @@ def install_handlers(app: FastAPI) -> None:
     @app.exception_handler(ProblemError)
     async def _problem(request: Request, exc: ProblemError):
         return problem_response(request, exc.status, exc.detail, exc.errors, exc.type,
-                                headers=exc.headers)
+                                headers=exc.headers, error_count=exc.error_count)
 
     @app.exception_handler(RequestValidationError)
     async def _invalid(request: Request, exc: RequestValidationError):
-        errors = validation_errors(exc.errors())
-        first = errors[0] if errors else None
-        detail = (f"{first.field}: {first.message}" if first else "invalid request")
-        if len(errors) > 1:
-            detail += f" (and {len(errors) - 1} more)"
-        return problem_response(request, 422, detail, errors)
+        p = invalid_problem(list(exc.errors()))  # query and path parameters: a few errors
+        return problem_response(request, 422, p.detail, p.errors, error_count=p.error_count)
 
     @app.exception_handler(StarletteHTTPException)
     async def _http(request: Request, exc: StarletteHTTPException):

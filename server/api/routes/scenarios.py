@@ -11,7 +11,7 @@ from server.api.bundled import UnknownScenario, bundled
 from server.api.limits import grid_cells
 from server.api.middleware import CheckedRoute
 from server.api.models import MapPublic, ScenarioList, ScenarioSummary, ValidationPublic
-from server.api.problems import FieldError, ProblemError, responses, split_error
+from server.api.problems import MAX_REPORTED, FieldError, ProblemError, responses, split_error
 from server.api.validation import EXAMPLE, Checks
 
 router = APIRouter(prefix="/api/scenarios", tags=["scenarios"], responses=responses(422),
@@ -53,12 +53,14 @@ def validate(checks: Checks,
     try:
         sc = parse_scenario(scenario)
     except ScenarioError as exc:
-        return ValidationPublic(valid=False, errors=[split_error(e) for e in exc.errors])
+        return ValidationPublic(valid=False, error_count=len(exc.errors),
+                                errors=[split_error(e) for e in exc.errors[:MAX_REPORTED]])
     except Exception as exc:  # the library's geometry can fail on absurd numbers
         return ValidationPublic(valid=False, errors=[FieldError(
             field="obstacles", message=f"the obstacle geometry cannot be built: {exc}")])
     errors, over = checks.errors(sc, purpose="validate")
     notes = [f"{e.field}: {e.message}" for e in over] if not errors else []
-    return ValidationPublic(valid=not errors, errors=errors, notes=notes,
+    return ValidationPublic(valid=not errors, errors=errors[:MAX_REPORTED],
+                            error_count=len(errors), notes=notes,
                             scenario=sc.model_dump(mode="json"), grid_cells=grid_cells(sc),
                             sync_ok=not errors and not notes)
