@@ -75,20 +75,52 @@ def check(value: Any, max_values: int) -> None:
                                           else ""), bad)
 
 
+class Prevalidated:
+    """A body value already validated by its route's model (see CheckedRoute)."""
+
+    __slots__ = ("value",)
+
+    def __init__(self, value: Any):
+        self.value = value
+
+
+class _TakesPrevalidated:
+    """Annotated metadata of a route's body: a Prevalidated value is taken as it is (it
+    was validated in the route's thread; validating a Scenario instance again would
+    rebuild its geometry on the event loop); anything else is validated as usual. The
+    JSON Schema is the model's."""
+
+    def __get_pydantic_core_schema__(self, source: Any, handler: Any) -> Any:
+        from pydantic_core import core_schema
+
+        def take(value: Any, validate_: Any) -> Any:
+            return value.value if isinstance(value, Prevalidated) else validate_(value)
+
+        return core_schema.no_info_wrap_validator_function(take, handler(source))
+
+
+CHECKED = _TakesPrevalidated()
+"""`body: Annotated[Model, Body(), CHECKED]`: the route's body arrives validated."""
+
+
 def validate(adapter: TypeAdapter, value: Any) -> Any:
     """The body validated by the route's model; ProblemError (422) naming the first
     MAX_REPORTED fields at fault and how many there are."""
     try:
-        return adapter.validate_python(value)
+        return adapter.validate_python(value, from_attributes=True)
     except ValidationError as exc:
         errors = exc.errors(include_url=False, include_context=True, include_input=False)
         raise invalid_problem([{**e, "loc": ("body", *e["loc"])} for e in errors[:MAX_REPORTED]],
                               exc.error_count()) from None
 
 
-def prepare(raw: bytes, adapter: TypeAdapter | None, max_values: int) -> Any:
-    """Decode, check and (with an adapter) validate a JSON body: run in a worker thread.
-    A body that is not JSON is the RequestValidationError FastAPI itself would raise."""
+def prepare(raw: bytes, adapter: TypeAdapter | None, max_values: int,
+            json_body: bool = True) -> Any:
+    """Decode, check and (with an adapter) validate a body: run in a worker thread. A
+    body that is not JSON is the RequestValidationError FastAPI itself would raise; one
+    sent as another media type is validated as its bytes (and refused by the model)."""
+    if not json_body:
+        return raw if adapter is None else validate(adapter, raw)
     try:
         value = decode(raw)
     except json.JSONDecodeError as e:

@@ -154,29 +154,28 @@ def _is_json(request: Request) -> bool:
 
 
 class CheckedRoute(APIRoute):
-    """The route class of every API router: a JSON body is decoded, checked (depth, lone
-    surrogates, non-finite numbers, AUV_MAX_JSON_VALUES) and validated against the
-    route's body model in a worker thread, at most BODY_THREADS at once per process, so
-    a large or hostile body never holds the event loop. FastAPI then gets the validated
-    model (which it does not validate again)."""
+    """The route class of every API router: a body is decoded, checked (depth, lone
+    surrogates, non-finite numbers, AUV_MAX_JSON_VALUES) and, for a body declared
+    `Annotated[Model, Body(), bodies.CHECKED]`, validated against its model, all in a
+    worker thread (at most BODY_THREADS at once per app), so a large or hostile body
+    never holds the event loop. FastAPI then takes the validated value as it is."""
 
     def get_route_handler(self) -> Callable:
         handler = super().get_route_handler()
+        field = self.body_field
         adapter = None
-        params = self.dependant.body_params
-        if self.body_field is not None and len(params) == 1 and \
-                not getattr(self, "_embed_body_fields", False) and \
-                not getattr(params[0].field_info, "embed", False):
-            adapter = TypeAdapter(self.body_field.field_info.annotation)
+        if field is not None and any(m is bodies.CHECKED for m in field.field_info.metadata):
+            adapter = TypeAdapter(field.field_info.annotation)
 
         async def checked(request: Request) -> Response:
             req = CheckedRequest(request.scope, request.receive)
-            if self.body_field is not None and _is_json(req):
+            if field is not None:
                 raw = await req.body()
                 if raw:
-                    req._json = await anyio.to_thread.run_sync(
-                        bodies.prepare, raw, adapter, _max_values(req),
+                    value = await anyio.to_thread.run_sync(
+                        bodies.prepare, raw, adapter, _max_values(req), _is_json(req),
                         limiter=_body_limiter(req))
+                    req._json = bodies.Prevalidated(value) if adapter is not None else value
             return await handler(req)
 
         return checked

@@ -21,6 +21,7 @@ from typing import Annotated, Literal
 from fastapi import Body, Depends
 
 from planner.contract.scenario import Scenario
+from server.api.bodies import CHECKED
 from server.api.deps import SettingsDep
 from server.api.limits import grid_cells, size_errors
 from server.api.problems import FieldError, ProblemError, join_field
@@ -100,7 +101,7 @@ def scenario_checks(settings: SettingsDep) -> ScenarioChecks:
 Checks = Annotated[ScenarioChecks, Depends(scenario_checks)]
 
 
-def _plan_scenario(scenario: Annotated[Scenario, Body(examples=[EXAMPLE])],
+def _plan_scenario(scenario: Annotated[Scenario, Body(examples=[EXAMPLE]), CHECKED],
                    checks: Checks) -> Scenario:
     return checks.require(scenario, purpose="plan")
 

@@ -17,6 +17,7 @@ from fastapi import APIRouter, Body, Request
 from pydantic import BaseModel, ConfigDict, Field
 
 from planner.contract.scenario import Scenario
+from server.api.bodies import CHECKED
 from server.api.deps import SettingsDep
 from server.api.middleware import CheckedRoute
 from server.api.problems import FieldError, ProblemError, responses
@@ -80,7 +81,7 @@ def _size_errors(body: CoastCreate, settings) -> list[FieldError]:
 
 @router.post("/coast", response_model=Scenario, responses=responses(400, 413, 422, 503, 504),
              summary="A real coastline in a longitude/latitude box, as a scenario file")
-async def import_coast(body: Annotated[CoastCreate, Body(examples=[EXAMPLE])],
+async def import_coast(body: Annotated[CoastCreate, Body(examples=[EXAMPLE]), CHECKED],
                        settings: SettingsDep, request: Request) -> Scenario:
     """GSHHG full-resolution shorelines sampled onto a square map (planner.worlds.coast).
     422 names the field at fault (a box with no water or no connected open-water pair is

@@ -12,6 +12,7 @@ from fastapi import APIRouter, Body, Query, Request
 from fastapi.responses import Response
 
 from planner.contract.scenario import Scenario
+from server.api.bodies import CHECKED
 from server.api.bundled import UnknownScenario, bundled
 from server.api.deps import SettingsDep
 from server.api.middleware import CheckedRoute
@@ -87,7 +88,7 @@ async def get_fields(
              summary="Fields of a scenario sent in the body")
 async def post_fields(
     request: Request, settings: SettingsDep, checks: Checks,
-    body: Annotated[FieldsRequest, Body()],
+    body: Annotated[FieldsRequest, Body(), CHECKED],
     format: Annotated[Format, Query(description="json (arrays) or png (a picture)")] = "json",
     field: Annotated[FieldName, Query(description="Which field the PNG shows.")] = "barrier",
 ):

@@ -9,6 +9,7 @@ from typing import Annotated, Any, Literal
 from fastapi import APIRouter, Body, Depends, Header, Path, Query, Request, Response
 from fastapi.responses import JSONResponse
 
+from server.api.bodies import CHECKED
 from server.api.deps import RunnerDep, SettingsDep, StoreDep, require_token
 from server.api.limits import work_errors
 from server.api.middleware import CheckedRoute
@@ -99,7 +100,7 @@ def submit_job(body: JobCreate, store: Store, runner: JobRunner, settings: Setti
              dependencies=[Depends(require_token)],
              summary="Submit a job: a sweep or a list of runs; answers 202 at once")
 def create_job(
-    body: Annotated[JobCreate, Body()], response: Response, store: StoreDep,
+    body: Annotated[JobCreate, Body(), CHECKED], response: Response, store: StoreDep,
     runner: RunnerDep, settings: SettingsDep,
     idempotency_key: Annotated[str | None, Header(
         max_length=200, description="Retrying with the same key and body returns the same "

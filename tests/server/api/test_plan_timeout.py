@@ -3,8 +3,10 @@ kept waiting for a run nobody will read."""
 
 from __future__ import annotations
 
+import threading
 import time
 
+import psutil
 from fastapi.testclient import TestClient
 
 from server.app import create_app
@@ -20,10 +22,22 @@ def test_timed_out_plan_releases_the_worker(tmp_path):
     settings = test_settings(tmp_path, plan_timeout_s=0.5, workers=1,
                              plan_max_sim_time=3600.0, max_sim_time=3600.0)
     with TestClient(create_app(settings)) as client:
-        resp = client.post("/api/plan", json=WALLED)
+        executor = client.app.state.executor
+        answers: dict = {}
+        plan = threading.Thread(target=lambda: answers.update(
+            plan=client.post("/api/plan", json=WALLED)))
+        plan.start()
+        deadline = time.monotonic() + 30
+        while not executor.pids():  # the worker the plan runs on
+            assert time.monotonic() < deadline
+            time.sleep(0.01)
+        busy = [psutil.Process(pid) for pid in executor.pids()]
+        plan.join(timeout=60)
+        resp = answers["plan"]
         assert resp.status_code == 504 and resp.json()["type"].endswith("use-a-job")
-        t0 = time.monotonic()
+        gone, alive = psutil.wait_procs(busy, timeout=30)
+        assert not alive  # stopped, not left to run the abandoned plan for ~20 s
         job = client.post("/api/jobs", json={"runs": [tiny()]}).json()
         done = wait_job(client, job["id"], timeout=60)
         assert done["status"] == "succeeded"
-        assert time.monotonic() - t0 < 8  # not queued behind the abandoned plan
+        assert executor.pids() and not set(executor.pids()) & {p.pid for p in busy}
