@@ -244,6 +244,13 @@ class Scenario(_Model):
     def _plain_json(cls, data: Any) -> Any:
         return plain_json(data)
 
+    @field_validator("format", mode="before")
+    @classmethod
+    def _format_is_the_integer_1(cls, v: Any) -> Any:
+        if type(v) is not int:  # Literal[1] takes true and 1.0, even in strict mode
+            raise ValueError("only format 1 is supported by this version")
+        return v
+
     @model_validator(mode="after")
     def _placement(self) -> Scenario:
         from planner.world.geometry import moving_obstacles, static_union

@@ -13,7 +13,7 @@ from planner.contract.jsonvalue import plain_json
 from planner.contract.scenario import Scenario
 from server.api.problems import FieldError
 
-Seed = Annotated[int, Field(ge=0, le=2**32 - 1)]  # as simulation.seed in the contract
+Seed = Annotated[int, Field(ge=0, le=2**32 - 1, strict=True)]  # as simulation.seed: 7, not "7"
 
 JobStatus = Literal["queued", "running", "succeeded", "failed", "cancelled"]
 RunStatus = JobStatus
@@ -72,7 +72,8 @@ class FieldsRequest(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     scenario: Scenario
-    t: float | None = Field(None, ge=0, description="Time in s for moving obstacles.")
+    t: float | None = Field(None, ge=0, le=1e6, strict=True,
+                            description="Time in s for moving obstacles.")
 
 
 # -- responses --------------------------------------------------------------------------

@@ -31,7 +31,11 @@ MAX_CONCURRENT = 2  # imports running at once per app; later requests wait (with
 EXAMPLE = {"bbox": [15.0, 43.5, 15.7, 44.1], "size": 100.0, "resolution": 0.5,
            "sensing": "local"}
 
-XY = tuple[Annotated[float, Field(ge=0, le=1e5)], Annotated[float, Field(ge=0, le=1e5)]]
+# Numbers are strict, as in the scenario file: "100" and true are refused, not coerced.
+Metres = Annotated[float, Field(ge=0, le=1e5, strict=True)]
+XY = tuple[Metres, Metres]
+Lon = Annotated[float, Field(ge=-180, le=180, strict=True)]
+Lat = Annotated[float, Field(ge=-90, le=90, strict=True)]
 
 
 class CoastCreate(BaseModel):
@@ -39,17 +43,17 @@ class CoastCreate(BaseModel):
 
     model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [EXAMPLE]})
 
-    bbox: tuple[Annotated[float, Field(ge=-180, le=180)], Annotated[float, Field(ge=-90, le=90)],
-                Annotated[float, Field(ge=-180, le=180)], Annotated[float, Field(ge=-90, le=90)]
-                ] = Field(description="[west, south, east, north] in degrees.")
-    size: float = Field(100.0, gt=0, le=1e5, description="Side of the square map, m.")
-    resolution: float = Field(0.5, gt=0, le=1e4, description="Field grid cell, m.")
-    cell: float | None = Field(None, gt=0, le=1e4,
+    bbox: tuple[Lon, Lat, Lon, Lat] = Field(description="[west, south, east, north] in "
+                                            "degrees.")
+    size: float = Field(100.0, gt=0, le=1e5, strict=True, description="Side of the square "
+                        "map, m.")
+    resolution: float = Field(0.5, gt=0, le=1e4, strict=True, description="Field grid cell, m.")
+    cell: float | None = Field(None, gt=0, le=1e4, strict=True,
                                description="Land raster cell, m (default 2 x resolution).")
     start: XY | None = Field(None, description="[x, y] in metres (default: picked).")
     goal: XY | None = Field(None, description="[x, y] in metres (default: picked).")
-    clearance: float = Field(2.0, ge=0, le=1e4, description="Picked start and goal lie this "
-                             "far from land, joined by water that keeps it, m.")
+    clearance: float = Field(2.0, ge=0, le=1e4, strict=True, description="Picked start and "
+                             "goal lie this far from land, joined by water that keeps it, m.")
     sensing: Literal["local", "global"] = "local"
     name: str = Field("coast", min_length=1, max_length=100)
 
