@@ -43,9 +43,16 @@ def apply_scenario_path(scenario: dict[str, Any], path: str, value: Any) -> dict
     changed and the result is not validated (parse it). Raises ValueError naming the
     path when it runs through a value that is not an object or a list, or past a
     list's end."""
-    parts = _path_parts(path)
     out = copy.deepcopy(scenario)
-    node: Any = out
+    set_scenario_path(out, path, value)
+    return out
+
+
+def set_scenario_path(scenario: dict[str, Any], path: str, value: Any) -> None:
+    """`apply_scenario_path` in place: sets a copy of `value` at `path` in `scenario` (so
+    that setting many paths costs one copy of the scenario, not one a path)."""
+    parts = _path_parts(path)
+    node: Any = scenario
     for k, part in enumerate(parts):
         last = k == len(parts) - 1
         if isinstance(node, list):
@@ -64,4 +71,3 @@ def apply_scenario_path(scenario: dict[str, Any], path: str, value: Any) -> dict
             if isinstance(node, dict) and node.get(part) is None:
                 node[part] = {}
             node = node[part]
-    return out

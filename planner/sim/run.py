@@ -27,7 +27,7 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
-from planner.contract.path import apply_scenario_path, is_scenario_path
+from planner.contract.path import is_scenario_path, set_scenario_path
 from planner.contract.scenario import (
     Scenario,
     ScenarioError,
@@ -180,7 +180,7 @@ def sweep(worlds: Sequence[Scenario], planners: Sequence[str] | None,
     if not worlds:
         raise SweepError([("scenario", "no world to run")])
     # keys with a dot are scenario paths ('environment.current.velocity'): each value
-    # is a variant of every world (apply_scenario_path), labelled with the value
+    # is a variant of every world (set_scenario_path), labelled with the value
     variants = _scenario_variants(worlds, {k: v for k, v in grid.items()
                                            if is_scenario_path(k)})
     grid = {k: v for k, v in grid.items() if not is_scenario_path(k)}
@@ -239,10 +239,10 @@ def _scenario_variants(worlds: Sequence[Scenario], paths: Mapping[str, Sequence[
     for combo in itertools.product(*(paths[k] for k in keys)):
         labels = dict(zip(keys, combo, strict=True))
         for w in worlds:
-            data = w.model_dump(mode="json")
+            data = w.model_dump(mode="json")  # a fresh copy: the paths are set in it
             try:
                 for k, v in labels.items():
-                    data = apply_scenario_path(data, k, v)
+                    set_scenario_path(data, k, v)
                 out.append((labels, parse_scenario(data)))
             except ScenarioError as exc:
                 errors += [(f"sweep.{k}", f"{v!r}: {'; '.join(exc.errors)}")
