@@ -21,8 +21,10 @@ from fastapi_offline import FastAPIOffline
 from server.api.middleware import BodyLimit, CrashGuard, HostCheck, accepted_hosts, is_loopback
 from server.api.problems import install_handlers
 from server.api.routes import coast, fields, jobs, meta, plan, scenarios
+from server.jobs.coastwork import coast_lane
 from server.jobs.execution import make_executor
-from server.jobs.fieldwork import FieldsPool
+from server.jobs.fieldwork import render
+from server.jobs.lane import WorkLane
 from server.jobs.runner import JobRunner
 from server.jobs.store import Store
 from server.settings import Settings
@@ -57,7 +59,7 @@ def create_app(settings: Settings | None = None, *,
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         lock = _lock_data_dir(settings.data_dir)
-        executor = runner = store = fields_pool = None
+        executor = runner = store = fields_pool = coast_work = None
         if not is_loopback(settings.host) and settings.api_token is None:
             log.warning("AUV_API_TOKEN is not set: anyone who can reach %s may create and "
                         "cancel jobs; set it to require 'Authorization: Bearer <token>'",
@@ -72,16 +74,18 @@ def create_app(settings: Settings | None = None, *,
             executor = await anyio.to_thread.run_sync(make_executor, settings)
             runner = JobRunner(store, executor, settings)
             runner.start()
-            app.state.fields_pool = fields_pool = FieldsPool(settings.fields_workers,
-                                                             settings.fields_concurrency)
+            app.state.fields_pool = fields_pool = WorkLane(render, settings.fields_workers,
+                                                           settings.fields_concurrency)
+            app.state.coast_lane = coast_work = coast_lane()
             app.state.store, app.state.executor, app.state.runner = store, executor, runner
             async with AsyncExitStack() as stack:
                 for hook in lifespan_hooks:
                     await stack.enter_async_context(hook(app))
                 yield
         finally:
-            if fields_pool is not None:
-                await anyio.to_thread.run_sync(fields_pool.close)
+            for lane in (fields_pool, coast_work):
+                if lane is not None:
+                    await anyio.to_thread.run_sync(lane.close)
             if runner is not None:
                 await anyio.to_thread.run_sync(runner.stop)
             if executor is not None:

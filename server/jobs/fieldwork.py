@@ -1,26 +1,23 @@
 """The work behind /api/fields, off the event loop and out of the server's process.
 
 A field request of a large world (FMM on ~250,000 nodes, then three arrays of that size
-as JSON or a picture) takes seconds of CPU and hundreds of MB. It runs in its own small
-pool of worker processes (AUV_FIELDS_WORKERS, apart from the job workers, so a running
-job never delays it and it never delays a job), which also builds the response body;
-the server only passes bytes on, and its memory comes back when the request is done.
-At most AUV_FIELDS_CONCURRENCY requests are computed or waiting at once; one more gets
-503 with Retry-After at once instead of queueing without bound.
+as JSON or a picture) takes seconds of CPU and hundreds of MB. `render` runs in the
+fields' own lane of worker processes (server/jobs/lane.py; AUV_FIELDS_WORKERS, apart
+from the job workers, so a running job never delays it and it never delays a job),
+which also builds the response body; the server only passes bytes on, and its memory
+comes back when the request is done. At most AUV_FIELDS_CONCURRENCY requests are
+computed or waiting at once; one more gets 503 with Retry-After at once instead of
+queueing without bound.
 """
 
 from __future__ import annotations
 
-import concurrent.futures as cf
 import io
 import math
-import multiprocessing as mp
-import threading
 from typing import Any
 
 import numpy as np
 
-from planner.sim.lifeline import watch_parent
 from server.jobs.worker import field_arrays
 
 
@@ -73,63 +70,3 @@ def render(payload: dict[str, Any]) -> tuple[str, bytes]:
             "arrival_time": _array(f["arrival_time"]), "barrier": _array(f["barrier"]),
             "known": _array(f["known"])}
     return "application/json", json.dumps(body, separators=(",", ":")).encode()
-
-
-class Busy(RuntimeError):
-    """AUV_FIELDS_CONCURRENCY requests are already being computed."""
-
-
-class FieldsPool:
-    def __init__(self, workers: int, concurrency: int):
-        self.workers = workers
-        self.concurrency = concurrency
-        self._lock = threading.Lock()
-        self._busy = 0
-        self._pool: cf.ProcessPoolExecutor | None = None
-
-    def _executor(self) -> cf.ProcessPoolExecutor:
-        if self._pool is None:  # on first use: a server that never draws fields pays nothing
-            self._pool = cf.ProcessPoolExecutor(
-                max_workers=self.workers, mp_context=mp.get_context("spawn"),
-                initializer=watch_parent)
-        return self._pool
-
-    def submit(self, payload: dict[str, Any]) -> cf.Future:
-        """Start a request, or Busy when the cap is reached. The slot is held until the
-        work ends (also when the client has given up), so the cap is honest."""
-        with self._lock:
-            if self._busy >= self.concurrency:
-                raise Busy()
-            self._busy += 1
-            try:
-                try:
-                    fut = self._executor().submit(render, payload)
-                except cf.process.BrokenProcessPool:  # a worker died: start afresh
-                    self._pool.shutdown(wait=False, cancel_futures=True)  # type: ignore[union-attr]
-                    self._pool = None
-                    fut = self._executor().submit(render, payload)
-            except BaseException:
-                self._busy -= 1
-                raise
-        fut.add_done_callback(self._release)
-        return fut
-
-    def _release(self, _fut: cf.Future) -> None:
-        with self._lock:
-            self._busy -= 1
-
-    @property
-    def busy(self) -> int:
-        return self._busy
-
-    def close(self) -> None:
-        with self._lock:
-            pool, self._pool = self._pool, None
-        if pool is not None:
-            procs = list(getattr(pool, "_processes", {}).values())
-            pool.shutdown(wait=False, cancel_futures=True)
-            for p in procs:
-                if p.is_alive():
-                    p.kill()
-            for p in procs:
-                p.join(timeout=5)

@@ -1,19 +1,21 @@
 """POST /api/scenarios/coast: a real coastline (GSHHG shorelines) as a scenario file.
 
-The library call (`planner.worlds.coast.import_coast`) loads a 100 MB land mask once
-per process (about 10 s) and samples it; it runs in a worker thread, at most
-`MAX_CONCURRENT` at a time, and the request answers 504 after `TIMEOUT_S` seconds
-(the thread, which cannot be interrupted, finishes in the background and its mask
-stays loaded for the next request).
+The library call (`planner.worlds.coast.import_coast`) loads a land mask of 1.1 GB once
+per process (about 10 s) and samples it; it runs in the coast lane's worker process
+(server/jobs/coastwork.py), never in the server: at most `MAX_CONCURRENT` imports are
+computed or waiting (one more is 503 with Retry-After), a request answers 504 after
+`TIMEOUT_S` seconds and its worker is killed, and a worker idle for `IDLE_S` is retired
+with its mask.
 """
 
 from __future__ import annotations
 
-import functools
-from typing import Annotated, Literal
+import asyncio
+import concurrent.futures as cf
+from typing import Annotated, Literal, NoReturn
 
-import anyio
 from fastapi import APIRouter, Body, Request
+from fastapi.responses import JSONResponse
 from pydantic import BaseModel, ConfigDict, Field
 
 from planner.contract.scenario import Scenario
@@ -21,12 +23,12 @@ from server.api.bodies import CHECKED
 from server.api.deps import SettingsDep
 from server.api.middleware import CheckedRoute
 from server.api.problems import FieldError, ProblemError, responses
+from server.jobs.lane import Busy, WorkLane
 
 router = APIRouter(prefix="/api/scenarios", tags=["scenarios"], responses=responses(422),
                    route_class=CheckedRoute)
 
 TIMEOUT_S = 60.0  # wall time of one request, including the first load of the mask
-MAX_CONCURRENT = 2  # imports running at once per app; later requests wait (within TIMEOUT_S)
 
 EXAMPLE = {"bbox": [15.0, 43.5, 15.7, 44.1], "size": 100.0, "resolution": 0.5,
            "sensing": "local"}
@@ -58,14 +60,6 @@ class CoastCreate(BaseModel):
     name: str = Field("coast", min_length=1, max_length=100)
 
 
-def _limiter(request: Request) -> anyio.CapacityLimiter:
-    """The app's limiter, made on first use (it needs the running event loop)."""
-    state = request.app.state
-    if not hasattr(state, "coast_limiter"):
-        state.coast_limiter = anyio.CapacityLimiter(MAX_CONCURRENT)
-    return state.coast_limiter
-
-
 def _size_errors(body: CoastCreate, settings) -> list[FieldError]:
     """The server's limits, checked before the mask is touched."""
     errs = []
@@ -83,15 +77,19 @@ def _size_errors(body: CoastCreate, settings) -> list[FieldError]:
     return errs
 
 
+def coast_lane(request: Request) -> WorkLane:
+    return request.app.state.coast_lane
+
+
 @router.post("/coast", response_model=Scenario, responses=responses(400, 413, 422, 503, 504),
              summary="A real coastline in a longitude/latitude box, as a scenario file")
 async def import_coast(body: Annotated[CoastCreate, Body(examples=[EXAMPLE]), CHECKED],
-                       settings: SettingsDep, request: Request) -> Scenario:
+                       settings: SettingsDep, request: Request):
     """GSHHG full-resolution shorelines sampled onto a square map (planner.worlds.coast).
     422 names the field at fault (a box with no water or no connected open-water pair is
-    `bbox`); 503 when the server lacks the optional `roaring-landmask` package."""
+    `bbox`); 503 when the server lacks the optional `roaring-landmask` package, or
+    MAX_CONCURRENT imports are under way."""
     from planner.worlds.coast import BBox, CoastError, CoastExtraMissing, check_sizes
-    from planner.worlds.coast import import_coast as run_import
 
     try:  # the library's own checks first, so that its message names the field
         BBox.parse(list(body.bbox))
@@ -102,21 +100,39 @@ async def import_coast(body: Annotated[CoastCreate, Body(examples=[EXAMPLE]), CH
     errors = _size_errors(body, settings)
     if errors:
         raise ProblemError(422, f"{errors[0].field}: {errors[0].message}", errors)
-    call = functools.partial(
-        run_import, list(body.bbox), size=body.size, resolution=body.resolution,
-        start=body.start, goal=body.goal, sensing=body.sensing, cell=body.cell,
-        name=body.name, clearance=body.clearance)
     try:
-        with anyio.fail_after(TIMEOUT_S):
-            return await anyio.to_thread.run_sync(call, limiter=_limiter(request),
-                                                  abandon_on_cancel=True)
-    except CoastExtraMissing as exc:
-        raise ProblemError(503, exc.message, [FieldError(field="(server)", message=exc.message)],
-                           type_="coast-extra-missing") from None
-    except CoastError as exc:
-        raise ProblemError(422, str(exc), [FieldError(field=exc.field, message=exc.message)]) \
-            from None
+        import roaring_landmask  # noqa: F401  (the module only; its mask loads in the worker)
+    except ImportError:
+        missing(CoastExtraMissing().message)
+    payload = dict(bbox=list(body.bbox), size=body.size, resolution=body.resolution,
+                   start=body.start, goal=body.goal, sensing=body.sensing, cell=body.cell,
+                   name=body.name, clearance=body.clearance)
+    lane = coast_lane(request)
+    try:
+        future = lane.submit(payload)
+    except Busy:
+        msg = (f"{lane.concurrency} coast imports are under way; retry in a few seconds")
+        raise ProblemError(503, msg, [FieldError(field="(server)", message=msg)],
+                           headers={"Retry-After": "5"}) from None
+    try:
+        out = await asyncio.wait_for(asyncio.wrap_future(future), timeout=TIMEOUT_S)
     except TimeoutError:
-        raise ProblemError(504, f"the coast import took longer than {TIMEOUT_S:g} s; retry "
-                           "(the land mask may still be loading)",
+        lane.abort()  # the import cannot be told to stop: its process (and mask) goes
+        raise ProblemError(504, f"the coast import took longer than {TIMEOUT_S:g} s; retry",
                            ["(request): timed out"]) from None
+    except (cf.process.BrokenProcessPool, cf.CancelledError) as exc:
+        msg = f"the worker importing the coast was lost ({type(exc).__name__}); retry"
+        raise ProblemError(503, msg, [FieldError(field="(server)", message=msg)],
+                           headers={"Retry-After": "5"}) from None
+    if "missing" in out:
+        missing(out["missing"])
+    if "error" in out:
+        field, message = out["error"]
+        raise ProblemError(422, f"{field}: {message}", [FieldError(field=field,
+                                                                   message=message)])
+    return JSONResponse(out["scenario"])  # made by the library's model: not validated again
+
+
+def missing(message: str) -> NoReturn:
+    raise ProblemError(503, message, [FieldError(field="(server)", message=message)],
+                       type_="coast-extra-missing")

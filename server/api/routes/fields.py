@@ -1,6 +1,7 @@
 """GET/POST /api/fields: the arrival-time and barrier fields of a scenario, as arrays or
-as a PNG picture. The work runs in the fields pool (server/jobs/fieldwork.py): never on the
-event loop, at most AUV_FIELDS_CONCURRENCY at once, 503 with Retry-After beyond."""
+as a PNG picture. The work runs in the fields' lane of processes (server/jobs/fieldwork.py):
+never on the event loop, at most AUV_FIELDS_CONCURRENCY at once, 503 with Retry-After
+beyond."""
 
 from __future__ import annotations
 
@@ -19,7 +20,7 @@ from server.api.middleware import CheckedRoute
 from server.api.models import FieldsPublic, FieldsRequest
 from server.api.problems import FieldError, ProblemError, responses
 from server.api.validation import Checks
-from server.jobs.fieldwork import Busy, FieldsPool
+from server.jobs.lane import Busy, WorkLane
 
 router = APIRouter(prefix="/api/fields", tags=["fields"], responses=responses(422),
                    route_class=CheckedRoute)
@@ -30,7 +31,7 @@ _PNG = {200: {"content": {"image/png": {}},
               "description": "The fields as JSON, or with format=png one field as a PNG."}}
 
 
-def fields_pool(request: Request) -> FieldsPool:
+def fields_pool(request: Request) -> WorkLane:
     return request.app.state.fields_pool
 
 

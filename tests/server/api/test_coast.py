@@ -2,14 +2,19 @@
 
 from __future__ import annotations
 
+import os
 import sys
 import threading
 import time
+from pathlib import Path
 
+import psutil
 import pytest
 
 from planner.contract.scenario import parse_scenario
 from planner.worlds import coast
+from server.jobs.lane import WorkLane
+from tests.helpers.rest import tiny
 
 KORNATI = [15.0, 43.5, 15.7, 44.1]
 SMALL = {"bbox": KORNATI, "resolution": 1.0}  # within the test app's limits
@@ -37,6 +42,7 @@ def test_bad_input_is_422_naming_the_field(client, body, field, monkeypatch):
     monkeypatch.setattr(coast, "landmask", lambda progress=None: pytest.fail("mask loaded"))
     body = _problem(client.post("/api/scenarios/coast", json=body), 422, field)
     assert body["detail"]
+    assert client.app.state.coast_lane.pids() == []  # refused before any worker started
 
 
 def test_missing_extra_is_503_saying_how_to_install(client, monkeypatch):
@@ -44,43 +50,89 @@ def test_missing_extra_is_503_saying_how_to_install(client, monkeypatch):
     body = _problem(client.post("/api/scenarios/coast", json=SMALL), 503,
                     "(server)")
     assert "pip install 'auv-sandbox[coast]'" in body["detail"]
+    assert client.app.state.coast_lane.pids() == []  # known at once: no worker started
 
 
-def test_a_slow_import_does_not_block_the_server(client, monkeypatch):
-    """The import runs in a thread: other requests are answered meanwhile, and the
-    request itself ends at the time bound with a 504."""
+def held_import(payload: dict) -> dict:
+    """An import that holds its worker until the test lets it go (a file appears)."""
+    gate = Path(payload["name"])
+    (gate.parent / "started").write_text(str(os.getpid()))
+    deadline = time.monotonic() + 30
+    while not gate.exists() and time.monotonic() < deadline:
+        time.sleep(0.02)
+    return {"scenario": {**tiny(), "name": "held"}} if gate.exists() else {"error": [
+        "(test)", "never let go"]}
+
+
+@pytest.fixture
+def held(client, tmp_path):
+    """The app's coast lane replaced by one running `held_import` (idle after 0.2 s)."""
+    state = client.app.state
+    before = state.coast_lane
+    state.coast_lane = WorkLane(held_import, 1, 2, idle_s=0.2)
+    yield tmp_path
+    state.coast_lane.close()
+    state.coast_lane = before
+
+
+def _wait_for(path: Path) -> None:
+    deadline = time.monotonic() + 60
+    while not path.exists():
+        assert time.monotonic() < deadline, f"{path} never appeared"
+        time.sleep(0.02)
+
+
+def test_an_import_runs_in_a_worker_and_the_server_answers_meanwhile(client, held):
+    gate = held / "go"
+    answers: dict = {}
+    post = threading.Thread(target=lambda: answers.update(coast=client.post(
+        "/api/scenarios/coast", json={**SMALL, "name": str(gate)})))
+    post.start()
+    _wait_for(held / "started")  # the import is under way in its worker
+    worker = int((held / "started").read_text())
+    assert worker != os.getpid() and worker in client.app.state.coast_lane.pids()
+    assert client.get("/api/health").status_code == 200  # answered while it is held
+    assert post.is_alive() and "coast" not in answers
+    gate.write_text("")
+    post.join(timeout=60)
+    assert answers["coast"].status_code == 200 and answers["coast"].json()["name"] == "held"
+    gone, alive = psutil.wait_procs([psutil.Process(worker)], timeout=30)
+    assert not alive  # retired once idle: what it loaded is not kept
+
+
+def test_a_timed_out_import_is_504_and_its_worker_is_stopped(client, held, monkeypatch):
     from server.api.routes import coast as api
 
-    def slow(*args, **kwargs):
-        time.sleep(3.0)
-        raise AssertionError("abandoned at the time bound")
+    monkeypatch.setattr(api, "TIMEOUT_S", 2.0)
+    lane, worker = client.app.state.coast_lane, []
 
-    monkeypatch.setattr(coast, "import_coast", slow)
-    monkeypatch.setattr(api, "TIMEOUT_S", 1.5)
-    answers: dict = {}
+    def watch() -> None:  # the worker, seen while the request is in flight
+        deadline = time.monotonic() + 30
+        while not lane.pids() and time.monotonic() < deadline:
+            time.sleep(0.005)
+        worker.extend(psutil.Process(pid) for pid in lane.pids())
 
-    def post() -> None:
-        t0 = time.monotonic()
-        answers["coast"] = client.post("/api/scenarios/coast", json=SMALL)
-        answers["coast_s"] = time.monotonic() - t0
-
-    worker = threading.Thread(target=post)
-    worker.start()
-    time.sleep(0.3)  # the import is under way
-    t0 = time.monotonic()
-    assert client.get("/api/health").status_code == 200
-    health_s = time.monotonic() - t0
-    worker.join(timeout=10)
-    assert health_s < 1.0 and "coast" in answers
-    _problem(answers["coast"], 504, "(request)")
-    assert answers["coast_s"] < 2.9  # answered at the bound, not when the thread ended
-    time.sleep(1.6)  # let the abandoned thread finish before the next test
+    seen = threading.Thread(target=watch)
+    seen.start()
+    r = client.post("/api/scenarios/coast", json={**SMALL, "name": str(held / "never")})
+    seen.join(timeout=60)
+    _problem(r, 504, "(request)")
+    gone, alive = psutil.wait_procs(worker, timeout=30)
+    assert worker and not alive  # killed, not left to finish (and keep its mask)
+    assert not (held / "never").exists()
 
 
 @pytest.fixture(scope="module")
 def gshhg():
     pytest.importorskip("roaring_landmask")
-    return coast.landmask()  # shared by every test in the process
+
+
+def test_the_land_mask_is_never_loaded_in_the_server(client, gshhg):
+    coast._load.cache_clear()  # a mask the library's own tests loaded in this process
+    r = client.post("/api/scenarios/coast", json={"bbox": KORNATI, "resolution": 1.0})
+    assert r.status_code == 200, r.text
+    assert coast._load.cache_info().currsize == 0  # loaded in the coast worker only
+    assert "roaring_landmask" in sys.modules  # the package was there to be asked for
 
 
 def test_kornati_box_returns_a_valid_scenario(client, gshhg):
