@@ -80,10 +80,12 @@ def cmd_api(args: argparse.Namespace) -> int:
     print(f"auv-sandbox API on http://{args.host}:{args.port} (docs at /docs), data in "
           f"{settings.data_dir}", flush=True)
     from server.api.middleware import is_loopback
+    from server.api.protocol import header_timeout_protocol
 
     if not is_loopback(args.host):
         print("job creation and cancellation: " + (
             "token required (AUV_API_TOKEN)" if settings.api_token else
             "open to anyone who can reach this address: AUV_API_TOKEN is not set"), flush=True)
-    uvicorn.run(app, host=args.host, port=args.port, log_level=args.log_level)
+    uvicorn.run(app, host=args.host, port=args.port, log_level=args.log_level,
+                http=header_timeout_protocol(settings.header_timeout_s))
     return 0

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import socket
 import time
 
 import httpx
@@ -105,3 +106,36 @@ def test_a_server_killed_while_its_first_worker_starts_leaves_no_process(server_
     srv.kill()
     _, alive = psutil.wait_procs([worker, *family], timeout=20)
     assert not alive, [(p.pid, p.cmdline()) for p in alive]
+
+
+def _read_until_closed(sock: socket.socket) -> bytes:
+    out = b""
+    while chunk := sock.recv(4096):
+        out += chunk
+    return out
+
+
+def test_connections_that_never_finish_their_headers_are_closed(server_factory):
+    """Point 11 of issue 20: a connection that sends part of a request line and headers,
+    or nothing at all, is answered 408 and closed after AUV_HEADER_TIMEOUT_S; the server
+    goes on answering (with uvicorn's defaults both stayed open forever)."""
+    srv = server_factory(AUV_HEADER_TIMEOUT_S="1").start()
+    silent = socket.create_connection(("127.0.0.1", srv.port))
+    partial = socket.create_connection(("127.0.0.1", srv.port))
+    partial.sendall(b"GET /api/health HTTP/1.1\r\nHost: 127.0.0.1\r\nX-Slow: ")
+    kept = socket.create_connection(("127.0.0.1", srv.port))  # a whole request, then part
+    kept.sendall(b"GET /api/health HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n")
+    for s in (silent, partial, kept):
+        s.settimeout(30)  # a bound of the test: the server closes each within about 1 s
+    first = kept.recv(65536)
+    assert first.startswith(b"HTTP/1.1 200 ")
+    kept.sendall(b"GET /api/health HT")
+    for s in (silent, partial):
+        answer = _read_until_closed(s)
+        assert answer.startswith(b"HTTP/1.1 408 "), answer
+        s.close()
+    answer = _read_until_closed(kept)
+    assert answer.startswith(b"HTTP/1.1 408 "), answer
+    kept.close()
+    with httpx.Client(base_url=srv.url, timeout=10) as http:  # and it still answers
+        assert http.get("/api/health").json()["status"] == "ok"
