@@ -7,7 +7,7 @@ from __future__ import annotations
 from datetime import UTC, datetime
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, model_validator
 
 from planner.contract.jsonvalue import plain_json
 from planner.contract.scenario import Scenario
@@ -26,6 +26,12 @@ def when(ts: float | None) -> datetime | None:
 # -- requests ---------------------------------------------------------------------------
 
 
+def _scenario_form(v: Any) -> str:
+    """A job's scenario is a name (a string) or an object: the errors are the form's own,
+    not those of both forms ('Input should be a valid string' beside a bad scenario)."""
+    return "str" if isinstance(v, str) else "Scenario"  # tags the error formatter skips
+
+
 class JobCreate(BaseModel):
     """A batch: either a sweep (`scenario` + optional `planners`, `sweep`, `seeds`; the
     cartesian product is run) or an explicit list of `runs` (scenarios)."""
@@ -35,7 +41,8 @@ class JobCreate(BaseModel):
          "sweep": {"gamma": [0.035, 0.15]}, "seeds": [0, 1]}]})
 
     label: str | None = Field(None, max_length=200, description="Free text shown in lists.")
-    scenario: Scenario | str | None = Field(
+    scenario: Annotated[Annotated[Scenario, Tag("Scenario")] | Annotated[str, Tag("str")],
+                        Discriminator(_scenario_form)] | None = Field(
         None, description="A scenario object, or the name of a bundled scenario.")
     planners: list[str] | None = Field(
         None, min_length=1, description="Planner names (default: the scenario's).")

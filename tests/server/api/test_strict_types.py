@@ -52,3 +52,20 @@ def test_sweeps_of_scenario_fields_are_strict(client):
                         ("simulation.max_time", "20")):
         _refused(client.post("/api/jobs", json={"scenario": tiny(),
                                                 "sweep": {path: [value]}}), f"sweep.{path}")
+
+
+def test_planner_parameters_are_strict_through_the_planners_own_model(client):
+    """The typed parameters of the planners (issue 21) check REST bodies: one checker,
+    the planner's params model, for a scenario's planner.params and for sweep values."""
+    r = client.post("/api/jobs", json={"scenario": tiny(), "sweep": {"gamma": ["0.2"]}})
+    _refused(r, "sweep.gamma")
+    assert "valid number" in r.json()["detail"]
+    bad = tiny(planner={"name": "mpc-fmcbf", "params": {"gamma": "0.2", "horizon": 20}})
+    _refused(client.post("/api/jobs", json={"scenario": bad}), "scenario.planner.params.gamma")
+    _refused(client.post("/api/plan", json=bad), "planner.params.gamma")
+    bad = tiny(planner={"name": "mpc-fmcbf", "params": {"horizon": "20"}})
+    _refused(client.post("/api/jobs", json={"runs": [bad]}), "runs[0].planner.params.horizon")
+    r = client.post("/api/jobs", json={"scenario": tiny(), "sweep": {"gamma": [0.2, 1]}})
+    assert r.status_code == 202, r.text  # numbers stay numbers, integers included
+    client.delete(f"/api/jobs/{r.json()['id']}")
+    assert client.get("/api/jobs").json()["total"] == 1

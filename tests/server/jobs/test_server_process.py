@@ -115,6 +115,23 @@ def _read_until_closed(sock: socket.socket) -> bytes:
     return out
 
 
+def _read_response(sock: socket.socket) -> bytes:
+    """One whole response (headers and its content-length of body), nothing more."""
+    out = b""
+    while b"\r\n\r\n" not in out:
+        byte = sock.recv(1)
+        assert byte, f"closed after {out!r}"
+        out += byte
+    head = out.decode("latin-1").lower()
+    length = int(head.split("content-length:")[1].split("\r\n")[0])
+    body = b""
+    while len(body) < length:
+        chunk = sock.recv(length - len(body))
+        assert chunk, f"closed after {out + body!r}"
+        body += chunk
+    return out + body
+
+
 def test_connections_that_never_finish_their_headers_are_closed(server_factory):
     """Point 11 of issue 20: a connection that sends part of a request line and headers,
     or nothing at all, is answered 408 and closed after AUV_HEADER_TIMEOUT_S; the server
@@ -127,7 +144,7 @@ def test_connections_that_never_finish_their_headers_are_closed(server_factory):
     kept.sendall(b"GET /api/health HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n")
     for s in (silent, partial, kept):
         s.settimeout(30)  # a bound of the test: the server closes each within about 1 s
-    first = kept.recv(65536)
+    first = _read_response(kept)
     assert first.startswith(b"HTTP/1.1 200 ")
     kept.sendall(b"GET /api/health HT")
     for s in (silent, partial):
