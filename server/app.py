@@ -18,7 +18,9 @@ import anyio
 from fastapi import FastAPI
 from fastapi_offline import FastAPIOffline
 
+from server.api import openapi
 from server.api.middleware import BodyLimit, CrashGuard, HostCheck, accepted_hosts, is_loopback
+from server.api.openapi import MethodCheck
 from server.api.problems import install_handlers
 from server.api.routes import coast, fields, jobs, meta, plan, scenarios
 from server.jobs.coastwork import coast_lane
@@ -108,6 +110,8 @@ def create_app(settings: Settings | None = None, *,
     )
     app.state.settings = settings
     install_handlers(app)
+    openapi.install(app, settings)
+    app.add_middleware(MethodCheck)  # a method the schema does not list: 405 with Allow
     app.add_middleware(CrashGuard)  # innermost: sees every unexpected error first
     app.add_middleware(BodyLimit, max_bytes=settings.max_request_bytes)
     app.add_middleware(HostCheck, hosts=accepted_hosts(settings.host, settings.allowed_hosts))

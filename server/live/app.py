@@ -20,6 +20,7 @@ from fastapi.responses import HTMLResponse, PlainTextResponse
 from fastapi.staticfiles import StaticFiles
 
 from planner.contract.scenario import Scenario, bundled_names
+from server.api.problems import responses  # the problem bodies, in the OpenAPI schema
 from server.live.view import LiveServer
 from server.session.manager import SessionManager
 from server.session.session import SessionLimits
@@ -143,7 +144,7 @@ def live_router(live: Live) -> APIRouter:
             raise HTTPException(503, "the live view is not running")
         return live.manager
 
-    @router.get("/live/sessions")
+    @router.get("/live/sessions", responses=responses(503))
     def sessions() -> list[dict[str, Any]]:
         """The open live sessions (one per browser tab)."""
         out = []
@@ -161,13 +162,14 @@ def live_router(live: Live) -> APIRouter:
         except KeyError:
             raise HTTPException(404, f"no live session '{session_id}'") from None
 
-    @router.get("/live/sessions/{session_id}/scenario", response_class=PlainTextResponse)
+    @router.get("/live/sessions/{session_id}/scenario", response_class=PlainTextResponse,
+                responses=responses(404, 503))
     def session_scenario(session_id: str) -> PlainTextResponse:
         """The session's current world in the scenario file format (send it to
         POST /api/jobs or save it)."""
         return PlainTextResponse(_session(session_id).dumps(), media_type="application/json")
 
-    @router.get("/live/sessions/{session_id}/state")
+    @router.get("/live/sessions/{session_id}/state", responses=responses(404, 503))
     def session_state(session_id: str) -> dict[str, Any]:
         """The session's live readouts, planner parameters and frame counter."""
         fr = _session(session_id).frame()

@@ -25,6 +25,7 @@ from server.api.models import (
     RunPublic,
     when,
 )
+from server.api.openapi import SETTING_MAX
 from server.api.problems import FieldError, ProblemError, responses
 from server.jobs.runner import JobRunner
 from server.jobs.spec import body_hash, expand
@@ -121,8 +122,9 @@ def create_job(
             summary="List jobs, newest first, a page at a time")
 def list_jobs(
     request: Request, store: StoreDep, settings: SettingsDep,
-    limit: Annotated[int, Query(ge=1, le=1000, description="Page size (at most "
-                                "AUV_PAGE_SIZE_MAX).")] = 20,
+    limit: Annotated[int, Query(ge=1, description="Page size (at most AUV_PAGE_SIZE_MAX, "
+                                "which GET /api/limits shows).",
+                                json_schema_extra={SETTING_MAX: "page_size_max"})] = 20,
     offset: Annotated[int, Query(ge=0, le=10**9)] = 0,
     status: Annotated[JobStatus | None, Query(description="Only jobs in this state.")] = None,
 ) -> JobPage:
