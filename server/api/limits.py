@@ -7,6 +7,7 @@ time, and for jobs the number of planners and runs.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import re
 from collections.abc import Sequence
@@ -81,23 +82,43 @@ def job_work(specs: Sequence[RunSpec], run_result_cap: int | None = None
     from planner.world.grid import node_shape
     from server.jobs.records import estimate_bytes
 
-    seen: dict[int, tuple[int, int, int]] = {}
+    seen: dict[int, tuple[int, int]] = {}
+    results: dict[tuple[int, str, Any], int] = {}
     total_bytes = total_cells = total_results = 0
     for spec in specs:
         key = id(spec.scenario)
         if key not in seen:
-            m, sim = spec.scenario["map"], spec.scenario["simulation"]
+            m = spec.scenario["map"]
             ny, nx = node_shape(m["width"], m["height"], m["resolution"])
             size = len(json.dumps(spec.scenario, separators=(",", ":")).encode())
-            result = estimate_bytes(sim["max_time"], sim["dt"])
+            seen[key] = (size, ny * nx)
+        size, cells = seen[key]
+        step = control_step(spec)
+        if (key, spec.planner, step) not in results:
+            sim = spec.scenario["simulation"]
+            result = estimate_bytes(sim["max_time"], step)
             if run_result_cap is not None:
                 result = min(result, run_result_cap)
-            seen[key] = (size, ny * nx, result)
-        size, cells, result = seen[key]
+            results[(key, spec.planner, step)] = result
         total_bytes += size
         total_cells += cells
-        total_results += result
+        total_results += results[(key, spec.planner, step)]
     return total_bytes, total_cells, total_results
+
+
+def control_step(spec: RunSpec) -> float:
+    """Simulated seconds between two trajectory samples of a run: its planner's `dt`
+    rounded to whole dynamics steps (as the simulation does), at least simulation.dt."""
+    sim_dt = spec.scenario["simulation"]["dt"]
+    base = spec.scenario.get("planner", {})
+    params = {**(base.get("params", {}) if base.get("name") == spec.planner else {}),
+              **spec.params}
+    dt = params.get("dt")
+    if dt is None:
+        defaults = {f.name: f.default for f in dataclasses.fields(
+            planner_class(spec.planner).Params)}
+        dt = defaults.get("dt", sim_dt)
+    return max(1, round(float(dt) / sim_dt)) * sim_dt
 
 
 def work_errors(specs: Sequence[RunSpec], settings: Settings, field: str) -> list[FieldError]:
@@ -118,10 +139,10 @@ def work_errors(specs: Sequence[RunSpec], settings: Settings, field: str) -> lis
     if results > settings.max_job_result_bytes:
         errs.append(FieldError(field=field, message=(
             f"{len(specs)} runs may store {results / 2**20:,.0f} MiB of results (a "
-            "trajectory sample each simulation.dt up to simulation.max_time, 48 bytes "
+            "trajectory sample each planner step up to simulation.max_time, 48 bytes "
             f"each), more than the limit {settings.max_job_result_bytes / 2**20:,.0f} MiB "
-            "(AUV_MAX_JOB_RESULT_BYTES); use fewer runs or seeds per job, or a shorter "
-            "simulation.max_time")))
+            "(AUV_MAX_JOB_RESULT_BYTES); use fewer runs or seeds per job, a shorter "
+            "simulation.max_time or a longer planner dt")))
     return errs
 
 

@@ -125,10 +125,11 @@ def _finite(values: list[float]) -> list[float | None]:
     return [v if math.isfinite(v) else None for v in values]
 
 
-def estimate_bytes(max_time: float, dt: float, columns: int = 6) -> int:
-    """The most a run of `max_time / dt` dynamics steps can store: one sample a step
-    (and the first), `columns` float64 each, plus its metrics."""
-    return (int(max_time / dt) + 2) * 8 * columns + METRICS_BYTES
+def estimate_bytes(max_time: float, step: float, columns: int = 6) -> int:
+    """The most a run can store that records a sample every `step` simulated seconds
+    (its planner step) up to `max_time` (and the first): `columns` float64 each, plus
+    its metrics."""
+    return (int(max_time / step) + 2) * 8 * columns + METRICS_BYTES
 
 
 METRICS_BYTES = 4096  # a run's metrics as JSON, generously

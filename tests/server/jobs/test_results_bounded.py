@@ -9,6 +9,7 @@ import sqlite3
 from fastapi.testclient import TestClient
 
 from server.app import create_app
+from server.jobs.records import estimate_bytes
 from server.jobs.store import RunSpec, Store
 from tests.helpers.rest import test_settings, tiny, wait_job
 
@@ -70,17 +71,26 @@ def test_what_one_run_may_store_is_bounded(tmp_path):
 
 
 def test_a_job_whose_results_could_be_too_large_is_413_naming_the_limit(tmp_path):
-    # tiny: 30 s at dt 0.01 = 3,002 samples of 48 bytes, about 148 kB a run
+    # tiny with a planner step of 0.01 s: 30 s = 3,002 samples of 48 bytes, 148 kB a run
+    fine = tiny(planner={"name": "mpc-fmcbf", "params": {"dt": 0.01}})
     settings = test_settings(tmp_path, max_job_result_bytes=2 * 2**20)
     with TestClient(create_app(settings)) as client:
-        r = client.post("/api/jobs", json={"scenario": tiny(), "seeds": list(range(20))})
+        r = client.post("/api/jobs", json={"scenario": fine, "seeds": list(range(20))})
         assert r.status_code == 413, r.text
         body = r.json()
         assert body["type"].endswith("/job-too-large") and body["errors"][0]["field"] == \
             "scenario"
         assert "AUV_MAX_JOB_RESULT_BYTES" in body["detail"] and "2 MiB" in body["detail"]
         assert client.get("/api/jobs").json()["total"] == 0
-        r = client.post("/api/jobs", json={"scenario": tiny(), "seeds": list(range(10))})
+        # the default step (0.1 s) records a tenth of that: the same 20 runs fit
+        r = client.post("/api/jobs", json={"scenario": tiny(), "seeds": list(range(20))})
         assert r.status_code == 202, r.text
+        client.delete(f"/api/jobs/{r.json()['id']}")
+        # and the estimate bounds what a run stores
+        r = client.post("/api/jobs", json={"scenario": fine})
         job = wait_job(client, r.json()["id"], timeout=120)
-        assert job["status"] == "succeeded"
+        assert job["status"] == "succeeded", job
+    with sqlite3.connect(tmp_path / "jobs.sqlite3") as db:
+        (stored,), = db.execute("SELECT length(traj) + length(metrics) FROM runs "
+                                "WHERE job_id=?", (job["id"],)).fetchall()
+    assert 0 < stored <= estimate_bytes(30.0, 0.01)
