@@ -14,6 +14,14 @@ answered (200, or 503 beyond AUV_FIELDS_CONCURRENCY) and the server's RSS before
 after; (5) for a job of 1,000 runs of one ~90 kB scenario: the submission time, the
 store's growth on disk, the server's peak RSS while it is stored, and the time to cancel
 it; and the answer to the same job with a 1.9 MB scenario (over AUV_MAX_JOB_BYTES).
+Then the rows of issue 20 (bench/api_round3.py), each with /api/health p50/p95/max while
+it ran: [1] 180,000 unknown keys posted to each body route (status, size, time, RSS);
+[9] sweeps of 1,000 and 5,000 metadata keys; [5] POST and DELETE while another program
+holds the store's write lock; [4] the long job (convergence, A* at u_max 0.01 and
+dt 0.01, 3,600 s; --long-seeds runs) and its store growth, and the same with 1,000
+seeds (413); [3] reading its run 0 alone, 8 at once and page by page; [2] the first
+coast import of a fresh server (server RSS before and after, with and without its
+workers).
 
 Each server is `auv-sandbox api` on 127.0.0.1 with a fresh data folder, stopped at the
 end (also on error or Ctrl-C).
@@ -33,6 +41,7 @@ import threading
 import time
 from pathlib import Path
 
+import api_round3  # noqa: E402  (bench/ is on sys.path when run as a script)
 import httpx
 import psutil
 
@@ -66,10 +75,11 @@ class Server:
         self.stop()
         raise SystemExit("the server did not start")
 
-    def rss(self) -> int:
+    def rss(self, main: bool = False) -> int:
+        """RSS of the server and all its processes (`main`: the server's own)."""
         try:
             p = psutil.Process(self.proc.pid)
-            procs = [p, *p.children(recursive=True)]
+            procs = [p] if main else [p, *p.children(recursive=True)]
         except psutil.NoSuchProcess:
             return 0
         total = 0
@@ -239,6 +249,12 @@ def hardening(args: argparse.Namespace) -> None:
 
             if args.skip_store:
                 return
+            # issue 20 (round three), points 1, 3, 4, 5 and 9
+            api_round3.many_keys(srv)
+            api_round3.wide_sweep(srv)
+            api_round3.outside_lock(srv)
+            if args.long_seeds:
+                api_round3.long_runs(srv, args.long_seeds, wait)
             # (5) a job of 1,000 runs of one scenario
             sc = padded(args.scenario, 90_000)
             body = {"scenario": sc, "seeds": list(range(1000))}
@@ -275,6 +291,11 @@ def hardening(args: argparse.Namespace) -> None:
                   f"{time.perf_counter() - t0:.2f} s: {r.json()['detail'][:160]}", flush=True)
         finally:
             srv.stop()
+        srv = Server(1, Path(tmp) / "coast")  # point 2 wants a fresh server
+        try:
+            api_round3.first_coast_import(srv)
+        finally:
+            srv.stop()
 
 
 def main() -> None:
@@ -284,7 +305,12 @@ def main() -> None:
     ap.add_argument("--poll-seconds", type=float, default=3.0)
     ap.add_argument("--only", choices=["scaling", "hardening"])
     ap.add_argument("--skip-store", action="store_true", help="hardening: health only")
+    ap.add_argument("--long-seeds", type=int, default=1, help="hardening: runs of the long "
+                    "job (3,600 s at dt 0.01: ~1-3 min each); 0 skips it")
+    ap.add_argument("--nice", type=int, default=10, help="niceness of the benchmark and "
+                    "its servers (a shared machine)")
     args = ap.parse_args()
+    os.nice(args.nice)
     if args.only != "hardening":
         scaling(args)
     if args.only != "scaling":
