@@ -1,13 +1,16 @@
-"""How a run's result is stored and read back: metrics as JSON, the trajectory as one
-binary block of float64 columns, each with a CRC-32 so that a damaged record is found
-when it is read (and said to be damaged, not busy).
+"""How a run's result is stored and read back: metrics as JSON with a CRC-32, the
+trajectory as one binary block of float64 columns with a CRC-32 a 64 KiB chunk, so that
+a damaged record is found when it is read (and said to be damaged, not busy).
 
 A trajectory `{"t": [...], "x": [...], ...}` of n samples in k columns is stored as
 `traj_keys` (the column names), `samples` (n) and `traj` (k*n little-endian float64,
-column after column). Reading a page of it (`offset`, `limit`) slices that block: no
-JSON of the whole trajectory is ever decoded or built. A trajectory over the run's
-storage bound (AUV_MAX_RUN_RESULT_BYTES) is kept thinned to every `stride`-th sample
-(and the last); `stride` says so.
+column after column), `traj_crcs` the chunks' CRC-32s (little-endian uint32). Reading a
+page of it (`offset`, `limit`) reads only the chunks that hold those samples, through
+SQLite's incremental blob I/O (which releases the GIL, where fetching a 17 MB blob as a
+column held it for the whole copy): no JSON of the whole trajectory is ever decoded or
+built, and at most a few hundred kB is read. A trajectory over the run's storage bound
+(AUV_MAX_RUN_RESULT_BYTES) is kept thinned to every `stride`-th sample (and the last);
+`stride` says so.
 """
 
 from __future__ import annotations
@@ -15,6 +18,7 @@ from __future__ import annotations
 import json
 import math
 import zlib
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -29,10 +33,21 @@ def dumps(v: Any) -> str:
     return json.dumps(v, separators=(",", ":"), allow_nan=False)
 
 
+CHUNK = 64 * 1024  # bytes of `traj` under one CRC-32
+
+
 def crc(data: str | bytes | None) -> int | None:
     if data is None:
         return None
     return zlib.crc32(data.encode() if isinstance(data, str) else data)
+
+
+def chunk_crcs(block: bytes | None) -> bytes | None:
+    """The CRC-32 of each CHUNK of `block`, as little-endian uint32s."""
+    if block is None:
+        return None
+    return np.array([zlib.crc32(block[i:i + CHUNK]) for i in range(0, len(block), CHUNK)],
+                    dtype="<u4").tobytes()
 
 
 def loads(text: str | bytes | None, what: str, checksum: int | None = None) -> Any:
@@ -94,22 +109,49 @@ def encode(traj: dict[str, Any] | None, max_bytes: int) -> Encoded:
     return Encoded(dumps(keys), np.ascontiguousarray(a).tobytes(), a.shape[1], stride, n)
 
 
-def page(row: dict[str, Any], what: str, offset: int, limit: int
+Reader = Callable[[int, int], bytes]  # (offset, length) -> those bytes of `traj`
+
+
+def _read_checked(read: Reader, crcs: np.ndarray | None, size: int, start: int, end: int,
+                  what: str) -> bytes:
+    """Bytes [start, end) of the block, read a whole chunk at a time and each chunk
+    checked against its CRC-32 (when the store has them)."""
+    first, last = start // CHUNK, (max(end, start + 1) - 1) // CHUNK
+    lo, hi = first * CHUNK, min(size, (last + 1) * CHUNK)
+    data = read(lo, hi - lo)
+    if len(data) != hi - lo:
+        raise RecordDamaged(what, "its trajectory is shorter than it should be")
+    if crcs is not None:
+        for c in range(first, last + 1):
+            piece = data[(c - first) * CHUNK:(c - first + 1) * CHUNK]
+            if c >= len(crcs) or zlib.crc32(piece) != int(crcs[c]):
+                raise RecordDamaged(what, "its trajectory does not match its checksum")
+    return data[start - lo:end - lo]
+
+
+def page(row: dict[str, Any], what: str, offset: int, limit: int, read: Reader
          ) -> tuple[dict[str, list[float | None]] | None, dict[str, Any] | None]:
     """Samples [offset, offset + limit) of a stored trajectory and what the page is:
-    {"offset", "limit", "samples", "stride", "recorded"}; (None, None) without one."""
+    {"offset", "limit", "samples", "stride", "recorded"}; (None, None) without one.
+    `read(offset, length)` reads bytes of the stored block (`traj`)."""
     if row.get("traj_keys") is not None:
         keys = loads(row["traj_keys"], what)
-        block = row.get("traj") or b""
         n = row.get("samples") or 0
-        if row.get("traj_crc") is not None and crc(block) != row["traj_crc"]:
-            raise RecordDamaged(what, "its trajectory does not match its checksum")
-        if not isinstance(keys, list) or len(block) != 8 * n * len(keys):
+        size = row.get("traj_size") or 0
+        if not isinstance(keys, list) or size != 8 * n * len(keys):
             raise RecordDamaged(what, "its trajectory has the wrong size")
         if not keys:
             return None, None
-        a = np.frombuffer(block, dtype=F8).reshape(len(keys), n)
-        part = {k: _finite(a[i, offset:offset + limit].tolist()) for i, k in enumerate(keys)}
+        raw_crcs = row.get("traj_crcs")
+        crcs = None if raw_crcs is None else np.frombuffer(raw_crcs, dtype="<u4")
+        if crcs is not None and len(crcs) != -(-size // CHUNK):
+            raise RecordDamaged(what, "its trajectory's checksums do not fit it")
+        a, b = min(offset, n), min(n, offset + limit)
+        part = {}
+        for i, k in enumerate(keys):
+            data = _read_checked(read, crcs, size, 8 * (i * n + a), 8 * (i * n + b), what) \
+                if b > a else b""
+            part[k] = _finite(np.frombuffer(data, dtype=F8).tolist())
         info = {"offset": offset, "limit": limit, "samples": n,
                 "stride": row.get("traj_stride") or 1, "recorded": row.get("recorded") or n}
         return part, info

@@ -3,7 +3,7 @@
 Version 1 kept the whole scenario in every run; version 2 keeps it once a job
 (`scenarios`). Version 3 stores a run's trajectory as float64 columns (`traj`,
 `traj_keys`, `samples`, `traj_stride`), adds CRC-32s of the results and scenarios
-(`crc`, `traj_crc`) and the `meta` table of the store's id and counters (see
+(`crc`, `traj_crcs`) and the `meta` table of the store's id and counters (see
 server/jobs/ledger.py).
 """
 
@@ -15,7 +15,7 @@ import sqlite3
 import uuid
 
 from server.jobs.ledger import Counts
-from server.jobs.records import crc, encode
+from server.jobs.records import chunk_crcs, encode
 
 log = logging.getLogger("server")
 
@@ -58,7 +58,7 @@ CREATE TABLE IF NOT EXISTS runs (
     samples INTEGER,                   -- samples stored per column
     traj_stride INTEGER,               -- 1, or every stride-th sample was kept
     recorded INTEGER,                  -- samples the run recorded
-    traj_crc INTEGER,                  -- CRC-32 of traj
+    traj_crcs BLOB,                    -- CRC-32 of each 64 KiB of traj (uint32s)
     PRIMARY KEY (job_id, idx)
 );
 CREATE INDEX IF NOT EXISTS runs_status ON runs(status);
@@ -83,7 +83,7 @@ ALTER TABLE runs DROP COLUMN scenario;
 """
 
 _V3_RUN_COLUMNS = ("crc INTEGER", "traj BLOB", "traj_keys TEXT", "samples INTEGER",
-                   "traj_stride INTEGER", "recorded INTEGER", "traj_crc INTEGER")
+                   "traj_stride INTEGER", "recorded INTEGER", "traj_crcs BLOB")
 
 
 def has_tables(db: sqlite3.Connection) -> bool:
@@ -129,9 +129,9 @@ def _reencode_trajectories(db: sqlite3.Connection, max_run_bytes: int, batch: in
             if enc.keys is None:
                 continue  # not columns of numbers: kept as JSON
             db.execute("UPDATE runs SET trajectory=NULL, traj=?, traj_keys=?, samples=?, "
-                       "traj_stride=?, recorded=?, traj_crc=? WHERE rowid=?",
+                       "traj_stride=?, recorded=?, traj_crcs=? WHERE rowid=?",
                        (enc.block, enc.keys, enc.samples, enc.stride, enc.recorded,
-                        crc(enc.block), rowid))
+                        chunk_crcs(enc.block), rowid))
             n += 1
         db.execute("COMMIT")
     if n:

@@ -34,7 +34,7 @@ from pathlib import Path
 from typing import Any
 
 from server.jobs import ledger, schema
-from server.jobs.records import crc, dumps, encode, loads, page
+from server.jobs.records import chunk_crcs, crc, dumps, encode, loads, page
 from server.jobs.sqlite import (
     RecordDamaged,
     StoreBusy,
@@ -294,23 +294,29 @@ class Store:
         with self.connect(what) as db:
             row = db.execute(
                 f"SELECT {', '.join('r.' + c.strip() for c in self._RUN_COLS.split(','))}, "
-                "r.trajectory, r.traj, r.traj_keys, r.samples, r.traj_stride, r.recorded, "
-                "r.traj_crc, s.body AS scenario, s.crc AS scenario_crc FROM runs r "
-                "JOIN scenarios s ON s.id = r.scenario_id WHERE r.job_id=? AND r.idx=?",
-                (job_id, idx)).fetchone()
-        if row is None:
-            return None
-        d = self._run_dict(row)
-        try:
-            d["scenario"] = _seeded(loads(row["scenario"], f"the scenario of {what}",
-                                          row["scenario_crc"]), d["seed"])
-            d["trajectory"], d["page"] = page(dict(row), what, offset,
-                                              limit if limit is not None else 2**62)
-        except RecordDamaged as exc:
-            self.note_error(exc)
-            raise
-        for k in ("traj", "traj_keys", "samples", "traj_stride", "recorded", "traj_crc",
-                  "scenario_crc"):
+                "r.rowid AS row_id, r.trajectory, length(r.traj) AS traj_size, r.traj_keys, "
+                "r.samples, r.traj_stride, r.recorded, r.traj_crcs, s.body AS scenario, "
+                "s.crc AS scenario_crc FROM runs r JOIN scenarios s ON s.id = r.scenario_id "
+                "WHERE r.job_id=? AND r.idx=?", (job_id, idx)).fetchone()
+            if row is None:
+                return None
+            d = self._run_dict(row)
+
+            def read(at: int, length: int) -> bytes:
+                with db.blobopen("runs", "traj", row["row_id"], readonly=True) as blob:
+                    blob.seek(at)
+                    return blob.read(length)
+
+            try:
+                d["scenario"] = _seeded(loads(row["scenario"], f"the scenario of {what}",
+                                              row["scenario_crc"]), d["seed"])
+                d["trajectory"], d["page"] = page(dict(row), what, offset,
+                                                  limit if limit is not None else 2**62, read)
+            except RecordDamaged as exc:
+                self.note_error(exc)
+                raise
+        for k in ("row_id", "traj_size", "traj_keys", "samples", "traj_stride", "recorded",
+                  "traj_crcs", "scenario_crc"):
             d.pop(k, None)
         return d
 
@@ -390,10 +396,11 @@ class Store:
                 cur = db.execute(
                     "UPDATE runs SET status='succeeded', error=NULL, metrics=?, crc=?, "
                     "trajectory=?, traj=?, traj_keys=?, samples=?, traj_stride=?, recorded=?, "
-                    "traj_crc=?, finished_at=?, worker=? "
+                    "traj_crcs=?, finished_at=?, worker=? "
                     "WHERE job_id=? AND idx=? AND status='running'",
                     (metrics, crc(metrics), enc.json_text, enc.block, enc.keys, enc.samples,
-                     enc.stride, enc.recorded, crc(enc.block), now, result.get("worker"),
+                     enc.stride, enc.recorded, chunk_crcs(enc.block), now,
+                     result.get("worker"),
                      job_id, idx))
             if cur.rowcount:
                 schema.bump(db, "finished")

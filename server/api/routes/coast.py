@@ -14,6 +14,7 @@ import asyncio
 import concurrent.futures as cf
 from typing import Annotated, Literal, NoReturn
 
+import anyio
 from fastapi import APIRouter, Body, Request
 from fastapi.responses import JSONResponse
 from pydantic import BaseModel, ConfigDict, Field
@@ -109,7 +110,8 @@ async def import_coast(body: Annotated[CoastCreate, Body(examples=[EXAMPLE]), CH
                    name=body.name, clearance=body.clearance)
     lane = coast_lane(request)
     try:
-        future = lane.submit(payload)
+        # in a thread: the first call spawns the lane's process (a fork of this one)
+        future = await anyio.to_thread.run_sync(lane.submit, payload)
     except Busy:
         msg = (f"{lane.concurrency} coast imports are under way; retry in a few seconds")
         raise ProblemError(503, msg, [FieldError(field="(server)", message=msg)],

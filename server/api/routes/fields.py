@@ -9,6 +9,7 @@ import asyncio
 import concurrent.futures as cf
 from typing import Annotated, Literal
 
+import anyio
 from fastapi import APIRouter, Body, Query, Request
 from fastapi.responses import Response
 
@@ -41,7 +42,8 @@ async def _answer(request: Request, sc: Scenario, settings, checks, prefix: str,
     png = fmt == "png" or "image/png" in request.headers.get("accept", "").split(",")[0]
     payload = {"scenario": sc.model_dump(mode="json"), "t": t, "png": png, "field": which}
     try:
-        future = fields_pool(request).submit(payload)
+        # in a thread: the first call spawns the lane's process (a fork of this one)
+        future = await anyio.to_thread.run_sync(fields_pool(request).submit, payload)
     except Busy:
         msg = (f"{settings.fields_concurrency} field requests are being computed "
                "(AUV_FIELDS_CONCURRENCY); retry in a few seconds")
