@@ -74,5 +74,8 @@ def cmd_serve(args: argparse.Namespace) -> int:
                 fps=min(max(args.fps, 1.0), 60.0),
                 on_ready=ready)
     app = build_app(live, settings)
-    uvicorn.run(app, host=args.host, port=args.port, log_level="warning")
+    from server.api.protocol import header_timeout_protocol  # 408 for unfinished headers
+
+    uvicorn.run(app, host=args.host, port=args.port, log_level="warning",
+                http=header_timeout_protocol(settings.header_timeout_s))
     return 0
