@@ -24,33 +24,56 @@ def percentile(values: list[float], q: float) -> float:
     return v[min(len(v) - 1, int(round(q / 100 * (len(v) - 1))))] if v else float("nan")
 
 
-class HealthProbe:
-    """GET /api/health every 50 ms on its own connection while the block runs."""
+class Sampler:
+    """`sample()` every `every_s` on a thread while the `with` block runs."""
 
-    def __init__(self, url: str):
-        self.url, self.ms, self.failed = url, [], 0
+    every_s = 0.1
+
+    def __init__(self):
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, daemon=True)
 
     def _run(self) -> None:
-        with httpx.Client(base_url=self.url, timeout=60) as http:
-            while not self._stop.is_set():
-                a = time.perf_counter()
-                try:
-                    ok = http.get("/api/health").status_code == 200
-                except httpx.HTTPError:
-                    ok = False
-                self.ms.append((time.perf_counter() - a) * 1000)
-                self.failed += not ok
-                self._stop.wait(0.05)
+        while True:
+            self.sample()
+            if self._stop.wait(self.every_s):
+                return
 
-    def __enter__(self) -> HealthProbe:
+    def sample(self) -> None:
+        raise NotImplementedError
+
+    def __enter__(self):
         self._thread.start()
         return self
 
     def __exit__(self, *exc: Any) -> None:
         self._stop.set()
         self._thread.join()
+
+
+class HealthProbe(Sampler):
+    """GET /api/health every 50 ms on its own connection while the block runs."""
+
+    every_s = 0.05
+
+    def __init__(self, url: str):
+        super().__init__()
+        self.ms: list[float] = []
+        self.failed = 0
+        self.http = httpx.Client(base_url=url, timeout=60)
+
+    def sample(self) -> None:
+        a = time.perf_counter()
+        try:
+            ok = self.http.get("/api/health").status_code == 200
+        except httpx.HTTPError:
+            ok = False
+        self.ms.append((time.perf_counter() - a) * 1000)
+        self.failed += not ok
+
+    def __exit__(self, *exc: Any) -> None:
+        super().__exit__(*exc)
+        self.http.close()
 
     def __str__(self) -> str:
         bad = f", {self.failed} not 200" if self.failed else ""
@@ -58,32 +81,27 @@ class HealthProbe:
                 f" ms, max {max(self.ms, default=float('nan')):.0f} ms ({len(self.ms)}{bad})")
 
 
-class Peak:
+class Peak(Sampler):
     """The largest value of `fn()` sampled every 0.1 s while the block runs."""
 
     def __init__(self, fn: Callable[[], int]):
+        super().__init__()
         self.fn, self.values = fn, [fn()]
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, daemon=True)
 
-    def _run(self) -> None:
-        while not self._stop.wait(0.1):
-            self.values.append(self.fn())
-
-    def __enter__(self) -> Peak:
-        self._thread.start()
-        return self
-
-    def __exit__(self, *exc: Any) -> None:
-        self._stop.set()
-        self._thread.join()
+    def sample(self) -> None:
+        self.values.append(self.fn())
 
     @property
     def max_mib(self) -> float:
         return max(self.values) / 2**20
 
 
-def store_mib(data_dir: Path) -> float:
+def store_mib(data_dir: Path, checkpoint: bool = False) -> float:
+    """The store's files (`checkpoint`: its log moved into the file first, so a write is
+    counted once, not in the log and again in the file)."""
+    if checkpoint:
+        with sqlite3.connect(data_dir / "jobs.sqlite3", timeout=30) as db:
+            db.execute("PRAGMA wal_checkpoint(TRUNCATE)")
     return sum(p.stat().st_size for p in data_dir.glob("jobs.sqlite3*")) / 2**20
 
 
@@ -128,15 +146,16 @@ def long_runs(srv, seeds: int, wait_job: Callable[[str, str], dict]) -> str:
     r = httpx.post(srv.url + "/api/jobs", json=big, timeout=120)
     print(f"[4] the same job with 1,000 seeds: {r.status_code} in {time.perf_counter() - t0:.2f}"
           f" s: {r.json()['detail'][:150]}", flush=True)
-    before = store_mib(srv.data_dir)
+    before = store_mib(srv.data_dir, checkpoint=True)
     t0 = time.perf_counter()
     r = httpx.post(srv.url + "/api/jobs", json=body, timeout=120)
     r.raise_for_status()
     job_id = r.json()["id"]
     job = wait_job(srv.url, job_id)
-    grown = store_mib(srv.data_dir) - before
+    took = time.perf_counter() - t0
+    grown = store_mib(srv.data_dir, checkpoint=True) - before
     print(f"[4] {len(json.dumps(body))}-byte job ({seeds} run(s) of 3,600 s at dt 0.01): "
-          f"{job['status']} in {time.perf_counter() - t0:.0f} s; the store grew {grown:.1f} MiB "
+          f"{job['status']} in {took:.0f} s; the store grew {grown:.1f} MiB after a checkpoint "
           f"({grown / seeds:.1f} MiB a run)", flush=True)
     url = f"{srv.url}/api/jobs/{job_id}/runs/0"
     with HealthProbe(srv.url) as probe:
@@ -152,7 +171,7 @@ def long_runs(srv, seeds: int, wait_job: Callable[[str, str], dict]) -> str:
     def read() -> None:
         answers.append(httpx.get(url, timeout=600).status_code)
 
-    with HealthProbe(srv.url) as probe, Peak(srv.rss) as peak:
+    with HealthProbe(srv.url) as probe, Peak(lambda: srv.rss(main=True)) as peak:
         t0 = time.perf_counter()
         readers = [threading.Thread(target=read) for _ in range(8)]
         for t in readers:
@@ -160,8 +179,8 @@ def long_runs(srv, seeds: int, wait_job: Callable[[str, str], dict]) -> str:
         for t in readers:
             t.join()
         dt = time.perf_counter() - t0
-    print(f"[3] 8 at once: {sorted(answers)} in {dt:.2f} s; {probe}; peak RSS "
-          f"{peak.max_mib:.0f} MiB", flush=True)
+    print(f"[3] 8 at once: {sorted(answers)} in {dt:.2f} s; {probe}; the server process's "
+          f"peak RSS {peak.max_mib:.0f} MiB (from {peak.values[0] / 2**20:.0f})", flush=True)
     with HealthProbe(srv.url) as probe, httpx.Client(timeout=600) as http:
         t0, n, pages, nxt = time.perf_counter(), 0, 0, url + "?limit=20000"
         while nxt:

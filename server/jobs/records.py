@@ -1,14 +1,14 @@
 """How a run's result is stored and read back: metrics as JSON with a CRC-32, the
-trajectory as one binary block of float64 columns with a CRC-32 a 64 KiB chunk, so that
-a damaged record is found when it is read (and said to be damaged, not busy).
+trajectory as float64 columns cut in 64 KiB chunks, each a row of `traj_chunks` with its
+own CRC-32, so that a damaged record is found when it is read (and said to be damaged,
+not busy).
 
-A trajectory `{"t": [...], "x": [...], ...}` of n samples in k columns is stored as
-`traj_keys` (the column names), `samples` (n) and `traj` (k*n little-endian float64,
-column after column), `traj_crcs` the chunks' CRC-32s (little-endian uint32). Reading a
-page of it (`offset`, `limit`) reads only the chunks that hold those samples, through
-SQLite's incremental blob I/O (which releases the GIL, where fetching a 17 MB blob as a
-column held it for the whole copy): no JSON of the whole trajectory is ever decoded or
-built, and at most a few hundred kB is read. A trajectory over the run's storage bound
+A trajectory `{"t": [...], "x": [...], ...}` of n samples in k columns is the block of
+k*n little-endian float64 (column after column) of `traj_bytes` bytes; the run keeps
+`traj_keys` (the column names), `samples` (n), `traj_stride` and `recorded`. Reading a
+page of it (`offset`, `limit`) fetches only the chunks that hold those samples (a few
+hundred kB at most): no JSON of the whole trajectory is ever decoded or built, and no
+long blob is walked or copied. A trajectory over the run's storage bound
 (AUV_MAX_RUN_RESULT_BYTES) is kept thinned to every `stride`-th sample (and the last);
 `stride` says so.
 """
@@ -33,7 +33,7 @@ def dumps(v: Any) -> str:
     return json.dumps(v, separators=(",", ":"), allow_nan=False)
 
 
-CHUNK = 64 * 1024  # bytes of `traj` under one CRC-32
+CHUNK = 64 * 1024  # bytes of a trajectory block in one row of traj_chunks
 
 
 def crc(data: str | bytes | None) -> int | None:
@@ -42,12 +42,12 @@ def crc(data: str | bytes | None) -> int | None:
     return zlib.crc32(data.encode() if isinstance(data, str) else data)
 
 
-def chunk_crcs(block: bytes | None) -> bytes | None:
-    """The CRC-32 of each CHUNK of `block`, as little-endian uint32s."""
-    if block is None:
-        return None
-    return np.array([zlib.crc32(block[i:i + CHUNK]) for i in range(0, len(block), CHUNK)],
-                    dtype="<u4").tobytes()
+def chunks(block: bytes | None) -> list[tuple[int, bytes, int]]:
+    """(k, bytes, CRC-32) of each CHUNK of a trajectory block."""
+    if not block:
+        return []
+    return [(k, block[i:i + CHUNK], zlib.crc32(block[i:i + CHUNK]))
+            for k, i in enumerate(range(0, len(block), CHUNK))]
 
 
 def loads(text: str | bytes | None, what: str, checksum: int | None = None) -> Any:
@@ -109,48 +109,40 @@ def encode(traj: dict[str, Any] | None, max_bytes: int) -> Encoded:
     return Encoded(dumps(keys), np.ascontiguousarray(a).tobytes(), a.shape[1], stride, n)
 
 
-Reader = Callable[[int, int], bytes]  # (offset, length) -> those bytes of `traj`
+Chunks = Callable[[int, int], list[tuple[int, bytes, int | None]]]
+"""(first, last) -> the stored chunks first..last of a run's block: (k, bytes, CRC-32)."""
 
 
-def _read_checked(read: Reader, crcs: np.ndarray | None, size: int, start: int, end: int,
-                  what: str) -> bytes:
-    """Bytes [start, end) of the block, read a whole chunk at a time and each chunk
-    checked against its CRC-32 (when the store has them)."""
-    first, last = start // CHUNK, (max(end, start + 1) - 1) // CHUNK
-    lo, hi = first * CHUNK, min(size, (last + 1) * CHUNK)
-    data = read(lo, hi - lo)
-    if len(data) != hi - lo:
-        raise RecordDamaged(what, "its trajectory is shorter than it should be")
-    if crcs is not None:
-        for c in range(first, last + 1):
-            piece = data[(c - first) * CHUNK:(c - first + 1) * CHUNK]
-            if c >= len(crcs) or zlib.crc32(piece) != int(crcs[c]):
-                raise RecordDamaged(what, "its trajectory does not match its checksum")
-    return data[start - lo:end - lo]
+def _read(fetch: Chunks, size: int, start: int, end: int, what: str) -> bytes:
+    """Bytes [start, end) of the block, from its chunks, each checked against its CRC."""
+    first, last = start // CHUNK, (end - 1) // CHUNK
+    got = fetch(first, last)
+    if [k for k, _, _ in got] != list(range(first, last + 1)):
+        raise RecordDamaged(what, "chunks of its trajectory are missing")
+    for k, data, check in got:
+        want = min(CHUNK, size - k * CHUNK)
+        if len(data) != want or (check is not None and zlib.crc32(data) != check):
+            raise RecordDamaged(what, "its trajectory does not match its checksum")
+    block = b"".join(data for _, data, _ in got)
+    return block[start - first * CHUNK:end - first * CHUNK]
 
 
-def page(row: dict[str, Any], what: str, offset: int, limit: int, read: Reader
+def page(row: dict[str, Any], what: str, offset: int, limit: int, fetch: Chunks
          ) -> tuple[dict[str, list[float | None]] | None, dict[str, Any] | None]:
     """Samples [offset, offset + limit) of a stored trajectory and what the page is:
-    {"offset", "limit", "samples", "stride", "recorded"}; (None, None) without one.
-    `read(offset, length)` reads bytes of the stored block (`traj`)."""
+    {"offset", "limit", "samples", "stride", "recorded"}; (None, None) without one."""
     if row.get("traj_keys") is not None:
         keys = loads(row["traj_keys"], what)
         n = row.get("samples") or 0
-        size = row.get("traj_size") or 0
+        size = row.get("traj_bytes") or 0
         if not isinstance(keys, list) or size != 8 * n * len(keys):
             raise RecordDamaged(what, "its trajectory has the wrong size")
         if not keys:
             return None, None
-        raw_crcs = row.get("traj_crcs")
-        crcs = None if raw_crcs is None else np.frombuffer(raw_crcs, dtype="<u4")
-        if crcs is not None and len(crcs) != -(-size // CHUNK):
-            raise RecordDamaged(what, "its trajectory's checksums do not fit it")
         a, b = min(offset, n), min(n, offset + limit)
         part = {}
         for i, k in enumerate(keys):
-            data = _read_checked(read, crcs, size, 8 * (i * n + a), 8 * (i * n + b), what) \
-                if b > a else b""
+            data = _read(fetch, size, 8 * (i * n + a), 8 * (i * n + b), what) if b > a else b""
             part[k] = _finite(np.frombuffer(data, dtype=F8).tolist())
         info = {"offset": offset, "limit": limit, "samples": n,
                 "stride": row.get("traj_stride") or 1, "recorded": row.get("recorded") or n}

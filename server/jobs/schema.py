@@ -1,10 +1,10 @@
 """The job store's tables and the migrations from earlier versions.
 
 Version 1 kept the whole scenario in every run; version 2 keeps it once a job
-(`scenarios`). Version 3 stores a run's trajectory as float64 columns (`traj`,
-`traj_keys`, `samples`, `traj_stride`), adds CRC-32s of the results and scenarios
-(`crc`, `traj_crcs`) and the `meta` table of the store's id and counters (see
-server/jobs/ledger.py).
+(`scenarios`). Version 3 stores a run's trajectory as float64 columns in 64 KiB chunks
+(`traj_chunks`; `traj_keys`, `samples`, `traj_bytes`, `traj_stride` in the run), adds
+CRC-32s of the metrics, the chunks and the scenarios, and the `meta` table of the
+store's id and counters (see server/jobs/ledger.py).
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ import sqlite3
 import uuid
 
 from server.jobs.ledger import Counts
-from server.jobs.records import chunk_crcs, encode
+from server.jobs.records import Encoded, chunks, encode
 
 log = logging.getLogger("server")
 
@@ -53,12 +53,11 @@ CREATE TABLE IF NOT EXISTS runs (
     started_at REAL,
     finished_at REAL,
     crc INTEGER,                       -- CRC-32 of metrics
-    traj BLOB,                         -- float64 columns, one after the other
-    traj_keys TEXT,                    -- their names (JSON list)
+    traj_keys TEXT,                    -- the trajectory's columns (JSON list)
     samples INTEGER,                   -- samples stored per column
     traj_stride INTEGER,               -- 1, or every stride-th sample was kept
     recorded INTEGER,                  -- samples the run recorded
-    traj_crcs BLOB,                    -- CRC-32 of each 64 KiB of traj (uint32s)
+    traj_bytes INTEGER,                -- its block's size: 8 x samples x columns
     PRIMARY KEY (job_id, idx)
 );
 CREATE INDEX IF NOT EXISTS runs_status ON runs(status);
@@ -69,6 +68,14 @@ CREATE TABLE IF NOT EXISTS scenarios (
     crc INTEGER                        -- CRC-32 of body
 );
 CREATE INDEX IF NOT EXISTS scenarios_job ON scenarios(job_id);
+CREATE TABLE IF NOT EXISTS traj_chunks (
+    job_id TEXT NOT NULL,
+    idx INTEGER NOT NULL,
+    k INTEGER NOT NULL,                -- bytes k*65536 .. of the run's block
+    data BLOB NOT NULL,                -- float64 columns, one after the other
+    crc INTEGER NOT NULL,              -- CRC-32 of data
+    PRIMARY KEY (job_id, idx, k)
+);
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value);
 """
 
@@ -82,8 +89,8 @@ UPDATE runs SET scenario_id = rowid;
 ALTER TABLE runs DROP COLUMN scenario;
 """
 
-_V3_RUN_COLUMNS = ("crc INTEGER", "traj BLOB", "traj_keys TEXT", "samples INTEGER",
-                   "traj_stride INTEGER", "recorded INTEGER", "traj_crcs BLOB")
+_V3_RUN_COLUMNS = ("crc INTEGER", "traj_keys TEXT", "samples INTEGER", "traj_stride INTEGER",
+                   "recorded INTEGER", "traj_bytes INTEGER")
 
 
 def has_tables(db: sqlite3.Connection) -> bool:
@@ -113,29 +120,40 @@ def migrate(db: sqlite3.Connection, max_run_bytes: int) -> None:
 
 
 def _reencode_trajectories(db: sqlite3.Connection, max_run_bytes: int, batch: int = 50) -> None:
+    db.executescript(SCHEMA)  # traj_chunks
     last, n = -1, 0
     while True:
-        rows = db.execute("SELECT rowid, trajectory FROM runs WHERE trajectory IS NOT NULL "
-                          "AND rowid > ? ORDER BY rowid LIMIT ?", (last, batch)).fetchall()
+        rows = db.execute("SELECT rowid, job_id, idx, trajectory FROM runs WHERE trajectory "
+                          "IS NOT NULL AND rowid > ? ORDER BY rowid LIMIT ?",
+                          (last, batch)).fetchall()
         if not rows:
             break
         last = rows[-1][0]
         db.execute("BEGIN IMMEDIATE")
-        for rowid, text in rows:
+        for rowid, job_id, idx, text in rows:
             try:
                 enc = encode(json.loads(text), max_run_bytes)
             except (ValueError, TypeError, AttributeError):
                 continue  # left as it was: reading it says it is damaged
             if enc.keys is None:
                 continue  # not columns of numbers: kept as JSON
-            db.execute("UPDATE runs SET trajectory=NULL, traj=?, traj_keys=?, samples=?, "
-                       "traj_stride=?, recorded=?, traj_crcs=? WHERE rowid=?",
-                       (enc.block, enc.keys, enc.samples, enc.stride, enc.recorded,
-                        chunk_crcs(enc.block), rowid))
+            store_trajectory(db, job_id, idx, enc)
+            db.execute("UPDATE runs SET trajectory=NULL WHERE rowid=?", (rowid,))
             n += 1
         db.execute("COMMIT")
     if n:
         log.warning("job store: %d stored trajectories moved to the version 3 format", n)
+
+
+def store_trajectory(db: sqlite3.Connection, job_id: str, idx: int, enc: Encoded) -> None:
+    """The run's trajectory fields and chunks (replacing any it had)."""
+    db.execute("DELETE FROM traj_chunks WHERE job_id=? AND idx=?", (job_id, idx))
+    db.executemany("INSERT INTO traj_chunks (job_id, idx, k, data, crc) VALUES (?, ?, ?, ?, ?)",
+                   [(job_id, idx, k, data, c) for k, data, c in chunks(enc.block)])
+    db.execute("UPDATE runs SET trajectory=?, traj_keys=?, samples=?, traj_stride=?, "
+               "recorded=?, traj_bytes=? WHERE job_id=? AND idx=?",
+               (enc.json_text, enc.keys, enc.samples, enc.stride, enc.recorded,
+                len(enc.block or b""), job_id, idx))
 
 
 def counts(db: sqlite3.Connection) -> Counts:

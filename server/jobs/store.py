@@ -34,7 +34,7 @@ from pathlib import Path
 from typing import Any
 
 from server.jobs import ledger, schema
-from server.jobs.records import chunk_crcs, crc, dumps, encode, loads, page
+from server.jobs.records import crc, dumps, encode, loads, page
 from server.jobs.sqlite import (
     RecordDamaged,
     StoreBusy,
@@ -294,29 +294,28 @@ class Store:
         with self.connect(what) as db:
             row = db.execute(
                 f"SELECT {', '.join('r.' + c.strip() for c in self._RUN_COLS.split(','))}, "
-                "r.rowid AS row_id, r.trajectory, length(r.traj) AS traj_size, r.traj_keys, "
-                "r.samples, r.traj_stride, r.recorded, r.traj_crcs, s.body AS scenario, "
-                "s.crc AS scenario_crc FROM runs r JOIN scenarios s ON s.id = r.scenario_id "
-                "WHERE r.job_id=? AND r.idx=?", (job_id, idx)).fetchone()
+                "r.trajectory, r.traj_keys, r.samples, r.traj_bytes, r.traj_stride, r.recorded, "
+                "s.body AS scenario, s.crc AS scenario_crc FROM runs r JOIN scenarios s ON "
+                "s.id = r.scenario_id WHERE r.job_id=? AND r.idx=?", (job_id, idx)).fetchone()
             if row is None:
                 return None
             d = self._run_dict(row)
 
-            def read(at: int, length: int) -> bytes:
-                with db.blobopen("runs", "traj", row["row_id"], readonly=True) as blob:
-                    blob.seek(at)
-                    return blob.read(length)
+            def fetch(first: int, last: int) -> list[tuple[int, bytes, int | None]]:
+                return [tuple(r) for r in db.execute(
+                    "SELECT k, data, crc FROM traj_chunks WHERE job_id=? AND idx=? AND k "
+                    "BETWEEN ? AND ? ORDER BY k", (job_id, idx, first, last))]
 
             try:
                 d["scenario"] = _seeded(loads(row["scenario"], f"the scenario of {what}",
                                               row["scenario_crc"]), d["seed"])
                 d["trajectory"], d["page"] = page(dict(row), what, offset,
-                                                  limit if limit is not None else 2**62, read)
+                                                  limit if limit is not None else 2**62, fetch)
             except RecordDamaged as exc:
                 self.note_error(exc)
                 raise
-        for k in ("row_id", "traj_size", "traj_keys", "samples", "traj_stride", "recorded",
-                  "traj_crcs", "scenario_crc"):
+        for k in ("traj_keys", "samples", "traj_bytes", "traj_stride", "recorded",
+                  "scenario_crc"):
             d.pop(k, None)
         return d
 
@@ -395,13 +394,10 @@ class Store:
             else:
                 cur = db.execute(
                     "UPDATE runs SET status='succeeded', error=NULL, metrics=?, crc=?, "
-                    "trajectory=?, traj=?, traj_keys=?, samples=?, traj_stride=?, recorded=?, "
-                    "traj_crcs=?, finished_at=?, worker=? "
-                    "WHERE job_id=? AND idx=? AND status='running'",
-                    (metrics, crc(metrics), enc.json_text, enc.block, enc.keys, enc.samples,
-                     enc.stride, enc.recorded, chunk_crcs(enc.block), now,
-                     result.get("worker"),
-                     job_id, idx))
+                    "finished_at=?, worker=? WHERE job_id=? AND idx=? AND status='running'",
+                    (metrics, crc(metrics), now, result.get("worker"), job_id, idx))
+                if cur.rowcount:
+                    schema.store_trajectory(db, job_id, idx, enc)
             if cur.rowcount:
                 schema.bump(db, "finished")
             self._close_if_done(db, job_id, now)

@@ -60,7 +60,8 @@ def test_what_one_run_may_store_is_bounded(tmp_path):
     cap = 64 * 1024
     job_id = _stored_run(tmp_path, 10_000, max_run_bytes=cap)  # 480 kB of trajectory
     with sqlite3.connect(tmp_path / "jobs.sqlite3") as db:
-        stored, = db.execute("SELECT length(traj) + length(metrics) FROM runs").fetchone()
+        stored, = db.execute("SELECT (SELECT sum(length(data)) FROM traj_chunks) + "
+                             "length(metrics) FROM runs").fetchone()
     assert stored <= cap
     store = Store(tmp_path / "jobs.sqlite3")
     run = store.run(job_id, 0)
@@ -91,6 +92,7 @@ def test_a_job_whose_results_could_be_too_large_is_413_naming_the_limit(tmp_path
         job = wait_job(client, r.json()["id"], timeout=120)
         assert job["status"] == "succeeded", job
     with sqlite3.connect(tmp_path / "jobs.sqlite3") as db:
-        (stored,), = db.execute("SELECT length(traj) + length(metrics) FROM runs "
-                                "WHERE job_id=?", (job["id"],)).fetchall()
+        (stored,), = db.execute(
+            "SELECT (SELECT sum(length(data)) FROM traj_chunks c WHERE c.job_id=r.job_id) + "
+            "length(metrics) FROM runs r WHERE job_id=?", (job["id"],)).fetchall()
     assert 0 < stored <= estimate_bytes(30.0, 0.01)

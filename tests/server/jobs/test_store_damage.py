@@ -165,9 +165,9 @@ def test_health_shows_the_rollback_note(tmp_path):
 
 
 def test_a_zeroed_page_is_refused_in_one_line(tmp_path):
-    """The root page of the runs table zeroed: quick_check answers a 100-line row (every
-    page of the table's tree and overflow chains "never used"); the message is one line
-    with the first problem and a count."""
+    """The root page of the trajectories' table zeroed: quick_check answers a row of over
+    50 lines (every page of the table's tree and overflow chains "never used"); the
+    message is one line with the first problem and a count."""
     path = tmp_path / "jobs.sqlite3"
     store = Store(path)
     store.create_job([RunSpec(tiny(), "mpc-fmcbf", {}, i) for i in range(30)], {"form": "runs"})
@@ -177,7 +177,8 @@ def test_a_zeroed_page_is_refused_in_one_line(tmp_path):
     store.close()
     with sqlite3.connect(path) as db:
         db.execute("PRAGMA wal_checkpoint(TRUNCATE)")
-        root = db.execute("SELECT rootpage FROM sqlite_master WHERE name='runs'").fetchone()[0]
+        root = db.execute("SELECT rootpage FROM sqlite_master WHERE name='traj_chunks'"
+                          ).fetchone()[0]
     page = 4096
     _overwrite(path, (root - 1) * page, b"\0" * page)
     with sqlite3.connect(path) as db:
