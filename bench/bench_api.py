@@ -192,7 +192,7 @@ BUNDLED_URL = [""]
 
 
 def store_bytes(data_dir: Path) -> int:
-    return sum(p.stat().st_size for p in data_dir.glob("jobs.sqlite3*"))
+    return int(api_round3.store_mib(data_dir, checkpoint=True) * 2**20)
 
 
 def hardening(args: argparse.Namespace) -> None:
