@@ -143,7 +143,7 @@ def page(row: dict[str, Any], what: str, offset: int, limit: int, fetch: Chunks
         part = {}
         for i, k in enumerate(keys):
             data = _read(fetch, size, 8 * (i * n + a), 8 * (i * n + b), what) if b > a else b""
-            part[k] = _finite(np.frombuffer(data, dtype=F8).tolist())
+            part[k] = _finite(np.frombuffer(data, dtype=F8))
         info = {"offset": offset, "limit": limit, "samples": n,
                 "stride": row.get("traj_stride") or 1, "recorded": row.get("recorded") or n}
         return part, info
@@ -155,8 +155,11 @@ def page(row: dict[str, Any], what: str, offset: int, limit: int, fetch: Chunks
     return part, {"offset": offset, "limit": limit, "samples": n, "stride": 1, "recorded": n}
 
 
-def _finite(values: list[float]) -> list[float | None]:
-    return [v if math.isfinite(v) else None for v in values]
+def _finite(a: np.ndarray) -> list[float | None]:
+    """The values as a list, None where not finite (JSON has no NaN)."""
+    if np.isfinite(a).all():
+        return a.tolist()
+    return [v if math.isfinite(v) else None for v in a.tolist()]
 
 
 def estimate_bytes(max_time: float, step: float, columns: int = 6) -> int:

@@ -250,6 +250,7 @@ def job_run(job_id: JobId, index: Annotated[int, Path(ge=0, le=10**9)], store: S
         more = offset + limit < info["samples"]
         info = {**info, "next": (f"/api/jobs/{job_id}/runs/{index}?offset={offset + limit}"
                                  f"&limit={limit}") if more else None}
-    body = RunDetail(**pub.model_dump(), scenario=r["scenario"], trajectory=r["trajectory"],
-                     trajectory_page=info)
-    return JSONResponse(body.model_dump(mode="json"))
+    # the page as it is: its columns are floats (or None) already; validating thousands of
+    # them again as a RunDetail cost more than reading them
+    return JSONResponse({**pub.model_dump(mode="json"), "scenario": r["scenario"],
+                         "trajectory": r["trajectory"], "trajectory_page": info})
