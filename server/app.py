@@ -18,12 +18,16 @@ import anyio
 from fastapi import FastAPI
 from fastapi_offline import FastAPIOffline
 
+from server.api import openapi
 from server.api.middleware import BodyLimit, CrashGuard, HostCheck, accepted_hosts, is_loopback
+from server.api.openapi import MethodCheck
 from server.api.problems import install_handlers
 from server.api.redoc import install_redoc
 from server.api.routes import classes, coast, fields, jobs, meta, plan, scenarios
+from server.jobs.coastwork import coast_lane
 from server.jobs.execution import make_executor
-from server.jobs.fieldwork import FieldsPool
+from server.jobs.fieldwork import render
+from server.jobs.lane import WorkLane
 from server.jobs.runner import JobRunner
 from server.jobs.store import Store
 from server.settings import Settings
@@ -58,13 +62,14 @@ def create_app(settings: Settings | None = None, *,
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         lock = _lock_data_dir(settings.data_dir)
-        executor = runner = store = fields_pool = None
+        executor = runner = store = fields_pool = coast_work = None
         if not is_loopback(settings.host) and settings.api_token is None:
             log.warning("AUV_API_TOKEN is not set: anyone who can reach %s may create and "
                         "cancel jobs; set it to require 'Authorization: Bearer <token>'",
                         settings.host)
         try:
-            store = Store(settings.db_path)
+            store = Store(settings.db_path, settings.store_wait_s,
+                          fresh=settings.fresh_store, max_run_bytes=settings.max_run_result_bytes)
             summary = store.recover(settings.max_run_attempts)
             if summary["interrupted_runs"]:
                 log.warning("recovered %d runs interrupted by the last shutdown",
@@ -72,16 +77,18 @@ def create_app(settings: Settings | None = None, *,
             executor = await anyio.to_thread.run_sync(make_executor, settings)
             runner = JobRunner(store, executor, settings)
             runner.start()
-            app.state.fields_pool = fields_pool = FieldsPool(settings.fields_workers,
-                                                             settings.fields_concurrency)
+            app.state.fields_pool = fields_pool = WorkLane(render, settings.fields_workers,
+                                                           settings.fields_concurrency)
+            app.state.coast_lane = coast_work = coast_lane()
             app.state.store, app.state.executor, app.state.runner = store, executor, runner
             async with AsyncExitStack() as stack:
                 for hook in lifespan_hooks:
                     await stack.enter_async_context(hook(app))
                 yield
         finally:
-            if fields_pool is not None:
-                await anyio.to_thread.run_sync(fields_pool.close)
+            for lane in (fields_pool, coast_work):
+                if lane is not None:
+                    await anyio.to_thread.run_sync(lane.close)
             if runner is not None:
                 await anyio.to_thread.run_sync(runner.stop)
             if executor is not None:
@@ -106,6 +113,8 @@ def create_app(settings: Settings | None = None, *,
     app.state.settings = settings
     install_redoc(app)
     install_handlers(app)
+    openapi.install(app, settings)
+    app.add_middleware(MethodCheck)  # a method the schema does not list: 405 with Allow
     app.add_middleware(CrashGuard)  # innermost: sees every unexpected error first
     app.add_middleware(BodyLimit, max_bytes=settings.max_request_bytes)
     app.add_middleware(HostCheck, hosts=accepted_hosts(settings.host, settings.allowed_hosts))

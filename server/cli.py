@@ -38,6 +38,9 @@ def add_commands(sub: Any) -> None:
     p.add_argument("--data-dir", help="folder of the job store (AUV_DATA_DIR)")
     p.add_argument("--dask-scheduler", metavar="ADDRESS",
                    help="run jobs on this Dask scheduler (AUV_DASK_SCHEDULER)")
+    p.add_argument("--fresh-store", action="store_true", default=None,
+                   help="start with an empty job store although the last one held jobs and "
+                   "is now missing or empty (AUV_FRESH_STORE)")
     p.add_argument("--log-level", default="info",
                    choices=["critical", "error", "warning", "info", "debug"])
     p.set_defaults(func=cmd_api)
@@ -52,6 +55,7 @@ def load_settings(args: argparse.Namespace):
 
     overrides = {k: v for k, v in (("workers", args.workers), ("data_dir", args.data_dir),
                                    ("dask_scheduler", args.dask_scheduler),
+                                   ("fresh_store", getattr(args, "fresh_store", None)),
                                    ("host", getattr(args, "host", None))) if v is not None}
     try:
         return Settings(**overrides)
@@ -79,10 +83,12 @@ def cmd_api(args: argparse.Namespace) -> int:
     print(f"auv-sandbox API on http://{args.host}:{args.port} (docs at /docs), data in "
           f"{settings.data_dir}", flush=True)
     from server.api.middleware import is_loopback
+    from server.api.protocol import header_timeout_protocol
 
     if not is_loopback(args.host):
         print("job creation and cancellation: " + (
             "token required (AUV_API_TOKEN)" if settings.api_token else
             "open to anyone who can reach this address: AUV_API_TOKEN is not set"), flush=True)
-    uvicorn.run(app, host=args.host, port=args.port, log_level=args.log_level)
+    uvicorn.run(app, host=args.host, port=args.port, log_level=args.log_level,
+                http=header_timeout_protocol(settings.header_timeout_s))
     return 0

@@ -22,14 +22,12 @@ import itertools
 import logging
 import math
 import multiprocessing as mp
-import os
 import threading
-import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
-from planner.contract.path import apply_scenario_path, is_scenario_path
+from planner.contract.path import is_scenario_path, set_scenario_path
 from planner.contract.scenario import (
     Scenario,
     ScenarioError,
@@ -39,6 +37,7 @@ from planner.contract.scenario import (
 )
 from planner.planners.base import HasStats, ParamError, param_names, parse_params, planner_class
 from planner.sim.bounds import MAX_RUNS, MAX_WORKERS, WALL_LIMIT_S, default_workers  # noqa: F401
+from planner.sim.lifeline import watch_parent  # the pools' initializer (light: stdlib only)
 
 if TYPE_CHECKING:  # a type only; planner.sim.simulation imports nothing from here
     from planner.sim.simulation import Simulation, StepRecord
@@ -181,7 +180,7 @@ def sweep(worlds: Sequence[Scenario], planners: Sequence[str] | None,
     if not worlds:
         raise SweepError([("scenario", "no world to run")])
     # keys with a dot are scenario paths ('environment.current.velocity'): each value
-    # is a variant of every world (apply_scenario_path), labelled with the value
+    # is a variant of every world (set_scenario_path), labelled with the value
     variants = _scenario_variants(worlds, {k: v for k, v in grid.items()
                                            if is_scenario_path(k)})
     grid = {k: v for k, v in grid.items() if not is_scenario_path(k)}
@@ -240,10 +239,10 @@ def _scenario_variants(worlds: Sequence[Scenario], paths: Mapping[str, Sequence[
     for combo in itertools.product(*(paths[k] for k in keys)):
         labels = dict(zip(keys, combo, strict=True))
         for w in worlds:
-            data = w.model_dump(mode="json")
+            data = w.model_dump(mode="json")  # a fresh copy: the paths are set in it
             try:
                 for k, v in labels.items():
-                    data = apply_scenario_path(data, k, v)
+                    set_scenario_path(data, k, v)
                 out.append((labels, parse_scenario(data)))
             except ScenarioError as exc:
                 errors += [(f"sweep.{k}", f"{v!r}: {'; '.join(exc.errors)}")
@@ -274,22 +273,6 @@ def with_seeds(world: Scenario, seeds: Sequence[int]) -> list[Scenario]:
 
 
 # -- the process pool --------------------------------------------------------------------
-def watch_parent() -> None:
-    """Pool initializer: import the library once, and exit when the parent process dies
-    (a SIGKILL leaves no one to stop the pool)."""
-    import planner.sim.simulation  # noqa: F401  (warm import: the first run is not slower)
-
-    parent = os.getppid()
-
-    def watch() -> None:
-        while True:
-            time.sleep(1.0)
-            if os.getppid() != parent:
-                os._exit(1)
-
-    threading.Thread(target=watch, daemon=True, name="parent-watch").start()
-
-
 class _TrackingContext:
     """A multiprocessing context that keeps every process it starts: the pool's
     workers, which the executor starts through the context it is given (its public

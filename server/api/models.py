@@ -7,13 +7,13 @@ from __future__ import annotations
 from datetime import UTC, datetime
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, model_validator
 
 from planner.contract.jsonvalue import plain_json
 from planner.contract.scenario import Scenario
 from server.api.problems import FieldError
 
-Seed = Annotated[int, Field(ge=0, le=2**32 - 1)]  # as simulation.seed in the contract
+Seed = Annotated[int, Field(ge=0, le=2**32 - 1, strict=True)]  # as simulation.seed: 7, not "7"
 
 JobStatus = Literal["queued", "running", "succeeded", "failed", "cancelled"]
 RunStatus = JobStatus
@@ -26,6 +26,12 @@ def when(ts: float | None) -> datetime | None:
 # -- requests ---------------------------------------------------------------------------
 
 
+def _scenario_form(v: Any) -> str:
+    """A job's scenario is a name (a string) or an object: the errors are the form's own,
+    not those of both forms ('Input should be a valid string' beside a bad scenario)."""
+    return "str" if isinstance(v, str) else "Scenario"  # tags the error formatter skips
+
+
 class JobCreate(BaseModel):
     """A batch: either a sweep (`scenario` + optional `planners`, `sweep`, `seeds`; the
     cartesian product is run) or an explicit list of `runs` (scenarios)."""
@@ -35,7 +41,8 @@ class JobCreate(BaseModel):
          "sweep": {"gamma": [0.035, 0.15]}, "seeds": [0, 1]}]})
 
     label: str | None = Field(None, max_length=200, description="Free text shown in lists.")
-    scenario: Scenario | str | None = Field(
+    scenario: Annotated[Annotated[Scenario, Tag("Scenario")] | Annotated[str, Tag("str")],
+                        Discriminator(_scenario_form)] | None = Field(
         None, description="A scenario object, or the name of a bundled scenario.")
     planners: list[str] | None = Field(
         None, min_length=1, description="Planner names (default: the scenario's).")
@@ -72,7 +79,8 @@ class FieldsRequest(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     scenario: Scenario
-    t: float | None = Field(None, ge=0, description="Time in s for moving obstacles.")
+    t: float | None = Field(None, ge=0, le=1e6, strict=True,
+                            description="Time in s for moving obstacles.")
 
 
 # -- responses --------------------------------------------------------------------------
@@ -105,12 +113,26 @@ class TrajectoryPublic(BaseModel):
     """The vehicle's true state, arrays of equal length (t in s, x/y in m, heading in
     rad, u in m/s, r in rad/s)."""
 
-    t: list[float]
-    x: list[float]
-    y: list[float]
-    heading: list[float]
-    u: list[float]
-    r: list[float]
+    model_config = ConfigDict(extra="allow")
+
+    t: list[float | None]
+    x: list[float | None]
+    y: list[float | None]
+    heading: list[float | None]
+    u: list[float | None]
+    r: list[float | None]
+
+
+class TrajectoryPage(BaseModel):
+    """Which samples of the stored trajectory `trajectory` holds."""
+
+    offset: int = Field(description="Index of its first sample.")
+    limit: int = Field(description="Most samples asked for.")
+    samples: int = Field(description="Samples stored for this run.")
+    stride: int = Field(description="1, or the run recorded more than AUV_MAX_RUN_RESULT_"
+                        "BYTES holds and every stride-th sample (and the last) was kept.")
+    recorded: int = Field(description="Samples the run recorded.")
+    next: str | None = Field(None, description="URL of the next page, if any.")
 
 
 class PlanPublic(BaseModel):
@@ -142,7 +164,8 @@ class ScenarioList(BaseModel):
 
 class ValidationPublic(BaseModel):
     valid: bool
-    errors: list[FieldError] = Field(default_factory=list)
+    errors: list[FieldError] = Field(default_factory=list, description="The first 20.")
+    error_count: int = Field(0, description="How many errors were found.")
     notes: list[str] = Field(default_factory=list,
                              description="Fine but worth knowing, e.g. 'too large for "
                              "POST /api/plan; submit it as a job'.")
@@ -202,7 +225,9 @@ class RunPublic(BaseModel):
 
 class RunDetail(RunPublic):
     scenario: dict[str, Any]
-    trajectory: TrajectoryPublic | None = None
+    trajectory: TrajectoryPublic | None = Field(
+        None, description="Samples offset .. offset + limit of the trajectory (a page).")
+    trajectory_page: TrajectoryPage | None = None
 
 
 class JobLinks(BaseModel):
@@ -244,6 +269,9 @@ class StoreHealth(BaseModel):
     state: Literal["ok", "damaged"]
     detail: str | None = Field(None, description="What is wrong and what to do.")
     schema_version: int
+    notes: list[str] = Field(default_factory=list, description="Said at start: a store "
+                             "that rolled back commits, or a fresh store in place of one "
+                             "that held jobs.")
 
 
 class Health(BaseModel):

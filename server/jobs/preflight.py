@@ -8,7 +8,7 @@ import os
 import socket
 from urllib.parse import urlparse
 
-from server.jobs.store import StoreDamaged, check_file
+from server.jobs.store import StoreDamaged, check_store
 from server.settings import Settings
 
 
@@ -16,6 +16,9 @@ def problems(settings: Settings, host: str, port: int) -> list[str]:
     out = []
     try:
         with socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET) as s:
+            # as uvicorn binds: a TIME-WAIT socket of the last run does not hold the port,
+            # a listening server still does
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
             s.bind((host, port))
     except OSError as exc:
         out.append(f"--port {port}: cannot listen on {host}:{port} ({exc.strerror})")
@@ -32,7 +35,7 @@ def problems(settings: Settings, host: str, port: int) -> list[str]:
     except OSError as exc:
         out.append(f"AUV_DATA_DIR={settings.data_dir}: {exc.strerror}")
     try:
-        check_file(settings.db_path)
+        check_store(settings.db_path, settings.fresh_store)
     except StoreDamaged as exc:
         out.append(str(exc))
     if settings.dask_scheduler:

@@ -1,6 +1,7 @@
 """GET/POST /api/fields: the arrival-time and barrier fields of a scenario, as arrays or
-as a PNG picture. The work runs in the fields pool (server/jobs/fieldwork.py): never on the
-event loop, at most AUV_FIELDS_CONCURRENCY at once, 503 with Retry-After beyond."""
+as a PNG picture. The work runs in the fields' lane of processes (server/jobs/fieldwork.py):
+never on the event loop, at most AUV_FIELDS_CONCURRENCY at once, 503 with Retry-After
+beyond."""
 
 from __future__ import annotations
 
@@ -8,17 +9,19 @@ import asyncio
 import concurrent.futures as cf
 from typing import Annotated, Literal
 
+import anyio
 from fastapi import APIRouter, Body, Query, Request
 from fastapi.responses import Response
 
 from planner.contract.scenario import Scenario
+from server.api.bodies import CHECKED
 from server.api.bundled import UnknownScenario, bundled
 from server.api.deps import SettingsDep
 from server.api.middleware import CheckedRoute
 from server.api.models import FieldsPublic, FieldsRequest
 from server.api.problems import FieldError, ProblemError, responses
 from server.api.validation import Checks
-from server.jobs.fieldwork import Busy, FieldsPool
+from server.jobs.lane import Busy, WorkLane
 
 router = APIRouter(prefix="/api/fields", tags=["fields"], responses=responses(422),
                    route_class=CheckedRoute)
@@ -29,7 +32,7 @@ _PNG = {200: {"content": {"image/png": {}},
               "description": "The fields as JSON, or with format=png one field as a PNG."}}
 
 
-def fields_pool(request: Request) -> FieldsPool:
+def fields_pool(request: Request) -> WorkLane:
     return request.app.state.fields_pool
 
 
@@ -39,7 +42,8 @@ async def _answer(request: Request, sc: Scenario, settings, checks, prefix: str,
     png = fmt == "png" or "image/png" in request.headers.get("accept", "").split(",")[0]
     payload = {"scenario": sc.model_dump(mode="json"), "t": t, "png": png, "field": which}
     try:
-        future = fields_pool(request).submit(payload)
+        # in a thread: the first call spawns the lane's process (a fork of this one)
+        future = await anyio.to_thread.run_sync(fields_pool(request).submit, payload)
     except Busy:
         msg = (f"{settings.fields_concurrency} field requests are being computed "
                "(AUV_FIELDS_CONCURRENCY); retry in a few seconds")
@@ -87,7 +91,7 @@ async def get_fields(
              summary="Fields of a scenario sent in the body")
 async def post_fields(
     request: Request, settings: SettingsDep, checks: Checks,
-    body: Annotated[FieldsRequest, Body()],
+    body: Annotated[FieldsRequest, Body(), CHECKED],
     format: Annotated[Format, Query(description="json (arrays) or png (a picture)")] = "json",
     field: Annotated[FieldName, Query(description="Which field the PNG shows.")] = "barrier",
 ):

@@ -9,6 +9,7 @@ from typing import Annotated, Any, Literal
 from fastapi import APIRouter, Body, Depends, Header, Path, Query, Request, Response
 from fastapi.responses import JSONResponse
 
+from server.api.bodies import CHECKED
 from server.api.deps import RunnerDep, SettingsDep, StoreDep, require_token
 from server.api.limits import work_errors
 from server.api.middleware import CheckedRoute
@@ -24,6 +25,7 @@ from server.api.models import (
     RunPublic,
     when,
 )
+from server.api.openapi import SETTING_MAX
 from server.api.problems import FieldError, ProblemError, responses
 from server.jobs.runner import JobRunner
 from server.jobs.spec import body_hash, expand
@@ -99,7 +101,7 @@ def submit_job(body: JobCreate, store: Store, runner: JobRunner, settings: Setti
              dependencies=[Depends(require_token)],
              summary="Submit a job: a sweep or a list of runs; answers 202 at once")
 def create_job(
-    body: Annotated[JobCreate, Body()], response: Response, store: StoreDep,
+    body: Annotated[JobCreate, Body(), CHECKED], response: Response, store: StoreDep,
     runner: RunnerDep, settings: SettingsDep,
     idempotency_key: Annotated[str | None, Header(
         max_length=200, description="Retrying with the same key and body returns the same "
@@ -120,8 +122,9 @@ def create_job(
             summary="List jobs, newest first, a page at a time")
 def list_jobs(
     request: Request, store: StoreDep, settings: SettingsDep,
-    limit: Annotated[int, Query(ge=1, le=1000, description="Page size (at most "
-                                "AUV_PAGE_SIZE_MAX).")] = 20,
+    limit: Annotated[int, Query(ge=1, description="Page size (at most AUV_PAGE_SIZE_MAX, "
+                                "which GET /api/limits shows).",
+                                json_schema_extra={SETTING_MAX: "page_size_max"})] = 20,
     offset: Annotated[int, Query(ge=0, le=10**9)] = 0,
     status: Annotated[JobStatus | None, Query(description="Only jobs in this state.")] = None,
 ) -> JobPage:
@@ -220,11 +223,20 @@ def job_results(
     return JSONResponse(body.model_dump(mode="json"))
 
 
-@router.get("/{job_id}/runs/{index}", response_model=RunDetail, responses=responses(404),
-            summary="One run with its scenario and trajectory")
-def job_run(job_id: JobId, index: Annotated[int, Path(ge=0, le=10**9)],
-            store: StoreDep) -> RunDetail:
-    r = store.run(job_id, index)
+PAGE_SAMPLES = 2000  # default samples of a trajectory page
+MAX_PAGE_SAMPLES = 20_000  # about 1.7 MB of JSON
+
+
+@router.get("/{job_id}/runs/{index}", response_model=RunDetail, responses=responses(404, 503),
+            summary="One run with its scenario and a page of its trajectory")
+def job_run(job_id: JobId, index: Annotated[int, Path(ge=0, le=10**9)], store: StoreDep,
+            offset: Annotated[int, Query(ge=0, le=10**9, description="First trajectory "
+                                         "sample of the page.")] = 0,
+            limit: Annotated[int, Query(ge=1, le=MAX_PAGE_SAMPLES, description="Samples "
+                                        "in the page.")] = PAGE_SAMPLES):
+    """`trajectory` holds samples `offset` to `offset + limit` of the run's trajectory;
+    `trajectory_page.next` links the next page (null on the last)."""
+    r = store.run(job_id, index, offset, limit)
     if r is None:
         try:
             store.get_job(job_id)
@@ -233,4 +245,12 @@ def job_run(job_id: JobId, index: Annotated[int, Path(ge=0, le=10**9)],
         msg = f"job '{job_id}' has no run {index}"
         raise ProblemError(404, msg, [FieldError(field="index", message=msg)])
     pub = _run(r)
-    return RunDetail(**pub.model_dump(), scenario=r["scenario"], trajectory=r["trajectory"])
+    info = r["page"]
+    if info is not None:
+        more = offset + limit < info["samples"]
+        info = {**info, "next": (f"/api/jobs/{job_id}/runs/{index}?offset={offset + limit}"
+                                 f"&limit={limit}") if more else None}
+    # the page as it is: its columns are floats (or None) already; validating thousands of
+    # them again as a RunDetail cost more than reading them
+    return JSONResponse({**pub.model_dump(mode="json"), "scenario": r["scenario"],
+                         "trajectory": r["trajectory"], "trajectory_page": info})
