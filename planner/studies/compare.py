@@ -112,19 +112,23 @@ def wilson(k: int, n: int, z: float = 1.959964) -> tuple[float, float, float]:
 
 
 def summarise_rows(rows: list[dict[str, Any]], by: str = "planner") -> list[dict[str, Any]]:
-    """Per planner: success and collision rates (Wilson), clearance over all runs (0 for
-    a collision, as the contract defines), length and time over successful runs."""
+    """Per planner: success and collision rates (Wilson), and clearance, length and time
+    over the successful runs (reached without a collision; the one rule for unfinished
+    runs, `stats.successful`: a run that collided, stalled or timed out counts only in
+    the rates, its partial clearance is not averaged)."""
+    from planner.studies.stats import successful
+
     groups: dict[Any, list[dict[str, Any]]] = {}
     for r in rows:
         groups.setdefault(r[by], []).append(r)
     out = []
     for key, rs in groups.items():
-        ok = [r for r in rs if r["reached"] and not r["collided"]]
+        ok = [r for r in rs if successful(r)]
         out.append({
             by: key, "runs": len(rs),
             "success": wilson(len(ok), len(rs)),
             "collisions": wilson(sum(bool(r["collided"]) for r in rs), len(rs)),
-            "min_clearance": mean_ci([r["min_clearance"] for r in rs]),
+            "min_clearance": mean_ci([r["min_clearance"] for r in ok]),
             "path_length": mean_ci([r["path_length"] for r in ok]),
             "travel_time": mean_ci([r["travel_time"] for r in ok]),
         })

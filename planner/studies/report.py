@@ -53,15 +53,22 @@ class Measured:
 
 
 def measure_scenario(o: Ordering, st: ScenarioStudy, m: Matrix,
-                     sweeps: Sequence[Sweep]) -> Measured:
-    d = V.single(st.row(m, "base", None, o.a), st.row(m, "base", None, o.b), "default")
+                     sweeps: Sequence[Sweep], tie: float = 0.0) -> Measured:
+    """The ordering at the defaults over the jittered starts (paired by start, with an
+    interval; the scenario's own start when it has none), and along each sweep from the
+    scenario's own start (single runs, a tie below `tie` m)."""
+    if st.jitter:
+        d = V.paired(st.jittered(m, o.a), st.jittered(m, o.b), "default", key="jitter")
+    else:
+        d = V.single(st.row(m, "base", None, o.a), st.row(m, "base", None, o.b), "default",
+                     tie)
     res0 = st.scenario.map.resolution
     vs = []
     for sw in sweeps:  # a bundled scenario runs a joint sweep on all its MPC planners
         if not (sw.scenario_field or sw.joint or o.a in sw.planners or o.b in sw.planners):
             continue
         pts = [V.single(st.row(m, sw.name, v, o.a), st.row(m, sw.name, v, o.b),
-                        sw.resolve(v, res0)) for v in sw.values]
+                        sw.resolve(v, res0), tie) for v in sw.values]
         vs.append(V.verdict(sw.name, pts, sw.unit))
     return Measured(o, d, vs)
 
@@ -113,29 +120,32 @@ def _val(v: Any) -> str:
 
 def generated_sweep_table(gs: GeneratedStudy, m: Matrix, sw: Sweep, res0: float
                           ) -> list[str]:
-    """One sweep over generated worlds: per kind and value, each planner's success and
-    mean clearance with intervals."""
+    """One sweep over generated worlds: per kind and value, each planner's success, mean
+    clearance and mean travel time (successful runs) with intervals."""
     planners = [p for p in gs.base_planners
                 if not (sw.joint or sw.scenario_field) or p in sw.planners]
     head = "| kind | " + sw.name + " | " + " | ".join(
-        f"{SHORT[p]} success | {SHORT[p]} clearance (m)" for p in planners) + " |"
-    out = [head, "|" + " --- |" * (2 + 2 * len(planners))]
+        f"{SHORT[p]} success | {SHORT[p]} clearance (m) | {SHORT[p]} time (s)"
+        for p in planners) + " |"
+    out = [head, "|" + " --- |" * (2 + 3 * len(planners))]
     for kind in gs.kinds:
         for v in sw.values:
             cells = []
             for p in planners:
                 rows = gs.rows(m, kind, sw.name, v, p)
                 if not rows:
-                    cells += ["-", "-"]
+                    cells += ["-", "-", "-"]
                     continue
                 s = C.summarise_rows(rows)[0]
-                cells += [C.fmt_ci(s["success"], 0, pct=True), C.fmt_ci(s["min_clearance"])]
+                cells += [C.fmt_ci(s["success"], 0, pct=True), C.fmt_ci(s["min_clearance"]),
+                          C.fmt_ci(s["travel_time"], 1)]
             out.append(f"| {kind} | {sw.label(v, res0)} | " + " | ".join(cells) + " |")
     return out
 
 
 def crossing_table(gs: GeneratedStudy, m: Matrix, sw: Sweep) -> list[str]:
-    """Collision and success rates (Wilson) and clearance (t) per planner and value."""
+    """Collision and success rates (Wilson) and clearance (t, successful runs) per
+    planner and value."""
     out = [f"| planner | {sw.name} | runs | collisions | success | min clearance (m) |",
            "| --- | --- | --- | --- | --- | --- |"]
     for kind in gs.kinds:
@@ -153,7 +163,8 @@ def crossing_table(gs: GeneratedStudy, m: Matrix, sw: Sweep) -> list[str]:
 
 
 def mean_clearance(rows: Sequence[dict[str, Any]]) -> float | None:
-    ci = C.mean_ci([r["min_clearance"] for r in rows if r.get("min_clearance") is not None])
+    """Mean clearance over the successful runs (the one rule)."""
+    ci = C.mean_ci([c for r in rows if (c := V.clearance(r)) is not None])
     return None if ci is None else ci[0]
 
 
@@ -233,13 +244,13 @@ def fit_offset(gammas: Sequence[float], clearances: Sequence[float | None]
 def stopped_early(rows: dict[tuple, dict[str, Any]], limit_s: float, stall_s: float
                   ) -> list[str]:
     """Sentences listing the runs stopped by the wall-clock limit (a loaded machine, not
-    the planner) and those stopped by the progress bound (`stalled`), which the verdicts
-    count as not reached; empty when there are none."""
+    the planner) and those stopped by the progress bound (`stalled`), which count as
+    unsuccessful (the one rule); empty when there are none."""
     out = []
     wt = [k for k, r in rows.items() if r.get("status") == "wall-timeout"]
     if wt:
         out += [f"{len(wt)} of {len(rows)} runs stopped at the {limit_s:g} s wall-clock "
-                "limit (status `wall-timeout`; the verdicts count them as not reached): "
+                "limit (status `wall-timeout`; unsuccessful, by the one rule): "
                 + "; ".join(f"{k[0]} {k[1]} {k[2]}" for k in wt) + ".", ""]
     st = [k for k, r in rows.items() if r.get("status") == "stalled"]
     if st:
@@ -249,17 +260,19 @@ def stopped_early(rows: dict[tuple, dict[str, Any]], limit_s: float, stall_s: fl
             by[f"{where} {k[1]}"] = by.get(f"{where} {k[1]}", 0) + 1
         out += [f"{len(st)} of {len(rows)} runs stalled (status `stalled`: T_C at the pose "
                 f"did not fall by 1 s in {stall_s:g} s of simulated time, docs/results.md; "
-                "the verdicts count them as not reached): "
+                "unsuccessful, by the one rule): "
                 + "; ".join(f"{w} {n}" for w, n in sorted(by.items())) + ".", ""]
     return out
 
 
-def study_cost(rows: dict[tuple, dict[str, Any]], cpu_s: float | None) -> str:
-    """The sentence on what the study cost: CPU (load does not inflate it much) and the
-    runs' summed wall time."""
+def study_cost(rows: dict[tuple, dict[str, Any]], cpu_s: float | None, workers: int = 1
+               ) -> str:
+    """The sentence on what the study cost: CPU (load does not inflate it much), that
+    CPU spread over the workers, and the runs' summed wall time."""
     wall = sum(r.get("wall_time_s") or 0.0 for r in rows.values())
     head = (f"Total CPU {cpu_s / 60:.1f} min (this process and its workers, user + "
-            f"system; {cpu_s / 120:.1f} min on 2 cores); " if cpu_s is not None else "")
+            f"system; {cpu_s / 60 / max(workers, 1):.1f} min each over {workers} "
+            f"worker(s)); " if cpu_s is not None else "")
     return head + f"the runs' own wall times sum to {wall / 60:.1f} min."
 
 

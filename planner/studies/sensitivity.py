@@ -32,9 +32,15 @@ class Sweep:
     values: tuple[Any, ...]
     planners: tuple[str, ...]  # runs of these planners take the value; others keep defaults
     unit: str = ""
-    scenario_field: bool = False  # True: map.resolution of the scenario, not a planner param
+    scenario_path: str = ""  # a scenario field ("map.resolution", "vehicle.radius"), not
+    # a planner parameter
     param: str = ""  # the planner parameter, when it differs from `name`
     joint: bool = False  # an ordering is measured only if the sweep changes both sides
+    fixed: tuple[tuple[str, Any], ...] = ()  # planner parameters every run of it also takes
+
+    @property
+    def scenario_field(self) -> bool:
+        return bool(self.scenario_path)
 
     def covers(self, a: str, b: str) -> bool:
         """Whether the ordering a vs b is measured along this sweep on generated worlds."""
@@ -56,14 +62,15 @@ class Sweep:
 
 
 def default_sweeps() -> tuple[Sweep, ...]:
-    """The issue's matrix: APF rho0, DC tile, gamma, MPC dt, grid resolution."""
+    """The sensitivity matrix: APF rho0, DC tile, gamma, MPC dt (with 0.15 s, the step the
+    paper's Table 1 implies), grid resolution."""
     return (
         Sweep("rho0", (CELL, 1.0, 2.5), ("mpc-apfcbf",), " m"),
         Sweep("tile", (CELL, 2.0, 4.0), ("mpc-dc",), " m"),
         Sweep("gamma", (0.035, 0.15, 0.35), MPCS, joint=True),
-        Sweep("dt", (0.05, 0.1, 0.2), ("mpc-fmcbf", "mpc-apfcbf"), " s", joint=True),
+        Sweep("dt", (0.05, 0.1, 0.15, 0.2), ("mpc-fmcbf", "mpc-apfcbf"), " s", joint=True),
         Sweep("resolution", (0.25, 0.5, 1.0), ("mpc-fmcbf", "mpc-apfcbf", "astar", "fmm"),
-              " m", scenario_field=True),
+              " m", scenario_path="map.resolution"),
     )
 
 
@@ -87,10 +94,15 @@ def supports(planner: str, param: str) -> bool:
     return param in planner_defaults(planner)
 
 
+def with_path(sc: Scenario, path: str, value: Any) -> Scenario:
+    """The scenario with the field at dotted `path` set (validated: ScenarioError)."""
+    from planner.contract.path import apply_scenario_path
+
+    return parse_scenario(apply_scenario_path(json.loads(dumps_scenario(sc)), path, value))
+
+
 def with_resolution(sc: Scenario, resolution: float) -> Scenario:
-    d = json.loads(dumps_scenario(sc))
-    d["map"]["resolution"] = resolution
-    return parse_scenario(d)
+    return with_path(sc, "map.resolution", resolution)
 
 
 def with_fields(sc: Scenario, **sections: dict[str, Any]) -> Scenario:
@@ -99,6 +111,63 @@ def with_fields(sc: Scenario, **sections: dict[str, Any]) -> Scenario:
     for sec, vals in sections.items():
         d.setdefault(sec, {}).update(vals)
     return parse_scenario(d)
+
+
+def path_supported(sc: Scenario, path: str, value: Any) -> bool:
+    """Whether this build's scenario format takes `value` at `path` on this scenario."""
+    from planner.contract.scenario import ScenarioError
+
+    try:
+        with_path(sc, path, value)
+    except (ScenarioError, ValueError, KeyError, TypeError):
+        return False
+    return True
+
+
+JITTER_N, JITTER_RADIUS, JITTER_DEG, JITTER_SEED = 20, 0.5, 5.0, 19
+"""A bundled scenario's jittered starts: 20 start poses within 0.5 m and 5 degrees of
+its own, drawn from numpy's default_rng([19, k]) for start k."""
+
+
+def jittered_starts(sc: Scenario, n: int = JITTER_N, radius: float = JITTER_RADIUS,
+                    degrees: float = JITTER_DEG, seed: int = JITTER_SEED,
+                    attempts: int = 100) -> list[Scenario]:
+    """`n` copies of the scenario, start k moved uniformly over the disc of `radius`
+    metres and turned uniformly within +-`degrees`, drawn from default_rng([seed, k]):
+    the same starts on every machine and for every planner (paired by k). A draw whose
+    start lies closer than `radius` to an obstacle (the hull included) is drawn again,
+    at most `attempts` times (ValueError then)."""
+    import numpy as np
+    import shapely
+
+    from planner.world.geometry import moving_obstacles, static_union
+
+    geom, movers = static_union(sc), moving_obstacles(sc)
+    keep = radius + sc.vehicle.radius
+    s = sc.start
+    out = []
+    for k in range(n):
+        rng = np.random.default_rng([seed, k])
+        for _ in range(attempts):
+            rho, ang, turn = (float(v) for v in rng.random(3))
+            x = s.x + radius * math.sqrt(rho) * math.cos(2 * math.pi * ang)
+            y = s.y + radius * math.sqrt(rho) * math.sin(2 * math.pi * ang)
+            if not (0 <= x <= sc.map.width and 0 <= y <= sc.map.height):
+                continue
+            near = (not geom.empty and (geom.inside(x, y)
+                                        or shapely.distance(geom.union, shapely.Point(x, y))
+                                        < keep)) \
+                or any(m.signed_distance(x, y, 0.0) < keep for m in movers)
+            if near:
+                continue
+            heading = s.heading + math.radians(degrees) * (2 * turn - 1)
+            start = {"x": round(x, 6), "y": round(y, 6), "heading": round(heading, 6)}
+            out.append(with_fields(sc, start=start))
+            break
+        else:
+            raise ValueError(f"{sc.name}: no start within {radius} m of ({s.x}, {s.y}) keeps "
+                             f"{keep} m from the obstacles in {attempts} draws")
+    return out
 
 
 @dataclass
@@ -160,9 +229,13 @@ def _override(planner: str, sweep: Sweep, value: Any, base: dict[str, Any],
     default."""
     params = dict(base)
     varied = planner in sweep.planners or (every_mpc and sweep.joint and planner in MPCS)
-    if sweep.scenario_field or not varied:
+    if not varied:
         return params
-    default = planner_defaults(planner).get(sweep.key)
+    defaults = planner_defaults(planner)
+    params.update({k: v for k, v in sweep.fixed if defaults.get(k, object()) != v})
+    if sweep.scenario_field:
+        return params
+    default = defaults.get(sweep.key)
     if value == default or (cell and default is None):
         return params  # the default (None for rho0 means one cell)
     params[sweep.key] = value
@@ -186,6 +259,38 @@ def generate_all(generate: Callable[..., Scenario], jobs: Sequence[tuple[str, in
         return list(pool.map(_generate_one, args, chunksize=4))
 
 
+class Worlds:
+    """A base world and its variants along scenario-field sweeps, each made once: the
+    matrix tag and the scenario text, or None when the value is refused on this world
+    (a hull that overlaps the start: that run is not made)."""
+
+    def __init__(self, prefix: str, base: Scenario):
+        self.prefix, self.base = prefix, base
+        self.res0 = base.map.resolution
+        self._text: dict[tuple[str, Any], str | None] = {("", None): dumps_scenario(base)}
+
+    def base_tag(self) -> str:
+        return f"{self.prefix}/{self.res0}"
+
+    def get(self, sw: Sweep | None, value: Any) -> tuple[str, str] | None:
+        if sw is None or not sw.scenario_field:
+            return self.base_tag(), self._text[("", None)]
+        key = (sw.scenario_path, value)
+        if key not in self._text:
+            from planner.contract.scenario import ScenarioError
+
+            try:
+                self._text[key] = dumps_scenario(with_path(self.base, *key))
+            except (ScenarioError, ValueError):
+                self._text[key] = None
+        text = self._text[key]
+        if text is None:
+            return None
+        if sw.scenario_path == "map.resolution":
+            return f"{self.prefix}/{value}", text
+        return f"{self.prefix}/{self.res0}/{sw.scenario_path}={value}", text
+
+
 @dataclass
 class GeneratedStudy:
     """Sweeps over generated worlds of several kinds, keyed for paired comparisons."""
@@ -195,35 +300,42 @@ class GeneratedStudy:
     sweeps: Sequence[Sweep]
     base_planners: Sequence[str] = MPCS
     gen_options: dict[str, Any] = field(default_factory=dict)
+    extra_planners: Sequence[str] = ()  # run at their defaults only, on every world
     keys: dict[tuple, tuple] = field(default_factory=dict)  # (kind, sweep, value, planner,
     # seed) -> matrix key; sweep "base" for the default runs
+    worlds: dict[tuple[str, int], Scenario] = field(default_factory=dict)
 
-    def build(self, m: Matrix, generate: Callable[..., Scenario], workers: int = 1) -> None:
+    @property
+    def planners(self) -> list[str]:
+        return [*self.base_planners, *(p for p in self.extra_planners
+                                       if p not in self.base_planners)]
+
+    def build(self, m: Matrix, generate: Callable[..., Scenario] | None = None,
+              workers: int = 1) -> None:
+        """Add the runs to `m`; the worlds generated here unless given (`worlds`)."""
         jobs = [(kind, seed) for kind in self.kinds for seed in self.seeds]
-        worlds_of = dict(zip(jobs, generate_all(generate, jobs, self.gen_options, workers),
-                             strict=True))
+        if any(j not in self.worlds for j in jobs):
+            self.worlds = dict(zip(jobs, generate_all(generate, jobs, self.gen_options,
+                                                      workers), strict=True))
         for kind in self.kinds:
             for seed in self.seeds:
-                base = worlds_of[(kind, seed)]
-                res0 = base.map.resolution
-                worlds = {res0: dumps_scenario(base)}
-                for p in self.base_planners:
-                    self.keys[(kind, "base", None, p, seed)] = m.add(
-                        f"{kind}/{seed}/{res0}", worlds[res0], p, {},
-                        {"kind": kind, "seed": seed})
+                w = Worlds(f"{kind}/{seed}", self.worlds[(kind, seed)])
+                labels = {"kind": kind, "seed": seed}
+                tag, text = w.get(None, None)
+                for p in self.planners:
+                    self.keys[(kind, "base", None, p, seed)] = m.add(tag, text, p, {}, labels)
                 for sw in self.sweeps:
                     for v in sw.values:
-                        val = sw.resolve(v, res0)
-                        res = val if sw.scenario_field else res0
-                        if res not in worlds:  # the same world on another grid
-                            worlds[res] = dumps_scenario(with_resolution(base, res))
+                        val = sw.resolve(v, w.res0)
+                        world = w.get(sw, val)
+                        if world is None:
+                            continue
                         for p in self.base_planners:
                             if (sw.joint or sw.scenario_field) and p not in sw.planners:
                                 continue  # no ordering along this sweep needs the run
                             params = _override(p, sw, val, {}, cell=v == CELL)
                             self.keys[(kind, sw.name, v, p, seed)] = m.add(
-                                f"{kind}/{seed}/{res}", worlds[res], p, params,
-                                {"kind": kind, "seed": seed})
+                                *world, p, params, labels)
 
     def rows(self, m: Matrix, kind: str, sweep: str, value: Any, planner: str
              ) -> list[dict[str, Any]]:
@@ -233,7 +345,9 @@ class GeneratedStudy:
 
 @dataclass
 class ScenarioStudy:
-    """The same sweeps on one bundled scenario (one run per setting)."""
+    """The same sweeps on one bundled scenario (one run per setting from its own start),
+    and every planner from `jitter` jittered starts (`jittered_starts`, keyed
+    ("jitter", k, planner)) for intervals at the defaults."""
 
     name: str
     scenario: Scenario
@@ -242,34 +356,47 @@ class ScenarioStudy:
     keep_trajectory: bool = True
     needed: Sequence[str] = ()  # planners some ordering compares (default: all); only
     # these are re-run along the sweeps
+    jitter: int = 0
     keys: dict[tuple, tuple] = field(default_factory=dict)  # (sweep, value, planner) -> key
 
     def build(self, m: Matrix) -> None:
-        res0 = self.scenario.map.resolution
-        worlds = {res0: dumps_scenario(self.scenario)}
+        w = Worlds(self.name, self.scenario)
+        labels = {"scenario_key": self.name}
         for p in self.planners:
-            self.keys[("base", None, p)] = m.add(f"{self.name}/{res0}", worlds[res0], p, {},
-                                                 {"scenario_key": self.name},
+            self.keys[("base", None, p)] = m.add(*w.get(None, None), p, {}, labels,
                                                  self.keep_trajectory)
+        for k, sc in enumerate(jittered_starts(self.scenario, self.jitter)
+                               if self.jitter else []):
+            text = dumps_scenario(sc)
+            for p in self.planners:
+                self.keys[("jitter", k, p)] = m.add(f"{w.base_tag()}/jitter{k}", text, p, {},
+                                                    {**labels, "jitter": k})
         for sw in self.sweeps:
             for v in sw.values:
-                val = sw.resolve(v, res0)
-                res = val if sw.scenario_field else res0
-                if res not in worlds:
-                    worlds[res] = dumps_scenario(with_resolution(self.scenario, res))
+                val = sw.resolve(v, w.res0)
+                world = w.get(sw, val)
+                if world is None:
+                    continue
                 for p in self.needed or self.planners:
+                    if sw.scenario_field and sw.scenario_path != "map.resolution" \
+                            and p not in sw.planners:
+                        continue
                     if not (sw.scenario_field or p in sw.planners or p in MPCS):
                         # a geometric planner has no MPC parameters: its base run stands
                         self.keys[(sw.name, v, p)] = self.keys[("base", None, p)]
                         continue
                     self.keys[(sw.name, v, p)] = m.add(
-                        f"{self.name}/{res}", worlds[res], p,
-                        _override(p, sw, val, {}, every_mpc=True, cell=v == CELL),
-                        {"scenario_key": self.name})
+                        *world, p, _override(p, sw, val, {}, every_mpc=True, cell=v == CELL),
+                        labels)
 
     def row(self, m: Matrix, sweep: str, value: Any, planner: str) -> dict[str, Any] | None:
         k = self.keys.get((sweep, value, planner))
         return None if k is None else m[k]
+
+    def jittered(self, m: Matrix, planner: str) -> list[dict[str, Any]]:
+        """The planner's rows from the jittered starts, in start order."""
+        return [m[self.keys[("jitter", k, planner)]] for k in range(self.jitter)
+                if ("jitter", k, planner) in self.keys]
 
 
 def sweeps_for(planners: Sequence[str], sweeps: Sequence[Sweep]) -> list[Sweep]:
@@ -277,10 +404,9 @@ def sweeps_for(planners: Sequence[str], sweeps: Sequence[Sweep]) -> list[Sweep]:
     support: a parameter not in this build is left out rather than faked)."""
     out = []
     for sw in sweeps:
-        if sw.scenario_field:
-            out.append(sw)
-            continue
         varied = [p for p in sw.planners if p in planners]
-        if varied and all(supports(p, sw.key) for p in varied):
+        if varied and all(supports(p, k) for p in varied
+                          for k in ([] if sw.scenario_field else [sw.key])
+                          + [f for f, _ in sw.fixed]):
             out.append(sw)
     return out

@@ -2,13 +2,16 @@
 "reproduce").
 
 An ordering "A keeps more clearance than B" is measured at each value of a swept
-parameter. On generated worlds the measure is the mean over worlds of the paired
-difference clearance(A) - clearance(B) on the same world, with a Student-t 95 %
-interval; on a bundled scenario it is the single difference. At each value the
-ordering *holds* (interval above 0, or a single difference above `TIE_M`), *fails*
-(below) or is a *tie*. Over a parameter's values it holds, fails, or *depends on* the
-parameter, flipping between two adjacent values; the threshold printed is where the
-linearly interpolated mean difference crosses zero.
+parameter: the clearance-only view (the multi-criteria verdicts are stats.py's). On
+paired worlds (generated worlds by seed, a bundled scenario's jittered starts) the
+measure is the mean of the paired difference clearance(A) - clearance(B) over the worlds
+both planners succeeded on (`stats.successful`: a run that collided, stalled or timed
+out has no clearance), with a Student-t 95 % interval; on a bundled scenario's own start
+it is the single difference. At each value the ordering *holds* (interval above 0, or a
+single difference above the tie margin, the solver noise measured by the study),
+*fails* (below) or is a *tie*. Over a parameter's values it holds, fails, or *depends
+on* the parameter, flipping between two adjacent values; the threshold printed is where
+the linearly interpolated mean difference crosses zero.
 """
 
 from __future__ import annotations
@@ -19,8 +22,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from planner.studies.compare import mean_ci
-
-TIE_M = 0.01  # single runs: a clearance difference below 1 cm is a tie
+from planner.studies.stats import successful
 
 
 @dataclass(frozen=True)
@@ -32,13 +34,14 @@ class Point:
     lo: float | None
     hi: float | None
     n: int
+    tie: float = 0.0  # single runs: a difference below this is a tie (m)
 
     @property
     def state(self) -> str:
         if self.diff is None:
             return "n/a"
         if self.n <= 1:
-            if abs(self.diff) < TIE_M:
+            if abs(self.diff) < self.tie or self.diff == 0.0:
                 return "tie"
             return "holds" if self.diff > 0 else "fails"
         if self.lo is not None and self.lo > 0:
@@ -49,13 +52,9 @@ class Point:
 
 
 def clearance(row: dict[str, Any] | None) -> float | None:
-    """A run's clearance for an ordering: 0 for a collision, None for a run that did
-    not reach the goal (its minimum covers only part of the route)."""
-    if row is None:
-        return None
-    if row.get("collided"):
-        return 0.0
-    if not row.get("reached"):
+    """A run's clearance for an ordering: its minimum clearance when it succeeded, None
+    otherwise (a collision, a stall or a timeout: the one rule, stats.successful)."""
+    if not successful(row):
         return None
     c = row.get("min_clearance")
     return None if c is None else float(c)
@@ -63,32 +62,30 @@ def clearance(row: dict[str, Any] | None) -> float | None:
 
 def paired(a_rows: Sequence[dict[str, Any]], b_rows: Sequence[dict[str, Any]], value: Any,
            key: str = "seed") -> Point:
-    """The paired difference clearance(A) - clearance(B) over worlds present in both
-    with a comparable clearance. A run that did not reach counts as clearance 0 when
-    the other reached (it failed the route), and the world is dropped when neither did."""
+    """The paired difference clearance(A) - clearance(B) over the worlds present in both
+    that both succeeded on."""
     b_by = {r[key]: r for r in b_rows}
     diffs: list[float] = []
     for a in a_rows:
         b = b_by.get(a[key])
-        if b is None:
-            continue
         ca, cb = clearance(a), clearance(b)
-        if ca is None and cb is None:
-            continue
-        diffs.append((ca or 0.0) - (cb or 0.0))
+        if ca is not None and cb is not None:
+            diffs.append(ca - cb)
     if not diffs:
         return Point(value, None, None, None, 0)
     m, lo, hi = mean_ci(diffs)
     return Point(value, m, lo, hi, len(diffs))
 
 
-def single(a: dict[str, Any] | None, b: dict[str, Any] | None, value: Any) -> Point:
-    """One run each (a bundled scenario)."""
+def single(a: dict[str, Any] | None, b: dict[str, Any] | None, value: Any,
+           tie: float = 0.0) -> Point:
+    """One run each (a bundled scenario's own start); `tie`: the margin below which the
+    difference is a tie."""
     ca, cb = clearance(a), clearance(b)
-    if a is None or b is None or (ca is None and cb is None):
+    if ca is None or cb is None:
         return Point(value, None, None, None, 0)
-    d = (ca or 0.0) - (cb or 0.0)
-    return Point(value, d, d, d, 1)
+    d = ca - cb
+    return Point(value, d, d, d, 1, tie)
 
 
 def zero_crossing(x0: float, y0: float, x1: float, y1: float) -> float:

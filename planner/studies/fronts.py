@@ -1,0 +1,243 @@
+"""Matched conservativeness (docs/comparison.md, "Fronts"): each MPC's conservativeness
+knob swept one at a time (gamma for all three; the hull radius for MPC-FMCBF and
+MPC-APFCBF; rho0 for MPC-APFCBF; tile size and shape for MPC-DC), each setting a point
+(mean travel time, mean minimum clearance, success rate) on a world kind or a bundled
+scenario. A planner's *front* is its settings that no other of its settings beats on
+both clearance and time, among those that succeeded on at least MIN_SUCCESS of the
+worlds (the others are drawn, hollow, and left out).
+
+Two fronts are compared as step functions: at a travel time t, the most clearance a
+planner keeps with a setting no slower than t; at a clearance c, the shortest time of a
+setting that keeps at least c. Over the times (clearances) of both fronts' points where
+both are defined, one planner *keeps more clearance at equal time* (is *faster at equal
+clearance*) when it does at every one by at least the practical margin, the two are
+*equal* when every difference is within it, and *mixed* otherwise.
+
+Means are over the successful runs (stats.successful), the one rule of the study; the
+clearance is the vehicle's centre's (a hull run's clearance plus its hull radius).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from planner.studies.sensitivity import CELL, MPCS, Sweep
+from planner.studies.stats import successful
+
+MIN_SUCCESS = 0.9
+"""Settings below this success rate are not on a front (a setting that fails a tenth of
+the worlds is not a way to buy clearance)."""
+
+
+def front_sweeps() -> tuple[Sweep, ...]:
+    """The knobs: each Sweep varies its planners' runs only (not joint)."""
+    return (
+        Sweep("gamma", (0.035, 0.07, 0.15, 0.35), MPCS),
+        Sweep("hull", (0.25, 0.5, 0.75, 1.0), ("mpc-fmcbf", "mpc-apfcbf"), " m",
+              scenario_path="vehicle.radius"),
+        Sweep("rho0", (CELL, 1.0, 2.5), ("mpc-apfcbf",), " m"),
+        Sweep("tile", (CELL, 2.0, 4.0), ("mpc-dc",), " m"),
+        Sweep("ellipse tile", (CELL, 2.0, 4.0), ("mpc-dc",), " m", param="tile",
+              fixed=(("dc_shape", "ellipse"),)),
+    )
+
+
+@dataclass(frozen=True)
+class FrontPoint:
+    planner: str
+    setting: str
+    runs: int
+    success: float
+    clearance: float | None  # mean over the successful runs, m
+    time: float | None  # mean travel time over the successful runs, s
+
+    @property
+    def usable(self) -> bool:
+        return (self.clearance is not None and self.time is not None
+                and self.success >= MIN_SUCCESS)
+
+
+def point(planner: str, setting: str, rows: Sequence[dict[str, Any]], hull: float = 0.0
+          ) -> FrontPoint | None:
+    """The setting's point from its runs (None without runs). `hull`: the runs' hull
+    radius, added back to their clearance (which the simulator measures from the hull):
+    the hull is a knob here, the vehicle the paper's point, so every front measures the
+    clearance of the vehicle's centre."""
+    if not rows:
+        return None
+    ok = [r for r in rows if successful(r)]
+    cs = [float(r["min_clearance"]) + hull for r in ok if r.get("min_clearance") is not None]
+    ts = [float(r["travel_time"]) for r in ok if r.get("travel_time") is not None]
+    return FrontPoint(planner, setting, len(rows), len(ok) / len(rows),
+                      sum(cs) / len(cs) if cs else None, sum(ts) / len(ts) if ts else None)
+
+
+def settings(planner: str, sweeps: Sequence[Sweep], res: float,
+             rows_of: Callable[[str, Any], list[dict[str, Any]]],
+             key_of: Callable[[str, Any], Any]) -> list[FrontPoint]:
+    """Every setting of the planner's knobs as a point: its defaults first ("default"),
+    then each sweep value that is not the default run. `rows_of(sweep, value)` gives the
+    rows (sweep "base", value None: the defaults), `key_of` the matrix key of a run."""
+    out = []
+    base = point(planner, "default", rows_of("base", None))
+    if base is not None:
+        out.append(base)
+    base_key = key_of("base", None)
+    for sw in sweeps:
+        if planner not in sw.planners:
+            continue
+        for v in sw.values:
+            k = key_of(sw.name, v)
+            if k is None or k == base_key:
+                continue
+            hull = float(v) if sw.scenario_path == "vehicle.radius" else 0.0
+            p = point(planner, f"{sw.name} {sw.label(v, res)}", rows_of(sw.name, v), hull)
+            if p is not None:
+                out.append(p)
+    return out
+
+
+def front(points: Sequence[FrontPoint]) -> list[FrontPoint]:
+    """The usable points that no other usable point beats on both clearance (>=) and
+    time (<=), one of them strictly; sorted by time."""
+    use = [p for p in points if p.usable]
+    out = [p for p in use if not any(
+        q.clearance >= p.clearance and q.time <= p.time
+        and (q.clearance > p.clearance or q.time < p.time) for q in use)]
+    return sorted(out, key=lambda p: (p.time, -p.clearance))
+
+
+def clearance_at(fr: Sequence[FrontPoint], t: float) -> float | None:
+    """The most clearance of a front setting no slower than t (None: none is)."""
+    cs = [p.clearance for p in fr if p.time <= t]
+    return max(cs) if cs else None
+
+
+def time_for(fr: Sequence[FrontPoint], c: float) -> float | None:
+    """The shortest time of a front setting that keeps at least c (None: none does)."""
+    ts = [p.time for p in fr if p.clearance >= c]
+    return min(ts) if ts else None
+
+
+@dataclass(frozen=True)
+class FrontComparison:
+    a: str
+    b: str
+    at_time: tuple[tuple[float, float, float], ...]  # (t, clearance a, clearance b)
+    at_clearance: tuple[tuple[float, float, float], ...]  # (c, time a, time b)
+
+    def side(self, which: str, margin: float) -> str:
+        """'a', 'b', 'equal', 'mixed' or 'n/a' for "time" (more clearance at equal time)
+        or "clearance" (faster at equal clearance)."""
+        if which == "time":
+            d = [ca - cb for _, ca, cb in self.at_time]
+        else:
+            d = [tb - ta for _, ta, tb in self.at_clearance]  # > 0: a is faster
+        if not d:
+            return "n/a"
+        if all(x >= margin and x > 0 for x in d):
+            return "a"
+        if all(x <= -margin and x < 0 for x in d):
+            return "b"
+        if all(abs(x) < margin or x == 0 for x in d):
+            return "equal"
+        return "mixed"
+
+
+def compare_fronts(a: str, fa: Sequence[FrontPoint], b: str, fb: Sequence[FrontPoint]
+                   ) -> FrontComparison:
+    times = sorted({p.time for p in (*fa, *fb)})
+    at_time = tuple((t, ca, cb) for t in times
+                    if (ca := clearance_at(fa, t)) is not None
+                    and (cb := clearance_at(fb, t)) is not None)
+    levels = sorted({p.clearance for p in (*fa, *fb)})
+    at_c = tuple((c, ta, tb) for c in levels
+                 if (ta := time_for(fa, c)) is not None and (tb := time_for(fb, c)) is not None)
+    return FrontComparison(a, b, at_time, at_c)
+
+
+def sentence(fc: FrontComparison, names: dict[str, str], margin_m: float, margin_s: float
+             ) -> str:
+    """What the two fronts say, at equal time and at equal clearance, with the figures."""
+    na, nb = names.get(fc.a, fc.a), names.get(fc.b, fc.b)
+    parts = []
+    st = fc.side("time", margin_m)
+    d = [ca - cb for _, ca, cb in fc.at_time]
+    if st == "n/a":
+        parts.append("no common travel time")
+    else:
+        span = (f"{min(d):+.2f} to {max(d):+.2f} m ({na} - {nb}) at {len(d)} times, "
+                f"{fc.at_time[0][0]:.1f}-{fc.at_time[-1][0]:.1f} s")
+        parts.append({
+            "a": f"at equal time {na} keeps more clearance ({span})",
+            "b": f"at equal time {nb} keeps more clearance ({span})",
+            "equal": f"at equal time the same clearance within {margin_m:g} m ({span})",
+            "mixed": f"at equal time neither keeps more clearance throughout ({span})"}[st])
+    st = fc.side("clearance", margin_s)
+    d = [ta - tb for _, ta, tb in fc.at_clearance]
+    if st == "n/a":
+        parts.append("no common clearance")
+    else:
+        span = (f"{min(d):+.1f} to {max(d):+.1f} s ({na} - {nb}) at {len(d)} clearances, "
+                f"{fc.at_clearance[0][0]:.2f}-{fc.at_clearance[-1][0]:.2f} m")
+        parts.append({
+            "a": f"at equal clearance {na} is faster ({span})",
+            "b": f"at equal clearance {nb} is faster ({span})",
+            "equal": f"at equal clearance the same time within {margin_s:g} s ({span})",
+            "mixed": f"at equal clearance neither is faster throughout ({span})"}[st])
+    return "; ".join(parts)
+
+
+COLOURS = {"mpc-fmcbf": "#d62728", "mpc-apfcbf": "#ff7f0e", "mpc-dc": "#8c564b"}
+
+
+def figure(panels: Sequence[tuple[str, dict[str, list[FrontPoint]]]], path: str | Path,
+           names: dict[str, str], dpi: int = 80) -> None:
+    """One panel per place: every setting (filled: on the front's footing, success >=
+    MIN_SUCCESS; hollow: below), each front as a step line, labels beside the points."""
+    import math
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n = len(panels)
+    cols = min(3, n)
+    rows = math.ceil(n / cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(5.2 * cols, 4.4 * rows), dpi=dpi,
+                             squeeze=False)
+    for ax, (title, pts) in zip(axes.ravel(), panels, strict=False):
+        for planner, ps in pts.items():
+            c = COLOURS.get(planner, "#333333")
+            for p in ps:
+                if p.time is None or p.clearance is None:
+                    continue
+                ax.plot([p.time], [p.clearance], "o", ms=5, mec=c,
+                        mfc=c if p.usable else "none")
+                ax.annotate(p.setting.replace("default", "d"), (p.time, p.clearance),
+                            fontsize=5.5, xytext=(3, 2), textcoords="offset points", color=c)
+            fr = front(ps)
+            if fr:
+                xs, ys = [fr[0].time], [fr[0].clearance]
+                for q in fr[1:]:
+                    best = max(ys[-1], q.clearance)
+                    xs += [q.time, q.time]
+                    ys += [ys[-1], best]
+                ax.plot(xs, ys, "-", color=c, lw=1.2, label=names.get(planner, planner))
+        ax.set_title(title, fontsize=9)
+        ax.set_xlabel("mean travel time (s)", fontsize=8)
+        ax.set_ylabel("mean min clearance (m)", fontsize=8)
+        ax.tick_params(labelsize=7)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="lower right")
+    for ax in axes.ravel()[n:]:
+        ax.axis("off")
+    fig.suptitle(f"Clearance against travel time, each knob one at a time (filled: success "
+                 f">= {100 * MIN_SUCCESS:.0f} %; lines: the fronts)", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
