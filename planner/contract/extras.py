@@ -101,6 +101,10 @@ class VehicleSpec(_Model):
     radius: float = Field(0.0, ge=0, le=100.0, strict=True,
                           description="Hull radius, m (extension); 0 is the paper's point "
                           "vehicle.")
+    thrust_max: float | None = Field(None, gt=0, le=1000.0, strict=True,
+                                     description="Surge thrust cap, N (extension), of the "
+                                     "plant and its tracker; absent: the simulator's 50 N "
+                                     "(the paper gives no thrust limit).")
 
 
 class ModelError(_Model):

@@ -17,6 +17,10 @@ around the known obstacles. Every node gets a finite value, never NaN:
   gradient.
 - deeper obstacle nodes and free pockets sealed off from the goal get
   `unreachable_value`, larger than every reachable time.
+
+`extend_cells` (default EXTEND_CELLS) sets the continuation's depth; 0 leaves every
+known obstacle node at `unreachable_value`, as a plain masked march gives (the paper
+defines T_C in the water only; `MPCParams.tc_inside = "masked"`).
 """
 
 from __future__ import annotations
@@ -99,12 +103,14 @@ def arrival_time(
     goal: tuple[float, float],
     phi_goal: np.ndarray | None = None,
     order: int = 2,
+    extend_cells: int = EXTEND_CELLS,
 ) -> ArrivalTime:
-    """Fast-marching arrival time from the goal around the `blocked` nodes (ny, nx)."""
+    """Fast-marching arrival time from the goal around the `blocked` nodes (ny, nx),
+    continued `extend_cells` deep into the obstacles (0: masked)."""
     if phi_goal is None:
         phi_goal, _ = goal_phi(grid, goal)
     return finish_arrival(march_arrival(blocked, grid, phi_goal, order), blocked, grid, goal,
-                          phi_goal)
+                          phi_goal, extend_cells=extend_cells)
 
 
 def march_arrival(blocked: np.ndarray, grid: Grid, phi_goal: np.ndarray, order: int = 2
@@ -122,10 +128,12 @@ def march_arrival(blocked: np.ndarray, grid: Grid, phi_goal: np.ndarray, order: 
 
 
 def finish_arrival(T: np.ndarray, blocked: np.ndarray, grid: Grid, goal: tuple[float, float],
-                   phi_goal: np.ndarray, unreachable: float | None = None) -> ArrivalTime:
-    """T_C from the bare march `T`: exact inside the goal disc, continued into the
-    obstacles, `unreachable_value` where the march did not reach (by default the largest
-    time plus a margin, 2 (ny + nx) res; `unreachable` given: that value)."""
+                   phi_goal: np.ndarray, unreachable: float | None = None,
+                   extend_cells: int = EXTEND_CELLS) -> ArrivalTime:
+    """T_C from the bare march `T`: exact inside the goal disc, continued `extend_cells`
+    deep into the obstacles, `unreachable_value` where the march did not reach (by
+    default the largest time plus a margin, 2 (ny + nx) res; `unreachable` given: that
+    value)."""
     r0 = 2 * grid.res
     ny, nx = grid.shape
     big = 2.0 * (ny + nx) * grid.res
@@ -136,8 +144,8 @@ def finish_arrival(T: np.ndarray, blocked: np.ndarray, grid: Grid, goal: tuple[f
     if unreachable is None:
         unreachable = (np.max(T[reach]) if reach.any() else 0.0) + big
     if reach.any() and not reach.all():
-        T = np.where(reach, T, np.where(blocked, continue_into(T, reach, grid.res),
-                                        unreachable))
+        T = np.where(reach, T, np.where(blocked, continue_into(T, reach, grid.res,
+                                                               extend_cells), unreachable))
         T = np.where(np.isfinite(T), T, unreachable)
     elif not reach.any():
         X, Y = grid.mesh()

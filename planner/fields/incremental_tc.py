@@ -85,8 +85,9 @@ class IncrementalArrival:
     """
 
     def __init__(self, grid: Grid, goal: tuple[float, float], phi_goal: np.ndarray,
-                 order: int = 2, lazy: bool = False):
+                 order: int = 2, lazy: bool = False, extend_cells: int = EXTEND_CELLS):
         self.grid = grid
+        self.cells = extend_cells  # the continuation's depth (0: T_C masked in obstacles)
         self.goal = goal
         self.phi_goal = phi_goal
         self.order = order
@@ -125,7 +126,7 @@ class IncrementalArrival:
         if not count:
             return self.ensure(*at) if self.lazy else self._last
         new = w.todo[:count].copy()
-        mark_near(new, ny, nx, EXTEND_CELLS, w.near)
+        mark_near(new, ny, nx, self.cells, w.near)
         self.last_marched, nc = remarch(
             self._T, b0.ravel(), new, ny, nx, self.grid.res, self.order == 2, w,
             box=self._box(*at) if self.lazy else None)
@@ -203,14 +204,15 @@ class IncrementalArrival:
                 self._work = Work(raw.size)
             self._work.clear_paused()
             self._work.near[:] = 0
-            mark_near(np.flatnonzero(blocked), *blocked.shape, EXTEND_CELLS,
+            mark_near(np.flatnonzero(blocked), *blocked.shape, self.cells,
                       self._work.near)
         if self.lazy:
             full = finish_arrival(raw, blocked, self.grid, self.goal, self.phi_goal,
-                                  unreachable_bound(blocked.shape, self.grid.res))
+                                  unreachable_bound(blocked.shape, self.grid.res), self.cells)
             self._last = self._partial(full.T, full.unreachable_value)
         else:
-            self._last = finish_arrival(raw, blocked, self.grid, self.goal, self.phi_goal)
+            self._last = finish_arrival(raw, blocked, self.grid, self.goal, self.phi_goal,
+                                        extend_cells=self.cells)
         return self._last
 
     def _partial(self, T: np.ndarray, unreachable: float) -> PartialArrival:
@@ -244,7 +246,8 @@ class IncrementalArrival:
         r_goal = 2 * g.res
         if top <= 2 * r_goal:
             raw = np.where(np.isfinite(T), T, np.nan).reshape(g.shape)
-            return finish_arrival(raw, self._blocked, g, self.goal, self.phi_goal)
+            return finish_arrival(raw, self._blocked, g, self.goal, self.phi_goal,
+                                  extend_cells=self.cells)
         unreachable = top + r_goal + 2.0 * (ny + nx) * g.res  # as finish_arrival's
         return ArrivalTime(g, self._finish_onto(T, w, changed, unreachable),
                            float(unreachable))
@@ -259,6 +262,6 @@ class IncrementalArrival:
         ny, nx = g.shape
         out = self._last.T.copy()
         finish_changed(T, self._blocked.ravel(), self._phi_flat, changed, ny, nx, g.res,
-                       2 * g.res, EXTEND_CELLS, out.ravel(), self._last.unreachable_value,
+                       2 * g.res, self.cells, out.ravel(), self._last.unreachable_value,
                        unreachable, w.near, w.mark, w.todo)
         return out

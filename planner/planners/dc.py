@@ -16,6 +16,15 @@ known map, or `d_clip` in metres), so the two differ only in the obstacle geomet
 obstacles as ellipse equations): along the piece's principal axes, enclosing every
 node's cell, with the exact point-to-ellipse distance outside. `self.circles` then holds
 [cx, cy, a, b, theta] rows.
+
+`dc_model=ellipses` is MPC-DC as ref. [24] describes it ("an elliptical equation for
+obstacles to calculate the distances"): no tiles, one ellipse fitted to each detected
+component (its principal axes and aspect from the component's second moments, scaled to
+enclose every node's cell, `obstacle_ellipses` with tile 0), and the distance from the
+ellipse's equation: with q = sqrt((x'/a)^2 + (y'/b)^2) in the ellipse's frame,
+d = b (q - 1), the gap between the ellipse and its level set q (equal to the true
+distance along the minor axis, below it elsewhere). The default stays the tile model
+(`dc_model=tiles`): docs/comparison.md argues the choice from the study's runs.
 Moving obstacles keep their exact shape as a circle of their own (`circle` obstacles
 are circles already; polygons get their enclosing circle), h = (distance - radius) /
 d_clip, translated with them.
@@ -46,6 +55,11 @@ class DCParams(MPCParams):
     dc_shape: Annotated[Literal["circle", "ellipse"], param(
         "Each piece abstracted as its enclosing circle, or as an enclosing ellipse along its "
         "principal axes (ref. [24]'s elliptical obstacle equation).")] = "circle"
+    dc_model: Annotated[Literal["tiles", "ellipses"], param(
+        "\"tiles\": each cluster split into `tile`-metre pieces, each a `dc_shape` with the "
+        "exact distance; \"ellipses\": ref. [24]'s model, one ellipse fitted to each "
+        "detected component and the distance from its equation (`tile` and `dc_shape` "
+        "unused).")] = "tiles"
 
 
 def obstacle_pieces(occ: np.ndarray, grid: Grid, tile: float = 0.0
@@ -170,18 +184,32 @@ def ellipse_distance(px: np.ndarray, py: np.ndarray, a: float, b: float) -> np.n
     return d
 
 
-def ellipses_distance(ellipses: np.ndarray, grid: Grid, band: float) -> np.ndarray:
+def ellipse_equation_distance(px: np.ndarray, py: np.ndarray, a: float, b: float
+                              ) -> np.ndarray:
+    """The distance the ellipse's equation gives (axes a >= b along x and y of its own
+    frame): b (q - 1) with q = sqrt((x/a)^2 + (y/b)^2), the gap from the ellipse to its
+    level set through the point, measured along the minor axis (a lower bound of the true
+    distance outside, negative inside)."""
+    return b * (np.hypot(px / a, py / b) - 1.0)
+
+
+def ellipses_distance(ellipses: np.ndarray, grid: Grid, band: float,
+                      equation: bool = False) -> np.ndarray:
     """min over ellipses of the signed distance at every node (m), exact up to `band`
-    outside each ellipse (beyond it at least `band`)."""
+    outside each ellipse (beyond it at least `band`); `equation`: the equation's distance
+    (`ellipse_equation_distance`) instead, its band reaching a / b times further along the
+    major axis."""
     X, Y = grid.mesh()
     out = np.full(grid.shape, np.inf)
     for cx, cy, a, b, th in ellipses:
-        i0, i1, j0, j1 = _window(grid, cx, cy, a + band + grid.res)
+        reach = a + band * (a / b if equation else 1.0) + grid.res
+        i0, i1, j0, j1 = _window(grid, cx, cy, reach)
         if i0 >= i1 or j0 >= j1:
             continue
         ox, oy = X[i0:i1, j0:j1] - cx, Y[i0:i1, j0:j1] - cy
         c, s = np.cos(th), np.sin(th)
-        d = ellipse_distance(c * ox + s * oy, -s * ox + c * oy, a, b)
+        dist = ellipse_equation_distance if equation else ellipse_distance
+        d = dist(c * ox + s * oy, -s * ox + c * oy, a, b)
         np.minimum(out[i0:i1, j0:j1], d, out=out[i0:i1, j0:j1])
     return out
 
@@ -195,8 +223,11 @@ class DCPlanner(MPCPlanner):
 
     def build_barrier(self, known: KnownMap) -> BarrierField:
         g, p = self.grid, self.params
-        ellipse = p.dc_shape == "ellipse"
-        self.circles = (obstacle_ellipses if ellipse else obstacle_circles)(known.occ, g, p.tile)
+        model24 = p.dc_model == "ellipses"
+        ellipse = model24 or p.dc_shape == "ellipse"
+        self.circles = (obstacle_ellipses(known.occ, g, 0.0) if model24 else
+                        (obstacle_ellipses if ellipse else obstacle_circles)(known.occ, g,
+                                                                             p.tile))
         if not len(self.circles):
             diag = float(np.hypot(*g.shape) * g.res)
             return BarrierField(g, np.ones(g.shape), p.d_clip or p.alpha_clip * diag)
@@ -206,7 +237,7 @@ class DCPlanner(MPCPlanner):
             d_clip = p.alpha_clip * max_distance(seed_phi(known.occ, known.raster.sd, g.res),
                                                  g.res)
         if ellipse:
-            d = ellipses_distance(self.circles, g, d_clip)
+            d = ellipses_distance(self.circles, g, d_clip, equation=model24)
         else:
             d = circle_distance(self.circles, g, d_clip, compiled=p.kernel == "numba")
         return BarrierField(g, np.clip(d / d_clip, -1.0, 1.0), d_clip)

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner.fields.arrival_time import ArrivalTime, arrival_time, goal_phi
+from planner.fields.arrival_time import EXTEND_CELLS, ArrivalTime, arrival_time, goal_phi
 from planner.fields.barrier import BarrierField, fmm_static_barrier, moving_term
 from planner.fields.incremental import IncrementalBarrier
 from planner.fields.incremental_tc import IncrementalArrival
@@ -123,6 +123,10 @@ class MPCPlanner:
         p = self.params
         return [moving_term(m, self.grid.res, d_clip, p.k_v, self._mover_cache) for m in tracks]
 
+    def _tc_cells(self) -> int:
+        """How deep T_C is continued into the known obstacles (`tc_inside`)."""
+        return EXTEND_CELLS if self.params.tc_inside == "continued" else 0
+
     def update_fields(self, obs: Observation, resume: bool = True) -> bool:
         """Recompute fields if the known map or the tracked obstacles changed; a lazy T_C
         is then made final where this step reads it (`resume=False`: not, for a look
@@ -133,12 +137,13 @@ class MPCPlanner:
                 if self._incremental_tc is None:
                     self._incremental_tc = IncrementalArrival(
                         self.grid, self.world.goal, self._phi_goal, self.params.fmm_order,
-                        lazy=self.params.lazy_arrival())
+                        lazy=self.params.lazy_arrival(), extend_cells=self._tc_cells())
                 self.arrival = self._incremental_tc.update(
                     obs.known.occ, self._reach(obs) if self._incremental_tc.lazy else None)
             else:
                 self.arrival = arrival_time(obs.known.occ, self.grid, self.world.goal,
-                                            self._phi_goal, self.params.fmm_order)
+                                            self._phi_goal, self.params.fmm_order,
+                                            self._tc_cells())
             movers = self.barrier.movers if self.barrier is not None else []
             self.barrier = self.build_barrier(obs.known)
             self.barrier.movers = movers

@@ -71,6 +71,12 @@ class MPCParams:
         "cure) moves each mover's field by v t to predicted step t (method page section 7)."
     )] = "translate"
     fmm_order: Annotated[Literal[1, 2], param("Fast-marching order (1 or 2).")] = 2
+    tc_inside: Annotated[Literal["continued", "masked"], param(
+        "T_C at the known obstacle nodes: \"continued\" (default, a named cure) continues it "
+        "from the water a few cells deep, rising inside, so the bilinear t_c has no ridge "
+        "along the walls (planner/fields/arrival_time.py); \"masked\" gives them the "
+        "unreachable value, as a plain masked march does (the paper defines T_C in the water "
+        "only).")] = "continued"
     record_candidates: Annotated[bool, param(
         "Keep every sampled rollout and its feasibility in the step record (teaching view)."
     )] = False

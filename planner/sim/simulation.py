@@ -196,8 +196,10 @@ class Simulation:
         self.mover_tracker = self._make_mover_tracker()
         self.velocity_errors: list[float] = []  # |v estimate - v true| of tracks, m/s
         me = scenario.simulation.model_error  # the plant differs; the tracker keeps nominal
-        self.dyn = Dynamics().with_model_error(me.mass, me.damping)
-        self.tracker = VelocityTracker(Dynamics())
+        cap = scenario.vehicle.thrust_max  # the thruster's cap: plant and tracker alike
+        nominal = Dynamics() if cap is None else Dynamics(fx_max=cap)
+        self.dyn = nominal.with_model_error(me.mass, me.damping)
+        self.tracker = VelocityTracker(nominal)
         self._substeps: tuple | None = None  # the compiled substeps' inputs, () for Python
         st = scenario.start
         self.state = VehicleState(st.x, st.y, st.heading)

@@ -150,8 +150,8 @@ class Fronts:
         out = []
         res = self.gen.worlds[next(iter(self.gen.worlds))].map.resolution \
             if self.gen.worlds else 0.5
+        seed0 = self.gen.seeds[0]
         for kind in self.gen.kinds:
-            seed0 = self.gen.seeds[0]
             pts = {p: F.settings(
                 p, self.gen.sweeps, res,
                 lambda sw, v, p=p, k=kind: self.gen.rows(m, k, sw, v, p),

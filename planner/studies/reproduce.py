@@ -23,10 +23,9 @@ from planner.studies import bundled as B
 from planner.studies import compare as C
 from planner.studies import fronts as F
 from planner.studies import headline as H
-from planner.studies import machine
+from planner.studies import machine, stats
 from planner.studies import report as R
 from planner.studies import sensitivity as S
-from planner.studies import stats
 from planner.studies.investigate import Investigation
 from planner.studies.noise import NoiseStudy
 

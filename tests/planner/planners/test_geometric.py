@@ -96,6 +96,54 @@ def test_qlearning_training_is_bounded_by_its_episode_cap():
     assert st["updates"] <= 30 * sim.planner.params.max_episode_steps
 
 
+def test_qlearning_reaches_the_coastal_goal_with_its_defaults():
+    from planner.contract.scenario import load_scenario
+
+    sim = Simulation(load_scenario("coastal"), "qlearning")
+    res = sim.run()
+    st = sim.planner.stats()
+    assert res.metrics.reached and not res.metrics.collided
+    assert st["episodes"] < sim.planner.params.episodes  # stopped on a stable greedy path
+    # the straight line start-goal is a lower bound of a collision-free path's length
+    sc = sim.scenario
+    assert res.metrics.path_length >= math.hypot(sc.goal.x - sc.start.x,
+                                                 sc.goal.y - sc.start.y) - 1.0
+
+
+def test_the_q_grid_does_not_grow_the_obstacles():
+    from planner.planners._qlearning_kernel import transitions
+    from planner.planners.geometric import MOVES
+
+    free = np.ones((9, 9), bool)
+    free[4, 5] = False  # one blocked field node, right of the centre
+    node_free, nxt, rew = transitions(free, 2, 1.0, (4, 4), 0.99, 5.0, MOVES)
+    assert node_free.all()  # every coarse node (even field indices) is free: not grown
+    nxt = nxt.reshape(5, 5, 8)
+    centre = 2 * 5 + 2  # coarse (2, 2) = field (4, 4)
+    a_east = MOVES.index((0, 1, 1.0))
+    a_north = MOVES.index((1, 0, 1.0))
+    assert nxt[2, 2, a_east] == centre  # (4, 4) -> (4, 6) crosses the blocked (4, 5)
+    assert nxt[2, 2, a_north] == 3 * 5 + 2  # (4, 4) -> (6, 4) is free
+    a_ne = MOVES.index((1, 1, math.sqrt(2.0)))
+    assert nxt[2, 2, a_ne] == centre  # its first field step would cut the blocked corner
+
+
+def test_the_compiled_training_loop_equals_its_python_form():
+    from planner.planners import _qlearning_kernel as K
+    from planner.planners.geometric import MOVES
+
+    free = np.ones((21, 21), bool)
+    free[8:14, 4:18] = False
+    _, nxt, rew = K.transitions(free, 2, 1.0, (10, 10), 0.99, 5.0, MOVES)
+    out = []
+    for train in (K.train, K.train.py_func):
+        Q = np.zeros(nxt.size)
+        res = train(Q, nxt, rew, 0, 10 * 11 + 10, 200, 500, 0.5, 0.99, 1.0, 0.05, 20, 4, 3)
+        out.append((res, Q))
+    assert out[0][0] == out[1][0] and np.array_equal(out[0][1], out[1][1])
+    assert out[0][0][2] > 0  # the greedy path reaches the goal
+
+
 @pytest.mark.parametrize("planner", ["astar", "fmm", "qlearning"])
 def test_geometric_planners_replan_as_the_sonar_reveals_walls(walled_world, planner):
     sim = Simulation(walled_world, planner)
