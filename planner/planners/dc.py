@@ -163,14 +163,18 @@ def _window(grid: Grid, cx: float, cy: float, reach: float) -> tuple[int, int, i
     return i0, i1, j0, j1
 
 
-def ellipse_distance(px: np.ndarray, py: np.ndarray, a: float, b: float) -> np.ndarray:
+def ellipse_distance(px: np.ndarray, py: np.ndarray, a: float, b: float,
+                     band: float = np.inf) -> np.ndarray:
     """Signed distance (m) from points in the ellipse's own frame (axes a >= b along x
     and y) to the ellipse: exact outside (bisection on Eberly's parameter t), and
-    b (q - 1) inside (q = the ellipse equation's root, a lower bound of the depth)."""
+    b (q - 1) inside (q = the ellipse equation's root, a lower bound of the depth).
+    b (q - 1) is a lower bound of the distance outside too (the gap between the ellipse
+    and its level set q), so where it is already `band` or more it is kept: exact below
+    `band`, at least `band` beyond."""
     x, y = np.abs(px), np.abs(py)
     q = np.hypot(x / a, y / b)
-    out = q > 1
     d = b * (q - 1.0)
+    out = (q > 1) & (d < band)
     if out.any():
         xo, yo = x[out], y[out]
         lo = np.zeros_like(xo)
@@ -194,11 +198,17 @@ def ellipse_equation_distance(px: np.ndarray, py: np.ndarray, a: float, b: float
 
 
 def ellipses_distance(ellipses: np.ndarray, grid: Grid, band: float,
-                      equation: bool = False) -> np.ndarray:
+                      equation: bool = False, compiled: bool = False) -> np.ndarray:
     """min over ellipses of the signed distance at every node (m), exact up to `band`
     outside each ellipse (beyond it at least `band`); `equation`: the equation's distance
     (`ellipse_equation_distance`) instead, its band reaching a / b times further along the
-    major axis."""
+    major axis. `compiled`: the same field from the numba loop (_dc_kernel.py)."""
+    if compiled and len(ellipses):
+        from planner.planners._dc_kernel import ellipse_min
+
+        return ellipse_min(np.ascontiguousarray(ellipses, float), grid.shape[0],
+                           grid.shape[1], float(grid.x0), float(grid.y0), float(grid.res),
+                           float(band), bool(equation))
     X, Y = grid.mesh()
     out = np.full(grid.shape, np.inf)
     for cx, cy, a, b, th in ellipses:
@@ -208,8 +218,9 @@ def ellipses_distance(ellipses: np.ndarray, grid: Grid, band: float,
             continue
         ox, oy = X[i0:i1, j0:j1] - cx, Y[i0:i1, j0:j1] - cy
         c, s = np.cos(th), np.sin(th)
-        dist = ellipse_equation_distance if equation else ellipse_distance
-        d = dist(c * ox + s * oy, -s * ox + c * oy, a, b)
+        px, py = c * ox + s * oy, -s * ox + c * oy
+        d = (ellipse_equation_distance(px, py, a, b) if equation
+             else ellipse_distance(px, py, a, b, band))
         np.minimum(out[i0:i1, j0:j1], d, out=out[i0:i1, j0:j1])
     return out
 
@@ -237,7 +248,8 @@ class DCPlanner(MPCPlanner):
             d_clip = p.alpha_clip * max_distance(seed_phi(known.occ, known.raster.sd, g.res),
                                                  g.res)
         if ellipse:
-            d = ellipses_distance(self.circles, g, d_clip, equation=model24)
+            d = ellipses_distance(self.circles, g, d_clip, equation=model24,
+                                  compiled=p.kernel == "numba")
         else:
             d = circle_distance(self.circles, g, d_clip, compiled=p.kernel == "numba")
         return BarrierField(g, np.clip(d / d_clip, -1.0, 1.0), d_clip)

@@ -1,6 +1,7 @@
 """Matched conservativeness (docs/comparison.md, "Fronts"): each MPC's conservativeness
 knob swept one at a time (gamma for all three; the hull radius for MPC-FMCBF and
-MPC-APFCBF; rho0 for MPC-APFCBF; tile size and shape for MPC-DC), each setting a point
+MPC-APFCBF; rho0 for MPC-APFCBF; tile size and shape, and ref. [24]'s one ellipse per
+component, for MPC-DC), each setting a point
 (mean travel time, mean minimum clearance, success rate) on a world kind or a bundled
 scenario. A planner's *front* is its settings that no other of its settings beats on
 both clearance and time, among those that succeeded on at least MIN_SUCCESS of the
@@ -40,8 +41,9 @@ def front_sweeps() -> tuple[Sweep, ...]:
               scenario_path="vehicle.radius"),
         Sweep("rho0", (CELL, 1.0, 2.5), ("mpc-apfcbf",), " m"),
         Sweep("tile", (CELL, 2.0, 4.0), ("mpc-dc",), " m"),
-        Sweep("ellipse tile", (CELL, 2.0, 4.0), ("mpc-dc",), " m", param="tile",
+        Sweep("ellipse tile", (2.0, 4.0), ("mpc-dc",), " m", param="tile",
               fixed=(("dc_shape", "ellipse"),)),
+        Sweep("dc_model", ("ellipses",), ("mpc-dc",)),  # ref. [24]'s model
     )
 
 

@@ -103,8 +103,11 @@ def tolerance(paper: float, margin: float) -> float:
 
 
 def judge(figures: Sequence[Figure]) -> str:
-    """'explained' (every figure matched under the variant), 'partly' (one matched, or
+    """'reproduced' (every figure matched at the defaults already), 'explained' (every
+    figure matched under the variant), 'partly' (one matched that the defaults miss, or
     one gap at least halved) or 'open'."""
+    if figures and all(f.matched(f.default) for f in figures):
+        return "reproduced"
     if figures and all(f.matched(f.variant) for f in figures):
         return "explained"
     if any(f.matched(f.variant) and not f.matched(f.default) for f in figures) or \
@@ -116,7 +119,7 @@ def judge(figures: Sequence[Figure]) -> str:
 def best_variant(candidates: dict[str, list[Figure]]) -> tuple[str | None, str]:
     """The variant that explains most (explained > partly > open), ties broken by the
     smallest sum of relative gaps; (None, 'open') without candidates."""
-    rank = {"explained": 0, "partly": 1, "open": 2}
+    rank = {"reproduced": 0, "explained": 0, "partly": 1, "open": 2}
     best, state, score = None, "open", None
     for label, figs in candidates.items():
         s = judge(figs)
@@ -129,6 +132,8 @@ def best_variant(candidates: dict[str, list[Figure]]) -> tuple[str | None, str]:
 
 
 def ending(label: str | None, state: str, what: str) -> str:
+    if state == "reproduced":
+        return f"{what}: reproduced at the defaults."
     if state == "explained":
         return f"{what}: explained by {label}."
     if state == "partly":

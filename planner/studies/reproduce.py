@@ -70,8 +70,8 @@ class Plan:
 
     @classmethod
     def quick(cls, seeds: Sequence[int] | None = None) -> Plan:
-        """The same matrix on 5 worlds per kind, 5 jittered starts, 3 noise worlds."""
-        return cls(seeds=tuple(list(seeds or range(50))[:5]), jitter=5, noise_seeds=3)
+        """The same matrix on 5 worlds per kind, 5 jittered starts, 2 noise worlds."""
+        return cls(seeds=tuple(list(seeds or range(50))[:5]), jitter=5, noise_seeds=2)
 
 
 def _runner(workers: int, show_progress: bool):

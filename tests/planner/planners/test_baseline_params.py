@@ -11,6 +11,8 @@ from planner.planners.base import ParamError
 from planner.planners.dc import (
     circle_distance,
     ellipse_distance,
+    ellipse_equation_distance,
+    ellipses_distance,
     obstacle_circles,
     obstacle_ellipses,
 )
@@ -119,12 +121,57 @@ def test_ellipse_distance_is_exact_outside():
     assert ellipse_distance(np.array([0.0]), np.array([0.5]), a, b)[0] < 0
 
 
+def test_dc_as_ref_24_fits_one_ellipse_per_component_and_takes_the_equation_distance():
+    two = WALL + [{"kind": "circle", "center": [20, 8], "radius": 2.0}]
+    sc = small(two)
+    _, tiles = _barrier(sc, "mpc-dc", {"d_clip": 5.0})
+    _, e24 = _barrier(sc, "mpc-dc", {"dc_model": "ellipses", "d_clip": 5.0})
+    assert len(e24.circles) == 2  # the wall and the disc: one ellipse each, no tiles
+    assert len(tiles.circles) > 2  # the default model: 2 m pieces
+    cx, cy, a, b, th = max(e24.circles, key=lambda e: e[2])  # the wall's ellipse
+    assert abs(np.sin(th)) < 1e-9 and a > 5 * b  # along the wall
+    # h from the equation: b (q - 1) / d_clip, here 3 m above the wall's middle
+    q = np.hypot(0.0 / a, (23.0 - cy) / b)
+    assert e24.barrier.static_at(cx, 23.0) == pytest.approx(min(1.0, b * (q - 1) / 5.0),
+                                                            abs=0.02)
+    # the equation's distance is the true one on the minor axis, below it elsewhere
+    px, py = np.array([0.0, 8.0, 6.0]), np.array([3.0, 0.0, 2.0])
+    eq, ex = ellipse_equation_distance(px, py, 5.0, 1.0), ellipse_distance(px, py, 5.0, 1.0)
+    assert eq[0] == pytest.approx(ex[0]) and (eq[1:] < ex[1:]).all()
+    # both models run to the goal where the ellipses leave room (two discs); where a
+    # wall's ellipse overhangs the only passage the ellipse model stalls, the tiles reach
+    discs = [{"kind": "circle", "center": [14, 14], "radius": 3.0},
+             {"kind": "circle", "center": [26, 24], "radius": 3.0}]
+    for params in ({}, {"dc_model": "ellipses"}):
+        res = Simulation(small(discs), "mpc-dc", params).run()
+        assert res.metrics.reached and not res.metrics.collided
+    walled = small([{"kind": "polygon", "points": [[0, 19], [34, 19], [34, 21], [0, 21]]}])
+    assert Simulation(walled, "mpc-dc", {}).run().metrics.reached
+    assert not Simulation(walled, "mpc-dc", {"dc_model": "ellipses"}).run().metrics.reached
+
+
+def test_compiled_ellipse_fields_equal_numpy():
+    rng = np.random.default_rng(5)
+    g = Grid((61, 81), 0.25, 0.0, 0.0)
+    e = np.column_stack([rng.uniform(0, 20, 40), rng.uniform(0, 15, 40),
+                         rng.uniform(1.0, 3.0, 40), rng.uniform(0.3, 1.0, 40),
+                         rng.uniform(-3, 3, 40)])
+    for equation in (False, True):
+        ref = ellipses_distance(e, g, 2.0, equation)
+        got = ellipses_distance(e, g, 2.0, equation, compiled=True)
+        near = ref < 2.0
+        assert np.allclose(got[near], ref[near], rtol=0, atol=1e-12)
+        assert (got[~near] >= 2.0 - 1e-12).all()
+
+
 @pytest.mark.parametrize(("planner", "params", "name"), [
     ("mpc-apfcbf", {"rho0": 0}, "rho0"),
     ("mpc-apfcbf", {"apf_gain": -1}, "apf_gain"),
     ("mpc-apfcbf", {"apf_profile": "cubic"}, "apf_profile"),
     ("mpc-dc", {"tile": -2}, "tile"),
     ("mpc-dc", {"dc_shape": "square"}, "dc_shape"),
+    ("mpc-dc", {"dc_model": "blobs"}, "dc_model"),
+    ("mpc-fmcbf", {"tc_inside": "open"}, "tc_inside"),
     ("mpc-fmcbf", {"apf_gain": 2}, "apf_gain"),
 ])
 def test_bad_baseline_parameters_are_refused_by_name(planner, params, name):

@@ -26,14 +26,16 @@ def test_paired_difference_holds_fails_and_ties():
     assert V.paired(a, _rows([1.2, 0.9, 1.1, 0.85]), 1).state == "tie"
 
 
-def test_a_collision_counts_zero_and_a_stalled_run_loses_to_one_that_reached():
-    a = _rows([0.3, 0.3])
+def test_the_clearance_view_compares_only_the_worlds_both_succeeded_on():
+    a = _rows([0.3, 0.3, 0.4])
     b = [{"seed": 0, "reached": False, "collided": True, "min_clearance": 0.0},
-         {"seed": 1, "reached": False, "collided": False, "min_clearance": 2.0}]
+         {"seed": 1, "reached": False, "collided": False, "min_clearance": 2.0},
+         {"seed": 2, "reached": True, "collided": False, "min_clearance": 0.1}]
     p = V.paired(a, b, "x")
-    assert p.n == 2 and p.diff == pytest.approx(0.3)
-    both_stalled = V.single(_rows([1.0], reached=False)[0], b[1], "x")
-    assert both_stalled.state == "n/a"
+    assert p.n == 1 and p.diff == pytest.approx(0.3)  # the collision and the stall drop out
+    assert V.single(a[0], b[1], "x").state == "n/a"
+    assert V.single(a[0], b[2], "x", tie=0.25).state == "tie"  # within the noise margin
+    assert V.single(a[0], b[2], "x", tie=0.1).state == "holds"
 
 
 def test_an_ordering_that_flips_is_reported_with_its_parameter_and_threshold():
@@ -58,7 +60,7 @@ def test_orderings_that_never_flip_hold_or_fail_at_every_value():
     assert V.verdict("gamma", fails).state == "fails"
     assert V.overall(holds[0], [V.verdict("gamma", holds)]) == "holds"
     single = [V.single({"reached": True, "collided": False, "min_clearance": 0.3},
-                       {"reached": True, "collided": False, "min_clearance": c}, v)
+                       {"reached": True, "collided": False, "min_clearance": c}, v, tie=0.01)
               for v, c in (("static", 0.305), ("translate", 0.1))]
     assert [p.state for p in single] == ["tie", "holds"]
     assert V.verdict("moving_prediction", single).text == \
@@ -104,7 +106,8 @@ def test_report_on_a_reduced_matrix(tmp_path):
     sweeps = S.default_sweeps()
     plan = Plan(seeds=(0, 1), kinds=("channels",), sweeps=[sweeps[0], sweeps[1]],
                 gen_options={"size": 24.0, "resolution": 1.0}, crossing=False,
-                bundled=False, figures=False)
+                bundled=False, figures=False, noise_seeds=1, extra_planners=("astar",),
+                fronts=False)
     text = reproduce(tmp_path, workers=1, plan=plan).read_text()
     assert "| channels: FMCBF clearance > APF | - |" in text
     assert "| channels: FMCBF clearance > DC | - |" in text
@@ -113,9 +116,16 @@ def test_report_on_a_reduced_matrix(tmp_path):
     for sentence in ("why", "Khatib", "overhang"):  # no pre-written explanation
         assert sentence not in text
     res = json.loads((tmp_path / "results.json").read_text())
-    assert res["seeds"] == [0, 1] and len(res["runs"]) == 2 * (3 + 2 + 2 + 3)
-    assert res["cpu_s"] > 0 and res["workers"] == 1
+    # per world: 3 MPCs + A*, APF at rho0 1 and 2.5, DC at tiles 1 cell and 4, APF's gamma
+    # match at 0.07, 0.15, 0.35; on world 0 the three MPCs again with CasADi
+    assert res["seeds"] == [0, 1] and len(res["runs"]) == 2 * (4 + 2 + 2 + 3) + 3
+    assert res["cpu_s"] > 0 and res["workers"] == 1 and res["machine"]["cpus"] >= 1
+    assert res["loads"] and "1-min load average" in text
     assert "Total CPU" in text and "## What the study cost" in text
+    # the verdicts: 6 pairs of 4 planners x 4 criteria, Holm over the 24
+    assert "Holm's correction runs over the whole family (24 tests)" in text
+    assert text.count("| channels (2 worlds) |") == 6
+    assert "## Solver noise: the practical margins" in text
     # the report again from results.json alone: the same text, byte for byte
     again = rerender(tmp_path / "again", tmp_path / "results.json", workers=1, plan=plan)
     assert again.read_text() == text
@@ -159,13 +169,24 @@ def test_the_full_report_is_built_from_its_rows_alone(tmp_path, monkeypatch):
     import planner.studies.reproduce as rep
 
     monkeypatch.setattr(rep, "_runner", lambda workers, show: (_fake_rows, None))
-    monkeypatch.setattr(rep, "_convergence", lambda: {
+    monkeypatch.setattr(rep.B, "convergence", lambda: {
         "metrics": {"status": "reached", "path_length": 60.7}, "straight": 60.6,
         "tc_increases": 0, "steps": 300})
     plan = Plan(seeds=(0, 1), kinds=("channels",), gen_options={"size": 24.0,
                                                               "resolution": 1.0},
-                crossing=True, figures=False)
+                crossing=True, figures=False, jitter=2, noise_seeds=1)
     text = reproduce(tmp_path, workers=1, plan=plan).read_text()
+    # the bundled scenarios' pairs over their jittered starts, all six planners on coastal
+    assert "| coastal (2 jittered starts) | FMCBF vs Q-learning |" in text
+    assert "| moving-obstacles (2 jittered starts) | FMCBF vs APF |" in text
+    assert "## Fronts: clearance against travel time" in text
+    assert "| channels (2 worlds) | DC | ellipse tile 2 m |" in text
+    assert "## The MPC step: what the paper's Table 1 implies" in text
+    assert "dt >= 0.120 s for u and dt >= 0.142 s for r" in text  # Table 1's own rows
+    for figure in ("The gamma offset", "The paper's MPC-FMCBF clearances",
+                   "The paper's moving-obstacle times and clearances"):
+        assert any(f"{figure}: {end}" in text
+                   for end in ("explained by", "partly explained by", "open ("))
     for o in ("coastal: FMCBF clearance > APF", "coastal: FMCBF clearance > A*",
               "narrow-waterway: FMCBF clearance > DC", "moving-obstacles: FMCBF clearance > APF",
               "narrow-waterway: FMCBF clearance falls as gamma rises",
