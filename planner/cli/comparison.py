@@ -260,8 +260,18 @@ def cmd_import_map(args: argparse.Namespace) -> int:
 
 # -- reproduce ---------------------------------------------------------------------------
 def cmd_reproduce(args: argparse.Namespace) -> int:
-    from planner.studies.reproduce import reproduce
+    from planner.studies.reproduce import rerender, reproduce
 
+    if args.rerender is not None:
+        src = Path(args.rerender)
+        if not src.is_file():
+            raise UsageError(f"--rerender: {src} is not a file")
+        try:
+            path = rerender(Path(args.out), src, _workers(args.workers))
+        except (ValueError, KeyError, json.JSONDecodeError) as exc:
+            raise UsageError(f"--rerender {src}: {exc}") from None
+        print(f"wrote {path}")
+        return 0
     try:
         seeds = C.parse_seeds(args.seeds)
     except ValueError as exc:
@@ -336,6 +346,10 @@ def add_commands(sub) -> None:
     p.add_argument("--seeds", default="0..49", metavar="A..B",
                    help="generated worlds per kind for the statistics (default 0..49)")
     p.add_argument("--quick", action="store_true",
-                   help="the first 5 of those worlds per kind (the same matrix, ~10x faster)")
+                   help="the first 5 of those worlds per kind, 5 jittered starts per "
+                        "scenario, 2 noise worlds per kind (the same matrix, smaller)")
+    p.add_argument("--rerender", metavar="RESULTS.json",
+                   help="write report.md (and the figures) again from a study's results.json "
+                        "without re-running it (only the runs a figure draws are re-run)")
     common(p)
     p.set_defaults(func=cmd_reproduce)

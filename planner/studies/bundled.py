@@ -193,3 +193,31 @@ def _median(v: list, d: int) -> str:
         return "-"
     mid = v[len(v) // 2] if len(v) % 2 else 0.5 * (v[len(v) // 2 - 1] + v[len(v) // 2])
     return f"{mid:.{d}f}"
+
+
+def method_figures(m: S.Matrix, sts: dict[str, S.ScenarioStudy],
+                   cross: S.GeneratedStudy | None) -> list[str]:
+    """The figures docs/method.md quotes (sections 7 and 8, `moving_prediction`), from
+    this study's runs: moving-obstacles with each prediction, and the collisions over the
+    first 20 crossing worlds."""
+    st = sts.get("moving-obstacles")
+    L = ["## Figures docs/method.md quotes", ""]
+    if st is not None and any(k[0] == "moving_prediction" for k in st.keys):
+        cells = []
+        for p in ("mpc-fmcbf", "mpc-apfcbf"):
+            t, s = st.row(m, "base", None, p), st.row(m, "moving_prediction", "static", p)
+            cells.append(f"{p} {_ok(t, 'min_clearance')} m translated ({t['status']}), "
+                         f"{_ok(s, 'min_clearance')} m static ({s['status']})")
+        L += ["`moving-obstacles`, minimum clearance by `moving_prediction` (sampled "
+              "solver): " + "; ".join(cells) + ".", ""]
+    if cross is not None:
+        seeds = [s for s in cross.seeds if s < 20]
+        parts = []
+        for p in cross.base_planners:
+            n = {v: sum(bool(r["collided"]) for r in cross.rows(m, "crossing",
+                                                               "moving_prediction", v, p)
+                        if r["seed"] < 20) for v in ("static", "translate")}
+            parts.append(f"{p} {n['static']} static, {n['translate']} translate")
+        L += [f"Collisions on the first {len(seeds)} `crossing` worlds (seeds "
+              f"{seeds[0]}-{seeds[-1]}): " + "; ".join(parts) + ".", ""]
+    return L if len(L) > 2 else []

@@ -208,3 +208,30 @@ class Fronts:
                                f"{'-' if q.time is None else f'{q.time:.1f}'} | "
                                f"{'yes' if q in fr else 'no'} |")
         return out
+
+    def dc_section(self, m: Matrix) -> list[str]:
+        """MPC-DC's two obstacle models side by side on every place of the fronts: the
+        default tile model against ref. [24]'s one fitted ellipse per component."""
+        rows = []
+        for title, pts in self.points(m):
+            by = {q.setting: q for q in pts.get("mpc-dc", [])}
+            e24 = next((q for s, q in by.items() if s.startswith("dc_model")), None)
+            if e24 is None or "default" not in by:
+                continue
+            for model, q in (("tiles (default)", by["default"]), ("ellipses, ref. [24]", e24)):
+                c = "-" if q.clearance is None else f"{q.clearance:.2f}"
+                t = "-" if q.time is None else f"{q.time:.1f}"
+                rows.append(f"| {title} | {model} | {q.runs} | {100 * q.success:.0f} % | {c} | "
+                            f"{t} |")
+        if not rows:
+            return []
+        from planner.studies.sensitivity import planner_defaults
+
+        d = planner_defaults("mpc-dc")
+        return ["## MPC-DC: the tile model and ref. [24]'s ellipses", "",
+                f"`dc_model=tiles` (the default: {d['tile']:g} m pieces, each in its enclosing "
+                f"{d['dc_shape']}, exact distance) against `dc_model=ellipses` (one ellipse fitted to each "
+                "detected component, the distance from its equation); success over all "
+                "runs, clearance and time over the successful ones:", "",
+                "| where | model | runs | success | clearance (m) | time (s) |",
+                "|" + " --- |" * 6, *rows, ""]

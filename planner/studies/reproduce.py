@@ -68,6 +68,29 @@ class Plan:
     fronts: bool = True
     extra_planners: Sequence[str] = GEOMETRIC  # at their defaults on every generated world
 
+    def to_json(self) -> dict[str, Any]:
+        """The plan as results.json keeps it (the sweeps by name)."""
+        return {"seeds": list(self.seeds), "kinds": list(self.kinds),
+                "sweeps": [sw.name for sw in self.sweeps], "gen_options": self.gen_options,
+                "crossing": self.crossing, "bundled": self.bundled, "figures": self.figures,
+                "jitter": self.jitter, "noise_seeds": self.noise_seeds, "fronts": self.fronts,
+                "extra_planners": list(self.extra_planners)}
+
+    @classmethod
+    def from_json(cls, d: dict[str, Any]) -> Plan:
+        """The plan of a results.json (`to_json`); ValueError naming an unknown sweep."""
+        known = {sw.name: sw for sw in S.default_sweeps()}
+        bad = [n for n in d.get("sweeps", []) if n not in known]
+        if bad:
+            raise ValueError(f"plan.sweeps: unknown sweep(s) {bad} (known: {sorted(known)})")
+        return cls(seeds=tuple(d["seeds"]), kinds=tuple(d["kinds"]),
+                   sweeps=[known[n] for n in d.get("sweeps", known)],
+                   gen_options=dict(d.get("gen_options", {})),
+                   crossing=d.get("crossing", True), bundled=d.get("bundled", True),
+                   figures=d.get("figures", True), jitter=d.get("jitter", S.JITTER_N),
+                   noise_seeds=d.get("noise_seeds", 10), fronts=d.get("fronts", True),
+                   extra_planners=tuple(d.get("extra_planners", GEOMETRIC)))
+
     @classmethod
     def quick(cls, seeds: Sequence[int] | None = None) -> Plan:
         """The same matrix on 5 worlds per kind, 5 jittered starts, 2 noise worlds."""
@@ -178,8 +201,7 @@ def reproduce(out: Path, workers: int = 2, seeds: list[int] | None = None,
             "machine": machine.describe(), "loads": load.samples,
             "load_period_s": load.period}
     (out / "results.json").write_text(json.dumps({  # first: the runs survive a report bug
-        "seeds": list(plan.seeds), "kinds": list(plan.kinds), "jitter": plan.jitter,
-        "noise_seeds": plan.noise_seeds, **meta, "runs": [
+        "plan": plan.to_json(), **meta, "runs": [
             {"key": list(k), **{a: b for a, b in r.items() if a != "trajectory"}}
             for k, r in m.rows.items()]}, indent=1) + "\n")
     L = _report(plan, m, built, conv, out, meta)
@@ -195,9 +217,9 @@ def rerender(out: Path, results: Path, workers: int = 2, plan: Plan | None = Non
     from planner.sim.run import deterministic
 
     data = json.loads(Path(results).read_text())
-    plan = plan or Plan(seeds=tuple(data["seeds"]), kinds=tuple(data["kinds"]),
-                        jitter=data.get("jitter", S.JITTER_N),
-                        noise_seeds=data.get("noise_seeds", 10))
+    if "plan" not in data or "runs" not in data:
+        raise ValueError("not a results.json of `auv-sandbox reproduce` (no plan or runs)")
+    plan = plan or Plan.from_json(data["plan"])
     m = S.Matrix()
     built = build(plan, m, workers)
     rows = {tuple(r["key"]): {a: b for a, b in r.items() if a != "key"} for r in data["runs"]}
@@ -328,6 +350,9 @@ def _report(plan: Plan, m: S.Matrix, built: dict[str, Any], conv: dict[str, Any]
                          "narrow waterway: MPC-FMCBF, gamma sweep", B.DPI)
             L += ["![gamma sweep](gamma-sweep.png)", ""]
     L += B.qlearning_section(m, sts, gen)
+    if built["fronts"] is not None:
+        L += built["fronts"].dc_section(m)
+    L += B.method_figures(m, sts, built["crossing"])
     L += _generated_sections(plan, m, gen, built, res0)
     L += ["## What the study cost", "", "Per planner, every run of the study (wall times on "
           "this machine at its load; the real-time factor is simulated over wall time):", "",

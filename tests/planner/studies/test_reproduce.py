@@ -118,7 +118,7 @@ def test_report_on_a_reduced_matrix(tmp_path):
     res = json.loads((tmp_path / "results.json").read_text())
     # per world: 3 MPCs + A*, APF at rho0 1 and 2.5, DC at tiles 1 cell and 4, APF's gamma
     # match at 0.07, 0.15, 0.35; on world 0 the three MPCs again with CasADi
-    assert res["seeds"] == [0, 1] and len(res["runs"]) == 2 * (4 + 2 + 2 + 3) + 3
+    assert res["plan"]["seeds"] == [0, 1] and len(res["runs"]) == 2 * (4 + 2 + 2 + 3) + 3
     assert res["cpu_s"] > 0 and res["workers"] == 1 and res["machine"]["cpus"] >= 1
     assert res["loads"] and "1-min load average" in text
     assert "Total CPU" in text and "## What the study cost" in text
@@ -129,11 +129,18 @@ def test_report_on_a_reduced_matrix(tmp_path):
     # the report again from results.json alone: the same text, byte for byte
     again = rerender(tmp_path / "again", tmp_path / "results.json", workers=1, plan=plan)
     assert again.read_text() == text
+    # and from the command line, the plan read from results.json
+    from planner.cli import main
+
+    assert main(["reproduce", "--rerender", str(tmp_path / "results.json"), "--out",
+                 str(tmp_path / "cli"), "--workers", "1"]) == 0
+    assert (tmp_path / "cli" / "report.md").read_text() == text
 
 
 @pytest.mark.parametrize("argv, needle", [
     (["--seeds", "9..1"], "--seeds"),
     (["--workers", "0"], "--workers"),
+    (["--rerender", "no-such-results.json"], "--rerender"),
 ])
 def test_reproduce_refuses_bad_input_with_exit_2(tmp_path, capsys, argv, needle):
     from planner.cli import main
@@ -198,6 +205,9 @@ def test_the_full_report_is_built_from_its_rows_alone(tmp_path, monkeypatch):
     assert "c0 + c1 / gamma" in text and "| paper (MPC-FMCBF) |" in text
     assert "## Moving obstacles: travel time against the paper's" in text
     assert "## Robustness: model error in the plant" in text
+    # every section of the report again from results.json alone, byte for byte
+    assert rerender(tmp_path / "again", tmp_path / "results.json", workers=1).read_text() \
+        == text
 
 
 def test_runs_stopped_early_are_named_in_the_report():
