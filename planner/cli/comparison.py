@@ -260,7 +260,7 @@ def cmd_import_map(args: argparse.Namespace) -> int:
 
 # -- reproduce ---------------------------------------------------------------------------
 def cmd_reproduce(args: argparse.Namespace) -> int:
-    from planner.studies.reproduce import rerender, reproduce
+    from planner.studies.reproduce import reproduce, rerender
 
     if args.rerender is not None:
         src = Path(args.rerender)

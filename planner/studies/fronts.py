@@ -11,8 +11,9 @@ Two fronts are compared as step functions: at a travel time t, the most clearanc
 planner keeps with a setting no slower than t; at a clearance c, the shortest time of a
 setting that keeps at least c. Over the times (clearances) of both fronts' points where
 both are defined, one planner *keeps more clearance at equal time* (is *faster at equal
-clearance*) when it does at every one by at least the practical margin, the two are
-*equal* when every difference is within it, and *mixed* otherwise.
+clearance*) when it is ahead by at least the practical margin at one of them and behind
+by as much at none, the two are *equal* when every difference is within the margin, and
+the fronts *cross* when each is ahead somewhere.
 
 Means are over the successful runs (stats.successful), the one rule of the study; the
 clearance is the vehicle's centre's (a hull run's clearance plus its hull radius).
@@ -132,21 +133,20 @@ class FrontComparison:
     at_clearance: tuple[tuple[float, float, float], ...]  # (c, time a, time b)
 
     def side(self, which: str, margin: float) -> str:
-        """'a', 'b', 'equal', 'mixed' or 'n/a' for "time" (more clearance at equal time)
-        or "clearance" (faster at equal clearance)."""
+        """'a', 'b', 'equal', 'mixed' or 'n/a' for "time" (clearance at equal time) or
+        "clearance" (time at equal clearance): 'a' when a is ahead by at least the margin
+        somewhere and behind by as much nowhere, 'mixed' when each is ahead somewhere
+        (the fronts cross), 'equal' when every difference is within the margin."""
         if which == "time":
             d = [ca - cb for _, ca, cb in self.at_time]
         else:
             d = [tb - ta for _, ta, tb in self.at_clearance]  # > 0: a is faster
         if not d:
             return "n/a"
-        if all(x >= margin and x > 0 for x in d):
-            return "a"
-        if all(x <= -margin and x < 0 for x in d):
-            return "b"
-        if all(abs(x) < margin or x == 0 for x in d):
-            return "equal"
-        return "mixed"
+        up, down, _ = _count(d, margin)
+        if up and down:
+            return "mixed"
+        return "a" if up else "b" if down else "equal"
 
 
 def compare_fronts(a: str, fa: Sequence[FrontPoint], b: str, fb: Sequence[FrontPoint]
@@ -161,35 +161,46 @@ def compare_fronts(a: str, fa: Sequence[FrontPoint], b: str, fb: Sequence[FrontP
     return FrontComparison(a, b, at_time, at_c)
 
 
+def _count(d: Sequence[float], margin: float) -> tuple[int, int, int]:
+    """(ahead, behind, within the margin) among the differences (> 0: the first ahead)."""
+    up = sum(x >= margin and x > 0 for x in d)
+    down = sum(x <= -margin and x < 0 for x in d)
+    return up, down, len(d) - up - down
+
+
 def sentence(fc: FrontComparison, names: dict[str, str], margin_m: float, margin_s: float
              ) -> str:
-    """What the two fronts say, at equal time and at equal clearance, with the figures."""
+    """What the two fronts say, at equal time and at equal clearance: the overall side,
+    how many of the common points each is ahead at, and the range of differences."""
     na, nb = names.get(fc.a, fc.a), names.get(fc.b, fc.b)
     parts = []
-    st = fc.side("time", margin_m)
     d = [ca - cb for _, ca, cb in fc.at_time]
-    if st == "n/a":
+    if not d:
         parts.append("no common travel time")
     else:
-        span = (f"{min(d):+.2f} to {max(d):+.2f} m ({na} - {nb}) at {len(d)} times, "
-                f"{fc.at_time[0][0]:.1f}-{fc.at_time[-1][0]:.1f} s")
-        parts.append({
-            "a": f"at equal time {na} keeps more clearance ({span})",
-            "b": f"at equal time {nb} keeps more clearance ({span})",
-            "equal": f"at equal time the same clearance within {margin_m:g} m ({span})",
-            "mixed": f"at equal time neither keeps more clearance throughout ({span})"}[st])
-    st = fc.side("clearance", margin_s)
-    d = [ta - tb for _, ta, tb in fc.at_clearance]
-    if st == "n/a":
+        up, down, eq = _count(d, margin_m)
+        head = {"a": f"at equal time {na} keeps more clearance (never less)",
+                "b": f"at equal time {nb} keeps more clearance (never less)",
+                "equal": f"at equal time the same clearance within {margin_m:g} m",
+                "mixed": "at equal time the fronts cross"}[fc.side("time", margin_m)]
+        parts.append(f"{head} ({na} ahead at {up}, {nb} at {down}, within the margin at "
+                     f"{eq} of {len(d)} times from {fc.at_time[0][0]:.1f} to "
+                     f"{fc.at_time[-1][0]:.1f} s; {na} - {nb} {min(d):+.2f} to "
+                     f"{max(d):+.2f} m)")
+    d = [tb - ta for _, ta, tb in fc.at_clearance]  # > 0: a is faster
+    if not d:
         parts.append("no common clearance")
     else:
-        span = (f"{min(d):+.1f} to {max(d):+.1f} s ({na} - {nb}) at {len(d)} clearances, "
-                f"{fc.at_clearance[0][0]:.2f}-{fc.at_clearance[-1][0]:.2f} m")
-        parts.append({
-            "a": f"at equal clearance {na} is faster ({span})",
-            "b": f"at equal clearance {nb} is faster ({span})",
-            "equal": f"at equal clearance the same time within {margin_s:g} s ({span})",
-            "mixed": f"at equal clearance neither is faster throughout ({span})"}[st])
+        up, down, eq = _count(d, margin_s)
+        head = {"a": f"at equal clearance {na} is faster (never slower)",
+                "b": f"at equal clearance {nb} is faster (never slower)",
+                "equal": f"at equal clearance the same time within {margin_s:g} s",
+                "mixed": "at equal clearance the fronts cross"}[fc.side("clearance",
+                                                                        margin_s)]
+        parts.append(f"{head} ({na} faster at {up}, {nb} at {down}, within the margin at "
+                     f"{eq} of {len(d)} clearances from {fc.at_clearance[0][0]:.2f} to "
+                     f"{fc.at_clearance[-1][0]:.2f} m; {na} - {nb} {-max(d):+.1f} to "
+                     f"{-min(d):+.1f} s)")
     return "; ".join(parts)
 
 

@@ -230,8 +230,9 @@ class Fronts:
         d = planner_defaults("mpc-dc")
         return ["## MPC-DC: the tile model and ref. [24]'s ellipses", "",
                 f"`dc_model=tiles` (the default: {d['tile']:g} m pieces, each in its enclosing "
-                f"{d['dc_shape']}, exact distance) against `dc_model=ellipses` (one ellipse fitted to each "
-                "detected component, the distance from its equation); success over all "
+                f"{d['dc_shape']}, exact distance) against `dc_model=ellipses` (one ellipse "
+                "fitted to each detected component, the distance from its equation); success "
+                "over all "
                 "runs, clearance and time over the successful ones:", "",
                 "| where | model | runs | success | clearance (m) | time (s) |",
                 "|" + " --- |" * 6, *rows, ""]

@@ -393,8 +393,10 @@ class Investigation:
         cands: dict[str, list[Figure]] = {}
         caps = [(cap0, base)] + [(c, {p: m[self.thrust[(p, c)]] for p in THRUST_PLANNERS})
                                  for c in THRUST_CAPS]
+        order: dict[str, list[str]] = {}
         for cap, rows in caps:
             pt = V.single(rows["mpc-fmcbf"], rows["mpc-apfcbf"], cap, self.margin_m)
+            order.setdefault(pt.state, []).append(f"{cap:g} N")
             for p in THRUST_PLANNERS:
                 r = rows[p]
                 speed = r["path_length"] / r["travel_time"] if r["travel_time"] else None
@@ -411,7 +413,9 @@ class Investigation:
                                                         ("clearance", "min_clearance")))]
         label, state = best_variant(cands)
         L += ["", f"Measured: closest {label} (" + figures_line(
-            cands[label], {n: " s" for n in ("FMCBF time", "APF time")}) + "). "
+            cands[label], {n: " s" for n in ("FMCBF time", "APF time")}) + "). The paper's "
+            "ordering FMCBF clearance > APF " + "; ".join(
+                f"{st} at {', '.join(cs)}" for st, cs in order.items()) + ". "
             + ending(label, state, "The paper's moving-obstacle times and clearances"), ""]
         return L
 

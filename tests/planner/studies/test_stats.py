@@ -140,12 +140,19 @@ def test_fronts_keep_the_undominated_settings_and_compare_at_equal_time_and_clea
     # at times 37, 40 (36 only a reaches): a keeps 0.6 vs 0.5, 1.0 vs 0.7
     assert [t for t, *_ in fc.at_time] == [37.0, 40.0]
     assert fc.side("time", 0.05) == "a"
-    assert fc.side("time", 0.2) == "mixed"  # +0.1 is within 0.2, +0.3 is not
+    assert fc.side("time", 0.2) == "a"  # +0.1 is within 0.2, +0.3 ahead: never behind
+    assert fc.side("time", 0.5) == "equal"
     # at clearances 0.5, 0.6, 0.7 a is 1 s, 0 s, 0 s faster... a needs 36, 36, 40 vs 37, 40, 40
     assert [(c, ta, tb) for c, ta, tb in fc.at_clearance] == [
         (0.5, 36.0, 37.0), (0.6, 36.0, 40.0), (0.7, 40.0, 40.0)]
-    assert fc.side("clearance", 0.5) == "mixed"
-    assert "at equal time a keeps more clearance" in F.sentence(fc, {}, 0.05, 0.5)
+    assert fc.side("clearance", 0.5) == "a"
+    assert F.compare_fronts("b", fb, "a", fa).side("clearance", 0.5) == "b"
+    crossing = F.compare_fronts("a", fa, "c", [_pt("c", "d", 0.3, 35.0), _pt("c", "e", 1.2, 41.0)])
+    assert crossing.side("time", 0.05) == "mixed"  # c ahead at 35 and 41 s, a at 36-40 s
+    text = F.sentence(fc, {}, 0.05, 0.5)
+    assert "at equal time a keeps more clearance (never less) (a ahead at 2, b at 0" in text
+    assert "at equal clearance a is faster (never slower) (a faster at 2, b at 0, within " \
+        "the margin at 1 of 3 clearances" in text
 
 
 def test_jittered_starts_are_seeded_reproducible_and_within_their_bounds():
