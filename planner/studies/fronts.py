@@ -173,34 +173,28 @@ def sentence(fc: FrontComparison, names: dict[str, str], margin_m: float, margin
     """What the two fronts say, at equal time and at equal clearance: the overall side,
     how many of the common points each is ahead at, and the range of differences."""
     na, nb = names.get(fc.a, fc.a), names.get(fc.b, fc.b)
+    views = (  # (view, points, a - b at each (> 0: a ahead), margin, words, unit, digits)
+        ("time", fc.at_time, [ca - cb for _, ca, cb in fc.at_time], margin_m,
+         ("at equal time", "keeps more clearance (never less)", "the same clearance",
+          "ahead", "times", "s", "m"), 1, 2),
+        ("clearance", fc.at_clearance, [tb - ta for _, ta, tb in fc.at_clearance], margin_s,
+         ("at equal clearance", "is faster (never slower)", "the same time", "faster",
+          "clearances", "m", "s"), 2, 1))
     parts = []
-    d = [ca - cb for _, ca, cb in fc.at_time]
-    if not d:
-        parts.append("no common travel time")
-    else:
-        up, down, eq = _count(d, margin_m)
-        head = {"a": f"at equal time {na} keeps more clearance (never less)",
-                "b": f"at equal time {nb} keeps more clearance (never less)",
-                "equal": f"at equal time the same clearance within {margin_m:g} m",
-                "mixed": "at equal time the fronts cross"}[fc.side("time", margin_m)]
-        parts.append(f"{head} ({na} ahead at {up}, {nb} at {down}, within the margin at "
-                     f"{eq} of {len(d)} times from {fc.at_time[0][0]:.1f} to "
-                     f"{fc.at_time[-1][0]:.1f} s; {na} - {nb} {min(d):+.2f} to "
-                     f"{max(d):+.2f} m)")
-    d = [tb - ta for _, ta, tb in fc.at_clearance]  # > 0: a is faster
-    if not d:
-        parts.append("no common clearance")
-    else:
-        up, down, eq = _count(d, margin_s)
-        head = {"a": f"at equal clearance {na} is faster (never slower)",
-                "b": f"at equal clearance {nb} is faster (never slower)",
-                "equal": f"at equal clearance the same time within {margin_s:g} s",
-                "mixed": "at equal clearance the fronts cross"}[fc.side("clearance",
-                                                                        margin_s)]
-        parts.append(f"{head} ({na} faster at {up}, {nb} at {down}, within the margin at "
-                     f"{eq} of {len(d)} clearances from {fc.at_clearance[0][0]:.2f} to "
-                     f"{fc.at_clearance[-1][0]:.2f} m; {na} - {nb} {-max(d):+.1f} to "
-                     f"{-min(d):+.1f} s)")
+    for view, pts, d, margin, w, kd, dd in views:
+        if not d:
+            parts.append(f"no common {'travel time' if view == 'time' else 'clearance'}")
+            continue
+        up, down, eq = _count(d, margin)
+        unit = w[6]
+        head = {"a": f"{w[0]} {na} {w[1]}", "b": f"{w[0]} {nb} {w[1]}",
+                "equal": f"{w[0]} {w[2]} within {margin:g} {unit}",
+                "mixed": f"{w[0]} the fronts cross"}[fc.side(view, margin)]
+        sign = 1 if view == "time" else -1  # report a - b in the metric's own sense
+        lo, hi = min(sign * x for x in d), max(sign * x for x in d)
+        parts.append(f"{head} ({na} {w[3]} at {up}, {nb} at {down}, within the margin at "
+                     f"{eq} of {len(d)} {w[4]} from {pts[0][0]:.{kd}f} to {pts[-1][0]:.{kd}f} "
+                     f"{w[5]}; {na} - {nb} {lo:+.{dd}f} to {hi:+.{dd}f} {unit})")
     return "; ".join(parts)
 
 
