@@ -17,7 +17,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from planner.fields.arrival_time import ArrivalTime, arrival_time, goal_phi
+from planner.fields.arrival_time import EXTEND_CELLS, ArrivalTime, arrival_time, goal_phi
 from planner.fields.barrier import BarrierField, fmm_static_barrier
 from planner.fields.incremental import IncrementalBarrier
 from planner.fields.incremental_tc import IncrementalArrival
@@ -79,12 +79,12 @@ class MPCFields:
                 if self.incremental_tc is None:
                     self.incremental_tc = IncrementalArrival(
                         self.grid, self.world.goal, self.phi_goal, params.fmm_order,
-                        lazy=params.lazy_arrival())
+                        lazy=params.lazy_arrival(), extend_cells=tc_cells(params))
                 self.arrival = self.incremental_tc.update(
                     obs.known.occ, reach(obs, params) if self.incremental_tc.lazy else None)
             else:
                 self.arrival = arrival_time(obs.known.occ, self.grid, self.world.goal,
-                                            self.phi_goal, params.fmm_order)
+                                            self.phi_goal, params.fmm_order, tc_cells(params))
             movers = self.barrier.movers if self.barrier is not None else []
             self.barrier = self._build_barrier(obs.known)
             self.barrier.movers = movers
@@ -150,3 +150,8 @@ def reach(obs: Observation, params: Any) -> tuple[float, float, float]:
     p = params
     cx, cy = obs.current if p.current_aware else (0.0, 0.0)
     return obs.x, obs.y, (p.u_max + math.hypot(cx, cy)) * p.horizon * p.dt
+
+
+def tc_cells(params: Any) -> int:
+    """How deep T_C is continued into the known obstacles (`MPCParams.tc_inside`)."""
+    return EXTEND_CELLS if params.tc_inside == "continued" else 0

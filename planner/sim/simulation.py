@@ -202,8 +202,10 @@ class Simulation:
         self.mover_tracker = self._make_mover_tracker()
         self.velocity_errors: list[float] = []  # |v estimate - v true| of tracks, m/s
         me = scenario.simulation.model_error  # the plant differs; the tracker keeps nominal
-        self.plant = Plant(Dynamics().with_model_error(me.mass, me.damping),
-                           VelocityTracker(Dynamics()), self.current, scenario.goal,
+        cap = scenario.vehicle.thrust_max  # the thruster's cap: plant and tracker alike
+        nominal = Dynamics() if cap is None else Dynamics(fx_max=cap)
+        self.plant = Plant(nominal.with_model_error(me.mass, me.damping),
+                           VelocityTracker(nominal), self.current, scenario.goal,
                            self.sim_dt)
         st = scenario.start
         self.state = VehicleState(st.x, st.y, st.heading)
