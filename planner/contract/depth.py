@@ -10,15 +10,39 @@ docs/depth.md; planner/world/seabed.py builds them.
 from __future__ import annotations
 
 import math
-from typing import Annotated, Literal
+from typing import Annotated, Any, ClassVar, Literal
 
-from pydantic import Field, field_validator, model_validator
+from pydantic import Field, field_validator, model_serializer, model_validator
 
 from planner.contract.base import MAX_COORD, Coord, Length, Point
 from planner.contract.base import Model as _Model
 
 MAX_SEABED_SAMPLES = 4_000_000
 MAX_CANYON_POINTS = 1_000
+
+
+class DepthModel(_Model):
+    """A model with fields that only a 3D world has (`_depth_fields`): None there means
+    absent, and an absent one is left out of the dump, so a 2D file saves as before."""
+
+    _depth_fields: ClassVar[tuple[str, ...]] = ()
+
+    @model_serializer(mode="wrap")
+    def _drop_absent_depth(self, handler: Any) -> Any:
+        data = handler(self)
+        if isinstance(data, dict):
+            for k in self._depth_fields:
+                if k in data and data[k] is None:
+                    del data[k]
+        return data
+
+
+Height = Annotated[float, Field(ge=-MAX_COORD, le=MAX_COORD, strict=True,
+                                description="Height above the datum, m (up positive).")]
+Speed = Annotated[float, Field(ge=-1e3, le=1e3, strict=True)]
+Velocity = Annotated[tuple[Speed, ...], Field(
+    min_length=2, max_length=3, strict=False,
+    description="[vx, vy] or, in a 3D world, [vx, vy, vz] in m/s (vz up positive).")]
 
 
 class DepthSpec(_Model):
@@ -105,3 +129,89 @@ Seabed = Annotated[FlatSeabed | ShelfSeabed | SeamountSeabed | CanyonSeabed | Gr
                    Field(discriminator="kind")]
 
 SEABED_KINDS = ("flat", "shelf", "seamount", "canyon", "grid")
+
+
+def _depth_only_fields(sc: Any) -> list[str]:
+    """The fields set that only a 3D world may have."""
+    out = []
+    if sc.seabed is not None:
+        out.append("seabed")
+    for label in ("start", "goal"):
+        if getattr(sc, label).z is not None:
+            out.append(f"{label}.z")
+    for i, o in enumerate(sc.obstacles):
+        for k in ("z_min", "z_max"):
+            if getattr(o, k, None) is not None:
+                out.append(f"obstacles[{i}].{k}")
+        v = getattr(o, "velocity", None)
+        if v is not None and len(v) > 2:
+            out.append(f"obstacles[{i}].velocity")
+    if sc.sensing.vertical_aperture is not None:
+        out.append("sensing.vertical_aperture")
+    for k in ("w_max", "w_rate"):
+        if getattr(sc.vehicle, k) is not None:
+            out.append(f"vehicle.{k}")
+    cur = sc.environment.current
+    if cur is not None and cur.kind == "uniform" and len(cur.velocity) > 2:
+        out.append("environment.current.velocity")
+    return out
+
+
+def check_world(sc: Any) -> None:
+    """The depth section's rules on a whole scenario (planner/contract/scenario.py calls
+    it from its placement check): in a 2D world none of the depth fields; in a 3D world
+    start and goal with a height in the water (between the seabed and the surface,
+    outside every obstacle), sound vertical extents, and no 2D-only sensing. Raises
+    ValueError naming the field."""
+    if sc.map.depth is None:
+        extra = _depth_only_fields(sc)
+        if extra:
+            raise ValueError(f"{extra[0]}: only a 3D world has it (set map.depth)")
+        return
+    d = sc.map.depth
+    for i, o in enumerate(sc.obstacles):
+        lo, hi = getattr(o, "z_min", None), getattr(o, "z_max", None)
+        if lo is not None and hi is not None and not lo < hi:
+            raise ValueError(f"obstacles[{i}].z_min: must lie below z_max ({lo} >= {hi})")
+        v = getattr(o, "velocity", None)
+        if v is not None and len(v) > 2 and v[2] != 0 and (lo is None or hi is None):
+            raise ValueError(f"obstacles[{i}].velocity: a vertical component needs the "
+                             "obstacle's z_min and z_max (a full-height obstacle moves "
+                             "horizontally)")
+    if sc.sensing.noise is not None:
+        raise ValueError("sensing.noise: not in a 3D world (the noisy sonar is 2D)")
+    if sc.sensing.track_movers:
+        raise ValueError("sensing.track_movers: not in a 3D world (the tracker is 2D)")
+    from planner.world.geometry3d import build_geometry3d, moving_prisms
+    from planner.world.seabed import cached_seabed
+
+    try:
+        seabed = cached_seabed(sc.seabed, sc.map.width, sc.map.height, d.bottom, d.top)
+    except ValueError as exc:
+        raise ValueError(f"seabed.{exc}") from None
+    geo = build_geometry3d(sc.obstacles, seabed, d.top)
+    movers = moving_prisms(sc)
+    hull = sc.vehicle.radius
+    for label in ("start", "goal"):
+        p = getattr(sc, label)
+        if p.z is None:
+            raise ValueError(f"{label}.z: required in a 3D world (the height, m, up "
+                             "positive)")
+        if not d.bottom <= p.z <= d.top:
+            raise ValueError(f"{label}.z: {p.z} lies outside the depth "
+                             f"[{d.bottom}, {d.top}] m")
+        hit = geo.hit_index(p.x, p.y, p.z)
+        if hit is None:
+            for m in movers:
+                if float(m.signed_distance(p.x, p.y, p.z, 0.0)) < 0:
+                    hit = m.index
+        if hit is not None:
+            what = hit if isinstance(hit, str) else f"obstacles[{hit}]"
+            raise ValueError(f"{label}.z: lies inside {what}")
+        if label == "start" and hull > 0:
+            clear = float(geo.signed_distance(p.x, p.y, p.z))
+            for m in movers:
+                clear = min(clear, float(m.signed_distance(p.x, p.y, p.z, 0.0)))
+            if clear < hull:
+                raise ValueError(f"start: the hull (vehicle.radius {hull} m) overlaps an "
+                                 "obstacle, the seabed or the surface")

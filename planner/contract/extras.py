@@ -12,6 +12,7 @@ from pydantic import Field, field_validator, model_validator
 
 from planner.contract.base import Length, Point
 from planner.contract.base import Model as _Model
+from planner.contract.depth import DepthModel
 
 Bounded = Annotated[float, Field(ge=-100, le=100, strict=True)]
 
@@ -31,13 +32,14 @@ class SonarNoise(_Model):
                               "reported occupied in a scan.")
 
 
-Velocity = tuple[Bounded, Bounded]
+Velocity = Annotated[tuple[Bounded, ...], Field(min_length=2, max_length=3, strict=False)]
 MAX_CURRENT_SAMPLES = 1_000_000
 
 
 class UniformCurrent(_Model):
     kind: Literal["uniform"]
-    velocity: Velocity = Field(description="Water velocity [vx, vy], m/s.")
+    velocity: Velocity = Field(description="Water velocity [vx, vy], m/s; in a 3D world "
+                                "it may have a vertical part [vx, vy, vz].")
 
 
 class VortexCurrent(_Model):
@@ -97,10 +99,17 @@ class Environment(_Model):
                                     "still water.")
 
 
-class VehicleSpec(_Model):
+class VehicleSpec(DepthModel):
+    _depth_fields = ("w_max", "w_rate")
     radius: float = Field(0.0, ge=0, le=100.0, strict=True,
                           description="Hull radius, m (extension); 0 is the paper's point "
                           "vehicle.")
+    w_max: float | None = Field(None, gt=0, le=10.0, strict=True,
+                                description="A 3D world's vertical speed limit, m/s; absent: "
+                                "the method page's 0.5.")
+    w_rate: float | None = Field(None, gt=0, le=100.0, strict=True,
+                                 description="A 3D world's rate limit of the commanded "
+                                 "vertical speed, m/s^2; absent: the method page's 0.5.")
 
 
 class ModelError(_Model):

@@ -31,6 +31,14 @@ from planner.contract.base import (  # noqa: F401  (re-exported: the contract's 
     ScenarioError,
     _Model,
 )
+from planner.contract.depth import (  # noqa: F401  (the depth section's names)
+    SEABED_KINDS,
+    DepthModel,
+    DepthSpec,
+    Height,
+    Seabed,
+    Velocity,
+)
 from planner.contract.extras import (  # noqa: F401  (re-exported: the contract's names)
     Environment,
     GridCurrent,
@@ -52,12 +60,15 @@ MAX_GRID_CELLS = 4_000_000
 MAX_MAX_TIME = 36_000.0
 
 
-class MapSpec(_Model):
+class MapSpec(DepthModel):
+    _depth_fields = ("depth",)
     width: float = Field(gt=0, le=MAX_COORD, strict=True, description="Extent along x in metres.")
     height: float = Field(gt=0, le=MAX_COORD, strict=True,
                           description="Extent along y in metres.")
     resolution: float = Field(0.5, gt=0, strict=True,
                               description="Field grid cell size in metres.")
+    depth: DepthSpec | None = Field(
+        None, description="The vertical extent of a 3D world (docs/depth.md); absent: 2D.")
 
     @model_validator(mode="after")
     def _grid_size(self) -> MapSpec:
@@ -66,6 +77,8 @@ class MapSpec(_Model):
                 f"width and height must be at least one resolution cell ({self.resolution} m)"
             )
         cells = (self.width / self.resolution + 1) * (self.height / self.resolution + 1)
+        if self.depth is not None:  # a 3D world: nodes of every layer
+            cells *= self.depth.layers
         if cells > MAX_GRID_CELLS:
             raise ValueError(
                 f"grid of {cells:.0f} cells exceeds {MAX_GRID_CELLS}; use a coarser resolution"
@@ -80,9 +93,11 @@ class MapSpec(_Model):
         return node_shape(self.width, self.height, self.resolution)
 
 
-class Start(_Model):
+class Start(DepthModel):
+    _depth_fields = ("z",)
     x: Coord
     y: Coord
+    z: Height | None = None
     heading: float = Field(0.0, strict=True, description="Radians, counter-clockwise from +x.")
 
     @field_validator("heading")
@@ -93,22 +108,30 @@ class Start(_Model):
         return v
 
 
-class Goal(_Model):
+class Goal(DepthModel):
+    _depth_fields = ("z",)
     x: Coord
     y: Coord
+    z: Height | None = None
     tolerance: float = Field(1.0, gt=0, le=MAX_COORD, strict=True,
                              description="Radius in metres that counts as reached.")
 
 
-class _Moving(_Model):
-    velocity: tuple[Annotated[float, Field(ge=-1e3, le=1e3, strict=True)],
-                    Annotated[float, Field(ge=-1e3, le=1e3, strict=True)]] | None = Field(
-        None, strict=False, description="Constant velocity in m/s; absent means static."
-    )
+class _Extent(DepthModel):
+    """An obstacle's vertical extent in a 3D world; absent: seabed to surface."""
+
+    _depth_fields = ("z_min", "z_max")
+    z_min: Height | None = None
+    z_max: Height | None = None
+
+
+class _Moving(_Extent):
+    velocity: Velocity | None = Field(
+        None, description="Constant velocity in m/s; absent means static.")
 
     @property
     def moving(self) -> bool:
-        return self.velocity is not None and (self.velocity[0] != 0 or self.velocity[1] != 0)
+        return self.velocity is not None and any(v != 0 for v in self.velocity)
 
 
 class PolygonObstacle(_Moving):
@@ -132,7 +155,7 @@ class CircleObstacle(_Moving):
     radius: Length
 
 
-class RasterObstacle(_Model):
+class RasterObstacle(_Extent):
     kind: Literal["raster"]
     origin: Point = (0.0, 0.0)
     cell: float = Field(gt=0, le=MAX_COORD, strict=True,
@@ -159,7 +182,8 @@ Obstacle = Annotated[
 ]
 
 
-class Sensing(_Model):
+class Sensing(DepthModel):
+    _depth_fields = ("vertical_aperture",)
     mode: Literal["global", "local"] = "global"
     sonar_range: float = Field(30.0, gt=0, le=MAX_COORD, strict=True,
                                description="Sonar range in metres.")
@@ -176,6 +200,9 @@ class Sensing(_Model):
     track_movers: bool = Field(
         False, description="True: moving obstacles' velocities are estimated from "
         "detections (a Kalman filter per track), not given (extension).")
+    vertical_aperture: float | None = Field(
+        None, gt=0, le=math.pi / 2, strict=True, description="A 3D world's sonar: "
+        "half-angle above and below the horizontal plane, rad; absent: pi/2 (a sphere).")
 
 
 def _registered_names(schema: dict[str, Any]) -> None:
@@ -242,9 +269,10 @@ class Simulation(_Model):
         return self
 
 
-class Scenario(_Model):
+class Scenario(DepthModel):
     """One world: map, start, goal, obstacles, sensing, planner and simulation settings."""
 
+    _depth_fields = ("seabed",)
     format: Literal[1]
     name: str = "unnamed"
     description: str = ""
@@ -260,6 +288,8 @@ class Scenario(_Model):
     metadata: dict[str, Any] = Field(
         default_factory=dict, description="Free-form data for tools (extension)."
     )
+    seabed: Seabed | None = Field(
+        None, description="A 3D world's seabed (docs/depth.md); absent: map.depth.bottom.")
 
     @model_validator(mode="before")
     @classmethod
@@ -268,14 +298,18 @@ class Scenario(_Model):
 
     @model_validator(mode="after")
     def _placement(self) -> Scenario:
+        from planner.contract.depth import check_world
         from planner.world.geometry import moving_obstacles, static_union
 
+        check_world(self)  # the depth fields: none in 2D; a 3D world's own placement
         for label, p in (("start", self.start), ("goal", self.goal)):
             if not (0 <= p.x <= self.map.width and 0 <= p.y <= self.map.height):
                 raise ValueError(
                     f"{label}: ({p.x}, {p.y}) lies outside the "
                     f"{self.map.width} x {self.map.height} m map"
                 )
+        if self.is_3d:
+            return self._planner_params()
         static = static_union(self)
         for label, p in (("start", self.start), ("goal", self.goal)):
             hit = static.hit_index(p.x, p.y)
@@ -296,14 +330,24 @@ class Scenario(_Model):
                 if m.signed_distance(st.x, st.y, 0.0) < hull:
                     raise ValueError(f"start: the hull (vehicle.radius {hull} m) overlaps "
                                      f"obstacles[{m.index}]")
+        return self._planner_params()
+
+    def _planner_params(self) -> Scenario:
         from planner.planners.base import ParamError, parse_params, planner_class
 
         try:
-            cls = planner_class(self.planner.name)
-            parse_params(cls.Params, self.planner.params, self.planner.name)
+            cls = planner_class(self.planner.name, depth=self.is_3d)
+            parsed = parse_params(cls.Params, self.planner.params, self.planner.name)
+            if self.is_3d:  # what a 3D planner cannot do with these parameters
+                cls.check_params(parsed)
         except ParamError as exc:
             raise ValueError(str(exc)) from None
         return self
+
+    @property
+    def is_3d(self) -> bool:
+        """A world with depth (`map.depth`, docs/depth.md)."""
+        return self.map.depth is not None
 
     def with_changes(self, **changes: Any) -> Scenario:
         """A validated copy with top-level fields replaced (nested dicts are parsed)."""
@@ -343,6 +387,8 @@ def _format_loc(loc: tuple[Any, ...]) -> str:
             continue  # a union member or validator tag ('Scenario', 'function-after[...]')
         if out.endswith("current") and text in ("uniform", "vortex", "grid"):
             continue  # the tag of environment.current's kind, not a field
+        if out.endswith("seabed") and text in SEABED_KINDS:
+            continue  # the tag of seabed's kind
         out = path_join(out, text)
     return out or "(root)"
 

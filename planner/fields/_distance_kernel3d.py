@@ -9,10 +9,9 @@ phi')` beside a sign change, the quadratic's terms weighted by 1 / dx^2, axes in
 order z, y, x as scikit-fmm loops them), in its order, the kept nodes around them taking
 part with their stored values. The arrays are flat (nz * ny * nx, C order).
 
-The re-marched set's lower bound on the distance to the new nodes is computed per block
-of BLOCK^3 nodes by the caller (`block_bounds`: scipy's distance transform of the blocks
-holding a new node, minus the two blocks' half-diagonals), a looser bound than the 2D
-kernel's per-axis gaps, so a few more nodes are re-marched to their old value.
+The re-marched set's lower bound on the distance to the new nodes is the 2D kernel's,
+per block of BLOCK^3 nodes (`block_bounds`: the least over the blocks holding a new
+node of the per-axis gaps' hypot, by a separable minimum).
 """
 
 from __future__ import annotations
@@ -123,24 +122,71 @@ def _crossing(phi, k, iz, iy, ix, nz, ny, nx, dx):
     return math.sqrt(1 / dsum)
 
 
-def block_bounds(new: np.ndarray, shape: tuple[int, int, int], spacing: tuple,
-                 box: tuple) -> np.ndarray:
-    """Per block of the region `box` (bz0, bz1, by0, by1, bx0, bx1, in blocks) a lower
-    bound (m) of the distance from its nodes to the nodes `new` (flat): the distance
-    between the blocks' centres (scipy's exact transform of the blocks holding a new
-    node) less the two half-diagonals; flat, C order over the region."""
-    from scipy import ndimage  # imported on first use: startup time
+@njit(cache=True)
+def _gap(delta, sp):
+    """The least distance (m) along one axis between nodes of two blocks `delta` blocks
+    apart: (|delta| - 1) BLOCK + 1 cells (0 in the same block)."""
+    a = abs(delta)
+    if a == 0:
+        return 0.0
+    return ((a - 1) * BLOCK + 1) * sp
 
-    nz, ny, nx = shape
-    bz0, bz1, by0, by1, bx0, bx1 = box
-    iz, rem = np.divmod(new, ny * nx)
-    iy, ix = np.divmod(rem, nx)
-    mark = np.ones((bz1 - bz0 + 1, by1 - by0 + 1, bx1 - bx0 + 1), bool)
-    mark[iz // BLOCK - bz0, iy // BLOCK - by0, ix // BLOCK - bx0] = False
-    sp = tuple(BLOCK * s for s in spacing)
-    dist = ndimage.distance_transform_edt(mark, sampling=sp)
-    diag = math.sqrt(sum(s * s for s in sp))  # two half-diagonals
-    return np.ascontiguousarray(np.maximum(dist - diag, 0.0)).ravel()
+
+@njit(cache=True)
+def block_bounds(new, nz, ny, nx, dz, res, box):
+    """Per block of the region `box` (bz0, bz1, by0, by1, bx0, bx1, in blocks) a lower
+    bound (m) of the distance from its nodes to the nodes `new` (flat): the least over
+    the blocks holding a new node of the per-axis gaps' hypot (the 2D kernel's bound),
+    by three passes of a separable minimum (along x, then y, then z); flat, C order."""
+    bz0, bz1, by0, by1, bx0, bx1 = box[0], box[1], box[2], box[3], box[4], box[5]
+    gz, gy, gx = bz1 - bz0 + 1, by1 - by0 + 1, bx1 - bx0 + 1
+    n = gz * gy * gx
+    mark = np.zeros(n, np.bool_)
+    s = ny * nx
+    for k in new:
+        iz = k // s
+        r = k - iz * s
+        iy = r // nx
+        ix = r - iy * nx
+        mark[((iz // BLOCK - bz0) * gy + iy // BLOCK - by0) * gx + ix // BLOCK - bx0] = True
+    inf = math.inf
+    a = np.full(n, inf)
+    for z in range(gz):  # along x: the squared gap to the nearest marked block of the row
+        for y in range(gy):
+            row = (z * gy + y) * gx
+            for x in range(gx):
+                if mark[row + x]:
+                    for t in range(gx):
+                        g = _gap(t - x, res)
+                        if g * g < a[row + t]:
+                            a[row + t] = g * g
+    b = np.full(n, inf)
+    for z in range(gz):  # along y
+        for x in range(gx):
+            for y in range(gy):
+                v = a[(z * gy + y) * gx + x]
+                if v == inf:
+                    continue
+                for t in range(gy):
+                    g = _gap(t - y, res)
+                    i = (z * gy + t) * gx + x
+                    if v + g * g < b[i]:
+                        b[i] = v + g * g
+    c = np.full(n, inf)
+    for y in range(gy):  # along z
+        for x in range(gx):
+            for z in range(gz):
+                v = b[(z * gy + y) * gx + x]
+                if v == inf:
+                    continue
+                for t in range(gz):
+                    g = _gap(t - z, dz)
+                    i = (t * gy + y) * gx + x
+                    if v + g * g < c[i]:
+                        c[i] = v + g * g
+    for i in range(n):
+        c[i] = math.sqrt(c[i])
+    return c
 
 
 @njit(cache=True)

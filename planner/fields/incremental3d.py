@@ -39,9 +39,15 @@ from planner.fields.arrival3d import (
 )
 from planner.fields.arrival_time import EXTEND_CELLS
 from planner.fields.barrier3d import Barrier3D, distance_transform3d, fmm_static_barrier3d
-from planner.fields.incremental import CHECK_BUDGET, MARGIN_CELLS, PENDING_MAX, SLACK_CELLS
+from planner.fields.incremental import CHECK_BUDGET, MARGIN_CELLS, PENDING_MAX
 from planner.fields.incremental_tc import READ_MARGIN_CELLS
 from planner.world.grid3d import Grid3D, seed_phi3d
+
+SLACK_CELLS = 3
+"""Cells a re-marched node may lie beyond its old |d| from a new node (the 2D march's 6
+at 0.5 m cells is 3 m; in 3D the set grows with the slack's shell: over 12 scans of a
+seamount at 1 m, 3 cells re-marched 35 % fewer nodes than 6 for h within 3e-4 of the
+full march either way, 2 cells 1.6e-3, 1 cell 1e-2, 0 cells 0.93)."""
 
 
 @dataclass
@@ -148,7 +154,7 @@ class IncrementalBarrier3D:
         h = last[1].copy() if same else np.empty(0)
         st, pos = self._work(occ.size)
         box = self._region(iz, iy, ix, band)
-        low = k3.block_bounds(flat, g.shape, g.spacing, box)
+        low = k3.block_bounds(flat, nz, ny, nx, g.dz, g.res, np.array(box, np.int64))
         marched = k3.remarch(s.d.ravel(), s.phi.ravel(), st, pos, nz, ny, nx,
                              np.array(g.spacing), band, flat, SLACK_CELLS, h.ravel(), low,
                              np.array(box, np.int64))

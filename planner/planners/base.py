@@ -39,12 +39,17 @@ class ParamError(ValueError):
 class WorldSpec:
     """What a planner may know up front: the grid, the goal and the map size."""
 
-    grid: Grid
-    goal: tuple[float, float]
+    grid: Grid  # a planner.world.grid3d.Grid3D in a 3D world (map.depth)
+    goal: tuple[float, float]  # (x, y, z) in a 3D world
     goal_tolerance: float
     width: float
     height: float
     seed: int = 0
+    heave: Any = None  # a 3D world's heave limits (planner.vehicle.heave.Heave)
+
+    @property
+    def is_3d(self) -> bool:
+        return len(self.grid.shape) == 3
 
 
 @dataclass
@@ -62,6 +67,12 @@ class Observation:
     u_prev: float = 0.0  # the previous step's velocity reference (increment limits)
     r_prev: float = 0.0
     current: tuple[float, float] = (0.0, 0.0)  # water velocity (m/s) here at the step's start
+    # a 3D world's: the height (m, up positive), vertical speed and its last reference,
+    # the current's vertical part (m/s)
+    z: float = 0.0
+    w: float = 0.0
+    w_prev: float = 0.0
+    current_z: float = 0.0
 
 
 @dataclass
@@ -70,7 +81,8 @@ class Decision:
 
     u: float
     r: float
-    predicted: np.ndarray  # (p + 1, 3) predicted poses [x, y, psi], row 0 = now
+    predicted: np.ndarray  # (p + 1, 3) predicted poses [x, y, psi], row 0 = now; in a 3D
+    # world (p + 1, 4) [x, y, psi, z]
     solver: str
     solver_status: str
     iterations: int = 0
@@ -85,6 +97,7 @@ class Decision:
     extra: dict[str, Any] = field(default_factory=dict)
     path: np.ndarray | None = None  # (m, 2) waypoints from the pose: follow them kinematically
     # at speed u (geometric planners); None: track (u, r) through the dynamics (MPC)
+    w: float = 0.0  # a 3D world's vertical speed reference, m/s
 
 
 class Planner(Protocol):
@@ -129,6 +142,7 @@ class HasStats(Protocol):
 
 
 REGISTRY: dict[str, type] = {}
+DEPTH_REGISTRY: dict[str, type] = {}  # the planners that plan in a 3D world, by name
 
 
 ENTRY_POINTS = "auv_sandbox.planners"  # a package's planners: a module or a class each
@@ -146,8 +160,23 @@ def register(cls: type) -> type:
     return cls
 
 
-def planner_class(name: str) -> type:
+def register_depth(cls: type) -> type:
+    """Class decorator: the planner that `cls.name` names in a 3D world (map.depth); its
+    `Params` are the 2D planner's (a name registered for 2D with `register` too), and its
+    static `check_params(params)` raises ParamError for what it cannot do in 3D."""
+    DEPTH_REGISTRY[cls.name] = cls
+    return cls
+
+
+def planner_class(name: str, depth: bool = False) -> type:
+    """The planner registered as `name`; `depth`: its 3D one (ParamError naming
+    planner.name when it plans in 2D only)."""
     _load_builtin()
+    if depth and name in REGISTRY and name not in DEPTH_REGISTRY:
+        raise ParamError(f"planner.name: '{name}' plans in 2D only; a 3D world (map.depth) "
+                         f"needs one of: {', '.join(sorted(DEPTH_REGISTRY))}")
+    if depth and name in DEPTH_REGISTRY:
+        return DEPTH_REGISTRY[name]
     try:
         return REGISTRY[name]
     except KeyError:
@@ -299,5 +328,5 @@ def parse_params(params_cls: type, overrides: dict[str, Any], planner: str = "")
 
 
 def make_planner(name: str, overrides: dict[str, Any], world: WorldSpec) -> Planner:
-    cls = planner_class(name)
+    cls = planner_class(name, depth=world.is_3d)
     return cls(parse_params(cls.Params, overrides, name), world)

@@ -97,6 +97,13 @@ class MPCParams:
         "Barrier inflation for estimated moving obstacles (`sensing.track_movers`), in standard "
         "deviations of their predicted position (extension); 0 = off. Has no effect on obstacles "
         "whose velocity is given.", "sigma", ge=0.0)] = 2.0
+    # a 3D world's (docs/depth.md); a 2D world does not read them
+    w_samples: Annotated[int, param(
+        "A 3D world: samples of the vertical speed w in the sampled search's box (and its "
+        "rescue); the refinement takes 3.", ge=3, le=51)] = 5
+    Rw: Annotated[float, param(
+        "A 3D world: weight of w^2 (the paper's R on the yaw rate carried over to the heave).",
+        "s^2/m^2", ge=0.0)] = 0.1
 
     def __post_init__(self) -> None:  # the checks across fields or of the installation
         if 0 < self.rescue_samples < 3:

@@ -4,10 +4,12 @@
 (seabed, prism) once it lies within `sonar_range` of the vehicle and within the
 `vertical_aperture`, the half-angle above and below the vehicle's horizontal plane
 (pi/2, the default, is a sphere), at a scan (every `sonar_period` seconds; no
-occlusion, as in 2D). The surface is known from the start (a depth sensor tells the
-vehicle where it is). A moving obstacle is tracked from the first scan that finds a
-part of it in range and aperture (judged at its footprint's nearest point, where the
-aperture's band is narrowest). Sonar noise and estimated movers are 2D features.
+occlusion, as in 2D). The surface and the grid's bottom layer are known from the start:
+a depth sensor tells the vehicle where the surface is, and `map.depth.bottom` is by the
+contract the deepest the seabed goes (its layer is always seabed). A moving obstacle is
+tracked from the first scan that finds a part of it in range and aperture (judged at its
+footprint's nearest point, where the aperture's band is narrowest). Sonar noise and
+estimated movers are 2D features.
 """
 
 from __future__ import annotations
@@ -82,6 +84,7 @@ class Sonar3D:
         g = self.raster.grid
         known = np.zeros_like(occ)
         known[g.zs >= g.top - 1e-9] = occ[g.zs >= g.top - 1e-9]  # the surface
+        known[0] = occ[0]  # the bottom layer: the seabed is never deeper
         self.known = KnownMap3D(self.raster, known)
 
     def in_view(self, dx, dy, dz) -> np.ndarray:

@@ -20,6 +20,7 @@ class Simulation(Protocol):
     t: float
     planner_name: str
     velocity_errors: Sequence[float]  # tracked movers' velocity errors, m/s
+    min_depth_clearance: float | None  # a 3D world's, to the seabed or surface (else None)
 
 
 @dataclass
@@ -41,9 +42,13 @@ class Metrics:
     realtime_factor: float | None
     field_update_ms: dict[str, float]  # median, p95, max over the steps that rebuilt fields
     mover_velocity_error: dict[str, float] | None = None  # m/s, tracked movers after 5 s
+    min_depth_clearance: float | None = None  # a 3D world's: m to the seabed or surface alone
 
     def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
+        out = asdict(self)
+        if out["min_depth_clearance"] is None:  # a 2D world's row, as before depth
+            del out["min_depth_clearance"]
+        return out
 
 
 def step_time_summary(ms: list[float]) -> dict[str, float]:
@@ -86,6 +91,8 @@ def summarise(sim: Simulation, wall_s: float | None = None) -> Metrics:
         field_update_ms=step_time_summary(
             [r.decision.field_ms for r in recs if r.decision.field_updated]),
         mover_velocity_error=_error_summary(sim.velocity_errors),
+        min_depth_clearance=(None if sim.min_depth_clearance is None
+                             else 0.0 if collided else _finite(sim.min_depth_clearance)),
     )
 
 

@@ -178,6 +178,8 @@ class RunResult:
 class Simulation:
     """One run of one planner on one scenario. Iterate `steps()` for live records."""
 
+    min_depth_clearance: float | None = None  # a 3D world's (planner/sim/simulation3d.py)
+
     def __init__(self, scenario: Scenario, planner: str | None = None,
                  params: dict[str, Any] | None = None, world: World | None = None):
         self.scenario = scenario

@@ -219,3 +219,26 @@ def rasterise3d(geometry: Geometry3D, grid: Grid3D) -> Raster3D:
         sd[band] = geometry.signed_distance(grid.x0 + grid.res * ix, grid.y0 + grid.res * iy,
                                             grid.z0 + grid.dz * iz)
     return Raster3D(grid, occ, sd)
+
+
+def grow_raster3d(geometry: Geometry3D, raster: Raster3D, radius: float) -> Raster3D:
+    """The raster of the obstacles grown by `radius` m (the configuration space of a ball
+    hull): the nodes no farther than `radius` from an obstacle, the exact signed distance
+    minus `radius` beside the new edges; the same raster when radius is 0."""
+    if radius <= 0:
+        return raster
+    from scipy import ndimage  # imported on first use: startup time
+
+    g = raster.grid
+    far = ndimage.distance_transform_edt(~raster.occ, sampling=g.spacing)
+    near = ~raster.occ & (far <= radius + 2 * max(g.res, g.dz))
+    iz, iy, ix = np.nonzero(near)
+    occ = raster.occ.copy()
+    d = geometry.signed_distance(g.x0 + g.res * ix, g.y0 + g.res * iy, g.z0 + g.dz * iz)
+    occ[iz[d <= radius], iy[d <= radius], ix[d <= radius]] = True
+    sd = np.where(occ, -np.inf, np.inf)
+    band = near_boundary3d(occ)
+    bz, by, bx = np.nonzero(band)
+    sd[band] = geometry.signed_distance(g.x0 + g.res * bx, g.y0 + g.res * by,
+                                        g.z0 + g.dz * bz) - radius
+    return Raster3D(g, occ, sd)

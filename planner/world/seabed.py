@@ -125,6 +125,28 @@ def _grid(spec: Any, width: float, height: float, margin: float
     return Z, c, ox - left * c, oy - below * c
 
 
+_CACHE: dict[tuple, Seabed] = {}
+CACHE_SIZE = 8  # seabeds kept (a scenario is validated, then simulated: built once)
+
+
+def cached_seabed(spec: Any | None, width: float, height: float, bottom: float, top: float
+                  ) -> Seabed:
+    """`build_seabed`, the last few kept (keyed on the spec's JSON and the extent). The
+    lattice is shared: callers must not write to it."""
+    import json
+
+    dump = None if spec is None else spec.model_dump(mode="json") \
+        if hasattr(spec, "model_dump") else vars(spec)
+    key = (json.dumps(dump, sort_keys=True, default=str), width, height, bottom, top)
+    hit = _CACHE.get(key)
+    if hit is None:
+        hit = build_seabed(spec, width, height, bottom, top)
+        if len(_CACHE) >= CACHE_SIZE:
+            _CACHE.pop(next(iter(_CACHE)))
+        _CACHE[key] = hit
+    return hit
+
+
 def build_seabed(spec: Any | None, width: float, height: float, bottom: float, top: float
                  ) -> Seabed:
     """The seabed of a `width` x `height` map whose water lies between `bottom` and

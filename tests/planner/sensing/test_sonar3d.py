@@ -25,7 +25,8 @@ def test_the_aperture_limits_what_a_scan_reveals():
     sphere = Sonar3D(r, [], "local", 30.0, 1.0)
     top = g.layer(0.0)
     for s in (narrow, sphere):
-        assert s.known.occ[top].all() and not s.known.occ[:top].any()  # the surface only
+        assert s.known.occ[top].all() and s.known.occ[0].all()  # the surface, the bottom
+        assert not s.known.occ[1:top].any()
         assert s.scan(30.0, 30.0, -9.0, 0.0)
     iz = g.layer(-9.0)
     assert narrow.known.occ[iz, 30, 38]  # the tower, level with the vehicle, 8 m away
