@@ -280,7 +280,7 @@ def main() -> None:
     # warm-up: scipy's import and the kernels' cache load happen once per process, not
     # in the first scenario's figures (the first-use cost is measured on its own below)
     Simulation(load_scenario("narrow-waterway")).run()
-    names = args.scenarios.split(",") if args.scenarios else bundled_names()
+    names = args.scenarios.split(",") if args.scenarios else bundled_names(depth=False)
     unknown = sorted(set(names) - set(bundled_names()))
     if unknown:
         ap.error(f"--scenarios: not bundled: {', '.join(unknown)}")

@@ -215,3 +215,4 @@ def check_world(sc: Any) -> None:
             if clear < hull:
                 raise ValueError(f"start: the hull (vehicle.radius {hull} m) overlaps an "
                                  "obstacle, the seabed or the surface")
+

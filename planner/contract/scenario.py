@@ -31,14 +31,7 @@ from planner.contract.base import (  # noqa: F401  (re-exported: the contract's 
     ScenarioError,
     _Model,
 )
-from planner.contract.depth import (  # noqa: F401  (the depth section's names)
-    SEABED_KINDS,
-    DepthModel,
-    DepthSpec,
-    Height,
-    Seabed,
-    Velocity,
-)
+from planner.contract.depth import SEABED_KINDS, DepthModel, DepthSpec, Height, Seabed, Velocity
 from planner.contract.extras import (  # noqa: F401  (re-exported: the contract's names)
     Environment,
     GridCurrent,
@@ -458,8 +451,13 @@ def scenario_dir() -> Path:
     raise FileNotFoundError("bundled scenarios folder not found")
 
 
-def bundled_names() -> list[str]:
-    return sorted(p.stem for p in scenario_dir().glob("*.json"))
+def bundled_names(depth: bool | None = None) -> list[str]:
+    """The bundled scenarios; `depth` True / False: only the 3D / 2D ones (map.depth)."""
+    names = sorted(p.stem for p in scenario_dir().glob("*.json"))
+    if depth is None:
+        return names
+    return [n for n in names if bool(json.loads((scenario_dir() / f"{n}.json").read_text(
+        encoding="utf-8")).get("map", {}).get("depth")) == depth]
 
 
 def load_scenario(name_or_path: str | Path) -> Scenario:

@@ -51,7 +51,7 @@ def _coords(k, ny, nx):
     return iz, iy, r - iy * nx
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _update(d, phi, st, k, iz, iy, ix, nz, ny, nx, idx2):
     """scikit-fmm's updatePointOrderTwo at k from the frozen nodes, idx2[axis] =
     1 / dx^2 (first order when the second-order quadratic has no root, the first-order
@@ -99,7 +99,7 @@ def _update(d, phi, st, k, iz, iy, ix, nz, ny, nx, idx2):
     return -b1 / (2.0 * a1)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _crossing(phi, k, iz, iy, ix, nz, ny, nx, dx):
     """scikit-fmm's initial distance of k when it borders a sign change of phi, or 0."""
     dsum = 0.0
@@ -122,7 +122,7 @@ def _crossing(phi, k, iz, iy, ix, nz, ny, nx, dx):
     return math.sqrt(1 / dsum)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _gap(delta, sp):
     """The least distance (m) along one axis between nodes of two blocks `delta` blocks
     apart: (|delta| - 1) BLOCK + 1 cells (0 in the same block)."""
@@ -132,7 +132,7 @@ def _gap(delta, sp):
     return ((a - 1) * BLOCK + 1) * sp
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def block_bounds(new, nz, ny, nx, dz, res, box):
     """Per block of the region `box` (bz0, bz1, by0, by1, bx0, bx1, in blocks) a lower
     bound (m) of the distance from its nodes to the nodes `new` (flat): the least over
@@ -189,7 +189,7 @@ def block_bounds(new, nz, ny, nx, dz, res, box):
     return c
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def remarch(d, phi, st, pos, nz, ny, nx, dx, band, new, slack, h, low, box):
     """Re-march d where it can change after the nodes `new` (flat) became blocked; `dx`
     (3,) the spacing per axis (z, y, x), `low` the per-block bounds over the block region

@@ -35,7 +35,7 @@ def _reached(T, blocked, phi, q, r0):
     return -math.inf
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _continued(T, blocked, phi, k, nz, ny, nx, dz, res, r0, cells):
     s = ny * nx
     iz = k // s
@@ -79,14 +79,14 @@ def _value(T, blocked, phi, q, nz, ny, nx, dz, res, r0, cells, unreach):
     return unreach
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def finish_all(T, blocked, phi, nz, ny, nx, dz, res, r0, cells, unreach, out):
     """The finished map of the bare times T (flat, +inf where not reached) into `out`."""
     for q in range(T.size):
         out[q] = _value(T, blocked, phi, q, nz, ny, nx, dz, res, r0, cells, unreach)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def mark_near(nodes, nz, ny, nx, cells, near):
     """Set `near` (uint8, flat) at every node within `cells` face-steps of `nodes`."""
     s = ny * nx
@@ -104,7 +104,7 @@ def mark_near(nodes, nz, ny, nx, cells, near):
                     near[row + x] = 1
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def finish_changed(T, blocked, phi, changed, nz, ny, nx, dz, res, r0, cells, out,
                    old_unreach, unreach, near, mark, todo):
     """`finish_all`'s values written into `out` (the previous finish, its unreachable

@@ -53,7 +53,7 @@ def _pair(a1, t1, a2, t2):
     return math.inf
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _solve(T, k, nz, ny, nx, hz, h, order2):
     s = ny * nx
     iz = k // s
@@ -116,7 +116,7 @@ def _coords(k, ny, nx):
     return iz, iy, r - iy * nx
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _depends(T, told, st, s, nz, ny, nx, tol):
     """Whether one of s's upwind inputs rose (the 2D kernel's test over six neighbours)."""
     v = T[s]
@@ -142,7 +142,7 @@ def _depends(T, told, st, s, nz, ny, nx, tol):
     return False
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _open(T, told, st, tent, touched, nt, hk, hp, pos, hn, k, state, nz, ny, nx, hz, h,
           order2):
     """Forget k's value (state _OPEN or _BLOCKED): queue the checks of its downwind
@@ -180,7 +180,7 @@ def _open(T, told, st, tent, touched, nt, hk, hp, pos, hn, k, state, nz, ny, nx,
     return nt, hn
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def box_state(T, st, ny, nx, box):
     """(how many nodes of the read set `box` are open, the largest finite T among them)."""
     n = 0
@@ -204,7 +204,7 @@ def _inside(k, ny, nx, box):
             and box[4] <= ix <= box[5])
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def remarch_work(T, new, nz, ny, nx, hz, h, order2, st, told, tent, touched, hk, hp, pos,
                  tol, box, hn, paused, nu):
     """`_fmm_kernel.remarch_work` on the 3D grid (its contract, with `hz` the vertical and

@@ -12,7 +12,7 @@ from numba import njit
 from planner.fields._heap import sift_down
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def lower_max(ub, seen, hk, hp, pos, lag_z, lag_y, lag_x, lag_n, ny, nx, dz, res, lower,
               budget):
     """The exact max(d) and a node attaining it, or (lower, -1) when no node exceeds
@@ -58,7 +58,7 @@ def lower_max(ub, seen, hk, hp, pos, lag_z, lag_y, lag_x, lag_n, ny, nx, dz, res
         sift_down(hk, hp, pos, n, 0, -e, k)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def nearest(top_at, ny, nx, dz, res, new):
     """The distance (m) from node `top_at` to the nearest of the nodes `new` (flat)."""
     s = ny * nx

@@ -2,7 +2,7 @@
 |grad T| = 1 in the water from the goal's seed ball, the known obstacles (the seabed,
 the surface, the prisms the sonar has seen) impassable, by scikit-fmm's N-D
 travel_time with a spacing per axis; finished as in 2D (arrival_time.py): exact inside
-the seed ball, continued EXTEND_CELLS into the obstacles (planner/fields/_fmm_finish3d.py
+the seed ball, continued EXTEND_CELLS_3D into the obstacles (planner/fields/_fmm_finish3d.py
 gives the rule), `unreachable_value` beyond. `IncrementalArrival3D`
 (planner/fields/incremental3d.py) updates it after a scan.
 """
@@ -15,8 +15,14 @@ from dataclasses import dataclass
 import numpy as np
 import skfmm
 
-from planner.fields.arrival_time import EXTEND_CELLS
 from planner.world.grid3d import Grid3D, trilinear
+
+EXTEND_CELLS_3D = 2
+"""Face-steps T_C is continued into the obstacles in 3D: the 2D map's 3 (arrival_time.
+EXTEND_CELLS) needs a 63-node ball per node in 3D where 2 needs 25, and the look-ups
+(trilinear, the heading cure's one cell) read at most one cell into an obstacle; the
+largest-neighbour rule keeps a wall of up to 4 cells above the water on both sides."""
+READ_MARGIN_3D = EXTEND_CELLS_3D + 2  # the read set's cells beyond the horizon's reach
 
 
 def seed_radius(grid: Grid3D) -> float:
@@ -93,7 +99,7 @@ def finish3d(T: np.ndarray, blocked: np.ndarray, grid: Grid3D, phi_goal: np.ndar
     nz, ny, nx = grid.shape
     _fmm_finish3d.finish_all(flat, np.ascontiguousarray(blocked).ravel(),
                              np.ascontiguousarray(phi_goal, float).ravel(), nz, ny, nx,
-                             grid.dz, grid.res, seed_radius(grid), EXTEND_CELLS,
+                             grid.dz, grid.res, seed_radius(grid), EXTEND_CELLS_3D,
                              float(unreachable), out)
     return Arrival3D(grid, out.reshape(grid.shape), float(unreachable))
 

@@ -15,7 +15,7 @@ and the 2D hot paths keep their specialised loops.
   recompute when a node is removed, a new raster comes or the band grows.
 - `IncrementalArrival3D.update(blocked, at=(x, y, z, reach)) -> Arrival3D`: only the
   nodes whose T rises are marched again, lazily (the march pauses once T is final on the
-  read set, the box the step can read: `reach` plus READ_MARGIN_CELLS around the
+  read set, the box the step can read: `reach` plus READ_MARGIN_3D cells around the
   vehicle) or eagerly (`lazy=False`); `ensure` resumes a paused march where the vehicle
   has come, `complete()` of the returned map finishes it on a copy.
 """
@@ -28,6 +28,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from planner.fields.arrival3d import (
+    EXTEND_CELLS_3D,
+    READ_MARGIN_3D,
     Arrival3D,
     finish3d,
     goal_phi3d,
@@ -37,10 +39,8 @@ from planner.fields.arrival3d import (
     seed_radius,
     unreachable_bound,
 )
-from planner.fields.arrival_time import EXTEND_CELLS
 from planner.fields.barrier3d import Barrier3D, distance_transform3d, fmm_static_barrier3d
 from planner.fields.incremental import CHECK_BUDGET, MARGIN_CELLS, PENDING_MAX
-from planner.fields.incremental_tc import READ_MARGIN_CELLS
 from planner.world.grid3d import Grid3D, seed_phi3d
 
 SLACK_CELLS = 3
@@ -235,7 +235,9 @@ class PartialArrival3D(Arrival3D):
 class IncrementalArrival3D:
     """`arrival_time3d` of a growing known map (incremental_tc.IncrementalArrival's
     contract in 3D: a full march on the first call, when a node is removed, when a new
-    node lies near the goal's seed ball, or when the kernel's heap runs full)."""
+    node lies in the goal's seed (the ball and its frozen band, not the 2D class's three
+    cells more: a full march of a 3D grid costs a hundred re-marches), or when the
+    kernel's heap runs full)."""
 
     def __init__(self, grid: Grid3D, goal: tuple[float, float, float],
                  phi_goal: np.ndarray | None = None, order: int = 2, lazy: bool = False):
@@ -244,8 +246,10 @@ class IncrementalArrival3D:
         self.phi_goal = goal_phi3d(grid, goal) if phi_goal is None else phi_goal
         self.order = order
         self.lazy = lazy
-        self._near_goal = (self.phi_goal < seed_radius(grid) + MARGIN_CELLS
-                           * max(grid.res, grid.dz)).ravel()
+        # the seed's own nodes: inside the ball and its frozen band outside (a new node
+        # there changes the seed: a full march); a new node beyond is re-marched like any
+        # other, the seed nodes' times being below every node around them (never checked)
+        self._near_goal = (self.phi_goal < max(grid.res, grid.dz)).ravel()
         self._phi_flat = np.ascontiguousarray(self.phi_goal, float).ravel()
         self._blocked: np.ndarray | None = None
         self._T: np.ndarray | None = None
@@ -277,7 +281,7 @@ class IncrementalArrival3D:
         if not count:
             return self.ensure(*at) if self.lazy else self._last
         new = w.todo[:count].copy()
-        fin.mark_near(new, *g.shape, EXTEND_CELLS, w.near)
+        fin.mark_near(new, *g.shape, EXTEND_CELLS_3D, w.near)
         self.last_marched, nc = k3.remarch(self._T, new, g.shape, g.spacing,
                                            self.order == 2, w,
                                            box=self._box(*at) if self.lazy else None)
@@ -321,7 +325,7 @@ class IncrementalArrival3D:
         return full
 
     def _box(self, x: float, y: float, z: float, reach: float) -> np.ndarray:
-        return read_box(self.grid, x, y, z, reach, READ_MARGIN_CELLS)
+        return read_box(self.grid, x, y, z, reach, READ_MARGIN_3D)
 
     def _full(self, blocked: np.ndarray) -> Arrival3D:
         from planner.fields import _fmm_finish3d as fin
@@ -338,7 +342,7 @@ class IncrementalArrival3D:
             self._work = Work(raw.size)
         self._work.clear_paused()
         self._work.near[:] = 0
-        fin.mark_near(np.flatnonzero(blocked), *g.shape, EXTEND_CELLS, self._work.near)
+        fin.mark_near(np.flatnonzero(blocked), *g.shape, EXTEND_CELLS_3D, self._work.near)
         if self.lazy:
             full = finish3d(raw, blocked, g, self.phi_goal, unreachable_bound(g))
             self._last = PartialArrival3D(g, full.T, full.unreachable_value, self,
@@ -362,7 +366,7 @@ class IncrementalArrival3D:
             unreachable = top + seed_radius(g) + margin(g)
         out = self._last.T.copy()
         fin.finish_changed(self._T, self._blocked.ravel(), self._phi_flat, changed,
-                           *g.shape, g.dz, g.res, seed_radius(g), EXTEND_CELLS, out.ravel(),
+                           *g.shape, g.dz, g.res, seed_radius(g), EXTEND_CELLS_3D, out.ravel(),
                            self._last.unreachable_value, unreachable, w.near, w.mark,
                            w.todo)
         if self.lazy:

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 import time
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
@@ -34,10 +35,24 @@ from planner.vehicle.heave import Heave
 from planner.world.grid3d import seed_phi3d
 
 
+PARALLEL_FIELDS = True
+"""The incremental h and T_C of a scan updated at once, h on a second thread (their
+kernels release the GIL; the fields do not share state, so the result is the same);
+False: one after the other (bench/bench_depth.py measures both)."""
+_POOL: ThreadPoolExecutor | None = None
+
+
+def _pool() -> ThreadPoolExecutor:
+    global _POOL
+    if _POOL is None:
+        _POOL = ThreadPoolExecutor(1, thread_name_prefix="barrier3d")
+    return _POOL
+
+
 class Fields3D:
     """T_C and h of the known 3D map and the tracked movers, rebuilt when the known
     map's version or the tracked set changes (incrementally with `incremental_fields`,
-    T_C lazily with `arrival_lazy`)."""
+    T_C lazily with `arrival_lazy`, the two at once: PARALLEL_FIELDS)."""
 
     def __init__(self, world: WorldSpec, params: MPCParams):
         self.grid = world.grid
@@ -76,9 +91,12 @@ class Fields3D:
                         g, self.goal, self.phi_goal, p.fmm_order, lazy=p.lazy_arrival())
                     self.incremental = IncrementalBarrier3D(g, p.alpha_clip, p.d_clip)
                 lazy = self.incremental_tc.lazy
+                h = (_pool().submit(self.incremental.update, known.occ, known.raster.sd)
+                     if PARALLEL_FIELDS else None)
                 self.arrival = self.incremental_tc.update(
                     known.occ, self.reach(obs, heave) if lazy else None)
-                barrier = self.incremental.update(known.occ, known.raster.sd)
+                barrier = (h.result() if h is not None
+                           else self.incremental.update(known.occ, known.raster.sd))
             else:
                 self.arrival = arrival_time3d(known.occ, g, self.goal, self.phi_goal,
                                               p.fmm_order)

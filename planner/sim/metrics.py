@@ -20,7 +20,6 @@ class Simulation(Protocol):
     t: float
     planner_name: str
     velocity_errors: Sequence[float]  # tracked movers' velocity errors, m/s
-    min_depth_clearance: float | None  # a 3D world's, to the seabed or surface (else None)
 
 
 @dataclass
@@ -91,9 +90,15 @@ def summarise(sim: Simulation, wall_s: float | None = None) -> Metrics:
         field_update_ms=step_time_summary(
             [r.decision.field_ms for r in recs if r.decision.field_updated]),
         mover_velocity_error=_error_summary(sim.velocity_errors),
-        min_depth_clearance=(None if sim.min_depth_clearance is None
-                             else 0.0 if collided else _finite(sim.min_depth_clearance)),
+        min_depth_clearance=_depth_clearance(sim, collided),
     )
+
+
+def _depth_clearance(sim: Simulation, collided: bool) -> float | None:
+    """A 3D world's smallest distance to the seabed or the surface (Simulation3D's
+    `min_depth_clearance`; a 2D run has none)."""
+    d = getattr(sim, "min_depth_clearance", None)
+    return None if d is None else 0.0 if collided else _finite(d)
 
 
 def _error_summary(errors: list[float]) -> dict[str, float] | None:

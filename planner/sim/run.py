@@ -100,9 +100,10 @@ Progress = Callable[["Simulation", "StepRecord"], None]
 
 def open_run(task: RunTask) -> Simulation:
     """The task's simulation before its first step. Raises ScenarioError or ParamError."""
-    from planner.sim.simulation import Simulation
+    from planner.sim.simulation3d import make_simulation  # a 2D or a 3D world
 
-    return Simulation(loads_scenario(task.scenario_json), task.planner, dict(task.params))
+    return make_simulation(loads_scenario(task.scenario_json), task.planner,
+                           dict(task.params))
 
 
 def run_to_end(task: RunTask, progress: Progress | None = None,

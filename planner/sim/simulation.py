@@ -103,6 +103,8 @@ class World:
 
     @classmethod
     def build(cls, scenario: Scenario) -> World:
+        if scenario.is_3d:
+            raise ValueError("a 3D world (map.depth): planner.sim.simulation3d.make_simulation")
         m = scenario.map
         grid = Grid.for_map(m.width, m.height, m.resolution)
         geometry = static_union(scenario)
@@ -177,8 +179,6 @@ class RunResult:
 
 class Simulation:
     """One run of one planner on one scenario. Iterate `steps()` for live records."""
-
-    min_depth_clearance: float | None = None  # a 3D world's (planner/sim/simulation3d.py)
 
     def __init__(self, scenario: Scenario, planner: str | None = None,
                  params: dict[str, Any] | None = None, world: World | None = None):

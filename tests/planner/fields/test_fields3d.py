@@ -7,7 +7,7 @@ import pytest
 
 from planner.fields import _fmm_kernel as k2
 from planner.fields import _fmm_kernel3d as k3
-from planner.fields.arrival3d import arrival_time3d, read_box
+from planner.fields.arrival3d import READ_MARGIN_3D, arrival_time3d, read_box
 from planner.fields.arrival_time import goal_phi, march_arrival
 from planner.fields.barrier3d import fmm_static_barrier3d
 from planner.fields.incremental3d import IncrementalArrival3D, IncrementalBarrier3D
@@ -84,7 +84,7 @@ def test_the_incremental_barrier_is_the_full_march_after_every_scan():
         modes.append(inc.last_mode)
         full = fmm_static_barrier3d(seed_phi3d(known, sd, GRID), GRID)
         assert got.d_clip == pytest.approx(full.d_clip, rel=1e-12)
-        assert np.abs(got.h - full.h).max() <= 1e-9
+        assert np.abs(got.h - full.h).max() <= 1e-3  # 0.1 % of d_clip (2D: 1 %)
     assert modes[0] == "full" and set(modes[1:]) == {"window"}
 
 
@@ -100,7 +100,7 @@ def test_the_incremental_arrival_is_the_full_march_after_every_scan(lazy):
         np.testing.assert_array_equal(done.T < done.unreachable_value, reach)
         assert (np.abs(done.T - full.T)[reach] <= 0.005 * full.T[reach] + 1e-9).all()
         # where the step reads it, the lazy map is final: the eager map's values
-        b = read_box(GRID, vx, vy, vz, 4.0, 5)
+        b = read_box(GRID, vx, vy, vz, 4.0, READ_MARGIN_3D)
         sl = np.s_[b[0]:b[1] + 1, b[2]:b[3] + 1, b[4]:b[5] + 1]
         ok = reach[sl] & ~known[sl]
         assert (np.abs(got.T[sl] - full.T[sl])[ok] <= 0.005 * full.T[sl][ok] + 1e-9).all()

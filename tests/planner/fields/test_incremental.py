@@ -14,7 +14,7 @@ from planner.sim.simulation import Simulation
 from planner.world.grid import seed_phi
 
 
-@pytest.mark.parametrize("name", bundled_names())
+@pytest.mark.parametrize("name", bundled_names(depth=False))  # the 2D fields
 def test_incremental_barrier_equals_the_full_recompute_over_every_scan(name):
     sc = load_scenario(name)
     sim = Simulation(sc)

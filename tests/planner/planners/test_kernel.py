@@ -47,7 +47,7 @@ def _assert_same_runs(a, b):
     assert sa.trajectory.to_dict() == sb.trajectory.to_dict()
 
 
-@pytest.mark.parametrize("name", bundled_names())
+@pytest.mark.parametrize("name", bundled_names(depth=False))  # the 2D kernel
 def test_compiled_and_numpy_kernels_choose_the_same_on_every_bundled_scenario(name):
     _assert_same_runs(_run(name, kernel="numpy"), _run(name, kernel="numba"))
 

@@ -36,7 +36,7 @@ def _step_polylines(sim, times=None):
     return seen
 
 
-SMALL = [n for n in bundled_names() if n != "archipelago-500m"]
+SMALL = [n for n in bundled_names(depth=False) if n != "archipelago-500m"]  # 2D worlds
 
 
 @pytest.mark.parametrize("name", SMALL)
