@@ -144,6 +144,9 @@ class HasStats(Protocol):
 REGISTRY: dict[str, type] = {}
 DEPTH_REGISTRY: dict[str, type] = {}  # the planners that plan in a 3D world, by name
 
+DEFAULT_PLANNER = "mpc-fmcbf"  # the paper's method: the planner a file names by default
+# (planner/contract/scenario.py), whose fields are shown for planners without their own
+
 
 ENTRY_POINTS = "auv_sandbox.planners"  # a package's planners: a module or a class each
 
