@@ -34,7 +34,6 @@ from planner.planners.mpc_params import MPCParams
 from planner.vehicle.heave import Heave
 from planner.world.grid3d import seed_phi3d
 
-
 PARALLEL_FIELDS = True
 """The incremental h and T_C of a scan updated at once, h on a second thread (their
 kernels release the GIL; the fields do not share state, so the result is the same);

@@ -2,10 +2,10 @@
 (`_kernel3d.py`) must equal to the bit, and the planner's path without numba's kernel
 (`MPCParams.kernel = "numpy"`).
 
-`Evaluation3D` is `mpc.Evaluation` with the vertical speed w and the heights Z; the
-choice among candidates is the 2D planner's rule (`choose`: the cheapest feasible, then
-"relax-no-reversing", then the fallback), the search the 2D one with a third axis: the
-(u, r, w) box's grid (`samples` u and r values, `w_samples` w values), a finer grid one
+`Evaluation3D` is `mpc_eval.Evaluation` with the vertical speed w and the heights Z;
+the choice among candidates is the 2D planner's rule (`mpc_eval.choose`: the cheapest
+feasible, then "relax-no-reversing", then the fallback), the search the 2D one with a
+third axis: the (u, r, w) box's grid (`samples` u and r values, `w_samples` w values), a finer grid one
 coarse step around the best (FINE_SAMPLES u and r values, FINE_W w values), and, when
 nothing is feasible, the rescue over the whole box (`rescue_samples` u and r values).
 """
@@ -13,14 +13,17 @@ nothing is feasible, the rescue over the whole box (`rescue_samples` u and r val
 from __future__ import annotations
 
 from dataclasses import dataclass
+from types import SimpleNamespace
 
 import numpy as np
 
+from planner.planners.mpc_eval import FEAS_TOL, FINE_SAMPLES
+from planner.planners.mpc_eval import choose as _choose
 from planner.world.grid3d import Grid3D, trilinear
 
-FEAS_TOL = 1e-9
-FINE_SAMPLES = 5
-FINE_W = 3
+__all__ = ["FEAS_TOL", "FINE_SAMPLES", "FINE_W", "Evaluation3D", "Problem", "choose",
+           "evaluate_numpy", "grid_candidates", "sampled_numpy"]
+FINE_W = 3  # w values of the refinement (FINE_SAMPLES u and r values)
 
 
 @dataclass
@@ -56,17 +59,9 @@ class Evaluation3D:
                               for k in names), self.h0, self.tc0)
 
 
-def choose(ev, no_reversing: bool, fallback: str) -> tuple[int, str | None]:
-    """The 2D planner's choice (mpc.MPCPlanner.choose) over any evaluation."""
-    feas = ev.feasible(no_reversing)
-    if feas.any():
-        return int(np.flatnonzero(feas)[np.argmin(ev.cost[feas])]), None
-    ok = ev.cbf_ok
-    if ok.any():
-        return int(np.flatnonzero(ok)[np.argmin(ev.cost[ok])]), "relax-no-reversing"
-    score = ev.h_min if fallback == "max-clearance" else ev.cbf_margin
-    near = np.flatnonzero(score >= score.max() - 1e-12)
-    return int(near[np.argmin(ev.cost[near])]), fallback
+def choose(ev: Evaluation3D, no_reversing: bool, fallback: str) -> tuple[int, str | None]:
+    """The 2D planner's choice (mpc_eval.choose) over a 3D evaluation."""
+    return _choose(ev, SimpleNamespace(no_reversing=no_reversing, fallback=fallback))
 
 
 def grid_candidates(box, n: int, nw: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -16,7 +16,6 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from importlib.util import find_spec
 from typing import Any
 
 import numpy as np
@@ -25,13 +24,9 @@ from planner.planners.base import HasFields, Observation, WorldSpec, make_planne
 from planner.sensing.sonar3d import Sonar3D
 from planner.sim.simulation import Simulation, StepRecord, Trajectory
 from planner.sim.world3d import World3D
-from planner.vehicle.dynamics import (
-    Dynamics,
-    VehicleState,
-    VelocityTracker,
-    integrate,
-)
+from planner.vehicle.dynamics import Dynamics, VehicleState, VelocityTracker
 from planner.vehicle.heave import W_MAX, W_RATE, Heave, HeaveState, heave_steps
+from planner.vehicle.plant import Plant
 from planner.world.currents import at as current_at
 from planner.world.currents import make_current
 from planner.world.grid3d import Grid3D
@@ -126,9 +121,9 @@ class Simulation3D(Simulation):
         self.mover_tracker = None
         self.velocity_errors: list[float] = []
         me = scenario.simulation.model_error
-        self.dyn = Dynamics().with_model_error(me.mass, me.damping)
-        self.tracker = VelocityTracker(Dynamics())
-        self._substeps: tuple | None = None
+        self.plant = Plant(Dynamics().with_model_error(me.mass, me.damping),
+                           VelocityTracker(Dynamics()), self.current, scenario.goal,
+                           self.sim_dt)
         st = scenario.start
         self.state = VehicleState(st.x, st.y, st.heading)
         self.depth_state = HeaveState(st.z)
@@ -174,7 +169,8 @@ class Simulation3D(Simulation):
         raise NotImplementedError("live edits of a 3D world are the 3D view's (issue 22, "
                                   "point 5)")
 
-    def _distance_to_goal(self, s: VehicleState) -> float:
+    def distance_to_goal(self) -> float:
+        s = self.state
         return self.world.distance_to_goal(s.x, s.y, self.depth_state.z)
 
     def step(self) -> StepRecord:
@@ -211,70 +207,29 @@ class Simulation3D(Simulation):
 
     def _track(self, s: VehicleState, d: HeaveState, u_ref: float, r_ref: float,
                w_ref: float):
-        """One planner step of the plant: surge and yaw as in 2D (the compiled substeps,
-        stopping early only where the goal's footprint is near), the heave beside them;
-        the goal reached within its tolerance in 3D. Returns (state, heave state,
-        reached, points (m, 3), times (m,), vertical speeds (m,))."""
+        """One planner step of the plant: surge and yaw by the 2D plant (its compiled
+        substeps), the heave beside them, the goal reached within its tolerance in 3D.
+        Returns (state, heave state, reached, points (m, 3), times (m,), vertical speeds
+        (m,))."""
         n = self.n_sub
-        heave_state, zs, ws = heave_steps(d, w_ref, n, self.sim_dt, self.heave, self.current_z)
-        if self._substeps is None:
-            self._substeps = ()
-            if find_spec("numba") is not None:
-                from planner.vehicle import _kernel as _vehicle_kernel
-
-                self._substeps = _vehicle_kernel.inputs(self.dyn, self.tracker, self.current,
-                                                        self.scenario.goal)
+        hs, zs, ws = heave_steps(d, w_ref, n, self.sim_dt, self.heave, self.current_z)
         g = self.scenario.goal
-        tol = g.tolerance
-        xy, times = np.empty((n + 1, 2)), np.empty(n + 1)
-        t, done, reached = self.t, 0, False
-        if self._substeps:
-            kernel, plant, tracker, current, goal = self._substeps
-            work = np.array([s.x, s.y, s.psi, s.u, s.r, self.tracker.iu, self.tracker.ir])
-            while done < n and not reached:  # stops early only over the goal's footprint
-                done += kernel(work, float(u_ref), float(r_ref), n - done, plant, tracker,
-                               self.sim_dt, current, goal, t, xy, times, done)
-                x, y, psi, u, r, self.tracker.iu, self.tracker.ir = work.tolist()
-                t = float(times[done])
-                reached = math.sqrt((x - g.x) ** 2 + (y - g.y) ** 2
-                                    + (zs[done] - g.z) ** 2) <= tol
-            state = VehicleState(x, y, psi, u, r)
-        else:
-            state, done, reached, t = self._track_python3d(s, u_ref, r_ref, zs, xy, times)
+
+        def at_goal(x: float, y: float, i: int) -> bool:
+            return math.sqrt((x - g.x) ** 2 + (y - g.y) ** 2 + (zs[i] - g.z) ** 2) \
+                <= g.tolerance
+
+        mo = self.plant.track(s, self.t, 0.0, u_ref, r_ref, n, at_goal)
+        done = len(mo.times) - 1
         if done < n:  # the heave up to the substep that reached the goal
-            heave_state, zs, ws = heave_steps(d, w_ref, done, self.sim_dt, self.heave,
-                                         self.current_z)
-        xyz = np.column_stack([xy[:done + 1], zs[:done + 1]])
-        steps = np.diff(xyz, axis=0)
+            hs, zs, ws = heave_steps(d, w_ref, done, self.sim_dt, self.heave,
+                                     self.current_z)
+        xyz = np.column_stack([mo.xy, zs[:done + 1]])
         length = self.path_length
-        for dx, dy, dzz in steps.tolist():
+        for dx, dy, dzz in np.diff(xyz, axis=0).tolist():
             length += math.sqrt(dx * dx + dy * dy + dzz * dzz)
-        self.path_length, self.t = length, t
-        return state, heave_state, reached, xyz, times[:done + 1], ws[:done + 1]
-
-    def _track_python3d(self, s: VehicleState, u_ref: float, r_ref: float, zs: np.ndarray,
-                      xy: np.ndarray, times: np.ndarray):
-        """The reference substeps (a sampled current): Simulation._track_python's plant
-        with the goal checked in 3D; returns (state, substeps, reached, time)."""
-        tracker, dyn, dt, current = self.tracker, self.dyn, self.sim_dt, self.current
-        g = self.scenario.goal
-        t = self.t
-        xy[0] = (s.x, s.y)
-        times[0] = t
-        for i in range(self.n_sub):
-            fx, tz = tracker(u_ref, r_ref, s.u, s.r, dt)
-            nxt = integrate(s, fx, tz, dyn, dt)
-            if current is not None:
-                cx, cy = current_at(current, s.x, s.y)
-                nxt = VehicleState(nxt.x + cx * dt, nxt.y + cy * dt, nxt.psi, nxt.u, nxt.r)
-            s = nxt
-            t += dt
-            xy[i + 1] = (s.x, s.y)
-            times[i + 1] = t
-            if math.sqrt((s.x - g.x) ** 2 + (s.y - g.y) ** 2 + (zs[i + 1] - g.z) ** 2) \
-                    <= g.tolerance:
-                return s, i + 1, True, t
-        return s, self.n_sub, False, t
+        self.path_length, self.t = length, mo.t
+        return mo.state, hs, mo.reached, xyz, mo.times, ws[:done + 1]
 
     def field_snapshot(self, t: float | None = None, arrival: bool = True
                        ) -> FieldSnapshot3D:

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from importlib.util import find_spec
 from typing import Any, Protocol
@@ -29,6 +30,9 @@ class Goal(Protocol):
     x: float
     y: float
     tolerance: float
+
+
+AtGoal = Callable[[float, float, int], bool]  # (x, y, substep) -> in the goal
 
 
 @dataclass
@@ -81,12 +85,15 @@ class Plant:
         return self._substeps
 
     def track(self, s: VehicleState, t: float, length: float, u_ref: float, r_ref: float,
-              n: int) -> Motion:
+              n: int, at_goal: AtGoal | None = None) -> Motion:
         """The PI tracker and the dynamics for n sim steps (fewer at the goal) from state
-        s at time t, `length` metres travelled so far, drifting with the current."""
+        s at time t, `length` metres travelled so far, drifting with the current.
+        `at_goal(x, y, i)`: whether the pose after substep i is in the goal, for a goal
+        that is more than its disc (a 3D world's ball: planner/sim/simulation3d.py); the
+        motion stops only inside the disc all the same."""
         inputs = self._inputs()
         if not inputs:
-            return self.track_python(s, t, length, u_ref, r_ref, n)
+            return self.track_python(s, t, length, u_ref, r_ref, n, at_goal)
         kernel, plant, tracker, current, goal = inputs
         g = self.goal
         gx, gy, tol = g.x, g.y, g.tolerance
@@ -98,7 +105,8 @@ class Plant:
                            self.dt, current, goal, t, xy, times, done)
             x, y, psi, u, r, self.tracker.iu, self.tracker.ir = work.tolist()
             t = float(times[done])
-            reached = math.hypot(x - gx, y - gy) <= tol
+            reached = (math.hypot(x - gx, y - gy) <= tol if at_goal is None
+                       else at_goal(x, y, done))
         pts = xy[:done + 1].tolist()
         for (x0, y0), (x1, y1) in zip(pts[:-1], pts[1:], strict=True):
             length += math.hypot(x1 - x0, y1 - y0)
@@ -106,7 +114,7 @@ class Plant:
                       times[:done + 1])
 
     def track_python(self, s: VehicleState, t: float, length: float, u_ref: float,
-                     r_ref: float, n: int) -> Motion:
+                     r_ref: float, n: int, at_goal: AtGoal | None = None) -> Motion:
         """`track` in Python (the reference). Locals, not attributes, in the loop: it
         runs ten times a planner step."""
         tracker, dyn, dt, current = self.tracker, self.dyn, self.dt, self.current
@@ -114,7 +122,7 @@ class Plant:
         gx, gy, tol = g.x, g.y, g.tolerance
         pts, times = [(s.x, s.y)], [t]
         reached = False
-        for _ in range(n):
+        for i in range(n):
             fx, tz = tracker(u_ref, r_ref, s.u, s.r, dt)
             nxt = integrate(s, fx, tz, dyn, dt)
             if current is not None:  # (u, r) are relative to the water: drift with it
@@ -125,7 +133,8 @@ class Plant:
             t += dt
             pts.append((s.x, s.y))
             times.append(t)
-            if math.hypot(s.x - gx, s.y - gy) <= tol:
+            if (math.hypot(s.x - gx, s.y - gy) <= tol if at_goal is None
+                    else at_goal(s.x, s.y, i + 1)):
                 reached = True
                 break
         return Motion(s, t, length, reached, np.asarray(pts), np.asarray(times))
