@@ -5,9 +5,10 @@
 `Evaluation3D` is `mpc_eval.Evaluation` with the vertical speed w and the heights Z;
 the choice among candidates is the 2D planner's rule (`mpc_eval.choose`: the cheapest
 feasible, then "relax-no-reversing", then the fallback), the search the 2D one with a
-third axis: the (u, r, w) box's grid (`samples` u and r values, `w_samples` w values), a finer grid one
-coarse step around the best (FINE_SAMPLES u and r values, FINE_W w values), and, when
-nothing is feasible, the rescue over the whole box (`rescue_samples` u and r values).
+third axis: the (u, r, w) box's grid (`samples` u and r values, `w_samples` w values),
+a finer grid one coarse step around the best (FINE_SAMPLES u and r values, FINE_W w
+values), and, when nothing is feasible, the rescue over the whole box
+(`rescue_samples` u and r values).
 """
 
 from __future__ import annotations
