@@ -62,11 +62,17 @@ def cmd_import_coast(args: argparse.Namespace) -> int:
     from planner.worlds.coast import CoastError, import_coast
 
     start, goal = _xy(args.start, "--start"), _xy(args.goal, "--goal")
+    depth = None
+    if args.depth is not None:  # a 3D world on the shelf model (planner/worlds/coast_depth.py)
+        from planner.worlds.coast_depth import ShelfDepth
+
+        depth = ShelfDepth(args.depth, args.depth_resolution, args.shore_depth, args.slope,
+                           args.start_z, args.goal_z)
     progress = StageProgress()
     try:
         sc = import_coast(args.bbox, size=args.size, resolution=args.resolution, start=start,
                           goal=goal, sensing=args.sensing, progress=progress, cell=args.cell,
-                          name=args.name, clearance=args.clearance)
+                          name=args.name, clearance=args.clearance, depth=depth)
     except CoastError as exc:
         flag = {"extra": "", "clearance": "--clearance: "}.get(exc.field, f"--{exc.field}: ")
         raise UsageError(f"{flag}{exc.message}") from None
@@ -100,4 +106,17 @@ def add_commands(sub) -> None:
     p.add_argument("--sensing", choices=("local", "global"), default="local")
     p.add_argument("--name", default="coast", help="the scenario's name (default coast)")
     p.add_argument("--out", metavar="FILE", help="write here (default: print)")
+    d = p.add_argument_group("depth (a 3D world: docs/depth.md)")
+    d.add_argument("--depth", type=float, metavar="M", help="the map's bottom, M metres "
+                   "below the surface; the seabed deepens from the shore (default: 2D)")
+    d.add_argument("--depth-resolution", type=float, metavar="M",
+                   help="vertical grid cell, m (default: --resolution)")
+    d.add_argument("--shore-depth", type=float, default=2.0,
+                   help="water depth at the shoreline, m (default 2)")
+    d.add_argument("--slope", type=float, default=0.5,
+                   help="metres deeper per metre offshore (default 0.5)")
+    d.add_argument("--start-z", type=float, metavar="Z", help="start's height, m, up "
+                   "positive (default: halfway down its water column)")
+    d.add_argument("--goal-z", type=float, metavar="Z", help="goal's height (default: "
+                   "halfway down its water column)")
     p.set_defaults(func=cmd_import_coast)

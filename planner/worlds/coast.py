@@ -345,8 +345,9 @@ def check_sizes(size: float, resolution: float, cell: float | None) -> tuple[int
 
 def coast_scenario(land: np.ndarray, box: BBox, size: float, resolution: float,
                    ends: Endpoints, sensing: str = "local", name: str = "coast",
-                   sonar_range: float = 30.0) -> Scenario:
-    """The scenario of land cells `land` (row 0 north) over `box` on a size x size map."""
+                   sonar_range: float = 30.0, depth: Any = None) -> Scenario:
+    """The scenario of land cells `land` (row 0 north) over `box` on a size x size map;
+    `depth` (planner.worlds.coast_depth.ShelfDepth): a 3D world on the shelf model."""
     n = land.shape[0]
     cell = size / n
     km_x, km_y = box.extent_km()
@@ -375,6 +376,10 @@ def coast_scenario(land: np.ndarray, box: BBox, size: float, resolution: float,
             "route_estimate_m": round(ends.route, 1),
         },
     }
+    if depth is not None:
+        from planner.worlds.coast_depth import add_depth
+
+        data = add_depth(data, land, cell, depth, resolution)
     try:
         return parse_scenario(data)
     except ScenarioError as exc:  # a point the land sampling missed, say
@@ -387,10 +392,11 @@ def import_coast(bbox: str | Sequence[float] | BBox, size: float = 100.0,
                  resolution: float = 0.5, start: XY | None = None, goal: XY | None = None,
                  sensing: str = "local", progress: Progress | None = None, *,
                  cell: float | None = None, name: str = "coast", clearance: float = 2.0,
-                 sonar_range: float = 30.0) -> Scenario:
+                 sonar_range: float = 30.0, depth: Any = None) -> Scenario:
     """A scenario of the real coast in `bbox` (module docstring); raises CoastError (a
     ValueError) naming the input at fault, CoastExtraMissing without the extra.
-    `progress(message)` hears about each stage, the mask's ~10 s load first."""
+    `progress(message)` hears about each stage, the mask's ~10 s load first. `depth`
+    (planner.worlds.coast_depth.ShelfDepth): a 3D world, the seabed deepening offshore."""
     box = bbox if isinstance(bbox, BBox) else BBox.parse(bbox)
     box.check()
     if sensing not in ("local", "global"):
@@ -398,6 +404,10 @@ def import_coast(bbox: str | Sequence[float] | BBox, size: float = 100.0,
     n, cell = check_sizes(size, resolution, cell)
     if not (math.isfinite(clearance) and 0 <= clearance <= size / 4):
         raise CoastError("clearance", f"must be in [0, size / 4], got {clearance!r}")
+    bad = depth.check() if depth is not None else None
+    if bad is not None:
+        flag, _, message = bad.partition(": ")
+        raise CoastError(flag, message)
     mask = landmask(progress)
     if progress:
         progress(f"sampling {n} x {n} cells of {cell:g} m ({SUPERSAMPLE} x {SUPERSAMPLE} "
@@ -406,4 +416,4 @@ def import_coast(bbox: str | Sequence[float] | BBox, size: float = 100.0,
     if progress:
         progress(f"{100 * land.mean():.1f} % land; choosing start and goal")
     ends = pick_endpoints(land, cell, start, goal, clearance)
-    return coast_scenario(land, box, size, resolution, ends, sensing, name, sonar_range)
+    return coast_scenario(land, box, size, resolution, ends, sensing, name, sonar_range, depth)

@@ -23,7 +23,7 @@ _PARAM_MSG = re.compile(r"^planner\.params\.([A-Za-z_]\w*): (.*)$", re.S)
 
 def grid_cells(sc: Scenario) -> int:
     ny, nx = sc.map.shape
-    return ny * nx
+    return ny * nx * (sc.map.depth.layers if sc.map.depth is not None else 1)  # 3D: layers
 
 
 def vertices(sc: Scenario) -> int:
@@ -85,8 +85,10 @@ def job_work(specs: Sequence[RunSpec]) -> tuple[int, int]:
         if key not in seen:
             m = spec.scenario["map"]
             ny, nx = node_shape(m["width"], m["height"], m["resolution"])
+            d = m.get("depth")  # a 3D world: every layer's nodes
+            nz = int(round((d["top"] - d["bottom"]) / d["resolution"])) + 1 if d else 1
             size = len(json.dumps(spec.scenario, separators=(",", ":")).encode())
-            seen[key] = (size, ny * nx)
+            seen[key] = (size, ny * nx * nz)
         size, cells = seen[key]
         total_bytes += size
         total_cells += cells

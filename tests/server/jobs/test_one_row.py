@@ -48,3 +48,23 @@ def test_a_cli_compare_row_equals_the_rest_run_row(client, tmp_path, capsys):
     assert [r["planner"] for r in rest] == ["astar", "mpc-dc"]
     assert "planner_stats" in rest[0]  # A* reports its planning, through the same row
     assert [deterministic(r) for r in rest] == [deterministic(r) for r in cli]
+
+
+
+def test_a_cli_run_of_a_3d_world_equals_its_rest_job_row(tmp_path, capsys):
+    """`auv-sandbox run seamount --json` and the REST job of the same world (issue 22),
+    on a server whose limits admit the 101 x 101 x 21 grid and its 300 s."""
+    from fastapi.testclient import TestClient
+
+    from planner.contract.scenario import load_scenario
+    from server.app import create_app
+    from tests.helpers.rest import test_settings
+
+    capsys.readouterr()
+    assert main(["run", "seamount", "--json", "--no-progress"]) == 0
+    cli = json.loads(capsys.readouterr().out)
+    settings = test_settings(tmp_path, max_grid_cells=300_000, max_sim_time=400.0)
+    with TestClient(create_app(settings)) as client:
+        rest = _job_rows(client, {"scenario": load_scenario("seamount").model_dump(mode="json")})
+    assert cli["reached"] and not cli["collided"] and cli["min_depth_clearance"] > 0
+    assert [deterministic(r) for r in rest] == [deterministic(cli)]
