@@ -10,8 +10,27 @@ from pathlib import Path
 from planner.cli.common import UsageError
 
 
+def cmd_depth(args: argparse.Namespace) -> int:
+    """`study depth`: over or around (planner/studies/depth.py, docs/depth.md)."""
+    from planner.sim.run import default_workers
+    from planner.studies.depth import report, run_study
+
+    n = 5 if args.quick else args.worlds
+    if not 1 <= n <= 200:
+        raise UsageError(f"--worlds: must be in [1, 200], got {n}")
+    out = Path(args.out if args.out != "robustness-out" else "depth-out")
+    summary = run_study(n, out, args.workers or default_workers(), progress=not args.no_progress)
+    print(report(summary), end="")
+    print(f"wrote {out / 'report.md'}, summary.json, results.json, over_or_around.png, "
+          "gains.png, example_over.png, example_around.png")
+    return 0
+
+
 def cmd_study(args: argparse.Namespace) -> int:
     from planner.sim.run import default_workers
+
+    if args.name == "depth":
+        return cmd_depth(args)
     from planner.studies.robustness import markdown, run_study, settings
 
     n = 5 if args.quick else args.worlds
@@ -37,9 +56,11 @@ def cmd_study(args: argparse.Namespace) -> int:
 
 
 def add_command(sub) -> None:
-    p = sub.add_parser("study", help="studies beyond the paper (robustness)")
-    p.add_argument("name", choices=["robustness"], help="the study to run")
-    p.add_argument("--worlds", type=int, default=50, help="generated worlds per setting")
+    p = sub.add_parser("study", help="studies beyond the paper (robustness; depth: over "
+                       "or around, docs/depth.md)")
+    p.add_argument("name", choices=["robustness", "depth"], help="the study to run")
+    p.add_argument("--worlds", type=int, default=50, help="generated worlds per setting "
+                   "(depth: per kind)")
     p.add_argument("--quick", action="store_true", help="5 worlds per setting")
     p.add_argument("--out", default="robustness-out", metavar="DIR")
     p.add_argument("--workers", type=int, default=None)

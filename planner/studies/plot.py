@@ -31,7 +31,12 @@ def _draw_geom(ax, geom, **kw) -> None:
 
 
 def run_figure(sim: Simulation, path: str | Path, title: str | None = None) -> None:
-    """Write a PNG of the run: known map, h, T_C contours, the path, start and goal."""
+    """Write a PNG of the run: known map, h, T_C contours, the path, start and goal (a
+    3D world: planner/studies/depth_plot.py's plan view and section)."""
+    if sim.scenario.is_3d:
+        from planner.studies.depth_plot import depth_run_figure
+
+        return depth_run_figure(sim, path, title)
     w = sim.world
     g = w.grid
     known = sim.sonar.known

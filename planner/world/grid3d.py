@@ -144,3 +144,33 @@ def seed_phi3d(occ: np.ndarray, sd: np.ndarray, grid: Grid3D) -> np.ndarray:
         val = np.clip(sd[use], -s, s)
         phi[use] = np.where(occ[use], np.minimum(val, -tiny), np.maximum(val, tiny))
     return phi
+
+
+def horizontal_slice(values: np.ndarray, grid: Grid3D, z: float) -> np.ndarray:
+    """A field (nz, ny, nx) at height z on every node of the plane (ny, nx): linear
+    between the two layers around z (the trilinear look-up's), clamped at the border.
+    The 3D view's slice at the vehicle's depth."""
+    nz = values.shape[0]
+    fz = min(max((z - grid.z0) / grid.dz, 0.0), nz - 1.0)
+    iz = min(int(fz), nz - 2)
+    wz = fz - iz
+    return values[iz] * (1 - wz) + values[iz + 1] * wz
+
+
+def vertical_section(values: np.ndarray, grid: Grid3D, xy: np.ndarray, step: float | None = None
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A field (nz, ny, nx) on the vertical surface over the polyline `xy` (m, 2),
+    sampled every `step` m along it (default: the horizontal cell) at every layer:
+    returns (s (k,) the distance along the polyline, the points' (x, y) (k, 2), the
+    values (nz, k)). The 3D view's section along the route."""
+    xy = np.asarray(xy, float).reshape(-1, 2)
+    step = grid.res if step is None else step
+    seg = np.hypot(*np.diff(xy, axis=0).T) if len(xy) > 1 else np.zeros(0)
+    cum = np.concatenate([[0.0], np.cumsum(seg)])
+    s = np.arange(0.0, cum[-1] + 1e-9, step) if cum[-1] > 0 else np.zeros(1)
+    pts = np.column_stack([np.interp(s, cum, xy[:, 0]), np.interp(s, cum, xy[:, 1])])
+    nz = values.shape[0]
+    X = np.broadcast_to(pts[:, 0], (nz, len(s)))
+    Y = np.broadcast_to(pts[:, 1], (nz, len(s)))
+    Z = np.broadcast_to(grid.zs[:, None], (nz, len(s)))
+    return s, pts, trilinear(values, grid, X, Y, Z)
