@@ -12,8 +12,8 @@ the 3D planner gains on the worlds both reached, path length (2D - 3D, m), trave
 (2D - 3D, s) and minimum clearance (3D - 2D, m; the 2D run's path measured, at its
 depth, against the 3D world's obstacles, the seabed and the surface included), with
 Student-t 95 % intervals, for the runs that went over and those that went around. Every
-sentence of the report is built from the rows (`report`); `figures` draws them. Writes results.json (the rows),
-summary.json, report.md and the figures into the output folder.
+sentence of the report is built from the rows (`report`); `figures` draws them. Writes
+results.json (the rows), summary.json, report.md and the figures into the output folder.
 """
 
 from __future__ import annotations
