@@ -308,3 +308,37 @@ def sampled(cfg: np.ndarray, box, num: int, num_w: int, num_fine: int, num_fine_
         XYZ[0], XYZ[1], XYZ[2], *vec[3:])
     (u, r, w, psi_end, cost, cbf, nr, hmin), (X, Y, Z) = vec[:, :m], XYZ[:, :m]
     return u, r, w, X, Y, Z, psi_end, cost, cbf, nr, hmin, h0, tc0, k, FALLBACKS[fb], iters
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) a 3D world's kernels: a tiny 3D run with
+    two scans, so the search, the seabed's distance, the 3D sonar and the incremental
+    fields' kernels (eager and lazy T_C) are ready before the first real step."""
+    from types import SimpleNamespace as NS
+
+    from planner.fields.incremental3d import IncrementalArrival3D, IncrementalBarrier3D
+    from planner.world.geometry3d import build_geometry3d, rasterise3d
+    from planner.world.grid3d import Grid3D
+    from planner.world.seabed import build_seabed
+
+    g = Grid3D.for_map(8.0, 8.0, 1.0, -4.0, 0.0, 1.0)
+    seabed = build_seabed(NS(kind="flat", z=-3.0), 8.0, 8.0, -4.0, 0.0)
+    raster = rasterise3d(build_geometry3d([], seabed, 0.0), g)
+    seabed.signed_distance(np.array([4.0]), np.array([4.0]), np.array([-1.0]))
+    from planner.sensing.sonar3d import Sonar3D
+
+    sonar = Sonar3D(raster, [], "local", 3.0)
+    h = IncrementalBarrier3D(g)
+    eager = IncrementalArrival3D(g, (6.0, 6.0, -1.5))
+    lazy = IncrementalArrival3D(g, (6.0, 6.0, -1.5), lazy=True)
+    for x in (2.0, 5.0):
+        sonar.scan(x, 2.0, -1.5, x, force=True)
+        b = h.update(sonar.known.occ, raster.sd)
+        t = eager.update(sonar.known.occ)
+        lazy.update(sonar.known.occ, at=(x, 2.0, -1.5, 0.5))
+        lazy.ensure(x + 1.0, 3.0, -1.5, 0.5)
+    cfg = config(2.0, 2.0, -1.5, 0.0, dt=0.1, horizon=3, grid=g, t0=0.0,
+                 mover_time_scale=1.0, Q=1.0, Qp=1.0, R=0.1, Rw=0.1, gamma=0.1,
+                 heading_weight=1.0)
+    sampled(cfg, (0.0, 1.0, -0.1, 0.1, -0.1, 0.1), 3, 3, 3, 3, 3, True, 1e-9, b.h, t.T,
+            _NO_MOVERS)

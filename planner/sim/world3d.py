@@ -62,6 +62,8 @@ class World3D:
         if self.cspace_movers is None:
             self.cspace_movers = self.movers
         self._full = static_clearance(self.geometry.full)
+        self._prev = np.array([0.0, 0.0, 0.0, np.inf])  # the seabed's last measured point
+        self._boxes = [(*p.shape.bounds, p.z_min, p.z_max) for p in self.geometry.partial]
 
     @classmethod
     def build(cls, scenario) -> World3D:
@@ -84,12 +86,18 @@ class World3D:
         surface alone)."""
         x, y, z = xyz[:, 0], xyz[:, 1], xyz[:, 2]
         g = self.geometry
-        depth = float(min(g.seabed.signed_distance(x, y, z).min(), (g.top - z).min()))
+        seabed = g.seabed.signed_distance(x, y, z, self._prev).min()  # a path, step by step
+        depth = float(min(seabed, (g.top - z).min()))
         best, hit = depth, depth < 0
         if self._full is not None:
             d2, h2 = self._full.polyline(np.ascontiguousarray(xyz[:, :2]))
             best, hit = min(best, d2), hit or h2
-        for p in g.partial:
+        lo, hi = xyz.min(axis=0), xyz.max(axis=0)
+        for p, (x0, y0, x1, y1, z0, z1) in zip(g.partial, self._boxes, strict=True):
+            gap = np.maximum(np.maximum([x0 - hi[0], y0 - hi[1], z0 - hi[2]],
+                                        [lo[0] - x1, lo[1] - y1, lo[2] - z1]), 0.0)
+            if float(np.sqrt((gap * gap).sum())) >= best:  # its bounding box is farther
+                continue
             d = float(p.signed_distance(x, y, z).min())
             best, hit = min(best, d), hit or d < 0
         for m in self.movers:

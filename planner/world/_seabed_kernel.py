@@ -7,7 +7,8 @@ into the triangles (00, 10, 11) (where the local x fraction >= the y fraction) a
 lie inside). A point's distance is the least over the triangles of the exact
 point-triangle distance (Ericson, Real-Time Collision Detection, 5.1.5), searched only
 where it can beat the vertical gap (an upper bound: the point straight below or above
-is on the surface): blocks of BLOCK x BLOCK cells are skipped when their horizontal
+is on the surface) or the last point's distance plus the step from it: blocks of BLOCK x
+BLOCK cells are skipped when their horizontal
 distance and height range put them farther, then cells likewise. Negative below the
 surface (inside the seabed).
 """
@@ -97,14 +98,15 @@ def _tri2(px, py, pz, ax, ay, az, bx, by, bz, cx, cy, cz):
 
 
 @njit(cache=True)
-def _point(Z, ox, oy, c, bmin, bmax, px, py, pz):
+def _point(Z, ox, oy, c, bmin, bmax, px, py, pz, bound):
+    """The signed distance at p; `bound` an upper bound of the unsigned one (inf: none)."""
     ny, nx = Z.shape
     f = height_at(Z, ox, oy, c, px, py)
     gap = pz - f
-    best2 = gap * gap
+    best2 = min(gap * gap, bound * bound)
     if best2 == 0.0:
         return 0.0
-    best = abs(gap)
+    best = math.sqrt(best2)
     nby, nbx = bmin.shape
     span = BLOCK * c
     bx0 = max(int(math.floor((px - best - ox) / span)), 0)
@@ -148,11 +150,20 @@ def _point(Z, ox, oy, c, bmin, bmax, px, py, pz):
 
 
 @njit(cache=True)
-def signed_distances(Z, ox, oy, c, bmin, bmax, x, y, z):
-    """The signed distance (m) from each point (flat arrays) to the surface."""
+def signed_distances(Z, ox, oy, c, bmin, bmax, x, y, z, prev):
+    """The signed distance (m) from each point (flat arrays) to the surface. Each point's
+    search is bounded by its predecessor's distance plus the step between them (the
+    distance is 1-Lipschitz), the first's by `prev` (x, y, z, its distance; a distance
+    of inf: none), which is left at the last point."""
     out = np.empty(x.size)
+    px, py, pz, pd = prev[0], prev[1], prev[2], prev[3]
     for k in range(x.size):
-        out[k] = _point(Z, ox, oy, c, bmin, bmax, x[k], y[k], z[k])
+        dx, dy, dz = x[k] - px, y[k] - py, z[k] - pz
+        bound = abs(pd) + math.sqrt(dx * dx + dy * dy + dz * dz)
+        pd = _point(Z, ox, oy, c, bmin, bmax, x[k], y[k], z[k], bound)
+        out[k] = pd
+        px, py, pz = x[k], y[k], z[k]
+    prev[0], prev[1], prev[2], prev[3] = px, py, pz, pd
     return out
 
 

@@ -54,16 +54,20 @@ class Seabed:
         return k.heights(self.Z, self.ox, self.oy, self.cell, np.ascontiguousarray(x).ravel(),
                          np.ascontiguousarray(y).ravel()).reshape(x.shape)
 
-    def signed_distance(self, x, y, z) -> np.ndarray:
-        """Exact distance (m) from points to the seabed's surface, negative below it."""
+    def signed_distance(self, x, y, z, prev: np.ndarray | None = None) -> np.ndarray:
+        """Exact distance (m) from points to the seabed's surface, negative below it.
+        `prev` (x, y, z, distance) of a point measured before bounds the first point's
+        search and is left at the last point (a path measured step by step)."""
         x, y, z = np.broadcast_arrays(*(np.asarray(a, float) for a in (x, y, z)))
         from planner.world import _seabed_kernel as k
 
         if self._blocks is None:
             self._blocks = k.block_ranges(self.Z)
         flat = [np.ascontiguousarray(a).ravel() for a in (x, y, z)]
+        if prev is None:
+            prev = np.array([0.0, 0.0, 0.0, np.inf])  # no bound for the first point
         return k.signed_distances(self.Z, self.ox, self.oy, self.cell, *self._blocks,
-                                  *flat).reshape(x.shape)
+                                  *flat, prev).reshape(x.shape)
 
     @property
     def shallowest(self) -> float:
