@@ -144,6 +144,17 @@ class Geometry3D:
         """Exact signed distance (m) to the nearest static obstacle."""
         return union_distance(list(self.parts_distance(x, y, z).values()))
 
+    def contains(self, x, y, z) -> np.ndarray:
+        """Whether points lie inside or on an obstacle (the raster's rule), without a
+        distance."""
+        x, y, z = np.broadcast_arrays(*(np.asarray(a, float) for a in (x, y, z)))
+        out = (z >= self.top) | (z <= self.seabed.height(x, y))
+        if not self.full.empty:
+            out |= self.full.contains(x, y)
+        for p in self.partial:
+            out |= (z >= p.z_min) & (z <= p.z_max) & shapely.intersects_xy(p.shape, x, y)
+        return out
+
     def depth_distance(self, x, y, z) -> np.ndarray:
         """Signed distance to the seabed or the surface alone."""
         x, y, z = np.broadcast_arrays(*(np.asarray(a, float) for a in (x, y, z)))
@@ -218,7 +229,67 @@ def rasterise3d(geometry: Geometry3D, grid: Grid3D) -> Raster3D:
         iz, iy, ix = np.nonzero(band)
         sd[band] = geometry.signed_distance(grid.x0 + grid.res * ix, grid.y0 + grid.res * iy,
                                             grid.z0 + grid.dz * iz)
+        edge_safe(geometry, grid, occ, sd)
     return Raster3D(grid, occ, sd)
+
+
+def _node_xyz(grid: Grid3D, flat: np.ndarray) -> np.ndarray:
+    iz, rem = np.divmod(flat, grid.shape[1] * grid.shape[2])
+    iy, ix = np.divmod(rem, grid.shape[2])
+    return np.column_stack([grid.x0 + grid.res * ix, grid.y0 + grid.res * iy,
+                            grid.z0 + grid.dz * iz])
+
+
+def edge_safe(geometry: Geometry3D, grid: Grid3D, occ: np.ndarray, sd: np.ndarray,
+              iterations: int = 14) -> None:
+    """Make the fast march's seed safe at edges and corners (in place on `sd` at the
+    blocked nodes beside the water). The march places the boundary between a blocked
+    node O and a free neighbour F by the linear crossing of their values, F's distance
+    dx phi_F / (phi_F - phi_O): exact for a plane, too far from F where O lies on one
+    face and the crossing toward F on another (a node on a wall's side face under its
+    top: phi_O = 0, the top 0.8 m above O, so the node above read 1 m where it is 0.2 m
+    from the top). Per axis pair the true crossing is found (the linear one where the
+    exact signed distance is linear along the segment, its midpoint says; else by
+    bisection to 2^-14 of the cell), and phi_O lowered until no pair's crossing lies
+    farther from F than the true one: the seed can only come out nearer the obstacle
+    there, never farther."""
+    nz, ny, nx = grid.shape
+    flat_occ = occ.ravel()
+    flat_sd = sd.ravel()
+    strides = (ny * nx, nx, 1)
+    spacing = grid.spacing
+    need = np.zeros(occ.size)  # the least -phi_O each blocked node's pairs ask for
+    for axis in range(3):
+        for step in (-1, 1):
+            src = np.flatnonzero(np.isfinite(flat_sd) & ~flat_occ)  # free band nodes F
+            coord = np.unravel_index(src, grid.shape)[axis]
+            ok = (coord + step >= 0) & (coord + step < grid.shape[axis])
+            src = src[ok]
+            dst = src + step * strides[axis]
+            blocked = flat_occ[dst]
+            src, dst = src[blocked], dst[blocked]
+            if not src.size:
+                continue
+            f, o = flat_sd[src], flat_sd[dst]
+            o = np.where(np.isfinite(o), o, -spacing[axis])
+            pf, po = _node_xyz(grid, src), _node_xyz(grid, dst)
+            mid = geometry.signed_distance(*((pf + po) / 2).T)
+            linear = np.abs(mid - (f + o) / 2) <= 1e-9 * spacing[axis] + 1e-12
+            a = spacing[axis] * f / (f - o)  # F's distance to the crossing, when linear
+            bend = np.flatnonzero(~linear)
+            if bend.size:
+                lo, hi = np.zeros(bend.size), np.ones(bend.size)  # F at 0, O at 1
+                p0, p1 = pf[bend], po[bend]
+                for _ in range(iterations):
+                    t = (lo + hi) / 2
+                    inside = geometry.contains(*(p0 + t[:, None] * (p1 - p0)).T)
+                    hi = np.where(inside, t, hi)
+                    lo = np.where(inside, lo, t)
+                a[bend] = spacing[axis] * lo
+            a = np.maximum(a, 1e-9 * spacing[axis])
+            np.maximum.at(need, dst, f * (spacing[axis] / a - 1.0))
+    rows = np.flatnonzero(need > 0)
+    flat_sd[rows] = np.minimum(flat_sd[rows], -need[rows])
 
 
 def grow_raster3d(geometry: Geometry3D, raster: Raster3D, radius: float) -> Raster3D:

@@ -103,7 +103,9 @@ class MetricsPublic(BaseModel):
 
 class TrajectoryPublic(BaseModel):
     """The vehicle's true state, arrays of equal length (t in s, x/y in m, heading in
-    rad, u in m/s, r in rad/s)."""
+    rad, u in m/s, r in rad/s; a 3D world's also z in m and w in m/s)."""
+
+    model_config = ConfigDict(extra="allow")  # a 3D world's z and w (docs/depth.md)
 
     t: list[float]
     x: list[float]

@@ -125,3 +125,32 @@ def test_the_3d_arrival_kernel_on_one_layer_is_the_2d_kernel_to_the_bit(lazy):
                     box=np.array([0, 0, 8, 25, 4, 20]) if lazy else None)
     assert ra == rb and ra[0] > 100
     np.testing.assert_array_equal(Ta, Tb)
+
+
+def test_the_seed_is_safe_at_a_walls_top_edge():
+    """A wall whose top lies between two layers: the field near its edge never reads
+    farther from the wall than the wall is (planner/world/geometry3d.py edge_safe), and
+    stays within a cell of the exact distance."""
+    from types import SimpleNamespace as NS
+
+    from planner.world.geometry3d import build_geometry3d, rasterise3d
+    from planner.world.grid3d import Grid3D
+    from planner.world.seabed import build_seabed
+
+    g = Grid3D.for_map(20.0, 12.0, 1.0, -8.0, 0.0, 1.0)
+    wall = NS(kind="polygon", points=[(9.0, 0.0), (11.0, 0.0), (11.0, 12.0), (9.0, 12.0)],
+              velocity=None, moving=False, z_max=-3.2)
+    geo = build_geometry3d([wall], build_seabed(None, 20.0, 12.0, -8.0, 0.0), 0.0)
+    r = rasterise3d(geo, g)
+    band = 3.0
+    d = fmm_static_barrier3d(seed_phi3d(r.occ, r.sd, g), g, d_clip=band).h * band
+    gx, gy, gz = g.mesh()
+    exact = geo.signed_distance(gx, gy, gz)
+    near = (exact > 0) & (exact < band - 1.0) & (np.abs(gx - 10) < 4)
+    assert near.sum() > 100
+    seed = near & (np.abs(gz - -3.0) < 0.5) & (np.abs(gx - 10) <= 1)  # over the top
+    np.testing.assert_allclose(d[seed], exact[seed], atol=1e-6)  # 0.2 m, not 1 m
+    # the march itself errs near a convex edge (the fast march's overestimate there),
+    # less than a quarter cell, and everywhere within a cell
+    assert (d[near] <= exact[near] + 0.25 * g.res).all()
+    assert (np.abs(d - exact)[near] <= g.res).all()
