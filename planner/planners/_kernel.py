@@ -387,9 +387,6 @@ def warm_up() -> float:
     _clearance_kernel.warm_up()
     _vehicle_kernel.warm_up()
     _warm_up_fields()
-    from planner.planners import _kernel3d  # a 3D world's kernels (issue 22)
-
-    _kernel3d.warm_up()
     return time.perf_counter() - t0
 
 

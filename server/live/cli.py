@@ -67,7 +67,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
     # server starts, so the first Play does not wait for it; it ends by itself.
     import subprocess
 
-    subprocess.Popen([sys.executable, "-m", "planner.planners._kernel"],
+    subprocess.Popen([sys.executable, "-m", "planner.planners.warm"],
                      stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     live = Live(scenario, args.host, args.viser_port, rest_url=url,
                 max_sessions=args.max_sessions, idle_timeout_s=60 * args.idle_minutes,
