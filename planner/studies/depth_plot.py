@@ -32,8 +32,14 @@ def plan_view(ax, sim: Any, label: str | None = None, color: str | None = None,
     w, g = sim.world, sim.world.grid
     if seabed:
         X, Y = g.plane.mesh()
-        cs = ax.contourf(X, Y, w.seabed.height(X, Y), 16, cmap="Blues_r", alpha=0.9)
-        ax.figure.colorbar(cs, ax=ax, fraction=0.046, pad=0.04, label="seabed z (m)")
+        H = w.seabed.height(X, Y)
+        if float(H.max() - H.min()) > 1e-6:
+            cs = ax.contourf(X, Y, H, 16, cmap="Blues_r", alpha=0.9)
+            ax.figure.colorbar(cs, ax=ax, fraction=0.046, pad=0.04, label="seabed z (m)")
+        else:  # a flat seabed: one colour, its height in the corner
+            ax.set_facecolor("#cfe3f3")
+            ax.text(0.99, 0.02, f"flat seabed at z = {float(H.min()):g} m", ha="right",
+                    transform=ax.transAxes, fontsize=7)
     _outline(ax, w.geometry.full.union, color="black", lw=1.2)
     for p in w.geometry.partial:
         _outline(ax, p.shape, color="dimgray", lw=1.0, ls="--")
@@ -42,7 +48,8 @@ def plan_view(ax, sim: Any, label: str | None = None, color: str | None = None,
     tr = sim.trajectory
     if color is None:
         sc = ax.scatter(tr.x, tr.y, c=tr.z, s=2, cmap="plasma", zorder=4)
-        ax.figure.colorbar(sc, ax=ax, fraction=0.046, pad=0.16, label="vehicle z (m)")
+        ax.figure.colorbar(sc, ax=ax, location="bottom", fraction=0.05, pad=0.14,
+                           label="vehicle z (m)")
     else:
         ax.plot(tr.x, tr.y, color=color, lw=1.5, zorder=4, label=label)
     s, gl = sim.scenario.start, sim.scenario.goal
