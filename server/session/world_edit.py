@@ -31,6 +31,9 @@ class WorldLimits:
 
 def cost_errors(sc: Scenario, limits: WorldLimits) -> list[str]:
     """Reasons a world is too costly for a live session (empty when it is fine)."""
+    if sc.is_3d:  # until the 3D view (issue 22, point 5): refused, the field named
+        return ["map.depth: a 3D world; the live view plans in 2D (run it with "
+                "`auv-sandbox run` or a REST job)"]
     ny, nx = sc.map.shape
     errs = []
     if ny * nx > limits.max_grid_nodes:
