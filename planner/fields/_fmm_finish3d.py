@@ -17,11 +17,12 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from numba import njit
 
 from planner.fields._fmm_finish import changed_max, finite_max, newly_blocked
 
-__all__ = ["changed_max", "finite_max", "newly_blocked", "mark_near", "finish_all",
+__all__ = ["ball", "changed_max", "finite_max", "newly_blocked", "mark_near", "finish_all",
            "finish_changed"]
 
 
@@ -104,9 +105,56 @@ def mark_near(nodes, nz, ny, nx, cells, near):
                     near[row + x] = 1
 
 
+def ball(ny: int, nx: int, cells: int, dz: float, res: float) -> tuple:
+    """The face-step ball of radius `cells` around a node far from the grid's border,
+    shell by shell: (flat offsets, each shell's first entry (cells + 2,), each offset's
+    metric |dz| dz_ + (|dy| + |dx|) res, as `_continued` sums it)."""
+    off, start, metric = [], [0], []
+    for n in range(cells + 1):
+        for ddz in range(-n, n + 1):
+            m = n - abs(ddz)
+            for ddy in range(-m, m + 1):
+                w = m - abs(ddy)
+                for ddx in sorted({-w, w}):
+                    off.append(ddz * ny * nx + ddy * nx + ddx)
+                    metric.append(abs(ddz) * dz + (abs(ddy) + abs(ddx)) * res)
+        start.append(len(off))
+    return (np.array(off, np.int64), np.array(start, np.int64), np.array(metric, np.float64))
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _interior(k, nz, ny, nx, cells):
+    s = ny * nx
+    iz = k // s
+    rem = k - iz * s
+    iy = rem // nx
+    ix = rem - iy * nx
+    return (cells <= iz < nz - cells and cells <= iy < ny - cells
+            and cells <= ix < nx - cells)
+
+
+@njit(cache=True, nogil=True)
+def _value_fast(T, blocked, phi, q, r0, cells, unreach, off, start, metric):
+    """`_value` at a node `cells` or more from the grid's border, by the ball's offsets."""
+    v = _reached(T, blocked, phi, q, r0)
+    if v > -math.inf:
+        return v
+    if not blocked[q]:
+        return unreach
+    for n in range(1, cells + 1):
+        best = -math.inf
+        for i in range(start[n], start[n + 1]):
+            u = _reached(T, blocked, phi, q + off[i], r0)
+            if u > -math.inf:
+                best = max(best, u + metric[i])
+        if best > -math.inf:
+            return best
+    return unreach
+
+
 @njit(cache=True, nogil=True)
 def finish_changed(T, blocked, phi, changed, nz, ny, nx, dz, res, r0, cells, out,
-                   old_unreach, unreach, near, mark, todo):
+                   old_unreach, unreach, near, mark, todo, off, start, metric):
     """`finish_all`'s values written into `out` (the previous finish, its unreachable
     value `old_unreach`) at the `changed` nodes and the unreached blocked nodes within
     `cells` of them (`_fmm_finish.finish_changed`'s contract in 3D)."""
@@ -123,6 +171,14 @@ def finish_changed(T, blocked, phi, changed, nz, ny, nx, dz, res, r0, cells, out
                 mark[k] = 1
                 todo[nd] = k
                 nd += 1
+            continue
+        if _interior(k, nz, ny, nx, cells):  # the ball's offsets, no border test
+            for i in range(off.size):
+                q = k + off[i]
+                if mark[q] == 0 and (q == k or (blocked[q] and T[q] == math.inf)):
+                    mark[q] = 1
+                    todo[nd] = q
+                    nd += 1
             continue
         iz = k // s
         rem = k - iz * s
@@ -142,4 +198,7 @@ def finish_changed(T, blocked, phi, changed, nz, ny, nx, dz, res, r0, cells, out
     for i in range(nd):
         q = todo[i]
         mark[q] = 0
-        out[q] = _value(T, blocked, phi, q, nz, ny, nx, dz, res, r0, cells, unreach)
+        if _interior(q, nz, ny, nx, cells):
+            out[q] = _value_fast(T, blocked, phi, q, r0, cells, unreach, off, start, metric)
+        else:
+            out[q] = _value(T, blocked, phi, q, nz, ny, nx, dz, res, r0, cells, unreach)

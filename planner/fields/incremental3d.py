@@ -258,6 +258,7 @@ class IncrementalArrival3D:
         self._last: Arrival3D | None = None
         self._generation = 0
         self._completed: tuple[int, Arrival3D] | None = None
+        self._ball: tuple | None = None  # the finish's offsets (fmm_finish3d.ball)
         self.last_mode = "full"
         self.last_marched = 0
         self.resumed = 0
@@ -365,10 +366,12 @@ class IncrementalArrival3D:
             self._top = top
             unreachable = top + seed_radius(g) + margin(g)
         out = self._last.T.copy()
+        if self._ball is None:
+            self._ball = fin.ball(g.shape[1], g.shape[2], EXTEND_CELLS_3D, g.dz, g.res)
         fin.finish_changed(self._T, self._blocked.ravel(), self._phi_flat, changed,
                            *g.shape, g.dz, g.res, seed_radius(g), EXTEND_CELLS_3D, out.ravel(),
                            self._last.unreachable_value, unreachable, w.near, w.mark,
-                           w.todo)
+                           w.todo, *self._ball)
         if self.lazy:
             self._last = PartialArrival3D(g, out, unreachable, self, self._generation)
         else:

@@ -154,3 +154,16 @@ def test_the_seed_is_safe_at_a_walls_top_edge():
     # less than a quarter cell, and everywhere within a cell
     assert (d[near] <= exact[near] + 0.25 * g.res).all()
     assert (np.abs(d - exact)[near] <= g.res).all()
+
+
+def test_the_incremental_finish_is_the_whole_map_finish_to_the_bit():
+    """finish_changed (its ball offsets away from the border, the border's loops) writes
+    at the changed nodes what finish_all writes over the whole map."""
+    from planner.fields.arrival3d import finish3d
+
+    inc = IncrementalArrival3D(GRID, (20.0, 17.0, -2.0))
+    for known, _ in _scans():
+        got = inc.update(known)
+        ref = finish3d(inc._T.reshape(GRID.shape), known, GRID, inc.phi_goal)
+        np.testing.assert_array_equal(got.T, ref.T)
+        assert got.unreachable_value == ref.unreachable_value
