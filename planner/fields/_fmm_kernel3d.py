@@ -19,6 +19,7 @@ import math
 import numpy as np
 from numba import njit
 
+from planner.fields._distance_kernel3d import _coords
 from planner.fields._fmm_kernel import (
     _BLOCKED,
     _CHECKED,
@@ -105,15 +106,6 @@ def _neighbour(k, iz, iy, ix, d, nz, ny, nx):
     if a == 4:
         return k - n if ix >= n else -1
     return k + n if ix < nx - n else -1
-
-
-@njit(cache=True, inline="always")
-def _coords(k, ny, nx):
-    s = ny * nx
-    iz = k // s
-    r = k - iz * s
-    iy = r // nx
-    return iz, iy, r - iy * nx
 
 
 @njit(cache=True, nogil=True)
