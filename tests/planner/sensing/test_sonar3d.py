@@ -36,7 +36,17 @@ def test_the_aperture_limits_what_a_scan_reveals():
     assert sphere.known.occ[g.layer(-16.0), 30, 2]  # 28 m off: 28.9 m
     # every revealed node lies within range and, for the narrow one, the aperture
     Xg, Yg, Zg = g.mesh()
-    seen = narrow.known.occ & (Zg < 0)
+    seen = narrow.known.occ & (Zg < 0) & (Zg > g.z0)  # (the surface, the bottom: known)
     dx, dy, dz = Xg[seen] - 30, Yg[seen] - 30, Zg[seen] + 9
     assert (dx ** 2 + dy ** 2 + dz ** 2 <= 900 + 1e-9).all()
     assert (np.abs(dz) <= math.tan(0.2) * np.hypot(dx, dy) + 1e-9).all()
+
+
+def test_in_view_is_the_scans_rule():
+    g, r = _raster()
+    narrow = Sonar3D(r, [], "local", 30.0, 1.0, vertical_aperture=0.2)
+    narrow.scan(30.0, 30.0, -9.0, 0.0)
+    Xg, Yg, Zg = g.mesh()
+    inner = (Zg < 0) & (Zg > g.z0)  # the layers the sonar reveals (not surface, bottom)
+    view = narrow.in_view(Xg - 30, Yg - 30, Zg + 9) & r.occ
+    np.testing.assert_array_equal(view & inner, narrow.known.occ & inner)
