@@ -167,3 +167,28 @@ def test_the_incremental_finish_is_the_whole_map_finish_to_the_bit():
         ref = finish3d(inc._T.reshape(GRID.shape), known, GRID, inc.phi_goal)
         np.testing.assert_array_equal(got.T, ref.T)
         assert got.unreachable_value == ref.unreachable_value
+
+
+def test_a_moving_prisms_barrier_reaches_further_ahead_in_3d():
+    """The velocity-stretched field of a mover rising as it goes (its velocity's vertical
+    part counts): lower h ahead of it than behind at the same distance, translated by
+    v t, and the exact distance's sign."""
+    from planner.fields.barrier3d import moving_term3d
+    from planner.world.geometry import moving_obstacles
+    from planner.world.geometry3d import moving_prisms
+
+    from planner.contract.scenario import load_scenario
+
+    sc = load_scenario("seamount")
+    mover = [m for m in moving_prisms(sc) if m.vz][0]
+    assert mover.velocity3 == (0.3, 0.0, 0.05) and moving_obstacles(sc)
+    g = Grid3D.for_map(100.0, 100.0, 0.5, -20.0, 0.0, 0.5)
+    term = moving_term3d(mover, g, 2.0, 1.43)
+    cx, cy, r = mover.plane.circle
+    zc = (mover.z_min + mover.z_max) / 2
+    ahead = term.evaluate(cx + r + 1.0, cy, zc, 0.0)
+    behind = term.evaluate(cx - r - 1.0, cy, zc, 0.0)
+    assert ahead < behind < 1.0
+    assert term.evaluate(cx, cy, zc, 0.0) < 0  # inside
+    t = 10.0  # 3 m east and 0.5 m up later: the same field, moved
+    assert term.evaluate(cx + r + 1.0 + 3.0, cy, zc + 0.5, t) == pytest.approx(ahead)
