@@ -173,11 +173,10 @@ def test_a_moving_prisms_barrier_reaches_further_ahead_in_3d():
     """The velocity-stretched field of a mover rising as it goes (its velocity's vertical
     part counts): lower h ahead of it than behind at the same distance, translated by
     v t, and the exact distance's sign."""
+    from planner.contract.scenario import load_scenario
     from planner.fields.barrier3d import moving_term3d
     from planner.world.geometry import moving_obstacles
     from planner.world.geometry3d import moving_prisms
-
-    from planner.contract.scenario import load_scenario
 
     sc = load_scenario("seamount")
     mover = [m for m in moving_prisms(sc) if m.vz][0]
