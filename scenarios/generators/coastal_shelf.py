@@ -6,9 +6,9 @@ The coast of the bundled 2D "coastal" world (GSHHG full-resolution shorelines in
 from the shore on the shelf model of planner/worlds/coast_depth.py (2 m of water at the
 shoreline, 0.5 m deeper per metre offshore, at most 12 m: the map's bottom), land as a
 full-height raster of 2 m cells (the importer's default, twice the field grid), the
-fields on 1 m cells and 1 m layers (docs/depth.md says why), local sensing. Start and goal are picked by the importer (3 m from land, the
-longest clear route: along the south coast, about 99 m), each halfway down its water
-column. The same file comes from the command line::
+fields on 1 m cells and 1 m layers (docs/depth.md says why), local sensing. Start and
+goal are picked by the importer (3 m from land, the longest clear route: along the south
+coast, about 99 m), each halfway down its water column. The same file comes from the command line::
 
     auv-sandbox import-coast --bbox 121.8,29.6,122.2,30.0 --resolution 1 --depth 12 \\
         --clearance 3 --name coastal-shelf --out scenarios/coastal-shelf.json
