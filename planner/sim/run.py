@@ -100,10 +100,14 @@ Progress = Callable[["Simulation", "StepRecord"], None]
 
 def open_run(task: RunTask) -> Simulation:
     """The task's simulation before its first step. Raises ScenarioError or ParamError."""
-    from planner.sim.simulation3d import make_simulation  # a 2D or a 3D world
+    sc = loads_scenario(task.scenario_json)
+    if sc.is_3d:  # (imported only for a 3D world: numba loads with it)
+        from planner.sim.simulation3d import Simulation3D
 
-    return make_simulation(loads_scenario(task.scenario_json), task.planner,
-                           dict(task.params))
+        return Simulation3D(sc, task.planner, dict(task.params))
+    from planner.sim.simulation import Simulation
+
+    return Simulation(sc, task.planner, dict(task.params))
 
 
 def run_to_end(task: RunTask, progress: Progress | None = None,
