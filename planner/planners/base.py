@@ -49,7 +49,7 @@ class WorldSpec:
 
     @property
     def is_3d(self) -> bool:
-        return len(self.grid.shape) == 3
+        return self.grid is not None and len(self.grid.shape) == 3
 
 
 @dataclass

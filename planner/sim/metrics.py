@@ -41,13 +41,17 @@ class Metrics:
     realtime_factor: float | None
     field_update_ms: dict[str, float]  # median, p95, max over the steps that rebuilt fields
     mover_velocity_error: dict[str, float] | None = None  # m/s, tracked movers after 5 s
-    min_depth_clearance: float | None = None  # a 3D world's: m to the seabed or surface alone
 
     def to_dict(self) -> dict[str, Any]:
-        out = asdict(self)
-        if out["min_depth_clearance"] is None:  # a 2D world's row, as before depth
-            del out["min_depth_clearance"]
-        return out
+        return asdict(self)
+
+
+@dataclass
+class Metrics3D(Metrics):
+    """A 3D world's metrics: also the least distance (m) to the seabed or the surface
+    alone (docs/scenario-format.md, "Depth")."""
+
+    min_depth_clearance: float | None = None
 
 
 def step_time_summary(ms: list[float]) -> dict[str, float]:
@@ -66,13 +70,17 @@ def _finite(v: float) -> float | None:
 
 
 def summarise(sim: Simulation, wall_s: float | None = None) -> Metrics:
+    """The run's metrics (`Metrics3D` for a 3D world's run, whose simulation has
+    `min_depth_clearance`)."""
     recs = sim.records
     fallbacks: dict[str, int] = {}
     for r in recs:
         if r.decision.fallback:
             fallbacks[r.decision.fallback] = fallbacks.get(r.decision.fallback, 0) + 1
     collided = sim.status == "collided"
-    return Metrics(
+    depth = _depth_clearance(sim, collided)
+    extra = {} if depth is None else {"min_depth_clearance": depth}
+    return (Metrics if depth is None else Metrics3D)(
         reached=sim.status == "reached",
         collided=collided,
         min_clearance=0.0 if collided else _finite(sim.min_clearance),
@@ -90,7 +98,7 @@ def summarise(sim: Simulation, wall_s: float | None = None) -> Metrics:
         field_update_ms=step_time_summary(
             [r.decision.field_ms for r in recs if r.decision.field_updated]),
         mover_velocity_error=_error_summary(sim.velocity_errors),
-        min_depth_clearance=_depth_clearance(sim, collided),
+        **extra,
     )
 
 
