@@ -81,7 +81,7 @@ def make_current(spec) -> Current | None:
     if spec is None:
         return None
     if spec.kind == "uniform":
-        return Uniform(*map(float, spec.velocity))
+        return Uniform(*map(float, spec.velocity[:2]))  # (a 3D world's vz: the heave's)
     if spec.kind == "vortex":
         return Vortex(spec.center[0], spec.center[1], spec.circulation, spec.core_radius)
     u = np.asarray(spec.u, float)[::-1].copy()

@@ -49,3 +49,21 @@ def test_a_2d_only_planner_is_refused_in_a_3d_world_naming_the_field():
     assert exc.value.errors[0].startswith("planner.name: 'astar' plans in 2D only")
     with pytest.raises(ParamError, match="planner.name: 'mpc-apfcbf' plans in 2D only"):
         run_to_end(RunTask(load_scenario("seamount").model_dump_json(), "mpc-apfcbf", {}))
+
+
+def test_a_vertical_current_drifts_the_vehicle_and_the_plan_predicts_it():
+    """A uniform current with a vertical part: the plant drifts with it (the heave's
+    z' = w + cz), the planner predicts it, and the run still reaches without collision."""
+    from planner.contract.scenario import parse_scenario
+
+    data = load_scenario("seamount").model_dump(mode="json")
+    data["environment"] = {"current": {"kind": "uniform", "velocity": [0.1, 0.0, -0.05]}}
+    sim = make_simulation(parse_scenario(data))
+    assert sim.current_z == -0.05 and sim.observation().current_z == -0.05
+    rec = sim.step()
+    assert rec.decision.predicted.shape[1] == 4  # [x, y, psi, z]
+    # the plan's heights: the commanded w plus the current's -0.05 m/s, step by step
+    dz = np.diff(rec.decision.predicted[:, 3])
+    np.testing.assert_allclose(dz, (rec.decision.w - 0.05) * 0.1, atol=1e-12)
+    m = sim.run().metrics
+    assert m.reached and not m.collided
