@@ -46,6 +46,14 @@ class Metrics:
         return asdict(self)
 
 
+@dataclass
+class Metrics3D(Metrics):
+    """A 3D world's metrics: also the least distance (m) to the seabed or the surface
+    alone (docs/scenario-format.md, "Depth")."""
+
+    min_depth_clearance: float | None = None
+
+
 def step_time_summary(ms: list[float]) -> dict[str, float]:
     if not ms:
         return {"median": 0.0, "p95": 0.0, "max": 0.0}
@@ -62,13 +70,17 @@ def _finite(v: float) -> float | None:
 
 
 def summarise(sim: Simulation, wall_s: float | None = None) -> Metrics:
+    """The run's metrics (`Metrics3D` for a 3D world's run, whose simulation has
+    `min_depth_clearance`)."""
     recs = sim.records
     fallbacks: dict[str, int] = {}
     for r in recs:
         if r.decision.fallback:
             fallbacks[r.decision.fallback] = fallbacks.get(r.decision.fallback, 0) + 1
     collided = sim.status == "collided"
-    return Metrics(
+    depth = _depth_clearance(sim, collided)
+    extra = {} if depth is None else {"min_depth_clearance": depth}
+    return (Metrics if depth is None else Metrics3D)(
         reached=sim.status == "reached",
         collided=collided,
         min_clearance=0.0 if collided else _finite(sim.min_clearance),
@@ -86,7 +98,15 @@ def summarise(sim: Simulation, wall_s: float | None = None) -> Metrics:
         field_update_ms=step_time_summary(
             [r.decision.field_ms for r in recs if r.decision.field_updated]),
         mover_velocity_error=_error_summary(sim.velocity_errors),
+        **extra,
     )
+
+
+def _depth_clearance(sim: Simulation, collided: bool) -> float | None:
+    """A 3D world's smallest distance to the seabed or the surface (Simulation3D's
+    `min_depth_clearance`; a 2D run has none)."""
+    d = getattr(sim, "min_depth_clearance", None)
+    return None if d is None else 0.0 if collided else _finite(d)
 
 
 def _error_summary(errors: list[float]) -> dict[str, float] | None:

@@ -109,6 +109,8 @@ class World:
 
     @classmethod
     def build(cls, scenario: Scenario) -> World:
+        if scenario.is_3d:
+            raise ValueError("a 3D world (map.depth): planner.sim.simulation3d.make_simulation")
         m = scenario.map
         grid = Grid.for_map(m.width, m.height, m.resolution)
         geometry = static_union(scenario)

@@ -116,6 +116,10 @@ def compile_all() -> float:
         os.replace(tmp, path)
         print(f"{group}: {time.perf_counter() - t0:.1f} s", flush=True)
     _warm_up_runs()
+    from planner.planners import _kernel3d  # a 3D world's kernels, after every 2D group
+
+    _kernel3d.warm_up()
+    print(f"depth: {time.perf_counter() - t0:.1f} s", flush=True)
     return time.perf_counter() - t0
 
 
