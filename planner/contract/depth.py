@@ -22,16 +22,18 @@ MAX_CANYON_POINTS = 1_000
 
 
 class DepthModel(_Model):
-    """A model with fields that only a 3D world has (`_depth_fields`): None there means
-    absent, and an absent one is left out of the dump, so a 2D file saves as before."""
+    """A model with optional fields that a file written before them does not have
+    (`_absent_fields`: a 3D world's, and later additions such as `vehicle.thrust_max`):
+    None there means absent, and an absent one is left out of the dump, so a 2D file
+    saves as before."""
 
-    _depth_fields: ClassVar[tuple[str, ...]] = ()
+    _absent_fields: ClassVar[tuple[str, ...]] = ()
 
     @model_serializer(mode="wrap")
     def _drop_absent_depth(self, handler: Any) -> Any:
         data = handler(self)
         if isinstance(data, dict):
-            for k in self._depth_fields:
+            for k in self._absent_fields:
                 if k in data and data[k] is None:
                     del data[k]
         return data

@@ -100,7 +100,7 @@ class Environment(_Model):
 
 
 class VehicleSpec(DepthModel):
-    _depth_fields = ("w_max", "w_rate")
+    _absent_fields = ("w_max", "w_rate", "thrust_max")
     radius: float = Field(0.0, ge=0, le=100.0, strict=True,
                           description="Hull radius, m (extension); 0 is the paper's point "
                           "vehicle.")

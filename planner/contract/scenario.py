@@ -49,7 +49,7 @@ MAX_MAX_TIME = 36_000.0
 
 
 class MapSpec(DepthModel):
-    _depth_fields = ("depth",)
+    _absent_fields = ("depth",)
     width: float = Field(gt=0, le=MAX_COORD, strict=True, description="Extent along x in metres.")
     height: float = Field(gt=0, le=MAX_COORD, strict=True,
                           description="Extent along y in metres.")
@@ -82,7 +82,7 @@ class MapSpec(DepthModel):
 
 
 class Start(DepthModel):
-    _depth_fields = ("z",)
+    _absent_fields = ("z",)
     x: Coord
     y: Coord
     z: Height | None = None
@@ -97,7 +97,7 @@ class Start(DepthModel):
 
 
 class Goal(DepthModel):
-    _depth_fields = ("z",)
+    _absent_fields = ("z",)
     x: Coord
     y: Coord
     z: Height | None = None
@@ -108,7 +108,7 @@ class Goal(DepthModel):
 class _Extent(DepthModel):
     """An obstacle's vertical extent in a 3D world; absent: seabed to surface."""
 
-    _depth_fields = ("z_min", "z_max")
+    _absent_fields = ("z_min", "z_max")
     z_min: Height | None = None
     z_max: Height | None = None
 
@@ -171,7 +171,7 @@ Obstacle = Annotated[
 
 
 class Sensing(DepthModel):
-    _depth_fields = ("vertical_aperture",)
+    _absent_fields = ("vertical_aperture",)
     mode: Literal["global", "local"] = "global"
     sonar_range: float = Field(30.0, gt=0, le=MAX_COORD, strict=True,
                                description="Sonar range in metres.")
@@ -260,7 +260,7 @@ class Simulation(_Model):
 class Scenario(DepthModel):
     """One world: map, start, goal, obstacles, sensing, planner and simulation settings."""
 
-    _depth_fields = ("seabed",)
+    _absent_fields = ("seabed",)
     format: Literal[1]
     name: str = "unnamed"
     description: str = ""
