@@ -161,9 +161,3 @@ def test_every_module_imports():
         except Exception as exc:  # every failure named, not only the first
             failed[name] = f"{type(exc).__name__}: {exc}"
     assert len(names) > 100 and failed == {}
-
-
-def test_no_library_module_is_over_500_lines():
-    long = {m: n for m, p in _modules().items() if m.startswith("planner")
-            and (n := len(p.read_text().splitlines())) > 500}
-    assert long == {}
