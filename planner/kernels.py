@@ -56,6 +56,7 @@ _ready: set[str] = set()  # groups known ready (when-ready mode)
 _checked: dict[str, float] = {}
 _loader = False  # this process loads groups itself (`mark_ready`) instead of by stamp
 _reference: dict[str, ModuleType] = {}
+_compiled: dict[str, ModuleType] = {}  # kernel modules imported whole (`module`)
 
 
 def mode() -> str:
@@ -181,10 +182,10 @@ def module(name: str) -> ModuleType:
     """The kernel module `name`: compiled when its group is ready, else its Python
     copy."""
     if (_mode == "compiled" and available()) or ready(GROUP_OF[name]):
-        mod = sys.modules.get(name)
-        if mod is None:
+        mod = _compiled.get(name)  # not sys.modules: another thread may be importing it
+        if mod is None:  # (a partly initialised module there, without its functions yet)
             with _lock:  # never while a reference copy is being loaded
-                mod = importlib.import_module(name)
+                mod = _compiled[name] = importlib.import_module(name)
         return mod
     return reference(name)
 

@@ -20,6 +20,7 @@ import time
 from typing import Any
 
 from planner import kernels
+from planner.sim import lifeline
 
 log = logging.getLogger("server")
 POLL_S = 0.5
@@ -47,7 +48,7 @@ class Warmup:
         missing = [g for g in kernels.GROUPS if not kernels.stamp_path(g).exists()]
         if missing:
             # at a lower priority: the server's own requests and runs come first
-            self.proc = subprocess.Popen(
+            self.proc = lifeline.popen(  # it exits if this process is killed
                 self.command, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
                 stderr=subprocess.PIPE, text=True, preexec_fn=lambda: os.nice(NICE))
             self._spawn(self._reap, "kernels-compile-reaper")
@@ -63,6 +64,7 @@ class Warmup:
         """Wait for the compile child (so it never lingers as a zombie), keep its end."""
         proc = self.proc
         _, err = proc.communicate()
+        proc.lifeline_close()
         self.returncode = proc.returncode
         if proc.returncode != 0 and not self._stop.is_set():
             tail = (err or "").strip().splitlines()[-1:] or ["no message"]

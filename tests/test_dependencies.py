@@ -46,9 +46,16 @@ def _imported(folders: tuple[str, ...]) -> dict[str, str]:
                     continue
                 for name in names:
                     top = name.split(".")[0]
-                    if top not in sys.stdlib_module_names and top not in OURS:
+                    if top not in sys.stdlib_module_names and top not in OURS | _local(folder):
                         out.setdefault(top, str(path.relative_to(ROOT)))
     return out
+
+
+@functools.cache
+def _local(folder: str) -> set[str]:
+    """The folder's own modules, which its scripts import as top-level names (bench/ is
+    on sys.path when a benchmark runs), and the folder itself as a package."""
+    return {folder} | {p.stem for p in (ROOT / folder).glob("*.py")}
 
 
 @functools.cache

@@ -139,4 +139,7 @@ def _warm_up_runs() -> None:
 
 
 if __name__ == "__main__":
+    from planner.sim.lifeline import watch_parent
+
+    watch_parent(warm=None)  # started by a server (server/warmup.py): end with it
     print(f"compiled kernels ready in {compile_all():.1f} s ({kernels.cache_dir()})")

@@ -51,7 +51,10 @@ def install(app: FastAPI, settings: Any) -> None:
                             sch["maximum"] = getattr(settings, name)
             components = schema.get("components", {}).get("schemas", {})
             for model, prop, name in ITEM_LIMITS:
-                node = components.get(model, {}).get("properties", {}).get(prop)
+                # a model whose input and output schemas differ is named "<model>-Input"
+                # where it is a request body
+                body = components.get(model) or components.get(f"{model}-Input", {})
+                node = body.get("properties", {}).get(prop)
                 for arr in [node, *((node or {}).get("anyOf") or [])]:
                     if isinstance(arr, dict) and arr.get("type") == "array":
                         arr["maxItems"] = min(arr.get("maxItems", 2**62),

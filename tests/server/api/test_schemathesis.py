@@ -15,7 +15,9 @@ from schemathesis.checks import CHECKS, load_all_checks
 from schemathesis.config import SchemathesisConfig
 
 from server.app import create_app
+from server.session.classroom import Classroom
 from tests.helpers.rest import test_settings, tiny, wait_job
+from tests.server.api.test_classes import ROW as CLASS_ROW
 
 load_all_checks()
 ALL_CHECKS = list(CHECKS.get_all())
@@ -40,7 +42,14 @@ def api_schema(tmp_path_factory):
             "429"]},
         "positive_data_acceptance": {"expected-statuses": [
             "2xx", "3xx", "401", "403", "404", "409", "413", "422", "429", "503"]}}})
-    return schemathesis.openapi.from_asgi("/openapi.json", create_app(cfg), config=config)
+    app = create_app(cfg)
+    # the class board as `auv-sandbox serve` has it (its 503 without the live view is
+    # tests/server/api/test_classes.py's): a class with one run, so 200s are checked too
+    app.state.classroom = room = Classroom()
+    board = room.create()
+    board.runs.append(dict(CLASS_ROW))
+    board.seq = 1
+    return schemathesis.openapi.from_asgi("/openapi.json", app, config=config)
 
 
 schema = schemathesis.pytest.from_fixture("api_schema")

@@ -30,13 +30,18 @@ def test_the_page_size_maximum_in_the_schema_is_the_one_in_force(tmp_path, page_
         assert r.status_code == 422 and r.json()["errors"][0]["field"] == "limit"
 
 
-def test_arrays_the_server_caps_say_so_in_the_schema(client):
-    schemas = client.app.openapi()["components"]["schemas"]
-    limits = client.app.state.settings
-    assert schemas["Scenario"]["properties"]["obstacles"]["maxItems"] == limits.max_obstacles
+def test_arrays_the_server_caps_say_so_in_the_schema(tmp_path):
+    app = create_app(test_settings(tmp_path, max_obstacles=7, max_vertices=50,
+                                   max_runs_per_job=9))
+    schemas = app.openapi()["components"]["schemas"]
+    # the request body's schema ("-Input" where pydantic's output schema differs)
+    scenario = schemas.get("Scenario") or schemas["Scenario-Input"]
+    assert scenario["properties"]["obstacles"]["maxItems"] == 7
+    polygon = schemas.get("PolygonObstacle") or schemas["PolygonObstacle-Input"]
+    assert polygon["properties"]["points"]["maxItems"] == 50
     runs = [b for b in schemas["JobCreate"]["properties"]["runs"]["anyOf"]
             if b.get("type") == "array"]
-    assert runs[0]["maxItems"] == limits.max_runs_per_job
+    assert runs[0]["maxItems"] == 9
 
 
 @pytest.mark.parametrize("method, path, template, allow", [
