@@ -6,17 +6,19 @@ each have a lane. Its processes are spawned on first use (a server that never dr
 field pays nothing), `abort()` kills them (a call that timed out cannot be told to stop
 otherwise), and a lane with `idle_s` retires its processes after that long without work,
 so what they hold (the coast import's 1.1 GB land mask) comes back to the machine.
+The processes are the library's pool (planner/sim/run.py `WorkerPool`, as the jobs'),
+which knows its workers through the context it starts them with.
 """
 
 from __future__ import annotations
 
 import concurrent.futures as cf
-import multiprocessing as mp
 import threading
 from collections.abc import Callable
 from typing import Any
 
 from planner.sim.lifeline import watch_parent
+from planner.sim.run import WorkerPool
 
 
 class Busy(RuntimeError):
@@ -32,14 +34,12 @@ class WorkLane:
         self.idle_s = idle_s
         self._lock = threading.RLock()  # cancelled futures call _release in our thread
         self._busy = 0
-        self._pool: cf.ProcessPoolExecutor | None = None
+        self._pool: WorkerPool | None = None
         self._idle: threading.Timer | None = None
 
-    def _executor(self) -> cf.ProcessPoolExecutor:
+    def _executor(self) -> WorkerPool:
         if self._pool is None:
-            self._pool = cf.ProcessPoolExecutor(
-                max_workers=self.workers, mp_context=mp.get_context("spawn"),
-                initializer=watch_parent)
+            self._pool = WorkerPool(self.workers, initializer=watch_parent)
         return self._pool
 
     def submit(self, payload: Any) -> cf.Future:
@@ -53,11 +53,7 @@ class WorkLane:
                 self._idle = None
             self._busy += 1
             try:
-                try:
-                    fut = self._executor().submit(self.fn, payload)
-                except cf.process.BrokenProcessPool:  # a worker died: start afresh
-                    self._drop_pool()
-                    fut = self._executor().submit(self.fn, payload)
+                fut = self._executor().submit(self.fn, payload)  # a broken pool: replaced
             except BaseException:
                 self._busy -= 1
                 raise
@@ -83,7 +79,7 @@ class WorkLane:
 
     def pids(self) -> list[int]:
         pool = self._pool
-        return [p.pid for p in (getattr(pool, "_processes", None) or {}).values()]
+        return pool.pids() if pool is not None else []
 
     def abort(self) -> None:
         """Kill the lane's processes: the calls in flight fail (BrokenProcessPool)."""
@@ -92,15 +88,8 @@ class WorkLane:
 
     def _drop_pool(self) -> None:
         pool, self._pool = self._pool, None
-        if pool is None:
-            return
-        procs = list((getattr(pool, "_processes", None) or {}).values())
-        for p in procs:
-            if p.is_alive():
-                p.kill()
-        pool.shutdown(wait=False, cancel_futures=True)
-        for p in procs:
-            p.join(timeout=5)
+        if pool is not None:
+            pool.close()  # kills its workers, waits for them
 
     def close(self) -> None:
         with self._lock:
