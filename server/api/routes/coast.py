@@ -110,7 +110,7 @@ async def import_coast(body: Annotated[CoastCreate, Body(examples=[EXAMPLE]), CH
                    name=body.name, clearance=body.clearance)
     lane = coast_lane(request)
     try:
-        # in a thread: the first call spawns the lane's process (a fork of this one)
+        # in a thread: the first call spawns the lane's process
         future = await anyio.to_thread.run_sync(lane.submit, payload)
     except Busy:
         msg = (f"{lane.concurrency} coast imports are under way; retry in a few seconds")

@@ -100,6 +100,29 @@ def test_an_import_runs_in_a_worker_and_the_server_answers_meanwhile(client, hel
     assert not alive  # retired once idle: what it loaded is not kept
 
 
+def test_a_third_import_while_two_are_under_way_is_503_retry_after(client, held):
+    """Two imports computed or waiting at once (one held in the worker, one queued
+    behind it); one more is refused at once, with Retry-After, and the two finish."""
+    gate, answers = held / "go", {}
+    posts = [threading.Thread(target=lambda i=i: answers.update({i: client.post(
+        "/api/scenarios/coast", json={**SMALL, "name": str(gate)})})) for i in range(2)]
+    for p in posts:
+        p.start()
+    lane = client.app.state.coast_lane
+    _wait_for(held / "started")
+    deadline = time.monotonic() + 60
+    while lane.busy < 2:
+        assert time.monotonic() < deadline, "the second import never reached the lane"
+        time.sleep(0.02)
+    r = client.post("/api/scenarios/coast", json={**SMALL, "name": str(gate)})
+    body = _problem(r, 503, "(server)")
+    assert r.headers["retry-after"] == "5" and "2 coast imports" in body["detail"]
+    gate.write_text("")
+    for p in posts:
+        p.join(timeout=60)
+    assert [answers[i].status_code for i in range(2)] == [200, 200]
+
+
 def test_a_timed_out_import_is_504_and_its_worker_is_stopped(client, held, monkeypatch):
     from server.api.routes import coast as api
 
