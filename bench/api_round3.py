@@ -119,8 +119,14 @@ def many_keys(srv) -> None:
               f"{peak.max_mib:.0f} MiB", flush=True)
 
 
-def first_coast_import(srv) -> None:
-    """Point 2: the first coast import of a fresh server (the land mask's first load)."""
+def first_coast_import(srv, settle_s: float = 20.0) -> None:
+    """Point 2: the first coast import of a fresh server (the land mask's first load),
+    after `settle_s` of idle (printed: a fresh server loads its compiled kernels in a
+    thread meanwhile, planner/kernels.py, which is not the import's doing)."""
+    with HealthProbe(srv.url) as probe:
+        time.sleep(settle_s)
+    print(f"[2] before it, the fresh server idle for its first {settle_s:g} s: {probe}",
+          flush=True)
     main0, all0 = srv.rss(main=True), srv.rss()
     with HealthProbe(srv.url) as probe, Peak(srv.rss) as peak:
         t0 = time.perf_counter()

@@ -21,7 +21,8 @@ holds the store's write lock; [4] the long job (convergence, A* at u_max 0.01 an
 dt 0.01, 3,600 s; --long-seeds runs) and its store growth, and the same with 1,000
 seeds (413); [3] reading its run 0 alone, 8 at once and page by page; [2] the first
 coast import of a fresh server (server RSS before and after, with and without its
-workers).
+workers), after 20 s of the fresh server idle, printed too (a fresh server loads its
+compiled kernels in a thread meanwhile: that is not the import's doing).
 
 Each server is `auv-sandbox api` on 127.0.0.1 with a fresh data folder, stopped at the
 end (also on error or Ctrl-C).
