@@ -105,6 +105,15 @@ def store_mib(data_dir: Path, checkpoint: bool = False) -> float:
     return sum(p.stat().st_size for p in data_dir.glob("jobs.sqlite3*")) / 2**20
 
 
+def store_used_mib(data_dir: Path) -> float:
+    """The pages the store uses (its size as SQLite sees it, its log included, its free
+    pages not): unlike the files, the same whatever a checkpoint managed to move."""
+    with sqlite3.connect(data_dir / "jobs.sqlite3", timeout=30) as db:
+        pages, free, size = (db.execute(f"PRAGMA {p}").fetchone()[0]
+                             for p in ("page_count", "freelist_count", "page_size"))
+    return (pages - free) * size / 2**20
+
+
 def many_keys(srv) -> None:
     """Point 1: 180,000 unknown keys (2 MB) posted to each route that takes a body."""
     body = ("{" + ",".join(f'"k{i}":0' for i in range(180_000)) + "}").encode()
@@ -152,17 +161,19 @@ def long_runs(srv, seeds: int, wait_job: Callable[[str, str], dict]) -> str:
     r = httpx.post(srv.url + "/api/jobs", json=big, timeout=120)
     print(f"[4] the same job with 1,000 seeds: {r.status_code} in {time.perf_counter() - t0:.2f}"
           f" s: {r.json()['detail'][:150]}", flush=True)
-    before = store_mib(srv.data_dir, checkpoint=True)
+    before = store_mib(srv.data_dir, checkpoint=True), store_used_mib(srv.data_dir)
     t0 = time.perf_counter()
     r = httpx.post(srv.url + "/api/jobs", json=body, timeout=120)
     r.raise_for_status()
     job_id = r.json()["id"]
     job = wait_job(srv.url, job_id)
     took = time.perf_counter() - t0
-    grown = store_mib(srv.data_dir, checkpoint=True) - before
+    files = store_mib(srv.data_dir, checkpoint=True) - before[0]
+    used = store_used_mib(srv.data_dir) - before[1]
     print(f"[4] {len(json.dumps(body))}-byte job ({seeds} run(s) of 3,600 s at dt 0.01): "
-          f"{job['status']} in {took:.0f} s; the store grew {grown:.1f} MiB after a checkpoint "
-          f"({grown / seeds:.1f} MiB a run)", flush=True)
+          f"{job['status']} in {took:.0f} s; the store's pages grew {used:.1f} MiB "
+          f"({used / seeds:.1f} MiB a run), its files {files:.1f} MiB after a checkpoint",
+          flush=True)
     url = f"{srv.url}/api/jobs/{job_id}/runs/0"
     with HealthProbe(srv.url) as probe:
         t0 = time.perf_counter()

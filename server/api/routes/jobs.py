@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import io
+import json
 from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Body, Depends, Header, Path, Query, Request, Response
@@ -252,5 +253,29 @@ def job_run(job_id: JobId, index: Annotated[int, Path(ge=0, le=10**9)], store: S
                                  f"&limit={limit}") if more else None}
     # the page as it is: its columns are floats (or None) already; validating thousands of
     # them again as a RunDetail cost more than reading them
-    return JSONResponse({**pub.model_dump(mode="json"), "scenario": r["scenario"],
-                         "trajectory": r["trajectory"], "trajectory_page": info})
+    return Response(page_json({**pub.model_dump(mode="json"), "scenario": r["scenario"],
+                               "trajectory_page": info}, "trajectory", r["trajectory"]),
+                    media_type="application/json")
+
+
+PIECE = 2000  # trajectory values encoded per json.dumps call
+
+
+def _dumps(value: Any) -> str:
+    return json.dumps(value, ensure_ascii=False, allow_nan=False, separators=(",", ":"))
+
+
+def page_json(doc: dict[str, Any], key: str, columns: dict[str, list] | None) -> bytes:
+    """`doc` with `doc[key] = columns` as JSON (what JSONResponse writes), the columns
+    encoded PIECE values at a time: one json.dumps call holds the GIL throughout (a
+    20,000-sample page took 250-460 ms at load 15), so the event loop answered nobody
+    meanwhile; between the pieces it does."""
+    if columns is None:
+        return _dumps({**doc, key: None}).encode()
+    cols = ",".join(
+        _dumps(k) + ":[" + ",".join(_dumps(v[i:i + PIECE])[1:-1]
+                                   for i in range(0, len(v), PIECE)) + "]"
+        if isinstance(v, list) else _dumps(k) + ":" + _dumps(v)
+        for k, v in columns.items())
+    head = _dumps(doc)
+    return (head[:-1] + ("," if doc else "") + _dumps(key) + ":{" + cols + "}}").encode()
