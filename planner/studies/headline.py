@@ -146,10 +146,15 @@ class Fronts:
             sts[name] = st
         return cls(fg, sts)
 
+    @property
+    def resolution(self) -> float:
+        """The generated worlds' grid (what "1 cell" means on them)."""
+        return self.gen.worlds[next(iter(self.gen.worlds))].map.resolution \
+            if self.gen.worlds else 0.5
+
     def points(self, m: Matrix) -> list[tuple[str, dict[str, list[F.FrontPoint]]]]:
         out = []
-        res = self.gen.worlds[next(iter(self.gen.worlds))].map.resolution \
-            if self.gen.worlds else 0.5
+        res = self.resolution
         seed0 = self.gen.seeds[0]
         for kind in self.gen.kinds:
             pts = {p: F.settings(
@@ -173,7 +178,7 @@ class Fronts:
         L = ["## Fronts: clearance against travel time at matched conservativeness", "",
              "Each MPC's conservativeness knobs, one at a time from its defaults: "
              + "; ".join(f"{sw.name} ({', '.join(SHORT[p] for p in sw.planners)}: "
-                         + ", ".join(sw.label(v, 0.5) for v in sw.values) + ")"
+                         + ", ".join(sw.label(v, self.resolution) for v in sw.values) + ")"
                          for sw in self.gen.sweeps)
              + f". A planner's front is its settings with success >= "
              f"{100 * F.MIN_SUCCESS:.0f} % that no other of its settings beats on both "

@@ -263,9 +263,13 @@ class Investigation:
         return out
 
     # -- sections ----------------------------------------------------------------------
-    def sections(self, m: Matrix, paper: dict[str, Any]) -> list[str]:
-        return (self._gamma(m, paper) + self._step(m, paper) + self._moving(m, paper)
-                + self._robustness(m))
+    def sections(self, m: Matrix, paper: dict[str, Any], gamma_figure=None) -> list[str]:
+        """The sections in order; `gamma_figure(rows)` (optional) draws the gamma sweep
+        and returns the lines that show it, placed after the gamma section."""
+        L = self._gamma(m, paper)
+        if gamma_figure is not None and self.gamma_rows:
+            L += gamma_figure(self.gamma_rows)
+        return L + self._step(m, paper) + self._moving(m, paper) + self._robustness(m)
 
     def _gamma(self, m: Matrix, paper: dict[str, Any]) -> list[str]:
         pg = paper["gamma"]

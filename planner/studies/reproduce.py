@@ -342,13 +342,15 @@ def _report(plan: Plan, m: S.Matrix, built: dict[str, Any], conv: dict[str, Any]
           *R.sweep_detail(measured + gen_measured), ""]
     if inv is not None:
         L += B.scenario_sections(m, sts, conv, out, plan.figures, PAPER)
-        L += inv.sections(m, PAPER)
-        if plan.figures and inv.gamma_rows:
+
+        def gamma_figure(rows: list[dict[str, Any]]) -> list[str]:
             from planner.studies.compare_plot import sweep_figure
 
-            sweep_figure(inv.gamma_rows, ["gamma"], out / "gamma-sweep.png",
+            sweep_figure(rows, ["gamma"], out / "gamma-sweep.png",
                          "narrow waterway: MPC-FMCBF, gamma sweep", B.DPI)
-            L += ["![gamma sweep](gamma-sweep.png)", ""]
+            return ["![gamma sweep](gamma-sweep.png)", ""]
+
+        L += inv.sections(m, PAPER, gamma_figure if plan.figures else None)
     L += B.qlearning_section(m, sts, gen)
     if built["fronts"] is not None:
         L += built["fronts"].dc_section(m)
@@ -357,10 +359,28 @@ def _report(plan: Plan, m: S.Matrix, built: dict[str, Any], conv: dict[str, Any]
     L += ["## What the study cost", "", "Per planner, every run of the study (wall times on "
           "this machine at its load; the real-time factor is simulated over wall time):", "",
           *R.cost_table(m.rows), ""]
-    L += ["## Reproduce", "", "```", "auv-sandbox reproduce --out docs/reproduction   "
-          "# the full study", "auv-sandbox reproduce --quick --out /tmp/repro   "
-          "# 5 worlds per kind, 5 jittered starts", "```"]
+    L += ["## Reproduce", "", "```", f"{command(plan)}   # this report",
+          "auv-sandbox reproduce --out docs/reproduction   # the full study (the default plan)",
+          "auv-sandbox reproduce --quick --out /tmp/repro   # 5 worlds per kind, 5 jittered "
+          "starts", "```"]
     return L
+
+
+def command(plan: Plan) -> str:
+    """The command line that runs this plan again, read from the plan (a plan the command
+    line cannot express, a test's, is named as such)."""
+    seeds = list(plan.seeds)
+    default, quick = Plan(seeds=tuple(seeds)), Plan.quick(seeds)
+    same = plan.to_json()  # by value: a plan read back from results.json holds lists
+    flag = ("" if same == default.to_json() else " --quick" if same == quick.to_json()
+            else None)
+    if flag is None:
+        return "# a plan of the Python API (planner.studies.reproduce.Plan), not a command line"
+    if seeds != list(range(len(seeds))) or (len(seeds) != 50 and not flag):
+        contiguous = seeds == list(range(seeds[0], seeds[-1] + 1)) if seeds else False
+        flag += (f" --seeds {seeds[0]}..{seeds[-1]}" if contiguous
+                 else " --seeds " + ",".join(map(str, seeds)))
+    return "auv-sandbox reproduce" + flag + " --out docs/reproduction"
 
 
 def _generated_sections(plan: Plan, m: S.Matrix, gen: S.GeneratedStudy, built,

@@ -251,3 +251,16 @@ def test_the_study_runs_longest_first_on_two_workers_by_default(monkeypatch):
     m.run(lambda tasks: [seen.append(t.planner) or {"planner": t.planner} for t in tasks])
     assert seen == ["qlearning", "mpc-fmcbf", "mpc-fmcbf", "mpc-fmcbf"]
     assert m[keys[0]] == {"planner": "mpc-fmcbf"}
+
+
+def test_the_report_names_the_command_that_runs_its_plan_again():
+    from planner.studies.reproduce import command
+
+    assert command(Plan()) == "auv-sandbox reproduce --out docs/reproduction"
+    assert command(Plan(seeds=tuple(range(20)))) == \
+        "auv-sandbox reproduce --seeds 0..19 --out docs/reproduction"
+    assert command(Plan.quick()) == "auv-sandbox reproduce --quick --out docs/reproduction"
+    assert command(Plan(seeds=(3, 5, 8))) == \
+        "auv-sandbox reproduce --seeds 3,5,8 --out docs/reproduction"
+    assert command(Plan(seeds=(0, 1), jitter=2)).startswith("# a plan of the Python API")
+    assert command(Plan.from_json(Plan.quick().to_json())) == command(Plan.quick())
