@@ -274,7 +274,7 @@ def _header(plan: Plan, m: S.Matrix, meta: dict[str, Any], margins: stats.Margin
         "paired difference on the worlds both succeeded on, with a Student-t 95 % interval "
         f"and the paired t test. Holm's correction runs over the whole family ({family} "
         f"tests). A criterion favours a planner when its Holm-adjusted p < {stats.ALPHA:g} "
-        "and its effect is at least the practical margin; a pair is *A dominates B* "
+        "and its effect (unrounded) is at least the practical margin; a pair is *A dominates B* "
         "(something favours A, nothing B), a *trade-off* (something favours each: gains "
         "for costs) or *no difference*. The margins are the solver noise: "
         f"{margins.clearance:g} m of clearance and {margins.time:g} s of travel time, "
