@@ -203,6 +203,8 @@ def test_tracked_movers_show_ellipses_and_velocities_beside_the_truth(live, tmp_
     live.tab("View")
     live.select("Field layer", "none")
     live.page.get_by_label("Predicted horizon").uncheck()
+    # the red trail's blended edges pass for pink: off, however far a slow machine plays
+    live.page.get_by_label("Trail").uncheck()
     _play_until(live, 2.0, speed="1x (real time)")
     st = live.poll(lambda: (s := live.state())["sensing"] and s["sensing"]["tracks"] and s,
                    what="tracks")
