@@ -13,5 +13,5 @@ def test_a_3d_world_is_refused_by_the_2d_live_view_naming_map_depth():
     assert we.cost_errors(load_scenario("seamount"), limits)[0].startswith("map.depth:")
     s = Session(load_scenario("convergence"))
     with pytest.raises(ScenarioError, match="map.depth: a 3D world"):
-        s.load_bundled("seamount")
-    assert s.scenario.name == "convergence"  # the world kept
+        s.world.load_bundled("seamount")
+    assert s.world.scenario.name == "convergence"  # the world kept

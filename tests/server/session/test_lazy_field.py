@@ -23,15 +23,15 @@ def lazy_session():
 def test_barrier_frames_leave_the_paused_march_alone(lazy_session):
     s = lazy_session
     for _ in range(40):
-        s.step_once()
-    inc = s.main.sim.planner.fields.incremental_tc
+        s.runs.step_once()
+    inc = s.runs.main.sim.planner.fields.incremental_tc
     assert inc.lazy
     fr = s.frame(field=True, arrival=False)
     assert fr.field.arrival_time is None
-    np.testing.assert_array_equal(fr.field.barrier, s.main.sim.planner.barrier.h)
+    np.testing.assert_array_equal(fr.field.barrier, s.runs.main.sim.planner.barrier.h)
     assert inc._completed is None  # nothing was marched for the picture
 
     fr = s.frame(field=True)  # the T_C layer: the whole map, completed on a copy
-    full = s.main.sim.planner.arrival.complete().T
+    full = s.runs.main.sim.planner.arrival.complete().T
     np.testing.assert_array_equal(fr.field.arrival_time, full)
     assert np.isfinite(fr.field.arrival_time).all()
