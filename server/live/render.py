@@ -7,6 +7,7 @@ Arrays follow the library's grid convention: `a[iy, ix]` is the node at
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -19,13 +20,13 @@ KNOWN = np.array([235, 120, 35], np.uint8)  # obstacle cells the sonar has revea
 RUN_COLOURS = [(230, 50, 50), (40, 90, 230), (250, 170, 0), (150, 60, 200)]
 
 
-def _viridis_lut() -> np.ndarray:
+@functools.cache
+def viridis() -> np.ndarray:
+    """viridis as a 256 x 3 uint8 table (matplotlib imported at the first field drawn,
+    not before the server answers)."""
     from matplotlib import colormaps
 
     return (colormaps["viridis"](np.linspace(0.0, 1.0, 256))[:, :3] * 255).astype(np.uint8)
-
-
-VIRIDIS = _viridis_lut()
 
 
 def colourise(values: np.ndarray, vmin: float, vmax: float) -> np.ndarray:
@@ -33,7 +34,7 @@ def colourise(values: np.ndarray, vmin: float, vmax: float) -> np.ndarray:
     span = max(vmax - vmin, 1e-12)
     v = np.nan_to_num((values - vmin) / span, nan=0.0)
     idx = np.clip(v * 255.0, 0, 255).astype(np.uint8)
-    return VIRIDIS[idx]
+    return viridis()[idx]
 
 
 def field_range(kind: str, values: np.ndarray) -> tuple[float, float]:
@@ -105,7 +106,7 @@ def ground_image(occ: np.ndarray, known: np.ndarray | None = None,
 def colour_bar(width: int = 256, height: int = 14) -> np.ndarray:
     """A horizontal viridis colour bar for the legend."""
     idx = np.linspace(0, 255, width).astype(np.uint8)
-    return np.repeat(VIRIDIS[idx][None, :, :], height, axis=0)
+    return np.repeat(viridis()[idx][None, :, :], height, axis=0)
 
 
 def disk_mask(shape: tuple[int, int], res: float, x: float, y: float, radius: float,

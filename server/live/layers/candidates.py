@@ -7,7 +7,6 @@ is unticked, the run plays, or the world or the runs change."""
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from server.live import render
 from server.live.layers import Z_VEH, ViewState, draw_tol
@@ -107,6 +106,8 @@ def broken_obstacle(fr: Frame, c: dict) -> tuple[float, float] | None:
     if len(cells) == 0:
         return None
     xy = np.column_stack([(cells[:, 1] + j0) * res, (cells[:, 0] + i0) * res])
+    from scipy.spatial import cKDTree  # not before the server answers
+
     dist, idx = cKDTree(xy).query(pts)
     p = xy[idx[int(np.argmin(dist))]]
     return float(p[0]), float(p[1])

@@ -15,7 +15,6 @@ import math
 from collections.abc import Callable
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from server.live import render
 from server.live.layers import Z_VEH, ViewState, pixel_m
@@ -36,7 +35,7 @@ class Distances:
 
     def __init__(self) -> None:
         self._key: tuple | None = None
-        self._tree: cKDTree | None = None
+        self._tree = None  # a scipy cKDTree of the known cells (scipy: imported here)
 
     def at(self, fr: Frame, x: float, y: float) -> float | None:
         known = fr.field.known
@@ -44,6 +43,8 @@ class Distances:
         if key != self._key:
             cells = np.argwhere(known)
             res = fr.scenario.map.resolution
+            from scipy.spatial import cKDTree  # not before the server answers
+
             self._tree = cKDTree(cells[:, ::-1] * res) if len(cells) else None
             self._key = key
         if self._tree is None:
