@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+from urllib.parse import parse_qs, urlsplit
 
 import numpy as np
 
@@ -334,7 +335,8 @@ def test_a_browser_without_a_gpu_gets_the_map_at_half_resolution(live, server):
     page = live.page
     page.goto(server["base"] + "/")
     page.wait_for_function("() => document.getElementById('live').src")
-    assert page.get_attribute("#live", "src").endswith("/?fixedDpr=0.5")
+    src = urlsplit(page.get_attribute("#live", "src"))
+    assert parse_qs(src.query)["fixedDpr"] == ["0.5"]  # beside the websocket's role path
     assert "draws WebGL in software" in page.inner_text("body")
     frame = page.frame_locator("iframe#live")
     frame.locator("canvas").first.wait_for(timeout=30_000)
