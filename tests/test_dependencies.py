@@ -14,7 +14,7 @@ from importlib.metadata import packages_distributions, version
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-OURS = {"planner", "server", "tests", "__future__"}
+OURS = {"planner", "server", "tests", "bench", "__future__"}  # bench: bench/ scripts
 
 
 def _norm(name: str) -> str:
