@@ -178,11 +178,12 @@ def students_part(pw, args, port, vport, api) -> dict:
         rss_open = api.get("/live/stats").json()["rss_mb"]
         for p in pages:
             p.get_by_role("button", name="Play").click()
-        # every session playing (a click on a page that is slow to answer is repeated)
+        # every session started (a click on a page that is slow to answer is repeated;
+        # a run that already ended, at its goal, is not started again)
         end = time.time() + 300
         while time.time() < end:
             ss = api.get("/live/sessions").json()
-            idle = {s["id"] for s in ss if not s["playing"]}
+            idle = {s["id"] for s in ss if not s["playing"] and s["t"] == 0}
             if not idle:
                 break
             for p in pages:
@@ -191,13 +192,14 @@ def students_part(pw, args, port, vport, api) -> dict:
                     p.get_by_role("button", name="Play").click()
             time.sleep(2.0)
         time.sleep(3.0)
-        s0, t0 = {s["id"]: s["t"] for s in api.get("/live/sessions").json()}, \
-            time.perf_counter()
+        s0, t0 = {s["id"]: (s["t"], s["playing"]) for s in
+                  api.get("/live/sessions").json()}, time.perf_counter()
         fps = fps_all(pages, args.seconds)
         s1 = {s["id"]: (s["t"], s["playing"]) for s in api.get("/live/sessions").json()}
         t1 = time.perf_counter()
         # the runs that played the whole window (a run that reached its goal stops)
-        speeds = [(s1[k][0] - s0[k]) / (t1 - t0) for k in s0 if k in s1 and s1[k][1]]
+        speeds = [(s1[k][0] - s0[k][0]) / (t1 - t0) for k in s0
+                  if s0[k][1] and k in s1 and s1[k][1]]
         st = api.get("/live/stats").json()
         return {"tabs": len(pages), "fps_median": statistics.median(fps), "fps_min": min(fps),
                 "fps_max": max(fps), "realtime_min": min(speeds) if speeds else float("nan"),
