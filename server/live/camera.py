@@ -23,12 +23,13 @@ class Camera:
         self.view = view
         self._updates = 0
         self._aimed: np.ndarray | None = None  # (x, y, height) it was last set to
+        self.orbit: Any = None  # a 3D world's view (view3d.View3D): orbits, not held
         cam = view.client.camera
 
         @cam.on_update
         async def _(c) -> None:
             self._updates += 1
-            if self._updates > 3 and self._off(c):
+            if self.orbit is None and self._updates > 3 and self._off(c):
                 self.set()
 
     def _goal(self) -> tuple[np.ndarray, np.ndarray]:
@@ -38,12 +39,17 @@ class Camera:
 
     def track(self) -> None:
         """Re-aim if the goal moved by more than about a pixel (span / 1000)."""
+        if self.orbit is not None:
+            return
         pos, look = self._goal()
         now = np.array([look[0], look[1], pos[2]])
         if self._aimed is None or np.abs(now - self._aimed).max() > 1e-3 * pos[2]:
             self.set()
 
     def set(self) -> None:
+        if self.orbit is not None:
+            self.orbit.set_camera()
+            return
         pos, look = self._goal()
         self._aimed = np.array([look[0], look[1], pos[2]])
         client = self.view.client

@@ -46,6 +46,7 @@ from server.live.notices import Notices
 from server.live.pacing import RenderBudget
 from server.live.panel import Panel
 from server.live.presenter import options as presenter_options
+from server.live.view3d import View3D
 from server.session.classroom import Classroom
 from server.session.frame import Frame
 from server.session.manager import SessionManager
@@ -159,23 +160,15 @@ class ClientView:
         self.camera = Camera(self)
         self.panel = Panel(self, self._frame)
         ed = self.editor
-        self.field_layer = FieldLayer(self.scene, self.state, ed.ground_drag,
-                                      self.panel.legend)
-        self.cand_layer = CandidatesLayer(self.scene, self.state)
-        self.probe_layer = ProbeLayer(self.scene, self.state, self.panel.probe_text)
-        self.layers = [
-            self.field_layer,
-            WorldLayer(self.scene, self.state, ed.obstacle_drag, ed.marker_drag),
-            RunsLayer(self.scene, self.state),
-            SonarLayer(self.scene, self.state),
-            self.cand_layer,
-            self.probe_layer,
-            *beyond_layers(self.scene, self.panel.beyond),
-        ]
+        self.view3d = View3D(self)  # a 3D world's layers, camera and folder (view3d.py)
+        self.is_3d = self._frame.scenario.is_3d
+        self.layers = self.view3d.layers() if self.is_3d else self._layers_2d()
+        self._use_3d(self.is_3d)
 
         @self.scene.on_click()
         async def _(e: viser.SceneClickEvent) -> None:
-            xy = _ground(e.ray_origin, e.ray_direction)
+            sc = self.scenario  # a 3D world's clicks land on its surface
+            xy = _ground(e.ray_origin, e.ray_direction, sc.map.depth.top if sc.is_3d else 0.0)
             if xy is not None:
                 self.submit(lambda: ed.click(*xy))
 
@@ -188,6 +181,34 @@ class ClientView:
         self._render = threading.Thread(target=self._render_loop, name="view-render",
                                         daemon=True)
         self._render.start()
+
+    def _layers_2d(self) -> list:
+        ed = self.editor
+        self.field_layer = FieldLayer(self.scene, self.state, ed.ground_drag,
+                                      self.panel.legend)
+        self.cand_layer = CandidatesLayer(self.scene, self.state)
+        self.probe_layer = ProbeLayer(self.scene, self.state, self.panel.probe_text)
+        return [
+            self.field_layer,
+            WorldLayer(self.scene, self.state, ed.obstacle_drag, ed.marker_drag),
+            RunsLayer(self.scene, self.state),
+            SonarLayer(self.scene, self.state),
+            self.cand_layer,
+            self.probe_layer,
+            *beyond_layers(self.scene, self.panel.beyond),
+        ]
+
+    def _use_3d(self, on: bool) -> None:
+        self.camera.orbit = self.view3d if on else None
+        self.view3d.show(on)
+
+    def _switch(self, is_3d: bool) -> None:
+        """A world of the other kind was loaded: the scene starts over with its layers."""
+        self.scene.reset()
+        self.is_3d = is_3d
+        self.layers = self.view3d.layers() if is_3d else self._layers_2d()
+        self._use_3d(is_3d)
+        self.camera.set()
 
     # -- plumbing -------------------------------------------------------------------------
     def close(self) -> None:
@@ -249,13 +270,19 @@ class ClientView:
                 return
             try:
                 prev = self._frame
-                probe = self.probe_layer
-                fr = self.frame(field=self.field_layer.wants_field(prev)
-                                or probe.wants_field(prev),
-                                arrival=self.field_layer.wants_arrival(prev)
-                                or probe.wants_arrival(),
-                                candidates=self.cand_layer.wants_candidates(prev),
-                                wait=LOCK_WAIT_S)
+                if prev.scenario.is_3d != self.is_3d:
+                    self._switch(prev.scenario.is_3d)
+                if self.is_3d:  # the 3D view: the barrier only, no rollouts
+                    fr = self.frame(field=self.view3d.wants_field(prev), arrival=False,
+                                    wait=LOCK_WAIT_S)
+                else:
+                    probe = self.probe_layer
+                    fr = self.frame(field=self.field_layer.wants_field(prev)
+                                    or probe.wants_field(prev),
+                                    arrival=self.field_layer.wants_arrival(prev)
+                                    or probe.wants_arrival(),
+                                    candidates=self.cand_layer.wants_candidates(prev),
+                                    wait=LOCK_WAIT_S)
                 with self.client.atomic():
                     sent = [layer.update(fr) for layer in self.layers]
                     self.camera.track()  # the vehicle followed, a zoom, a focus
@@ -265,6 +292,8 @@ class ClientView:
                         plot = t0 - plot_time >= PLOT_PERIOD_S
                         plot_time = t0 if plot else plot_time
                         self.panel.update(fr, plot)
+                        if self.is_3d:
+                            self.view3d.sync(fr)
                 if any(sent):
                     self.frames_sent += 1
                 self.ticks.append(((time.perf_counter() - t0) * 1e3,
@@ -281,8 +310,8 @@ class ClientView:
             self._wake.clear()
 
 
-def _ground(origin, direction) -> tuple[float, float] | None:
-    oz, dz = origin[2], direction[2]
+def _ground(origin, direction, z0: float = 0.0) -> tuple[float, float] | None:
+    oz, dz = origin[2] - z0, direction[2]
     if abs(dz) < 1e-9:
         return None
     t = -oz / dz

@@ -61,6 +61,10 @@ class RunFrame:
     edited: bool  # the world was edited while this run was going
     error: str | None = None
     sensing: SensingFrame | None = None  # with sensing.noise (local) or track_movers
+    # a 3D world's (None in 2D): the height now, the trail's and the plan's heights (m)
+    z: float | None = None
+    trail_z: np.ndarray | None = None  # (n,) beside `trail`
+    predicted_z: np.ndarray | None = None  # (p + 1,) beside `predicted`
 
 
 @dataclass(frozen=True)
@@ -87,7 +91,7 @@ class Frame:
     table: tuple[dict[str, Any], ...]  # one metrics row per run
     occ: np.ndarray  # (ny, nx) true obstacle cells of the main run's world now
     known_version: int
-    field: FieldSnapshot | None = None  # with frame(field=True)
+    field: FieldSnapshot | Any | None = None  # with frame(field=True); 3D: FieldSnapshot3D
     candidates: dict[str, Any] | None = None  # with frame(candidates=True), when paused
     candidates_error: str | None = None
     barrier_steps: tuple[int, ...] = ()

@@ -70,18 +70,26 @@ class Run:
     def frame(self) -> RunFrame:
         s, tr = self.sim.state, self.sim.trajectory
         pred = self.last.decision.predicted if self.last is not None else None
+        depth = getattr(self.sim, "depth_state", None)  # a 3D run (Simulation3D)
+        three = {} if depth is None else {
+            "z": float(depth.z), "trail_z": np.array(tr.z),
+            "predicted_z": None if pred is None else np.array(pred[:, 3])}
         return RunFrame(self.planner, s.x, s.y, s.psi, s.u, self.sim.t, self.sim.k,
                         self.status, None if pred is None else np.array(pred[:, :2]),
                         np.column_stack([tr.x, tr.y]), self.edited, self.error,
-                        self.sensing.frame(self.sim))
+                        self.sensing.frame(self.sim), **three)
 
 
 def readouts(run: Run, goal) -> dict[str, Any]:
     """Live numbers of a run."""
     sim, s = run.sim, run.sim.state
     d = run.last.decision if run.last else None
+    depth = getattr(sim, "depth_state", None)  # a 3D run: its height and 3D distance
+    three = {} if depth is None else {"z": float(depth.z), "w": float(depth.w)}
     return {
-        "t": sim.t, "speed": s.u, "distance_to_goal": math.hypot(s.x - goal.x, s.y - goal.y),
+        **three,
+        "t": sim.t, "speed": s.u, "distance_to_goal": math.hypot(s.x - goal.x, s.y - goal.y)
+        if depth is None else sim.distance_to_goal(),
         "h": d.h if d else float("nan"), "t_c": d.t_c if d else float("nan"),
         "min_clearance": sim.min_clearance,
         "solver_status": d.solver_status if d else "-",

@@ -15,6 +15,7 @@ import time
 from collections.abc import Callable
 
 from planner.contract.scenario import Scenario
+from server.session import world_edit as we
 from server.session.session import Session, SessionLimits
 
 BASE_MB = 4.0  # a session on an empty world (its runs, histories, the view's copies)
@@ -27,8 +28,8 @@ class SessionLimitError(RuntimeError):
 
 def session_mb(scenario: Scenario, runs: int = 1) -> float:
     """The estimated memory of a session on `scenario` with `runs` runs, MB."""
-    ny, nx = scenario.map.shape
-    return BASE_MB + BYTES_PER_NODE_RUN * ny * nx * max(runs, 1) / 2**20
+    nodes = we.grid_nodes(scenario)  # a 3D world: every layer's
+    return BASE_MB + BYTES_PER_NODE_RUN * nodes * max(runs, 1) / 2**20
 
 
 def default_memory_mb() -> float:

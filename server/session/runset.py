@@ -16,7 +16,7 @@ from typing import Any
 
 from planner.contract.scenario import Scenario
 from planner.planners.base import ParamError, available
-from planner.sim.simulation import Simulation
+from planner.sim.simulation3d import make_simulation
 from server.session.editor import WorldEditor
 from server.session.live_run import Run, candidates, readouts
 from server.session.player import Player
@@ -115,8 +115,8 @@ class RunSet:
     def _new_run(self, planner: str, primary: bool) -> Run:
         """The main run takes the session's parameters; a compare planner its defaults,
         as `auv-sandbox run FILE --planner NAME` and a REST job of the saved file do."""
-        return Run(planner, Simulation(self.world.scenario, planner,
-                                       self.params if primary else {}))
+        return Run(planner, make_simulation(self.world.scenario, planner,
+                                            self.params if primary else {}))
 
     def _rebuild(self) -> None:
         names = [self.planner] + [p for p in self.compare if p != self.planner]
@@ -129,7 +129,8 @@ class RunSet:
     def world_changed(self, scenario: Scenario, loaded: bool) -> None:
         """The editor's listener (called under the lock): a loaded world restarts every
         run, paused, with its planner; an edit restarts the runs not started yet and
-        reaches the others from their next step (fields recomputed), marked as edited."""
+        reaches the others from their next step (fields recomputed), marked as edited; in a
+        3D world an edit restarts every run, paused."""
         if loaded:
             if scenario.planner.name in available():
                 self.planner = scenario.planner.name
@@ -138,6 +139,10 @@ class RunSet:
             self._rebuild()
             return
         if not self.started:
+            self._rebuild()
+            return
+        if scenario.is_3d:  # a 3D run takes no live edit (Simulation3D.set_scenario):
+            self.player.pause()  # the edited world starts over, paused
             self._rebuild()
             return
         for i, run in enumerate(self.runs):

@@ -67,7 +67,7 @@ class SensingRecorder:
 
     def frame(self, sim: Simulation) -> SensingFrame | None:
         sonar = sim.sonar
-        ev = sonar.evidence
+        ev = getattr(sonar, "evidence", None)  # (a 3D sonar has none)
         if ev is None and sim.mover_tracker is None:
             return None
         if sonar is not self._sonar or sonar.last_echoes is not self._echoes:

@@ -30,22 +30,21 @@ class WorldLimits:
 
 
 def grid_nodes(sc: Scenario) -> int:
-    """The nodes of the world's field grid."""
+    """The nodes of the world's field grid (a 3D world's: every layer's)."""
     ny, nx = sc.map.shape
-    return ny * nx
+    return ny * nx * (sc.map.depth.layers if sc.map.depth is not None else 1)
 
 
 def cost_errors(sc: Scenario, limits: WorldLimits, grid: bool = True) -> list[str]:
     """Reasons a world is too costly for a live session (empty when it is fine), each
     naming the server setting that bounds it; `grid=False` leaves the grid's size alone."""
-    if sc.is_3d:  # until the 3D view (issue 22, point 5): refused, the field named
-        return ["map.depth: a 3D world; the live view plans in 2D (run it with "
-                "`auv-sandbox run` or a REST job)"]
     ny, nx = sc.map.shape
+    nodes = grid_nodes(sc)
+    size = f"{nx} x {ny}" + (f" x {sc.map.depth.layers}" if sc.is_3d else "")
     errs = []
-    if grid and ny * nx > limits.max_grid_nodes:
+    if grid and nodes > limits.max_grid_nodes:
         errs.append(
-            f"map: a {nx} x {ny} grid has {ny * nx} nodes, more than the server's limit of "
+            f"map: a {size} grid has {nodes} nodes, more than the server's limit of "
             f"{limits.max_grid_nodes} (AUV_MAX_GRID_CELLS); use a coarser map.resolution "
             "or start the server with a larger AUV_MAX_GRID_CELLS")
     if len(sc.obstacles) > limits.max_obstacles:
@@ -140,12 +139,17 @@ def set_velocity(sc: Scenario, index: int, vx: float, vy: float) -> Scenario:
 
 def set_start(sc: Scenario, x: float, y: float, heading: float | None = None) -> Scenario:
     h = sc.start.heading if heading is None else float(heading)
-    return edit(sc, start={"x": float(x), "y": float(y), "heading": h})
+    return edit(sc, start={"x": float(x), "y": float(y), "heading": h, **_height(sc.start)})
 
 
 def set_goal(sc: Scenario, x: float, y: float, tolerance: float | None = None) -> Scenario:
     tol = sc.goal.tolerance if tolerance is None else float(tolerance)
-    return edit(sc, goal={"x": float(x), "y": float(y), "tolerance": tol})
+    return edit(sc, goal={"x": float(x), "y": float(y), "tolerance": tol, **_height(sc.goal)})
+
+
+def _height(point) -> dict[str, float]:
+    """A 3D world's start or goal keeps its height when moved in the plane."""
+    return {} if point.z is None else {"z": float(point.z)}
 
 
 def set_sensing(sc: Scenario, mode: str | None = None,
