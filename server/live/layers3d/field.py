@@ -6,7 +6,8 @@ panel switches it).
 The field is asked of the session only when what is shown would change: the world, the
 runs, a scan that revealed something, the mode, and for the slice the vehicle's height
 moved a quarter layer (with movers also every half second of simulated time); at most
-`MAX_RATE` times a wall second. The image is then re-sent only if its pixels changed.
+`MAX_RATE` times a wall second, but at once for a new world, new runs or another
+mode. The image is then re-sent only if its pixels changed.
 """
 
 from __future__ import annotations
@@ -58,8 +59,12 @@ class FieldLayer3D:
     def wants_field(self, prev: Frame) -> bool:
         if self.mode is FieldView.NONE:
             return False
-        if self._want(prev) == self._key:
+        want = self._want(prev)
+        if want == self._key:
             return False
+        if self._key is None or (want[0], want[1], want[3]) != \
+                (self._key[0], self._key[1], self._key[3]):
+            return True  # a new world, new runs, another mode: at once
         return self._clock() - self._asked >= 1.0 / MAX_RATE
 
     def update(self, fr: Frame) -> bool:
