@@ -1,5 +1,6 @@
 """The 3D world layer: the seabed mesh, the obstacles as solid prisms (moving ones
-carried along with their velocity, a vertical part included), the start and the goal
+carried along with their velocity, a vertical part included; the selected one yellow),
+the start and the goal
 as balls at their heights with a line up to the surface, and the water's box.
 
 The seabed and the obstacles are sent once per world (a new world version); a moving
@@ -36,6 +37,8 @@ class WorldLayer3D:
         self._nodes: list[Any] = []
         self._movers: list[tuple[Any, tuple[float, float, float]]] = []
         self._mover_t = -1.0
+        self._solids: dict[int, tuple[Any, tuple[int, int, int]]] = {}  # index: node, colour
+        self._selected: int | None = None
         self.seabed_faces = 0  # triangles of the seabed mesh sent (for the bench)
 
     def update(self, fr: Frame) -> bool:
@@ -43,13 +46,22 @@ class WorldLayer3D:
         if fr.world_version != self._version:
             self._draw(fr)
             self._version = fr.world_version
+            self._selected = None
+            sent = True
+        if self.state.selected != self._selected:  # the selected obstacle in yellow
+            for i in (self._selected, self.state.selected):
+                if i in self._solids:
+                    node, colour = self._solids[i]
+                    node.color = palette(self.state).selected if i == self.state.selected \
+                        else colour
+            self._selected = self.state.selected
             sent = True
         return self._move(fr) or sent
 
     def _draw(self, fr: Frame) -> None:
         for h in self._nodes:
             h.remove()
-        self._nodes, self._movers = [], []
+        self._nodes, self._movers, self._solids = [], [], {}
         sc = fr.scenario
         m, d = sc.map, sc.map.depth
         pal = palette(self.state)
@@ -69,10 +81,12 @@ class WorldLayer3D:
             if len(pf) == 0:
                 continue
             moving = obs.kind != "raster" and obs.moving
+            colour = pal.moving if moving else pal.static
             node = self.scene.add_mesh_simple(
-                f"{root}/obstacle/{i}", pv, pf, color=pal.moving if moving else pal.static,
-                side="double", cast_shadow=False, receive_shadow=False)
+                f"{root}/obstacle/{i}", pv, pf, color=colour, side="double",
+                cast_shadow=False, receive_shadow=False)
             self._nodes.append(node)
+            self._solids[i] = (node, colour)
             if moving:
                 vel = tuple(obs.velocity) + (0.0,) * (3 - len(obs.velocity))
                 self._movers.append((node, (float(vel[0]), float(vel[1]), float(vel[2]))))
