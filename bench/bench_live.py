@@ -286,7 +286,7 @@ def main() -> int:
             raise SystemExit("serve did not start")
     vp = re.search(r"live view on port (\d+)", line).group(1)
     viser_url = f"http://127.0.0.1:{vp}/"
-    api = httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=10.0)
+    api = httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=30.0)  # a loaded machine
     out: dict[str, object] = {}
     try:
         with sync_playwright() as p:

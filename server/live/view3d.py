@@ -4,7 +4,7 @@ its orbit camera with presets, and its panel folder.
 The `ClientView` chooses it for a 3D world (and the 2D layers for a 2D one, exactly as
 before), switching when a world of the other kind is loaded. The camera orbits freely
 (viser's own controls: drag to orbit, right-drag to pan, wheel to zoom); the presets put
-it top-down over the map (the 2D view's camera) or oblique from the south-west. The
+it top-down over the map (the 2D view's camera) or oblique from the route's side. The
 panel folder "3D view": the field shown (slice at the vehicle's depth, section along
 the route, none), the presets, the vehicle's height, and the heights a 3D world adds to
 the 2D edits: the selected obstacle's `z_min` / `z_max`, the start's and the goal's
@@ -36,8 +36,9 @@ class Preset:
 
 def camera_pose(fr: Frame, preset: str) -> tuple[tuple, tuple, float]:
     """(position, look_at, far plane) of a preset: top-down as the 2D view's camera (the
-    whole map in a 16-degree field of view, looking at the surface), or oblique from
-    the south-west, 35 degrees down, at the water's middle."""
+    whole map in a 16-degree field of view, looking at the surface), or oblique, 35
+    degrees down at the water's middle, from the right of the route (start to goal:
+    the section along it face on; seamount's from the south-east)."""
     sc = fr.scenario
     m, d = sc.map, sc.map.depth
     cx, cy = m.width / 2, m.height / 2
@@ -47,7 +48,9 @@ def camera_pose(fr: Frame, preset: str) -> tuple[tuple, tuple, float]:
         return (cx, cy - 1e-3 * span, d.top + dist), (cx, cy, d.top), max(1000.0, 2 * dist)
     mid = (d.bottom + d.top) / 2
     r = 1.15 * dist
-    el, az = math.radians(35.0), math.radians(-120.0)
+    # from the route's right-hand side: the section along it seen face on
+    route = math.atan2(sc.goal.y - sc.start.y, sc.goal.x - sc.start.x)
+    el, az = math.radians(35.0), route - math.pi / 2
     pos = (cx + r * math.cos(el) * math.cos(az), cy + r * math.cos(el) * math.sin(az),
            mid + r * math.sin(el))
     return pos, (cx, cy, mid), max(1000.0, 3 * r)

@@ -39,6 +39,15 @@ def live3d(browser, server3d):
                                                 lv.page.inner_text("body")),
                 timeout=30, what="the session")
     lv.id = m.group(1)
+    deadline = time.time() + 8  # viser's software-WebGL notice covers the map's corner
+    while time.time() < deadline and \
+            not lv.page.locator(".mantine-Notification-closeButton").count():
+        time.sleep(0.3)
+    for btn in lv.page.locator(".mantine-Notification-closeButton").all():
+        try:
+            btn.click(timeout=5000)
+        except Exception:  # gone meanwhile, or a busy page: it only hides a corner
+            pass
     yield lv
     ctx.close()
 
