@@ -19,7 +19,7 @@ from planner.world.geometry3d import z_extent
 from planner.world.grid3d import Grid3D, horizontal_slice, vertical_section
 from server.live import render
 
-MAX_SEABED_SIDE = 161  # lattice nodes a side of the seabed mesh at most (decimated beyond)
+MAX_SEABED_SIDE = 81  # lattice nodes a side of the seabed mesh at most (decimated beyond)
 SOLID = np.array([40, 40, 48], np.uint8)  # inside an obstacle (h = 0) on a field image
 
 

@@ -23,6 +23,9 @@ from server.session.frame import Frame
 
 SEABED = (176, 150, 108)  # sand
 BOX = (60, 90, 120)  # the water's edges
+# three.js's toon material: shaded in 3 bands, a fraction of the standard (physically
+# based) material's cost per pixel in a software-rendered page (bench_live --layers)
+MATERIAL = "toon3"
 
 
 def marker_radius(sc) -> float:
@@ -70,7 +73,7 @@ class WorldLayer3D:
         v, f = g3.seabed_mesh(bed, m.width, m.height, m.resolution, d.bottom)
         self.seabed_faces = len(f)
         self._nodes.append(self.scene.add_mesh_simple(
-            f"{root}/seabed", v, f, color=SEABED, flat_shading=False, cast_shadow=False,
+            f"{root}/seabed", v, f, color=SEABED, material=MATERIAL, cast_shadow=False,
             receive_shadow=False))
         for i, obs in enumerate(sc.obstacles):
             geom = obstacle_geometry(obs)
@@ -84,7 +87,7 @@ class WorldLayer3D:
             colour = pal.moving if moving else pal.static
             node = self.scene.add_mesh_simple(
                 f"{root}/obstacle/{i}", pv, pf, color=colour, side="double",
-                cast_shadow=False, receive_shadow=False)
+                material=MATERIAL, cast_shadow=False, receive_shadow=False)
             self._nodes.append(node)
             self._solids[i] = (node, colour)
             if moving:

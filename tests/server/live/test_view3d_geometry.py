@@ -30,7 +30,7 @@ def _seabed(sc):
 def test_the_seabed_mesh_stands_on_the_seabeds_heights_and_is_decimated_for_large_maps():
     sc = load_scenario("seamount")
     bed, m, d = _seabed(sc), sc.map, sc.map.depth
-    v, f = g3.seabed_mesh(bed, m.width, m.height, m.resolution, d.bottom)
+    v, f = g3.seabed_mesh(bed, m.width, m.height, m.resolution, d.bottom, max_side=101)
     assert len(v) == 101 * 101 and len(f) == 2 * 100 * 100  # the map's nodes, 1 m apart
     assert np.allclose(v[:, 2], np.maximum(bed.height(v[:, 0], v[:, 1]), d.bottom), atol=1e-4)
     assert v[:, 2].max() == pytest.approx(-6.0, abs=0.05)  # the summit, 4 m above the route
@@ -39,10 +39,12 @@ def test_the_seabed_mesh_stands_on_the_seabeds_heights_and_is_decimated_for_larg
     v2, f2 = g3.seabed_mesh(bed, m.width, m.height, 0.25, d.bottom, max_side=41)
     xs = np.unique(v2[:, 0])
     assert len(xs) <= 42 and xs[0] == 0.0 and xs[-1] == m.width
-    n = 2 * v2[:, 0:1].size
     # upward faces: the normal of every triangle has a positive z
     a, b, c = (v2[f2[:, k]] for k in range(3))
-    assert (np.cross(b - a, c - a)[:, 2] > 0).all() and n > 0
+    assert (np.cross(b - a, c - a)[:, 2] > 0).all()
+    # the default: at most MAX_SEABED_SIDE a side (seamount's 101 nodes: every other one)
+    v3, _ = g3.seabed_mesh(bed, m.width, m.height, m.resolution, d.bottom)
+    assert len(np.unique(v3[:, 0])) == 51 <= g3.MAX_SEABED_SIDE
 
 
 def test_an_obstacle_is_a_closed_prism_between_its_heights():
