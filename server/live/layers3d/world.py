@@ -25,7 +25,7 @@ SEABED = (176, 150, 108)  # sand
 BOX = (60, 90, 120)  # the water's edges
 # three.js's toon material: shaded in 3 bands, a fraction of the standard (physically
 # based) material's cost per pixel in a software-rendered page (bench_live --layers)
-MATERIAL = "toon3"
+MATERIAL = "toon5"
 
 
 def marker_radius(sc) -> float:
