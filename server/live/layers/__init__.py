@@ -67,6 +67,15 @@ def drawn_pose(fr: Frame, r: RunFrame) -> tuple[float, float, float]:
     return r.x + d * math.cos(r.heading), r.y + d * math.sin(r.heading), r.heading
 
 
+def drawn_time(fr: Frame) -> float:
+    """The main run's time to draw moving obstacles at: between planner steps, while
+    playing at a real-time-ish speed, extrapolated (display only)."""
+    m = fr.main
+    ahead = min(fr.since_step * fr.speed, fr.planner_dt) if fr.smooth and \
+        m.status == "running" else 0.0
+    return m.t + ahead
+
+
 def whole_span(fr: Frame) -> float:
     """The height (m) of map the default camera shows: all of it, with a margin."""
     m = fr.scenario.map

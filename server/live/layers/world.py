@@ -12,7 +12,15 @@ import shapely.affinity
 
 from planner.world.geometry import obstacle_geometry
 from server.live import render
-from server.live.layers import Z_LINE, Z_MARK, Z_OBST, ViewState, draw_tol, pixel_m
+from server.live.layers import (
+    Z_LINE,
+    Z_MARK,
+    Z_OBST,
+    ViewState,
+    draw_tol,
+    drawn_time,
+    pixel_m,
+)
 from server.live.layers.palette import look, palette
 from server.session.frame import Frame
 
@@ -70,10 +78,7 @@ class WorldLayer:
         steps while playing), re-sent only when they moved about a pixel."""
         if not self._movers:
             return False
-        m = fr.main
-        ahead = min(fr.since_step * fr.speed, fr.planner_dt) if fr.smooth and \
-            m.status == "running" else 0.0
-        t = m.t + ahead
+        t = drawn_time(fr)
         vmax = max(math.hypot(*v) for _, _, v in self._movers.values())
         px = pixel_m(fr, self.state)
         if abs(t - self._mover_t) * vmax < px and self._mover_t >= 0:

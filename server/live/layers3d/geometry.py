@@ -91,7 +91,7 @@ def obstacle_extent(obs, bottom: float, top: float) -> tuple[float, float]:
     return max(lo, bottom), min(hi, top)
 
 
-def sonar_wireframe(rng: float, aperture: float, n: int = 32, meridians: int = 8
+def sonar_wireframe(rng: float, aperture: float, n: int = 24, meridians: int = 6
                     ) -> np.ndarray:
     """Line segments (k, 2, 3) around the origin outlining the sonar's volume: the ball
     of radius `rng` within `aperture` (rad) above and below the horizontal plane: the

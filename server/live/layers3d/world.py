@@ -16,7 +16,7 @@ import numpy as np
 
 from planner.world.geometry import obstacle_geometry
 from planner.world.seabed import cached_seabed
-from server.live.layers import ViewState
+from server.live.layers import ViewState, drawn_time
 from server.live.layers.palette import palette
 from server.live.layers3d import geometry as g3
 from server.session.frame import Frame
@@ -111,10 +111,7 @@ class WorldLayer3D:
     def _move(self, fr: Frame) -> bool:
         if not self._movers:
             return False
-        mr = fr.main
-        ahead = min(fr.since_step * fr.speed, fr.planner_dt) if fr.smooth and \
-            mr.status == "running" else 0.0
-        t = mr.t + ahead
+        t = drawn_time(fr)
         vmax = max(math.sqrt(sum(c * c for c in v)) for _, v in self._movers)
         px = max(fr.scenario.map.width, fr.scenario.map.height) / 600.0
         if self._mover_t >= 0 and abs(t - self._mover_t) * vmax < px:
