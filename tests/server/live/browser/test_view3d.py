@@ -146,6 +146,35 @@ def test_seamount_from_above_the_seabed_drawn_and_the_goal_where_it_projects(liv
     if DOCS:
         lv.page.screenshot(path=str(ROOT / "docs/screenshots/depth-top-down.png"))
 
+    # editing from above: a circle drawn on the surface, then given a height by number
+    b = lv.canvas_box()
+
+    def click(x, y):
+        px, py = top_down_px(lv, x, y, sc["map"]["depth"]["top"])
+        lv.page.mouse.click(b["x"] + px, b["y"] + py)
+
+    n = len(sc["obstacles"])
+    lv.tab("World")
+    lv.select("Tool", "Circle")
+    click(70.0, 70.0)
+    lv.page.wait_for_timeout(200)
+    click(74.0, 70.0)
+    lv.poll(lambda: len(lv.scenario()["obstacles"]) == n + 1, what="the circle")
+    new = lv.scenario()["obstacles"][n]
+    assert abs(new["center"][0] - 70.0) < 1.0 and abs(new["center"][1] - 70.0) < 1.0
+    assert "z_min" not in new and "z_max" not in new  # seabed to surface
+    lv.select("Tool", "Select / drag")
+    click(70.0, 70.0)
+    lv.poll(lambda: f"obstacles[{n}]" in lv.page.inner_text("body"), what="selected")
+    for label, value in (("Obstacle z_min (m)", "-15"), ("Obstacle z_max (m)", "-11")):
+        box = lv.page.get_by_label(label, exact=True)
+        box.scroll_into_view_if_needed()
+        box.fill(value)
+        box.press("Enter")
+    lv.page.get_by_role("button", name="Set the selected obstacle's height").click()
+    lv.poll(lambda: lv.scenario()["obstacles"][n].get("z_max") == -11.0, what="the height")
+    assert lv.scenario()["obstacles"][n]["z_min"] == -15.0
+
 
 def test_playing_moves_the_vehicle_and_the_slice_and_section_differ(live3d):
     lv = live3d
