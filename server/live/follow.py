@@ -28,6 +28,10 @@ from server.live.layers.overlays import Overlays
 from server.live.layers.runs import RunsLayer
 from server.live.layers.sonar import SonarLayer
 from server.live.layers.world import WorldLayer
+from server.live.layers3d.field import FieldLayer3D
+from server.live.layers3d.runs import RunsLayer3D
+from server.live.layers3d.world import WorldLayer3D
+from server.live.view3d import Preset, camera_pose
 from server.session.frame import Frame
 
 PANEL_PERIOD_S = 0.25
@@ -81,11 +85,19 @@ class Follower:
         self.legend_md = gui.add_markdown("")
         self._panel_t = 0.0
         self._texts: dict[str, str] = {}
-        self._build_layers()
+        self._build_layers(False)
 
-    def _build_layers(self) -> None:
+    def _build_layers(self, is_3d: bool) -> None:
+        """The 2D view's layers, or a 3D world's (as ClientView chooses them)."""
+        self.is_3d = is_3d
         self.state = ViewState()
         self.controls = _Controls(lambda text: None)
+        if is_3d:  # the barrier's slice at the vehicle's depth, the world and runs in 3D
+            self.field_layer = FieldLayer3D(self.scene, self.state)
+            self.cand_layer = None
+            self.layers = [self.field_layer, WorldLayer3D(self.scene, self.state),
+                           RunsLayer3D(self.scene, self.state)]
+            return
         self.field_layer = FieldLayer(self.scene, self.state, _ignore, lambda k, vr: None)
         self.cand_layer = CandidatesLayer(self.scene, self.state)
         self.layers = [self.field_layer,
@@ -93,10 +105,18 @@ class Follower:
                        RunsLayer(self.scene, self.state), SonarLayer(self.scene, self.state),
                        self.cand_layer, *beyond_layers(self.scene, self.controls)]
 
-    def restart(self) -> None:
-        """The followed session changed (a new presenter): draw everything afresh."""
+    def restart(self, is_3d: bool | None = None) -> None:
+        """The followed session changed (a new presenter, or a world of the other kind):
+        draw everything afresh."""
         self.scene.reset()
-        self._build_layers()
+        self._build_layers(self.is_3d if is_3d is None else is_3d)
+
+    def wants(self, prev: Frame | None) -> tuple[bool, bool, bool]:
+        """(field, arrival, candidates): what this follower's layers draw of a frame."""
+        if self.is_3d:  # (the first frame without the field: the next tick asks for it)
+            return prev is not None and self.field_layer.wants_field(prev), False, False
+        return (self.field_layer.wants_field(prev), self.field_layer.wants_arrival(),
+                self.cand_layer.wants_candidates(prev))
 
     def close(self) -> None:
         self.closed = True
@@ -133,6 +153,8 @@ class Follower:
 
     def render(self, fr: Frame, label: str, camera: tuple | None, now: float) -> None:
         t0, c0 = time.perf_counter(), time.thread_time()
+        if fr.scenario.is_3d != self.is_3d:
+            self.restart(fr.scenario.is_3d)
         with self.client.atomic():
             sent = [layer.update(fr) for layer in self.layers]
             self._camera(fr, camera)
@@ -158,6 +180,9 @@ class Follower:
         the inside-one-step zoom) as a tab of one's own shows it."""
         if self.follow_cam.value and presenter_cam is not None:
             pos, look, fov = presenter_cam
+        elif self.is_3d:  # the 3D view's oblique preset, as a tab of one's own opens
+            pos, look, _far = camera_pose(fr, Preset.OBLIQUE)
+            pos, look, fov = np.asarray(pos), np.asarray(look), FOV
         else:
             cx, cy, span = camera_view(fr, self.state)
             dist = span / (2 * np.tan(FOV / 2))
@@ -212,12 +237,11 @@ class FollowHub:
 
     def _take(self, session: Any, followers: list[Follower]) -> Frame:
         prev = self._frame
-        want_field = any(f.field_layer.wants_field(prev) for f in followers)
-        want_arrival = any(f.field_layer.wants_arrival() for f in followers)
-        want_cands = any(f.cand_layer.wants_candidates(prev) for f in followers)
+        wants = [f.wants(prev) for f in followers]
+        want_field, want_arrival, want_cands = (any(w[i] for w in wants) for i in range(3))
         now = time.perf_counter()
         fr = session.frame(field=want_field, arrival=want_arrival, candidates=want_cands,
-                           wait=LOCK_WAIT_S)
+                           wait=LOCK_WAIT_S if prev is not None else None)  # a first: waited
         if fr is None:  # a planner step holds the session: the last frame, moved on
             fr = dataclasses.replace(prev, since_step=prev.since_step + now - self._frame_t,
                                      field=None, candidates=None)

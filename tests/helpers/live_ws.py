@@ -31,8 +31,8 @@ class Tab:
     buffers never fill) and sends what viser's page sends: its camera, then GUI updates
     by a handle's id."""
 
-    def __init__(self, port: int, origin: str):
-        self.ws = ws_client.connect(f"ws://127.0.0.1:{port}", subprotocols=[PROTOCOL],
+    def __init__(self, port: int, origin: str, path: str = ""):
+        self.ws = ws_client.connect(f"ws://127.0.0.1:{port}{path}", subprotocols=[PROTOCOL],
                                     additional_headers={"Origin": origin}, open_timeout=30)
         self.received = 0
         self.messages: list[bytes] = []  # everything the server sent, raw
