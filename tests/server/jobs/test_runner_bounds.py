@@ -14,8 +14,9 @@ from tests.helpers.rest import TERMINAL, test_settings, tiny, wait_job
 
 WALLED = tiny(
     obstacles=[{"kind": "polygon", "points": [[0, 9], [20, 9], [20, 11], [0, 11]]}],
-    simulation={"max_time": 3000.0},
-)  # the goal is walled off: the run goes on to max_time (about 20 s of work)
+    simulation={"max_time": 19000.0},
+)  # the goal is walled off: the run goes on to max_time (48 s of work on an idle machine,
+# 3,000 s took 7.6 s: too near the 8 s timeout below)
 
 
 def test_at_most_one_run_per_worker_is_in_flight(client):
@@ -30,8 +31,8 @@ def test_at_most_one_run_per_worker_is_in_flight(client):
 
 def test_a_run_over_the_run_timeout_fails_as_timed_out_and_the_rest_run(tmp_path):
     # the timeout also covers a restarted pool's start-up: generous for the tiny run, and
-    # far below the walled run's ~20 s
-    settings = test_settings(tmp_path, run_timeout_s=8.0, max_sim_time=3600.0)
+    # far below the walled run's ~48 s
+    settings = test_settings(tmp_path, run_timeout_s=8.0, max_sim_time=36000.0)
     with TestClient(create_app(settings)) as client:
         job = wait_job(client, client.post("/api/jobs", json={"runs": [WALLED, tiny()]}
                                            ).json()["id"], timeout=120)
@@ -43,7 +44,7 @@ def test_a_run_over_the_run_timeout_fails_as_timed_out_and_the_rest_run(tmp_path
 
 def test_a_stopped_server_queues_its_runs_in_flight_again_without_counting_a_try(tmp_path):
     # one try allowed: had the stop counted one, the run would have failed
-    settings = test_settings(tmp_path, max_sim_time=3600.0, max_run_attempts=1)
+    settings = test_settings(tmp_path, max_sim_time=36000.0, max_run_attempts=1)
     with TestClient(create_app(settings)) as client:
         job_id = client.post("/api/jobs", json={"runs": [WALLED]}).json()["id"]
         deadline = time.monotonic() + 120
