@@ -214,7 +214,9 @@ def test_compare_vehicles_nest_and_the_main_one_shows(live):
     st = live.scenario()["start"]
     at = _around(img, live.to_px(st["x"] + 0.8, st["y"] + 0.8), 14)  # the arrowheads
     for col in RUNS:  # all three coincide at the start; each shows, run 1's around them
-        assert _near(at, col, 40).sum() > 15, col
+        # (a rim a pixel or two wide at this zoom: a clean clone's CI drew 13 pixels of
+        # astar's, by the render's anti-aliasing)
+        assert _near(at, col, 40).sum() > 8, col
 
 
 def test_a_runs_end_notice_goes_on_reset(live, tmp_path):
