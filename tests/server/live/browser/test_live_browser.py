@@ -154,9 +154,15 @@ def test_a_map_of_several_hundred_metres_is_drawn(live, tmp_path):
     path.write_text(json.dumps(sc))
     live.page.locator("input[type=file]").first.set_input_files(str(path))
     live.poll(lambda: live.scenario()["name"] == "wide-water", what="the uploaded world")
-    img = live.wait_rendered()
+    live.wait_rendered()
     x, y = live.to_px(300.0, 300.0)  # the island's centre: drawn dark on the water
-    island = img[int(y) - 3:int(y) + 4, int(x) - 3:int(x) + 4].astype(int)
     wx, wy = live.to_px(150.0, 450.0)
-    water = img[int(wy) - 3:int(wy) + 4, int(wx) - 3:int(wx) + 4].astype(int)
-    assert np.abs(island.mean(axis=(0, 1)) - water.mean(axis=(0, 1))).sum() > 60
+
+    def contrast() -> float:  # polled: the first images after the upload may be the old map
+        img = live.pixels()
+        island = img[int(y) - 3:int(y) + 4, int(x) - 3:int(x) + 4].astype(int)
+        water = img[int(wy) - 3:int(wy) + 4, int(wx) - 3:int(wx) + 4].astype(int)
+        d = float(np.abs(island.mean(axis=(0, 1)) - water.mean(axis=(0, 1))).sum())
+        return d if d > 60 else 0.0
+
+    live.poll(contrast, timeout=40, what="the island drawn dark on the water")
