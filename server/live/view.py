@@ -158,19 +158,23 @@ class ClientView:
         self.editor = MapEditor(self)
         self.files = WorldFiles(self)
         self.camera = Camera(self)
-        self.panel = Panel(self, self._frame)
-        ed = self.editor
-        self.view3d = View3D(self)  # a 3D world's layers, camera and folder (view3d.py)
-        self.is_3d = self._frame.scenario.is_3d
-        self.layers = self.view3d.layers() if self.is_3d else self._layers_2d()
-        self._use_3d(self.is_3d)
+        # The page gets the panel and the map whole, their handlers attached: sent widget
+        # by widget, Play showed before its handler was wired and a quick click was lost.
+        with client.atomic():
+            self.panel = Panel(self, self._frame)
+            self.view3d = View3D(self)  # a 3D world's layers, camera and folder
+            self.is_3d = self._frame.scenario.is_3d
+            self.layers = self.view3d.layers() if self.is_3d else self._layers_2d()
+            self._use_3d(self.is_3d)
+            ed = self.editor
 
-        @self.scene.on_click()
-        async def _(e: viser.SceneClickEvent) -> None:
-            sc = self.scenario  # a 3D world's clicks land on its surface
-            xy = _ground(e.ray_origin, e.ray_direction, sc.map.depth.top if sc.is_3d else 0.0)
-            if xy is not None:
-                self.submit(lambda: ed.click(*xy))
+            @self.scene.on_click()
+            async def _(e: viser.SceneClickEvent) -> None:
+                sc = self.scenario  # a 3D world's clicks land on its surface
+                xy = _ground(e.ray_origin, e.ray_direction,
+                             sc.map.depth.top if sc.is_3d else 0.0)
+                if xy is not None:
+                    self.submit(lambda: ed.click(*xy))
 
         # presenter mode as the page's address asks (its websocket's query: presenter.py)
         request = handshake(live.server, client.client_id) if live.server else None
