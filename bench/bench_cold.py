@@ -27,6 +27,7 @@ import httpx
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+from tests.helpers.wait import until  # noqa: E402
 from tests.server.live.browser.conftest import ARGS, CHROMIUM, VIEWPORT, free_port  # noqa: E402
 
 CONVERGENCE = json.loads((ROOT / "scenarios" / "convergence.json").read_text())
@@ -36,16 +37,6 @@ def zombies(pid: int) -> list[str]:
     out = subprocess.run(["ps", "-o", "pid=,stat=,comm=", "--ppid", str(pid)],
                          capture_output=True, text=True).stdout
     return [line.strip() for line in out.splitlines() if line.split()[1].startswith("Z")]
-
-
-def until(fn, timeout: float, what: str):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        v = fn()
-        if v:
-            return v
-        time.sleep(0.05)
-    raise SystemExit(f"timed out waiting for {what}")
 
 
 def main() -> None:
@@ -75,7 +66,7 @@ def main() -> None:
         except httpx.HTTPError:
             return False
     try:
-        until(answers, 120.0, "the URL")
+        until(answers, "the URL", 120.0, error=SystemExit)
         out["url_s"] = round(time.monotonic() - t0, 2)
         t1 = time.monotonic()
         r = api.post("/api/plan", json=CONVERGENCE)
@@ -92,19 +83,19 @@ def main() -> None:
                 frame = page.frame_locator("#live")
                 frame.get_by_role("button", name="Play").wait_for(timeout=60_000)
                 sid = until(lambda: [s["id"] for s in api.get("/live/sessions").json()],
-                            60.0, "a session")[0]
+                            "a session", 60.0, error=SystemExit)[0]
                 t2 = time.monotonic()
                 frame.get_by_role("button", name="Play").click()
                 until(lambda: api.get(f"/live/sessions/{sid}/state").json()["readouts"]
-                      ["k"] > 0, 60.0, "the first step")
+                      ["k"] > 0, "the first step", 60.0, error=SystemExit)
                 out["play_s"] = round(time.monotonic() - t2, 2)
                 t3 = time.monotonic()
                 until(lambda: api.get(f"/live/sessions/{sid}/state").json()["readouts"]
-                      ["t"] >= 10.0, 300.0, "10 s of simulated time")
+                      ["t"] >= 10.0, "10 s of simulated time", 300.0, error=SystemExit)
                 out["first_10_sim_s_wall_s"] = round(time.monotonic() - t3, 2)
                 b.close()
-        st = until(lambda: (s := api.get("/live/kernels").json())["ready"] and s, 900.0,
-                   "the kernels")
+        st = until(lambda: (s := api.get("/live/kernels").json())["ready"] and s,
+                   "the kernels", 900.0, error=SystemExit)
         out["kernels_ready_s"] = round(time.monotonic() - t0, 1)
         out["kernel_groups_s"] = st["loaded"]
         time.sleep(1.0)

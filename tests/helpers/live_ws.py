@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import struct
 import threading
-import time
 
 import msgspec.msgpack
 import viser
@@ -13,17 +12,9 @@ import websockets.sync.client as ws_client
 import zstandard
 from websockets.exceptions import ConnectionClosed
 
+from tests.helpers.wait import until  # noqa: F401  (the websocket tests wait with it)
+
 PROTOCOL = f"viser-v{viser.__version__}"
-
-
-def until(fn, what: str, timeout: float = 60.0):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        v = fn()
-        if v:
-            return v
-        time.sleep(0.05)
-    raise AssertionError(f"timed out waiting for {what}")
 
 
 class Tab:
