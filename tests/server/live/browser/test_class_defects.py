@@ -162,18 +162,23 @@ def test_jump_ahead_goes_on_from_a_step_that_already_breaks_the_barrier(live):
     live.tab("Run")
     live.page.get_by_label("Show candidate rollouts").check()
     jump = live.page.get_by_role("button", name="Jump ahead to a barrier break")
-    found = []
+    found: list[int] = []
     for _ in range(3):
-        k0 = live.state()["readouts"]["k"]
+        n = len(found)
         jump.click()
-        k = live.poll(lambda k0=k0: (k := live.state()["readouts"]["k"]) > k0 and k,
-                      timeout=90,
-                      what="the run stepped on to a barrier break")
-        found.append(k)
+        # done when the session lists one more break (the run's step count moves on
+        # through the search's steps first: reading it would catch one on the way)
+        steps = live.poll(lambda n=n: len(b := live.state()["barrier_steps"]) > n and b,
+                          timeout=90, what="the run stepped on to a barrier break")
+        assert len(steps) == n + 1 and steps[:n] == found, (steps, found)
+        assert not found or steps[-1] > found[-1]  # on from the break it stood at
+        found = steps
+        live.poll(lambda k=found[-1]: live.state()["readouts"]["k"] == k,
+                  what="the run standing at the break")
         seen = ", ".join(str(j) for j in found)
         live.poll(lambda seen=seen: f"Steps found breaking the barrier: {seen}." in
                   live.page.inner_text("body"), timeout=30, what=f"steps found {seen}")
-        assert live.poll(lambda: live.state()["barrier_steps"] == found, what="the list")
+        assert live.poll(lambda f=found: live.state()["barrier_steps"] == f, what="the list")
     _dismiss(live)
     live.shot("jump-ahead")
 
