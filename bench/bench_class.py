@@ -8,9 +8,10 @@ the live view at the address the landing page gives such a browser: half resolut
   switch to the page showing the server's answer, the camera line of its panel);
   targets: every tab >= 15 frames/s, pointer < 150 ms;
 - students: `--students` independent tabs, each its own session playing at 1x; each
-  page's frames/s and each simulation's simulated seconds per wall second over the same
-  window; targets: every tab >= 5 frames/s, every simulation >= 1x (0.95 allows for the
-  window's edges);
+  page's frames/s over one window, and each simulation's simulated seconds per wall second
+  over its own stretch of play (sampled twice a second: a run stops at its goal, and
+  starting many sluggish tabs takes longer than a run); targets: every tab >= 5
+  frames/s, every simulation >= 1x (0.95 allows for the samples' edges);
 - the server's memory per session (RSS with the students' sessions open, less before).
 
     python bench/bench_class.py [--followers 30] [--students 30] [--seconds 10]
@@ -32,6 +33,7 @@ import re
 import statistics
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -41,6 +43,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 from bench.bench_live import COUNT_FRAMES, WATCH_ANSWER  # noqa: E402
 from tests.helpers.serve import Serve  # noqa: E402
+from tests.helpers.wait import until  # noqa: E402
 from tests.server.live.browser.conftest import ARGS, CHROMIUM, VIEWPORT  # noqa: E402
 
 
@@ -96,14 +99,42 @@ def fps_all(pages: list, seconds: float) -> list[float]:
     return [n / dt for n in counts]
 
 
-def wait_all(api, what: str, cond, timeout: float = 300.0):
-    end = time.time() + timeout
-    while time.time() < end:
-        v = cond()
-        if v:
-            return v
-        time.sleep(0.5)
-    raise SystemExit(f"timed out waiting for {what}")
+def wait_all(what: str, cond, timeout: float = 300.0):
+    return until(cond, what, timeout, interval=0.5, error=SystemExit)
+
+
+class Sampler:
+    """Every session's simulated time, sampled twice a second from before the first Play
+    until stopped: a simulation's speed is its simulated seconds over the wall seconds of
+    its stretch of play (from the first sample that finds it playing to the last), for
+    each run that played at least `min_span` s (a run stops at its goal; starting thirty
+    sluggish tabs one by one takes longer than a run, so no one window covers them all)."""
+
+    min_span = 5.0
+
+    def __init__(self, port: int):
+        self.api = httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=30.0)
+        self.samples: dict[str, list[tuple[float, float]]] = {}
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while not self._stop.wait(0.5):
+            now = time.perf_counter()
+            for s in self.api.get("/live/sessions").json():
+                if s["playing"]:
+                    self.samples.setdefault(s["id"], []).append((now, s["t"]))
+
+    def stop(self) -> list[float]:
+        self._stop.set()
+        self._thread.join(timeout=60)
+        out = []
+        for pts in self.samples.values():
+            (w0, t0), (w1, t1) = pts[0], pts[-1]
+            if w1 - w0 >= self.min_span:
+                out.append((t1 - t0) / (w1 - w0))
+        return out
 
 
 def summary(values: list[float]) -> dict[str, float]:
@@ -118,7 +149,7 @@ def followers_part(pw, args, port, vport, api) -> dict:
         url = landing_src(b0, port, vport)
         teacher = b0.new_context(viewport=VIEWPORT).new_page()
         teacher.goto(url)
-        sid = wait_all(api, "the presenter's session",
+        sid = wait_all("the presenter's session",
                        lambda: [s["id"] for s in api.get("/live/sessions").json()])[0]
         teacher.get_by_role("tab", name="Run").wait_for(timeout=120_000)
         furl = landing_src(b0, port, vport, f"?follow={sid}")
@@ -126,16 +157,17 @@ def followers_part(pw, args, port, vport, api) -> dict:
         for p in pages:
             p.get_by_role("checkbox", name="Follow the presenter's camera").wait_for(
                 timeout=300_000)
-        wait_all(api, "the followers", lambda: api.get("/live/stats").json()["views"]
+        wait_all("the followers", lambda: api.get("/live/stats").json()["views"]
                  >= args.followers + 1)
+        sampler = Sampler(port)
         teacher.get_by_role("button", name="Play").click()
         time.sleep(3.0)
-        st0, s0, t0 = api.get("/live/stats").json(), api.get("/live/sessions").json(), \
-            time.perf_counter()
+        st0, t0 = api.get("/live/stats").json(), time.perf_counter()
         fps = fps_all(pages + [teacher], args.seconds)
         st1, s1, t1 = api.get("/live/stats").json(), api.get("/live/sessions").json(), \
             time.perf_counter()
-        sim = (s1[0]["t"] - s0[0]["t"]) / (t1 - t0)
+        speeds = sampler.stop()  # the run's own stretch of play (it stops at its goal)
+        sim = min(speeds) if speeds else float("nan")
         ms = []
         for p in pages:
             for _ in range(args.clicks):
@@ -172,10 +204,11 @@ def students_part(pw, args, port, vport, api) -> dict:
         pages = [tabs.new(url) for _ in range(args.students)]
         for p in pages:
             p.get_by_role("button", name="Play").wait_for(timeout=300_000)
-        wait_all(api, "the sessions", lambda: len(api.get("/live/sessions").json())
+        wait_all("the sessions", lambda: len(api.get("/live/sessions").json())
                  >= args.students)
         time.sleep(2.0)
         rss_open = api.get("/live/stats").json()["rss_mb"]
+        sampler = Sampler(port)
         for p in pages:
             p.get_by_role("button", name="Play").click()
         # every session started (a click on a page that is slow to answer is repeated;
@@ -192,19 +225,15 @@ def students_part(pw, args, port, vport, api) -> dict:
                     p.get_by_role("button", name="Play").click()
             time.sleep(2.0)
         time.sleep(3.0)
-        s0, t0 = {s["id"]: (s["t"], s["playing"]) for s in
-                  api.get("/live/sessions").json()}, time.perf_counter()
         fps = fps_all(pages, args.seconds)
-        s1 = {s["id"]: (s["t"], s["playing"]) for s in api.get("/live/sessions").json()}
-        t1 = time.perf_counter()
-        # the runs that played the whole window (a run that reached its goal stops)
-        speeds = [(s1[k][0] - s0[k][0]) / (t1 - t0) for k in s0
-                  if s0[k][1] and k in s1 and s1[k][1]]
+        speeds = sampler.stop()
+        s1 = api.get("/live/sessions").json()
         st = api.get("/live/stats").json()
         return {"tabs": len(pages), "fps_median": statistics.median(fps), "fps_min": min(fps),
                 "fps_max": max(fps), "realtime_min": min(speeds) if speeds else float("nan"),
                 "realtime_median": statistics.median(speeds) if speeds else float("nan"),
                 "playing": len(speeds), "sessions": len(s1),
+                "realtime_window_s": sampler.min_span,
                 "rss_mb_before": base_rss, "rss_mb_open": rss_open,
                 "rss_mb_playing": st["rss_mb"],
                 "mb_per_session": (rss_open - base_rss) / max(len(s1), 1),
@@ -231,7 +260,7 @@ def main() -> int:
     port, vport = srv.port, srv.viser_port
     api = httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=30.0)
     try:
-        wait_all(api, "the kernels", lambda: api.get("/live/kernels").json()["ready"], 900)
+        wait_all("the kernels", lambda: api.get("/live/kernels").json()["ready"], 900)
         with sync_playwright() as pw:
             if args.part in ("followers", "both"):
                 out["followers"] = followers_part(pw, args, port, vport, api)
@@ -253,7 +282,8 @@ def main() -> int:
                 print(f"students: {s['tabs']} sessions each playing at 1x: page frames/s "
                       f"median {s['fps_median']:.1f}, min {s['fps_min']:.1f} (target >= 5); "
                       f"simulated s per wall s min {s['realtime_min']:.2f}, median "
-                      f"{s['realtime_median']:.2f} over {s['playing']} playing (target "
+                      f"{s['realtime_median']:.2f} over the {s['playing']} runs that played >= "
+                      f"{s['realtime_window_s']:.0f} s (target "
                       f">= 1x); server RSS {s['rss_mb_before']:.0f} MB before, "
                       f"{s['rss_mb_open']:.0f} MB with {s['sessions']} sessions open = "
                       f"{s['mb_per_session']:.1f} MB a session "
