@@ -23,7 +23,7 @@ import numpy as np
 from server.live.layers import ViewState, camera_view
 from server.live.layers.candidates import CandidatesLayer
 from server.live.layers.current import beyond_layers
-from server.live.layers.field import FieldLayer
+from server.live.layers.field import FieldLayer, ImageMemo
 from server.live.layers.overlays import Overlays
 from server.live.layers.runs import RunsLayer
 from server.live.layers.sonar import SonarLayer
@@ -98,7 +98,8 @@ class Follower:
             self.layers = [self.field_layer, WorldLayer3D(self.scene, self.state),
                            RunsLayer3D(self.scene, self.state)]
             return
-        self.field_layer = FieldLayer(self.scene, self.state, _ignore, lambda k, vr: None)
+        self.field_layer = FieldLayer(self.scene, self.state, _ignore, lambda k, vr: None,
+                                      memo=self.hub.images)
         self.cand_layer = CandidatesLayer(self.scene, self.state)
         self.layers = [self.field_layer,
                        WorldLayer(self.scene, self.state, _inert, _inert),
@@ -213,6 +214,7 @@ class FollowHub:
         self._frame_t = 0.0
         self._target_id: str | None = None
         self.frames_taken = 0  # Session.frame() calls: one per tick, whatever the followers
+        self.images = ImageMemo()  # and one ground image a frame for all of them
         self._thread: threading.Thread | None = None
 
     def add(self, f: Follower) -> None:

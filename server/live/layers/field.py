@@ -19,8 +19,12 @@ image at once; while playing a switch first shows the kind as it was last drawn.
 
 from __future__ import annotations
 
+import hashlib
 import math
+import threading
 import time
+import weakref
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -46,9 +50,35 @@ class _TileSet:
     visible: bool = False
 
 
+class ImageMemo:
+    """Ground images shared by layers that draw the same frames (a follow hub's
+    followers): the first to draw a frame's image computes it, the others take it. A frame
+    is held by weak reference (the memo never keeps its fields alive); the last `size`
+    images are kept, a few hundred KB each at most."""
+
+    def __init__(self, size: int = 8):
+        self._lock = threading.Lock()
+        self._items: deque[tuple[weakref.ref, tuple, tuple]] = deque(maxlen=size)
+        self.hits = self.misses = 0
+
+    def get(self, fr: Frame, key: tuple, make: Callable[[], tuple]) -> tuple:
+        with self._lock:
+            for ref, k, v in self._items:
+                if k == key and ref() is fr:
+                    self.hits += 1
+                    return v
+        v = make()
+        with self._lock:
+            self.misses += 1
+            self._items.append((weakref.ref(fr), key, v))
+        return v
+
+
 class FieldLayer:
-    def __init__(self, scene, state: ViewState, on_drag: Callable, on_legend: Callable):
+    def __init__(self, scene, state: ViewState, on_drag: Callable, on_legend: Callable,
+                 memo: ImageMemo | None = None):
         self.scene, self.state = scene, state
+        self._memo = memo  # shared with the layers drawing the same frames (followers)
         self._on_drag, self._on_legend = on_drag, on_legend
         self._sets: dict[FieldKind, _TileSet] = {}
         self.tiles_sent = 0  # tile images of the shown kind sent so far (benchmarks, tests)
@@ -221,6 +251,17 @@ class FieldLayer:
                cols: slice, vr: tuple | None) -> tuple[np.ndarray, tuple | None]:
         """The ground image of the nodes [rows, cols] (block-aligned), and the field's
         colour range (`vr`, or found from these nodes when None)."""
+        if self._memo is None:
+            return self._make_image(fr, kind, seen, rows, cols, vr)
+        sw = None if seen is None else hashlib.blake2b(
+            np.packbits(seen[rows, cols]).tobytes(), digest_size=16).digest()
+        key = (kind, rows.start, rows.stop, cols.start, cols.stop, vr, self._stride, sw)
+        return self._memo.get(fr, key,
+                              lambda: self._make_image(fr, kind, seen, rows, cols, vr))
+
+    def _make_image(self, fr: Frame, kind: FieldKind, seen: np.ndarray | None,
+                    rows: slice, cols: slice, vr: tuple | None
+                    ) -> tuple[np.ndarray, tuple | None]:
         stride = self._stride
         local = fr.scenario.sensing.mode == "local"
         occ = render.pool(fr.occ[rows, cols], stride, "any")

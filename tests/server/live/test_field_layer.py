@@ -113,3 +113,32 @@ def test_a_switch_shows_the_kinds_tiles_and_paused_sends_nothing(session, monkey
     assert layer.update(fr) and layer.tiles_sent == 3
     assert not np.array_equal(arrival.image, old)
     assert np.array_equal(_shown(scene).image, _expected(fr, layer, FieldKind.ARRIVAL))
+
+
+def test_followers_layers_share_one_ground_image_a_frame_and_draw_what_their_own_would(
+        session):
+    """A follow hub's followers draw the same frames: with the hub's memo the first layer
+    computes each frame's ground image and the others take it (one computation a frame,
+    however many followers), and every follower's map shows the image its own layer would
+    have computed; a new frame is computed afresh."""
+    from server.live.layers.field import ImageMemo
+
+    s, memo = session, ImageMemo()
+    scenes = [_Scene() for _ in range(3)]
+    shared = [(sc, FieldLayer(sc, ViewState(), None, lambda k, vr: None, memo=memo))
+              for sc in scenes]
+    alone_scene = _Scene()
+    alone = FieldLayer(alone_scene, ViewState(), None, lambda k, vr: None)
+    for n in range(1, 3):
+        s.runs.step_once()
+        fr = s.frame(field=True)
+        for _, layer in shared:
+            layer._time = 0.0  # past the rate limit
+            assert layer.update(fr)
+        alone._time = 0.0
+        assert alone.update(fr)
+        assert memo.misses == n and memo.hits == 2 * n  # one image a frame for three
+        for sc, _ in shared:
+            assert np.array_equal(_shown(sc).image, _shown(alone_scene).image)
+        assert np.array_equal(_shown(alone_scene).image,
+                              _expected(fr, alone, FieldKind.BARRIER))
