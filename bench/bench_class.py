@@ -16,6 +16,15 @@ the live view at the address the landing page gives such a browser: half resolut
 
     python bench/bench_class.py [--followers 30] [--students 30] [--seconds 10]
         [--clicks 2] [--tabs-per-browser 10] [--part followers|students|both]
+        [--browser-tabs N]
+
+With `--browser-tabs N` only N of the tabs (of each part) are Chromium pages; the others
+are protocol clients: real websockets that read and decode everything the server sends,
+as a page does, and answer as a page does (Play, the follow switch), but draw nothing. The
+server then serves the whole class while the machine draws N tabs: a class's own devices
+draw their tabs, so this isolates what the server gives each tab (`"protocol"`: vehicle
+updates a second, the pointer's answer over the wire) from what one machine can draw for
+thirty (the default, every tab a browser: the issue's measurement).
 
 Tabs are spread over browsers of `--tabs-per-browser` tabs each (a class's students have
 a browser each; one browser's GPU process draws every WebGL canvas of its tabs). Prints
@@ -27,10 +36,12 @@ the figures, then one JSON line (the last) with at least {"followers": {"tabs",
 from __future__ import annotations
 
 import argparse
+import bisect
 import json
 import os
 import re
 import statistics
+import struct
 import sys
 import tempfile
 import threading
@@ -38,10 +49,13 @@ import time
 from pathlib import Path
 
 import httpx
+import msgspec.msgpack
+import zstandard
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 from bench.bench_live import COUNT_FRAMES, WATCH_ANSWER  # noqa: E402
+from tests.helpers.live_ws import Tab  # noqa: E402
 from tests.helpers.serve import Serve  # noqa: E402
 from tests.helpers.wait import until  # noqa: E402
 from tests.server.live.browser.conftest import ARGS, CHROMIUM, VIEWPORT  # noqa: E402
@@ -137,12 +151,110 @@ class Sampler:
         return out
 
 
+class ProtocolTab(Tab):
+    """A tab without a browser: a real websocket on the live port that reads every window
+    the server sends, noting when each arrived (`Tab` is the tests' client)."""
+
+    def __init__(self, port: int, origin: str, path: str = ""):
+        self.arrived: list[float] = []
+        super().__init__(port, origin, path)
+
+    def _read(self) -> None:
+        from websockets.exceptions import ConnectionClosed
+        try:
+            while True:
+                m = self.ws.recv()
+                self.arrived.append(time.perf_counter())
+                self.messages.append(m)
+                self.received += 1
+        except (ConnectionClosed, OSError):
+            return
+
+    def decoded(self, i0: int = 0, i1: int | None = None) -> list[tuple[float, bytes]]:
+        """(arrival, msgpack) of windows i0..i1 (viser's wire format: tests/helpers)."""
+        out = []
+        for t, m in zip(self.arrived[i0:i1], self.messages[i0:i1], strict=False):
+            if isinstance(m, bytes) and len(m) >= 16:
+                size, packed = struct.unpack_from("<QQ", m, 0)
+                out.append((t, zstandard.ZstdDecompressor().decompress(
+                    m[16:16 + packed], max_output_size=size)))
+        return out
+
+    def uuid(self, kind: str, match) -> str | None:
+        """The uuid of the first GUI element of message type `kind` for which
+        `match(props)` holds, from what the page has been sent."""
+        for _, text in self.decoded():
+            if kind.encode() not in text:
+                continue
+            for m in msgspec.msgpack.decode(text).get("messages", []):
+                if m.get("type") == kind and match(m.get("props", {})):
+                    return m["uuid"]
+        return None
+
+    def vehicle_updates(self, t0: float, t1: float) -> int:
+        """How many windows arriving in [t0, t1) moved the main vehicle (a frame in which
+        the tab's map shows it somewhere new)."""
+        n, arrived = 0, self.arrived[:]
+        for _, text in self.decoded(bisect.bisect_left(arrived, t0),
+                                    bisect.bisect_left(arrived, t1)):
+            if b"/run0/vehicle" in text and any(
+                    m.get("name") == "/run0/vehicle" and m.get("type") in
+                    ("SetPositionMessage", "SetOrientationMessage")
+                    for m in msgspec.msgpack.decode(text).get("messages", [])):
+                n += 1
+        return n
+
+    def answer_ms(self, uuid: str, value, want: str, timeout: float = 5.0) -> float:
+        """From sending `value` to the element `uuid` to the first window holding `want`
+        (ms; -1 after `timeout` s)."""
+        i0, b = len(self.messages), want.encode()
+        t0 = time.perf_counter()
+        self.send({"type": "GuiUpdateMessage", "uuid": uuid, "updates": {"value": value}})
+        while time.perf_counter() - t0 < timeout:
+            for t, text in self.decoded(i0):
+                if b in text:
+                    return (t - t0) * 1000.0
+            time.sleep(0.005)
+        return -1.0
+
+
+def protocol_tabs(n: int, port: int, vport: int, path: str = "") -> list[ProtocolTab]:
+    return [ProtocolTab(vport, f"http://127.0.0.1:{port}", path) for _ in range(n)]
+
+
+def protocol_summary(tabs: list[ProtocolTab], t0: float, t1: float,
+                     ms: list[float]) -> dict:
+    ups = [tab.vehicle_updates(t0, t1) / (t1 - t0) for tab in tabs]
+    return {"tabs": len(tabs), "vehicle_updates_median": statistics.median(ups),
+            "vehicle_updates_min": min(ups), "vehicle_updates_max": max(ups),
+            "pointer_ms_median": statistics.median(ms) if ms else float("nan"),
+            "pointer_ms_p90": sorted(ms)[int(0.9 * (len(ms) - 1))] if ms else float("nan"),
+            "pointer_answers": len(ms)}
+
+
+def protocol_line(pr: dict) -> str:
+    return (f"  and {pr['tabs']} protocol clients (websockets that read everything, draw "
+            f"nothing): the vehicle moved in {pr['vehicle_updates_median']:.1f} windows a "
+            f"second (median; min {pr['vehicle_updates_min']:.1f})" +
+            (f"; pointer answer over the wire median {pr['pointer_ms_median']:.0f} ms, p90 "
+             f"{pr['pointer_ms_p90']:.0f} ms over {pr['pointer_answers']}"
+             if pr["pointer_answers"] else ""))
+
+
 def summary(values: list[float]) -> dict[str, float]:
     return {"median": statistics.median(values), "min": min(values), "max": max(values)}
 
 
+FOLLOW = "Follow the presenter's camera"
+
+
+def n_browsers(args, n: int) -> int:
+    return n if args.browser_tabs is None else min(args.browser_tabs, n)
+
+
 def followers_part(pw, args, port, vport, api) -> dict:
     tabs = Tabs(pw, args.tabs_per_browser)
+    ptabs: list[ProtocolTab] = []
     try:
         b0 = pw.chromium.launch(executable_path=CHROMIUM, args=ARGS)
         tabs.browsers.insert(0, b0)
@@ -153,12 +265,16 @@ def followers_part(pw, args, port, vport, api) -> dict:
                        lambda: [s["id"] for s in api.get("/live/sessions").json()])[0]
         teacher.get_by_role("tab", name="Run").wait_for(timeout=120_000)
         furl = landing_src(b0, port, vport, f"?follow={sid}")
-        pages = [tabs.new(furl) for _ in range(args.followers)]
+        nb = n_browsers(args, args.followers)
+        pages = [tabs.new(furl) for _ in range(nb)]
+        ptabs = protocol_tabs(args.followers - nb, port, vport, f"/follow/{sid}")
         for p in pages:
-            p.get_by_role("checkbox", name="Follow the presenter's camera").wait_for(
-                timeout=300_000)
+            p.get_by_role("checkbox", name=FOLLOW).wait_for(timeout=300_000)
         wait_all("the followers", lambda: api.get("/live/stats").json()["views"]
                  >= args.followers + 1)
+        switches = [until(lambda t=t: t.uuid("GuiCheckboxMessage",
+                                              lambda pr: pr.get("label") == FOLLOW),
+                          "a follow switch", 120.0, error=SystemExit) for t in ptabs]
         sampler = Sampler(port)
         teacher.get_by_role("button", name="Play").click()
         time.sleep(3.0)
@@ -171,8 +287,7 @@ def followers_part(pw, args, port, vport, api) -> dict:
         ms = []
         for p in pages:
             for _ in range(args.clicks):
-                box = p.get_by_role("checkbox", name="Follow the presenter's camera"
-                                    ).bounding_box()
+                box = p.get_by_role("checkbox", name=FOLLOW).bounding_box()
                 want = "whole map" if "presenter's." in p.inner_text("body") else \
                     "Camera: the presenter's."
                 p.evaluate(WATCH_ANSWER, want)
@@ -181,34 +296,59 @@ def followers_part(pw, args, port, vport, api) -> dict:
                 v = p.evaluate("() => window.__answer")
                 if v >= 0:
                     ms.append(v)
-        f = fps[:-1]
-        return {"tabs": len(pages), "fps_median": statistics.median(f), "fps_min": min(f),
-                "fps_max": max(f), "presenter_fps": fps[-1],
-                "pointer_ms_median": statistics.median(ms) if ms else float("nan"),
-                "pointer_ms_p90": sorted(ms)[int(0.9 * (len(ms) - 1))] if ms else
-                float("nan"), "pointer_answers": len(ms),
-                "sessions": len(s1), "sim_speed": sim,
-                "server_ticks_per_s": (st1["ticks"] - st0["ticks"]) / (t1 - t0),
-                "render_tick_cpu_ms": st1["render_tick_cpu_ms"]}
+        pms = []
+        for t, uuid in zip(ptabs, switches, strict=True):
+            for k in range(args.clicks):  # off, on, ... (it starts on)
+                on = k % 2 == 1
+                v = t.answer_ms(uuid, on, "Camera: the presenter's." if on else
+                                "Camera: the whole map")
+                if v >= 0:
+                    pms.append(v)
+        f = fps[:-1] or [float("nan")]
+        out = {"tabs": len(pages), "fps_median": statistics.median(f), "fps_min": min(f),
+               "fps_max": max(f), "presenter_fps": fps[-1],
+               "pointer_ms_median": statistics.median(ms) if ms else float("nan"),
+               "pointer_ms_p90": sorted(ms)[int(0.9 * (len(ms) - 1))] if ms else
+               float("nan"), "pointer_answers": len(ms),
+               "sessions": len(s1), "sim_speed": sim,
+               "server_ticks_per_s": (st1["ticks"] - st0["ticks"]) / (t1 - t0),
+               "render_tick_cpu_ms": st1["render_tick_cpu_ms"]}
+        if ptabs:
+            out["protocol"] = protocol_summary(ptabs, t0, t1, pms)
+        return out
     finally:
+        for t in ptabs:
+            t.close()
         tabs.close()
 
 
 def students_part(pw, args, port, vport, api) -> dict:
     tabs = Tabs(pw, args.tabs_per_browser)
+    ptabs: list[ProtocolTab] = []
     try:
         base_rss = api.get("/live/stats").json()["rss_mb"]
         b0 = pw.chromium.launch(executable_path=CHROMIUM, args=ARGS)
         url = landing_src(b0, port, vport)
         b0.close()
-        pages = [tabs.new(url) for _ in range(args.students)]
+        nb = n_browsers(args, args.students)
+        pages = [tabs.new(url) for _ in range(nb)]
+        ptabs = protocol_tabs(args.students - nb, port, vport)
         for p in pages:
             p.get_by_role("button", name="Play").wait_for(timeout=300_000)
+        plays = [until(lambda t=t: t.uuid("GuiButtonGroupMessage",
+                                          lambda pr: "Play" in pr.get("options", ())),
+                       "a Play button", 120.0, error=SystemExit) for t in ptabs]
+        sids = [until(lambda t=t: next((m.group(1).decode() for _, x in t.decoded()
+                                        if (m := re.search(rb"session `?([0-9a-f]{8})", x))),
+                                       None), "a session's id", 120.0, error=SystemExit)
+                for t in ptabs]
         wait_all("the sessions", lambda: len(api.get("/live/sessions").json())
                  >= args.students)
         time.sleep(2.0)
         rss_open = api.get("/live/stats").json()["rss_mb"]
         sampler = Sampler(port)
+        for t, uuid in zip(ptabs, plays, strict=True):
+            t.send({"type": "GuiUpdateMessage", "uuid": uuid, "updates": {"value": "Play"}})
         for p in pages:
             p.get_by_role("button", name="Play").click()
         # every session started (a click on a page that is slow to answer is repeated;
@@ -223,23 +363,34 @@ def students_part(pw, args, port, vport, api) -> dict:
                 m = re.search(r"session ([0-9a-f]{8})", p.inner_text("body"))
                 if m and m.group(1) in idle:
                     p.get_by_role("button", name="Play").click()
+            for t, uuid, sid in zip(ptabs, plays, sids, strict=True):
+                if sid in idle:
+                    t.send({"type": "GuiUpdateMessage", "uuid": uuid,
+                            "updates": {"value": "Play"}})
             time.sleep(2.0)
         time.sleep(3.0)
-        fps = fps_all(pages, args.seconds)
+        t0 = time.perf_counter()
+        fps = fps_all(pages, args.seconds) or [float("nan")]
+        t1 = time.perf_counter()
         speeds = sampler.stop()
         s1 = api.get("/live/sessions").json()
         st = api.get("/live/stats").json()
-        return {"tabs": len(pages), "fps_median": statistics.median(fps), "fps_min": min(fps),
-                "fps_max": max(fps), "realtime_min": min(speeds) if speeds else float("nan"),
-                "realtime_median": statistics.median(speeds) if speeds else float("nan"),
-                "playing": len(speeds), "sessions": len(s1),
-                "realtime_window_s": sampler.min_span,
-                "rss_mb_before": base_rss, "rss_mb_open": rss_open,
-                "rss_mb_playing": st["rss_mb"],
-                "mb_per_session": (rss_open - base_rss) / max(len(s1), 1),
-                "mb_per_session_playing": (st["rss_mb"] - base_rss) / max(len(s1), 1),
-                "render_tick_cpu_ms": st["render_tick_cpu_ms"]}
+        out = {"tabs": len(pages), "fps_median": statistics.median(fps), "fps_min": min(fps),
+               "fps_max": max(fps), "realtime_min": min(speeds) if speeds else float("nan"),
+               "realtime_median": statistics.median(speeds) if speeds else float("nan"),
+               "playing": len(speeds), "sessions": len(s1),
+               "realtime_window_s": sampler.min_span,
+               "rss_mb_before": base_rss, "rss_mb_open": rss_open,
+               "rss_mb_playing": st["rss_mb"],
+               "mb_per_session": (rss_open - base_rss) / max(len(s1), 1),
+               "mb_per_session_playing": (st["rss_mb"] - base_rss) / max(len(s1), 1),
+               "render_tick_cpu_ms": st["render_tick_cpu_ms"]}
+        if ptabs:
+            out["protocol"] = protocol_summary(ptabs, t0, t1, [])
+        return out
     finally:
+        for t in ptabs:
+            t.close()
         tabs.close()
 
 
@@ -251,6 +402,9 @@ def main() -> int:
     ap.add_argument("--clicks", type=int, default=2, help="pointer answers per follower")
     ap.add_argument("--tabs-per-browser", type=int, default=10)
     ap.add_argument("--part", choices=("followers", "students", "both"), default="both")
+    ap.add_argument("--browser-tabs", type=int, default=None,
+                    help="only this many tabs of each part are browsers, the rest protocol "
+                    "clients (default: all browsers)")
     args = ap.parse_args()
     from playwright.sync_api import sync_playwright
 
@@ -275,6 +429,8 @@ def main() -> int:
                       f"{f['sim_speed']:.2f}x; server {f['server_ticks_per_s']:.0f} "
                       f"render ticks/s, {f['render_tick_cpu_ms']:.2f} ms CPU a tick; "
                       f"load {loads[-1]:.1f}", flush=True)
+                if "protocol" in f:
+                    print(protocol_line(f["protocol"]), flush=True)
             if args.part in ("students", "both"):
                 out["students"] = students_part(pw, args, port, vport, api)
                 loads.append(os.getloadavg()[0])
@@ -289,6 +445,8 @@ def main() -> int:
                       f"{s['mb_per_session']:.1f} MB a session "
                       f"({s['mb_per_session_playing']:.1f} MB playing); load "
                       f"{loads[-1]:.1f}", flush=True)
+                if "protocol" in s:
+                    print(protocol_line(s["protocol"]), flush=True)
     finally:
         srv.stop()
     out["load_average"] = max(loads)
