@@ -41,7 +41,6 @@ import json
 import os
 import re
 import statistics
-import struct
 import sys
 import tempfile
 import threading
@@ -50,7 +49,6 @@ from pathlib import Path
 
 import httpx
 import msgspec.msgpack
-import zstandard
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -153,49 +151,14 @@ class Sampler:
 
 class ProtocolTab(Tab):
     """A tab without a browser: a real websocket on the live port that reads every window
-    the server sends, noting when each arrived (`Tab` is the tests' client)."""
-
-    def __init__(self, port: int, origin: str, path: str = ""):
-        self.arrived: list[float] = []
-        super().__init__(port, origin, path)
-
-    def _read(self) -> None:
-        from websockets.exceptions import ConnectionClosed
-        try:
-            while True:
-                m = self.ws.recv()
-                self.arrived.append(time.perf_counter())
-                self.messages.append(m)
-                self.received += 1
-        except (ConnectionClosed, OSError):
-            return
-
-    def decoded(self, i0: int = 0, i1: int | None = None) -> list[tuple[float, bytes]]:
-        """(arrival, msgpack) of windows i0..i1 (viser's wire format: tests/helpers)."""
-        out = []
-        for t, m in zip(self.arrived[i0:i1], self.messages[i0:i1], strict=False):
-            if isinstance(m, bytes) and len(m) >= 16:
-                size, packed = struct.unpack_from("<QQ", m, 0)
-                out.append((t, zstandard.ZstdDecompressor().decompress(
-                    m[16:16 + packed], max_output_size=size)))
-        return out
-
-    def uuid(self, kind: str, match) -> str | None:
-        """The uuid of the first GUI element of message type `kind` for which
-        `match(props)` holds, from what the page has been sent."""
-        for _, text in self.decoded():
-            if kind.encode() not in text:
-                continue
-            for m in msgspec.msgpack.decode(text).get("messages", []):
-                if m.get("type") == kind and match(m.get("props", {})):
-                    return m["uuid"]
-        return None
+    the server sends, noting when each arrived (`Tab`, the tests' client), and answers as
+    a page does."""
 
     def vehicle_updates(self, t0: float, t1: float) -> int:
         """How many windows arriving in [t0, t1) moved the main vehicle (a frame in which
         the tab's map shows it somewhere new)."""
         n, arrived = 0, self.arrived[:]
-        for _, text in self.decoded(bisect.bisect_left(arrived, t0),
+        for _, text in self.windows(bisect.bisect_left(arrived, t0),
                                     bisect.bisect_left(arrived, t1)):
             if b"/run0/vehicle" in text and any(
                     m.get("name") == "/run0/vehicle" and m.get("type") in
@@ -211,7 +174,7 @@ class ProtocolTab(Tab):
         t0 = time.perf_counter()
         self.send({"type": "GuiUpdateMessage", "uuid": uuid, "updates": {"value": value}})
         while time.perf_counter() - t0 < timeout:
-            for t, text in self.decoded(i0):
+            for t, text in self.windows(i0):
                 if b in text:
                     return (t - t0) * 1000.0
             time.sleep(0.005)
@@ -222,14 +185,19 @@ def protocol_tabs(n: int, port: int, vport: int, path: str = "") -> list[Protoco
     return [ProtocolTab(vport, f"http://127.0.0.1:{port}", path) for _ in range(n)]
 
 
+def pointer_figures(ms: list[float]) -> dict:
+    """Median and p90 (nearest rank, the lower) of pointer answers, ms; NaN without any."""
+    return {"pointer_ms_median": statistics.median(ms) if ms else float("nan"),
+            "pointer_ms_p90": sorted(ms)[int(0.9 * (len(ms) - 1))] if ms else float("nan"),
+            "pointer_answers": len(ms)}
+
+
 def protocol_summary(tabs: list[ProtocolTab], t0: float, t1: float,
                      ms: list[float]) -> dict:
     ups = [tab.vehicle_updates(t0, t1) / (t1 - t0) for tab in tabs]
     return {"tabs": len(tabs), "vehicle_updates_median": statistics.median(ups),
             "vehicle_updates_min": min(ups), "vehicle_updates_max": max(ups),
-            "pointer_ms_median": statistics.median(ms) if ms else float("nan"),
-            "pointer_ms_p90": sorted(ms)[int(0.9 * (len(ms) - 1))] if ms else float("nan"),
-            "pointer_answers": len(ms)}
+            **pointer_figures(ms)}
 
 
 def protocol_line(pr: dict) -> str:
@@ -239,10 +207,6 @@ def protocol_line(pr: dict) -> str:
             (f"; pointer answer over the wire median {pr['pointer_ms_median']:.0f} ms, p90 "
              f"{pr['pointer_ms_p90']:.0f} ms over {pr['pointer_answers']}"
              if pr["pointer_answers"] else ""))
-
-
-def summary(values: list[float]) -> dict[str, float]:
-    return {"median": statistics.median(values), "min": min(values), "max": max(values)}
 
 
 FOLLOW = "Follow the presenter's camera"
@@ -306,10 +270,7 @@ def followers_part(pw, args, port, vport, api) -> dict:
                     pms.append(v)
         f = fps[:-1] or [float("nan")]
         out = {"tabs": len(pages), "fps_median": statistics.median(f), "fps_min": min(f),
-               "fps_max": max(f), "presenter_fps": fps[-1],
-               "pointer_ms_median": statistics.median(ms) if ms else float("nan"),
-               "pointer_ms_p90": sorted(ms)[int(0.9 * (len(ms) - 1))] if ms else
-               float("nan"), "pointer_answers": len(ms),
+               "fps_max": max(f), "presenter_fps": fps[-1], **pointer_figures(ms),
                "sessions": len(s1), "sim_speed": sim,
                "server_ticks_per_s": (st1["ticks"] - st0["ticks"]) / (t1 - t0),
                "render_tick_cpu_ms": st1["render_tick_cpu_ms"]}
@@ -338,7 +299,7 @@ def students_part(pw, args, port, vport, api) -> dict:
         plays = [until(lambda t=t: t.uuid("GuiButtonGroupMessage",
                                           lambda pr: "Play" in pr.get("options", ())),
                        "a Play button", 120.0, error=SystemExit) for t in ptabs]
-        sids = [until(lambda t=t: next((m.group(1).decode() for _, x in t.decoded()
+        sids = [until(lambda t=t: next((m.group(1).decode() for x in t.texts()
                                         if (m := re.search(rb"session `?([0-9a-f]{8})", x))),
                                        None), "a session's id", 120.0, error=SystemExit)
                 for t in ptabs]
@@ -394,6 +355,17 @@ def students_part(pw, args, port, vport, api) -> dict:
         tabs.close()
 
 
+def count(text: str) -> int:
+    """A whole number >= 0 (argparse: a message and exit code 2 otherwise)."""
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    if n < 0:
+        raise argparse.ArgumentTypeError(f"{n} is below 0")
+    return n
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--followers", type=int, default=30)
@@ -402,7 +374,7 @@ def main() -> int:
     ap.add_argument("--clicks", type=int, default=2, help="pointer answers per follower")
     ap.add_argument("--tabs-per-browser", type=int, default=10)
     ap.add_argument("--part", choices=("followers", "students", "both"), default="both")
-    ap.add_argument("--browser-tabs", type=int, default=None,
+    ap.add_argument("--browser-tabs", type=count, default=None,
                     help="only this many tabs of each part are browsers, the rest protocol "
                     "clients (default: all browsers)")
     args = ap.parse_args()

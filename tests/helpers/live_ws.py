@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import struct
 import threading
+import time
 
 import msgspec.msgpack
 import viser
@@ -27,6 +28,7 @@ class Tab:
                                     additional_headers={"Origin": origin}, open_timeout=30)
         self.received = 0
         self.messages: list[bytes] = []  # everything the server sent, raw
+        self.arrived: list[float] = []  # when each came (time.perf_counter)
         self._reader = threading.Thread(target=self._read, daemon=True)
         self._reader.start()
         # viser counts a client as connected at its first camera message (the page's)
@@ -38,7 +40,9 @@ class Tab:
     def _read(self) -> None:
         try:
             while True:
-                self.messages.append(self.ws.recv())
+                m = self.ws.recv()
+                self.arrived.append(time.perf_counter())
+                self.messages.append(m)
                 self.received += 1
         except (ConnectionClosed, OSError):
             return
@@ -49,18 +53,33 @@ class Tab:
     def update(self, handle, **updates) -> None:
         self.send({"type": "GuiUpdateMessage", "uuid": handle._impl.uuid, "updates": updates})
 
-    def texts(self) -> list[bytes]:
-        """The msgpack part of each message sent to this tab, decompressed (viser's wire
-        format: two little-endian uint64, the part's size and its compressed size, the
-        zstd-compressed part, then raw array buffers)."""
+    def windows(self, i0: int = 0, i1: int | None = None) -> list[tuple[float, bytes]]:
+        """(arrival, msgpack part) of messages i0..i1 sent to this tab, decompressed
+        (viser's wire format: two little-endian uint64, the part's size and its compressed
+        size, the zstd-compressed part, then raw array buffers)."""
         out = []
-        for m in list(self.messages):
+        for t, m in zip(self.arrived[i0:i1], self.messages[i0:i1], strict=False):
             if not isinstance(m, bytes) or len(m) < 16:
                 continue
             size, packed = struct.unpack_from("<QQ", m, 0)
-            out.append(zstandard.ZstdDecompressor().decompress(m[16:16 + packed],
-                                                               max_output_size=size))
+            out.append((t, zstandard.ZstdDecompressor().decompress(
+                m[16:16 + packed], max_output_size=size)))
         return out
+
+    def texts(self) -> list[bytes]:
+        """The msgpack part of each message sent to this tab, decompressed."""
+        return [text for _, text in self.windows()]
+
+    def uuid(self, kind: str, match) -> str | None:
+        """The uuid of the first GUI element of message type `kind` (GuiCheckboxMessage,
+        ...) for which `match(props)` holds, from what the tab has been sent."""
+        for text in self.texts():
+            if kind.encode() not in text:
+                continue
+            for m in msgspec.msgpack.decode(text).get("messages", []):
+                if m.get("type") == kind and match(m.get("props", {})):
+                    return m["uuid"]
+        return None
 
     def saw(self, text: str) -> bool:
         """Whether any message sent to this tab holds `text` (msgpack keeps strings as

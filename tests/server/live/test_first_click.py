@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import time
 
-import msgspec.msgpack
 from fastapi.testclient import TestClient
 
 import server.live.wiring as wiring
@@ -15,17 +14,6 @@ from planner.contract.scenario import parse_scenario
 from server.live.app import Live, build_app
 from tests.helpers.live_ws import Tab, until
 from tests.helpers.rest import test_settings, tiny
-
-
-def _play_uuid(tab: Tab) -> str | None:
-    """The uuid of the Run button group, from what the page has been sent."""
-    for text in tab.texts():
-        if b"GuiButtonGroupMessage" not in text:
-            continue
-        for m in msgspec.msgpack.decode(text).get("messages", []):
-            if m.get("type") == "GuiButtonGroupMessage" and "Play" in m["props"]["options"]:
-                return m["uuid"]
-    return None
 
 
 def test_play_clicked_the_moment_it_shows_starts_the_run(tmp_path, monkeypatch):
@@ -40,7 +28,9 @@ def test_play_clicked_the_moment_it_shows_starts_the_run(tmp_path, monkeypatch):
     with TestClient(build_app(live, test_settings(tmp_path))) as client:
         tab = Tab(live.server.port, "http://127.0.0.1:8000")
         try:
-            uuid = until(lambda: _play_uuid(tab), "the Play button", timeout=30)
+            uuid = until(lambda: tab.uuid("GuiButtonGroupMessage",
+                                          lambda pr: "Play" in pr.get("options", ())),
+                         "the Play button", timeout=30)
             tab.send({"type": "GuiUpdateMessage", "uuid": uuid,
                       "updates": {"value": "Play"}})
             until(lambda: any(s["playing"] or s["t"] > 0
