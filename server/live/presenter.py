@@ -15,6 +15,7 @@ tab as its websocket's query (server/live/links.py), e.g. `/?presenter=1` or
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 from typing import Any
 from urllib.parse import parse_qs, urlsplit
@@ -74,6 +75,7 @@ class PresenterControls:
         self.view = view
         self._css = None
         self._zoom = 1.0
+        self._lock = threading.Lock()  # apply() from the tab's thread and viser's loop
 
     def section(self, fr: Frame) -> None:
         gui = self.view.client.gui
@@ -91,8 +93,12 @@ class PresenterControls:
         self._wire()
 
     def _wire(self) -> None:
-        async def presenter(_e) -> None:
-            self.apply(bool(self.on_cb.value))
+        async def presenter(e) -> None:
+            # the user's switch only: apply() sets the switch itself, and viser calls this
+            # for that too, on its event loop, while the first apply() may still be
+            # running on the tab's thread (both added the CSS, one stayed after "off")
+            if e.client is not None:
+                self.apply(bool(self.on_cb.value))
 
         async def sync(_e) -> None:
             self._sync()
@@ -121,6 +127,10 @@ class PresenterControls:
         """Presenter mode on: its palette and CSS, the labels at `labels` (else 2x if at
         1x), the camera following the vehicle at `zoom` (else the map's default if at
         1x). Off: the plain view (labels 1x, the whole map)."""
+        with self._lock:
+            self._apply(on, labels, zoom)
+
+    def _apply(self, on: bool, labels: float | None, zoom: float | None) -> None:
         st, gui = self.view.state, self.view.client.gui
         if on == st.presenter and labels is None and zoom is None:
             return

@@ -114,3 +114,41 @@ def test_compare_labels_never_overlap_however_close_the_vehicles(session):
                 A, B = boxes[a], boxes[b]
                 overlap = A[0] < B[2] and B[0] < A[2] and A[1] < B[3] and B[1] < A[3]
                 assert not overlap, (dy, a, b, boxes)
+
+
+def test_presenter_mode_from_the_address_leaves_no_css_behind_when_turned_off(session):
+    # viser calls the switch's handler for the tab's own assignment too, on its event
+    # loop, while start() is still running on the tab's thread: both added the CSS and
+    # one copy stayed after the user turned presenter mode off (notices kept off the map)
+    import time
+    import types
+
+    import viser
+
+    from server.live.presenter import CSS, Options, PresenterControls
+
+    srv = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    try:
+        gui, added = srv.gui, []
+        plain_add_html = gui.add_html
+
+        def slow_add_html(content, **kw):
+            time.sleep(0.3)  # the tab's thread is slow here: the loop's callback runs
+            handle = plain_add_html(content, **kw)
+            added.append(handle)
+            return handle
+
+        gui.add_html = slow_add_html
+        view = types.SimpleNamespace(client=types.SimpleNamespace(gui=gui),
+                                     state=ViewState())
+        pc = PresenterControls(view)
+        pc.section(session.frame())
+        pc.start(Options(on=True, labels=2.0, zoom=3.0))
+        time.sleep(0.5)  # the loop's callbacks have run
+        assert view.state.presenter and view.state.label_scale == 2.0
+        pc.on_cb.value = False  # the user's switch: viser runs the handler on its loop
+        pc.apply(False)
+        assert [h for h in added if h.content == CSS and not h._impl.removed] == []
+        assert not view.state.presenter and not view.state.follow_vehicle
+    finally:
+        srv.stop()
