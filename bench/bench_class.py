@@ -120,13 +120,19 @@ class Sampler:
     until stopped: a simulation's speed is its simulated seconds over the wall seconds of
     its stretch of play (from the first sample that finds it playing to the last), for
     each run that played at least `min_span` s (a run stops at its goal; starting thirty
-    sluggish tabs one by one takes longer than a run, so no one window covers them all)."""
+    sluggish tabs one by one takes longer than a run, so no one window covers them all).
+    The speed is read on the server's own clock: with each sample its `behind_s` (GET
+    /live/sessions: how long the next step is overdue), so the wall time of a stretch is
+    its simulated time plus how much further behind the run fell (timed by our requests,
+    a slow first answer of a loaded server read as a slow simulation). `behind()` is
+    each session's largest `behind_s` after its first `settle` s of play."""
 
     min_span = 5.0
+    settle = 2.0
 
     def __init__(self, port: int):
         self.api = httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=30.0)
-        self.samples: dict[str, list[tuple[float, float]]] = {}
+        self.samples: dict[str, list[tuple[float, float, float]]] = {}
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, daemon=True)
         self._thread.start()
@@ -136,17 +142,23 @@ class Sampler:
             now = time.perf_counter()
             for s in self.api.get("/live/sessions").json():
                 if s["playing"]:
-                    self.samples.setdefault(s["id"], []).append((now, s["t"]))
+                    self.samples.setdefault(s["id"], []).append(
+                        (now, s["t"], s.get("behind_s") or 0.0))
 
     def stop(self) -> list[float]:
         self._stop.set()
         self._thread.join(timeout=60)
         out = []
         for pts in self.samples.values():
-            (w0, t0), (w1, t1) = pts[0], pts[-1]
-            if w1 - w0 >= self.min_span:
-                out.append((t1 - t0) / (w1 - w0))
+            (w0, t0, b0), (w1, t1, b1) = pts[0], pts[-1]
+            if w1 - w0 >= self.min_span and t1 > t0:  # at 1x: server wall = dt + db
+                out.append((t1 - t0) / (t1 - t0 + b1 - b0))
         return out
+
+    def behind(self) -> list[float]:
+        """Each session's largest `behind_s` after its first `settle` s of play (s)."""
+        return [max(b for w, _, b in pts if w >= pts[0][0] + self.settle)
+                for pts in self.samples.values() if pts[-1][0] - pts[0][0] >= self.min_span]
 
 
 class ProtocolTab(Tab):
@@ -273,7 +285,8 @@ def followers_part(pw, args, port, vport, api) -> dict:
                "fps_max": max(f), "presenter_fps": fps[-1], **pointer_figures(ms),
                "sessions": len(s1), "sim_speed": sim,
                "server_ticks_per_s": (st1["ticks"] - st0["ticks"]) / (t1 - t0),
-               "render_tick_cpu_ms": st1["render_tick_cpu_ms"]}
+               "render_tick_cpu_ms": st1["render_tick_cpu_ms"],
+               "server_cores": (st1["cpu_s"] - st0["cpu_s"]) / (t1 - t0)}
         if ptabs:
             out["protocol"] = protocol_summary(ptabs, t0, t1, pms)
         return out
@@ -330,22 +343,25 @@ def students_part(pw, args, port, vport, api) -> dict:
                             "updates": {"value": "Play"}})
             time.sleep(2.0)
         time.sleep(3.0)
-        t0 = time.perf_counter()
+        st0, t0 = api.get("/live/stats").json(), time.perf_counter()
         fps = fps_all(pages, args.seconds) or [float("nan")]
-        t1 = time.perf_counter()
+        st, t1 = api.get("/live/stats").json(), time.perf_counter()
         speeds = sampler.stop()
         s1 = api.get("/live/sessions").json()
-        st = api.get("/live/stats").json()
         out = {"tabs": len(pages), "fps_median": statistics.median(fps), "fps_min": min(fps),
                "fps_max": max(fps), "realtime_min": min(speeds) if speeds else float("nan"),
                "realtime_median": statistics.median(speeds) if speeds else float("nan"),
                "playing": len(speeds), "sessions": len(s1),
                "realtime_window_s": sampler.min_span,
+               "behind_max_s": max(sampler.behind(), default=float("nan")),
                "rss_mb_before": base_rss, "rss_mb_open": rss_open,
                "rss_mb_playing": st["rss_mb"],
                "mb_per_session": (rss_open - base_rss) / max(len(s1), 1),
                "mb_per_session_playing": (st["rss_mb"] - base_rss) / max(len(s1), 1),
-               "render_tick_cpu_ms": st["render_tick_cpu_ms"]}
+               "render_tick_cpu_ms": st["render_tick_cpu_ms"],
+               "render_tick_ms": st["render_tick_ms"],
+               "server_ticks_per_s": (st["ticks"] - st0["ticks"]) / (t1 - t0),
+               "server_cores": (st["cpu_s"] - st0["cpu_s"]) / (t1 - t0)}
         if ptabs:
             out["protocol"] = protocol_summary(ptabs, t0, t1, [])
         return out
@@ -399,8 +415,8 @@ def main() -> int:
                       f"{f['pointer_ms_p90']:.0f} ms over {f['pointer_answers']} answers "
                       f"(target < 150); {f['sessions']} session(s), the run at "
                       f"{f['sim_speed']:.2f}x; server {f['server_ticks_per_s']:.0f} "
-                      f"render ticks/s, {f['render_tick_cpu_ms']:.2f} ms CPU a tick; "
-                      f"load {loads[-1]:.1f}", flush=True)
+                      f"render ticks/s, {f['render_tick_cpu_ms']:.2f} ms CPU a tick, "
+                      f"{f['server_cores']:.2f} cores; load {loads[-1]:.1f}", flush=True)
                 if "protocol" in f:
                     print(protocol_line(f["protocol"]), flush=True)
             if args.part in ("students", "both"):
@@ -412,10 +428,13 @@ def main() -> int:
                       f"simulated s per wall s min {s['realtime_min']:.2f}, median "
                       f"{s['realtime_median']:.2f} over the {s['playing']} runs that played >= "
                       f"{s['realtime_window_s']:.0f} s (target "
-                      f">= 1x); server RSS {s['rss_mb_before']:.0f} MB before, "
+                      f">= 1x), each at most {s['behind_max_s']:.2f} s behind real time "
+                      f"after its first {Sampler.settle:.0f} s; server RSS "
+                      f"{s['rss_mb_before']:.0f} MB before, "
                       f"{s['rss_mb_open']:.0f} MB with {s['sessions']} sessions open = "
                       f"{s['mb_per_session']:.1f} MB a session "
-                      f"({s['mb_per_session_playing']:.1f} MB playing); load "
+                      f"({s['mb_per_session_playing']:.1f} MB playing); the server "
+                      f"used {s['server_cores']:.2f} cores; load "
                       f"{loads[-1]:.1f}", flush=True)
                 if "protocol" in s:
                     print(protocol_line(s["protocol"]), flush=True)

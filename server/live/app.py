@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import html
 import logging
+import time
 from collections.abc import AsyncIterator, Callable
 from contextlib import asynccontextmanager
 from pathlib import Path
@@ -166,7 +167,8 @@ def live_router(live: Live) -> APIRouter:
     def stats() -> dict[str, Any]:
         """Frames sent to the browsers so far (render ticks that sent something), render
         ticks run, the ticks' wall time (median, p95, max) and CPU time (median) over the
-        last 200 of each tab, and this process's memory (benchmarks)."""
+        last 200 of each tab, and this process's memory and CPU seconds so far
+        (benchmarks)."""
         rss = 0.0
         try:
             with open("/proc/self/status") as f:
@@ -180,6 +182,7 @@ def live_router(live: Live) -> APIRouter:
         return {"views": len(views), "sessions": len(live.manager.list()) if live.manager
                 else 0, "frames_sent": live.server.frames_sent() if live.server else 0,
                 "ticks": live.server.ticks() if live.server else 0, "rss_mb": rss,
+                "cpu_s": time.process_time(),
                 "render_tick_ms": tick.get("wall", 0.0),
                 "render_tick_p95_ms": tick.get("wall_p95", 0.0),
                 "render_tick_max_ms": tick.get("wall_max", 0.0),
@@ -192,15 +195,10 @@ def live_router(live: Live) -> APIRouter:
 
     @router.get("/live/sessions", responses=responses(503))
     def sessions() -> list[dict[str, Any]]:
-        """The open live sessions (one per browser tab)."""
-        out = []
-        for s in _manager().list():
-            fr = s.frame()
-            out.append({"id": s.id, "scenario": fr.scenario.name, "planner": fr.planner,
-                        "runs": [r.planner for r in fr.runs], "playing": fr.playing,
-                        "t": fr.main.t, "status": fr.main.status, "steps": fr.steps,
-                        "obstacles": len(fr.scenario.obstacles), "params": s.runs.params})
-        return out
+        """The open live sessions (one per browser tab); `behind_s`: how many seconds a
+        playing simulation's next step is overdue (0 while it keeps real time at its
+        speed; null when not playing at a real-time-ish speed)."""
+        return [s.listing() for s in _manager().list()]
 
     def _session(session_id: str):
         try:

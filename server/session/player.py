@@ -42,6 +42,15 @@ class Player:
         wall0, t0 = self._anchor
         return (t_sim - t0) / self.speed - (now - wall0)
 
+    def behind_s(self, t_sim: float, now: float) -> float | None:
+        """How many wall seconds the step at simulated time `t_sim` is overdue (0 while the
+        simulation keeps its speed); None unless playing at a real-time-ish speed since an
+        anchor (the first step after Play or a change of speed)."""
+        if not self.smooth or self._anchor is None:
+            return None
+        wall0, t0 = self._anchor
+        return max(0.0, (now - wall0) - (t_sim - t0) / self.speed)
+
     @property
     def smooth(self) -> bool:
         """Whether drawn poses may be extrapolated between steps (real-time-ish speeds)."""

@@ -22,6 +22,7 @@ from server.session.live_run import Run, candidates, readouts
 from server.session.player import Player
 
 MAX_SEEK_STEPS = 600  # planner steps one "next barrier break" search may take
+CATCH_UP_S = 0.02  # a late real-time run holds the lock this long at most to catch up
 
 
 class RunSet:
@@ -299,12 +300,34 @@ class RunSet:
                                             daemon=True)
             self._thread.start()
 
+    def _paced_t(self) -> float:
+        """The simulated time the pace follows: that of the runs still going (a finished
+        main run must not let the compare runs race ahead of the chosen speed)."""
+        going = [r.sim.t for r in self.runs if not r.over]
+        return max(going) if going else self.main.sim.t
+
     def _pace(self) -> float:
         """Wall seconds until the next step is due (the player anchors at its first call
-        after Play or a change of speed). Paced on the runs still going: a finished main
-        run must not let the compare runs race ahead of the chosen speed."""
-        going = [r.sim.t for r in self.runs if not r.over]
-        return self.player.wait_s(max(going) if going else self.main.sim.t, self.clock())
+        after Play or a change of speed)."""
+        return self.player.wait_s(self._paced_t(), self.clock())
+
+    def behind_s(self) -> float | None:
+        """How many wall seconds the next step is overdue (0: the simulation keeps its
+        speed; None: not playing at a real-time-ish speed). Player.behind_s."""
+        with self._lock:
+            return self.player.behind_s(self._paced_t(), self.clock())
+
+    def _catch_up(self) -> None:
+        """A late run at a real-time-ish speed takes the steps already due in one go
+        (for at most CATCH_UP_S): one step a turn, a run thread waits for the interpreter
+        between steps behind thirty sessions' render threads and never makes up a late
+        start. Caller holds the lock."""
+        if not self.player.smooth:
+            return
+        end = time.perf_counter() + CATCH_UP_S
+        while (self.player.playing and time.perf_counter() < end and self._pace() <= 0
+               and self._step_all()):
+            pass
 
     def _loop(self) -> None:
         while True:
@@ -324,6 +347,7 @@ class RunSet:
                 if wait <= 0:
                     before = self.main.infeasible_steps
                     self._step_all()
+                    self._catch_up()
                     newly_infeasible = self.main.infeasible_steps > before
             if newly_infeasible:
                 self._emit("infeasible")

@@ -86,6 +86,18 @@ class Session:
         finally:
             self._lock.release()
 
+    def listing(self) -> dict[str, Any]:
+        """What GET /live/sessions says of this session, read under its lock without a
+        whole frame (a frame summarises every run's steps: a page polling thirty
+        sessions cost the server as much as drawing them)."""
+        with self._lock:
+            rs, sc = self.runs, self.world.scenario
+            return {"id": self.id, "scenario": sc.name, "planner": rs.planner,
+                    "runs": [r.planner for r in rs.runs], "playing": rs.player.playing,
+                    "t": rs.main.sim.t, "behind_s": rs.behind_s(),
+                    "status": rs.main.status, "steps": rs.steps_taken,
+                    "obstacles": len(sc.obstacles), "params": rs.params}
+
     def _frame(self, field: bool, with_candidates: bool, arrival: bool) -> Frame:
         rs, world = self.runs, self.world
         main, player = rs.main, rs.player

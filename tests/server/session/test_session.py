@@ -11,6 +11,7 @@ import pytest
 from planner.contract.scenario import ScenarioError, load_scenario, loads_scenario
 from planner.planners.base import ParamError
 from server.session.manager import SessionLimitError, SessionManager
+from server.session.player import Player
 from server.session.session import Session, SessionLimits
 
 
@@ -88,6 +89,44 @@ def test_real_time_pacing_follows_the_speed_factor(clocked):
     until(lambda: s.runs.main.sim.t > t1 + 2.0 + 1e-9)
     assert s.runs.main.sim.t <= t1 + 2.0 + dt + 1e-9
     s.runs.pause()
+
+
+def test_a_simulation_says_how_far_behind_real_time_it_is(clocked):
+    """behind_s: how long the next step is overdue; 0 once every step due is taken,
+    growing while none comes, None when paused or at "max" speed."""
+    s, clock = clocked
+    assert s.runs.behind_s() is None  # not playing
+    s.runs.set_speed(1.0)
+    s.runs.play()
+    clock.now = 1.0
+    until(lambda: s.runs.main.sim.t > 1.0 + 1e-9)
+    assert s.runs.behind_s() == 0.0  # kept up
+    p = Player()
+    p.play()
+    assert p.wait_s(0.0, 10.0) == 0.0  # anchored at (10 s wall, 0 s simulated)
+    assert p.behind_s(0.0, 10.5) == pytest.approx(0.5)  # no step for half a second
+    assert p.behind_s(0.6, 10.5) == 0.0  # ahead: the next step waits
+    p.set_speed(2.0)
+    p.wait_s(0.6, 10.5)
+    assert p.behind_s(0.6, 11.0) == pytest.approx(0.5)  # wall seconds, at any speed
+    p.set_speed(math.inf)  # "max": clamped, not real time
+    p.wait_s(0.6, 11.0)
+    assert p.behind_s(0.6, 20.0) is None
+    p.set_speed(1.0)
+    p.pause()
+    assert p.behind_s(0.6, 20.0) is None
+    s.runs.pause()
+
+
+def test_the_listing_says_what_the_frame_says(session):
+    for _ in range(3):
+        session.runs.step_once()
+    fr, ls = session.frame(), session.listing()
+    assert ls == {"id": session.id, "scenario": fr.scenario.name, "planner": fr.planner,
+                  "runs": [r.planner for r in fr.runs], "playing": False, "t": fr.main.t,
+                  "behind_s": None, "status": fr.main.status, "steps": fr.steps,
+                  "obstacles": len(fr.scenario.obstacles), "params": session.runs.params}
+    assert ls["steps"] == 3 and ls["t"] > 0
 
 
 def test_polygon_edit_reaches_the_scenario_and_the_running_simulation(session):
