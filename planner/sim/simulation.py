@@ -361,8 +361,7 @@ class Simulation:
         if refresh:
             pl.update_fields(self.observation())
         g = self.world.grid
-        X, Y = g.mesh()
-        h = pl.barrier.evaluate(X, Y, t) if pl.barrier.movers else pl.barrier.h
+        h = pl.barrier.on_grid(t) if pl.barrier.movers else pl.barrier.h
         return FieldSnapshot(g, pl.arrival.complete().T if arrival else None, h,
                              self.sonar.known.occ, pl.barrier.d_clip, t)
 
