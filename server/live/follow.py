@@ -99,7 +99,8 @@ class Follower:
                            RunsLayer3D(self.scene, self.state)]
             return
         self.field_layer = FieldLayer(self.scene, self.state, _ignore, lambda k, vr: None,
-                                      memo=self.hub.images)
+                                      memo=self.hub.images,
+                                      period=self.hub.live.budget.field_period)
         self.cand_layer = CandidatesLayer(self.scene, self.state)
         self.layers = [self.field_layer,
                        WorldLayer(self.scene, self.state, _inert, _inert),

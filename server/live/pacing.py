@@ -7,6 +7,13 @@ server refusing tabs or the runs falling behind.
 `BATCHES_PER_S` batches a second (30 tabs: 5 each); and while a playing session falls
 behind real time (a run thread waiting for the interpreter behind the render threads),
 the period grows until it keeps up again, and shrinks back when it does.
+
+`RenderBudget.field_period(floor)`: how often a tab's field image may be redrawn while
+it changes (a moving obstacle's barrier moves each step): at most once in
+`FIELD_BATCHES` batches, so that under load the vehicle, its trail and the sonar keep
+more of the batches (the image is most of a batch's cost) and the field follows a
+little later; one tab alone keeps its layer's own `floor` (0.25 s at 12.5 batches a
+second).
 """
 
 from __future__ import annotations
@@ -17,9 +24,10 @@ from collections.abc import Callable
 from typing import Any
 
 BATCHES_PER_S = 150.0  # over every tab of the server
-LAG_S = 0.05  # a playing run this late (smoothed) backs the render loops off
+LAG_S = 0.15  # a playing run this late (smoothed) backs the render loops off
 MAX_PERIOD_S = 1.0
 UPDATE_S = 0.5  # the back-off is re-decided this often
+FIELD_BATCHES = 3  # a changing field image is redrawn at most once in this many batches
 
 
 class RenderBudget:
@@ -47,6 +55,10 @@ class RenderBudget:
                 self.backoff = min(self.backoff * 1.5, 20.0)
             else:
                 self.backoff = max(self.backoff * 0.8, 1.0)
+
+    def field_period(self, floor: float) -> float:
+        """Seconds between two redraws of a tab's changing field image, at least."""
+        return max(floor, FIELD_BATCHES * self.period())
 
     def period(self) -> float:
         now = self.clock()

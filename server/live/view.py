@@ -16,7 +16,9 @@ otherwise draws on from its last snapshot, poses extrapolated.
 from __future__ import annotations
 
 import dataclasses
+import importlib.util
 import queue
+import sys
 import threading
 import time
 from collections import deque
@@ -52,6 +54,20 @@ from server.session.frame import Frame
 from server.session.manager import SessionManager
 from server.session.session import Session
 from server.session.shares import Shares
+
+
+def _optional_imports_absent(names: tuple[str, ...] = ("cv2", "pillow_heif")) -> None:
+    """viser encodes every image with OpenCV when `import cv2` works, else with imageio,
+    whose Pillow plugin tries `pillow_heif` twice an image: absent, each import searched
+    the path anew (together 8 % of a loaded server's CPU, py-spy on 30 playing tabs).
+    Recorded once as absent (None in sys.modules), each later import fails at once
+    with ModuleNotFoundError, which both catch."""
+    for name in names:
+        if name not in sys.modules and importlib.util.find_spec(name) is None:
+            sys.modules[name] = None  # type: ignore[assignment]
+
+
+_optional_imports_absent()
 
 PANEL_PERIOD_S = 0.25  # the panel's texts are refreshed at most this often
 PLOT_PERIOD_S = 1.0
@@ -189,7 +205,7 @@ class ClientView:
     def _layers_2d(self) -> list:
         ed = self.editor
         self.field_layer = FieldLayer(self.scene, self.state, ed.ground_drag,
-                                      self.panel.legend)
+                                      self.panel.legend, period=self.live.budget.field_period)
         self.cand_layer = CandidatesLayer(self.scene, self.state)
         self.probe_layer = ProbeLayer(self.scene, self.state, self.panel.probe_text)
         return [

@@ -33,6 +33,8 @@ class Run:
     edited: bool = False  # the world changed while this run was going
     error: str | None = None  # an exception raised by the planner stops this run
     sensing: SensingRecorder = field(default_factory=SensingRecorder)
+    _row: tuple[tuple, dict[str, Any]] | None = field(default=None, repr=False,
+                                                      compare=False)
 
     @property
     def status(self) -> str:
@@ -55,6 +57,14 @@ class Run:
                 del lst[1::2]
 
     def table_row(self) -> dict[str, Any]:
+        """The compare table's row; kept until the run steps or changes (every frame
+        asks, and its metrics summarise every step so far)."""
+        key = (id(self.sim), self.sim.k, self.status, self.edited, self.infeasible_steps)
+        if self._row is None or self._row[0] != key:
+            self._row = (key, self._table_row())
+        return dict(self._row[1])
+
+    def _table_row(self) -> dict[str, Any]:
         sim = self.sim
         row: dict[str, Any] = {"planner": self.planner, "status": self.status, "t": sim.t,
                                "path_length": sim.path_length,

@@ -4,7 +4,8 @@ sensing, unseen water dimmed.
 
 The image is at most `render.MAX_IMAGE_PX` a side (`render.image_stride`: a 1,001 x 1,001
 grid is sent as 501 x 501; blocks keep their minimum h and any obstacle cell) and is
-redrawn only when what it shows changed, at most `1 / PERIOD_S` times a second. A large
+redrawn only when what it shows changed, at most `1 / PERIOD_S` times a second (less
+often with many tabs: server/live/pacing.py, `RenderBudget.field_period`). A large
 image is split into tiles of `render.TILE_PX` (501 x 501: 4 x 4), and only the tiles whose
 pixels changed are sent: while a run plays on a large map, that is the few tiles the
 sonar's disk swept, until the fields change.
@@ -76,8 +77,10 @@ class ImageMemo:
 
 class FieldLayer:
     def __init__(self, scene, state: ViewState, on_drag: Callable, on_legend: Callable,
-                 memo: ImageMemo | None = None):
+                 memo: ImageMemo | None = None,
+                 period: Callable[[float], float] = lambda floor: floor):
         self.scene, self.state = scene, state
+        self._period = period  # the rate limit from PERIOD_S (pacing.field_period)
         self._memo = memo  # shared with the layers drawing the same frames (followers)
         self._on_drag, self._on_legend = on_drag, on_legend
         self._sets: dict[FieldKind, _TileSet] = {}
@@ -122,7 +125,7 @@ class FieldLayer:
         ts = self._sets.get(self.state.field)
         return self._stale(fr, self.state.field) and (
             ts is None or ts.key is None or self._last_drawn is not self.state.field
-            or time.perf_counter() - self._time >= PERIOD_S)
+            or time.perf_counter() - self._time >= self._period(PERIOD_S))
 
     def _prefetch_kind(self, fr: Frame, drawable: bool = False) -> FieldKind | None:
         """The hidden kind to draw now (paused, the shown image current for a while);
