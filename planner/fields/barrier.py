@@ -22,6 +22,7 @@ t a predicted step uses is the MPC's `moving_prediction`: the step's own time
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -40,13 +41,12 @@ class MovingTerm:
     grid: Grid
     h0: np.ndarray
     velocity: tuple[float, float]
-    _reach: tuple[int, int, int, int] | None | bool = field(
-        default=False, init=False, repr=False, compare=False)  # False: not yet found
 
     def evaluate(self, x: np.ndarray, y: np.ndarray, t: np.ndarray | float) -> np.ndarray:
         t = np.asarray(t, float)
         return bilinear(self.h0, self.grid, x - self.velocity[0] * t, y - self.velocity[1] * t)
 
+    @functools.cached_property
     def reach(self) -> tuple[int, int, int, int] | None:
         """(iy0, iy1, ix0, ix1): the nodes of `h0` below 1, inclusive (None: none)."""
         below = self.h0 < 1.0
@@ -60,11 +60,9 @@ class MovingTerm:
         reach moved by v t, a node wider each side for the interpolation, and out to the
         map's edge where the look-up clamps onto an edge of `h0` that it reaches (None:
         no node)."""
-        if self._reach is False:
-            self._reach = self.reach()
-        if self._reach is None:
+        if self.reach is None:
             return None
-        iy0, iy1, ix0, ix1 = self._reach
+        iy0, iy1, ix0, ix1 = self.reach
         out = []
         for lo, hi, n, o, go, gn, v in (
                 (iy0, iy1, self.h0.shape[0], self.grid.y0, grid.y0, grid.shape[0],
@@ -105,13 +103,10 @@ class BarrierField:
         0.4 ms instead of 6 ms on moving-obstacles. Equal to `evaluate` on `grid.mesh()`
         to the last bits of rounding."""
         out = np.array(self.h, float)
+        if out.max() > 1.0:  # a term's 1 would then change the minimum: the whole mesh
+            return self.evaluate(*self.grid.mesh(), t)
         xs, ys = self.grid.xs, self.grid.ys
-        capped = bool(self.movers) and out.max() <= 1.0  # a term's 1 then changes nothing
         for m in self.movers:
-            if not capped:  # the whole mesh
-                X, Y = self.grid.mesh()
-                out = np.minimum(out, m.evaluate(X, Y, t))
-                continue
             w = m.window(t, self.grid)
             if w is not None:
                 X, Y = np.meshgrid(xs[w[1]], ys[w[0]])

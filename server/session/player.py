@@ -39,6 +39,9 @@ class Player:
         """Wall seconds until the step at simulated time `t_sim` is due (<= 0: now)."""
         if self._anchor is None:
             self._anchor = (now, t_sim)
+        return self._due_in(t_sim, now)
+
+    def _due_in(self, t_sim: float, now: float) -> float:
         wall0, t0 = self._anchor
         return (t_sim - t0) / self.speed - (now - wall0)
 
@@ -48,8 +51,7 @@ class Player:
         anchor (the first step after Play or a change of speed)."""
         if not self.smooth or self._anchor is None:
             return None
-        wall0, t0 = self._anchor
-        return max(0.0, (now - wall0) - (t_sim - t0) / self.speed)
+        return max(0.0, -self._due_in(t_sim, now))
 
     @property
     def smooth(self) -> bool:

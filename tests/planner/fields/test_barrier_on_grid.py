@@ -33,7 +33,7 @@ def test_the_grid_field_is_the_whole_mesh_look_up(planner):
         assert (grid < 1.0).sum() == (full < 1.0 - 1e-12).sum()
     # a term's reach: where it is below 1 at t = 0, and nothing of it elsewhere
     m = b.movers[0]
-    iy0, iy1, ix0, ix1 = m.reach()
+    iy0, iy1, ix0, ix1 = m.reach
     assert (m.h0[iy0:iy1 + 1, ix0:ix1 + 1] < 1.0).any()
     outside = np.ones(m.h0.shape, bool)
     outside[iy0:iy1 + 1, ix0:ix1 + 1] = False
@@ -46,8 +46,8 @@ def test_a_mover_at_the_maps_edge_clamps_as_the_look_up_does():
     b = _barrier("mpc-fmcbf")
     X, Y = b.grid.mesh()
     for m in b.movers:
-        m.h0 = np.roll(m.h0, -int(m.reach()[2]), axis=1)  # its reach now at the left edge
-        m._reach = False
+        m.h0 = np.roll(m.h0, -int(m.reach[2]), axis=1)  # its reach now at the left edge
+        del m.reach  # found again from the new h0
         m.velocity = (1.5, -0.5)
     for t in (0.0, 5.0, 30.0):
         assert np.abs(b.on_grid(t) - b.evaluate(X, Y, t)).max() <= 1e-12, t
