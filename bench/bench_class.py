@@ -2,10 +2,13 @@
 the live view at the address the landing page gives such a browser: half resolution):
 
 - followers: one presenter tab plays `moving-obstacles` at 1x with the barrier layer on,
-  and `--followers` tabs follow it (read-only, one simulation for all); each follower's
+  and `--followers` tabs follow it (read-only, one simulation for all) in the view the
+  follow link gives this browser: the light view (static/follow.html, a 2D canvas) on
+  software WebGL, the full one with `--full-followers`; each follower's
   page frames/s (`requestAnimationFrame` callbacks counted in the page, all tabs at once)
   and its pointer answer (from a `pointerdown` on its "Follow the presenter's camera"
-  switch to the page showing the server's answer, the camera line of its panel);
+  switch to the page showing the answer, the camera line of its panel: the full view's
+  comes from the server, the light view answers on the page);
   targets: every tab >= 15 frames/s, pointer < 150 ms;
 - students: `--students` independent tabs, each its own session playing at 1x; each
   page's frames/s over one window, and each simulation's simulated seconds per wall second
@@ -16,7 +19,7 @@ the live view at the address the landing page gives such a browser: half resolut
 
     python bench/bench_class.py [--followers 30] [--students 30] [--seconds 10]
         [--clicks 2] [--tabs-per-browser 10] [--part followers|students|both]
-        [--browser-tabs N]
+        [--browser-tabs N] [--full-followers]
 
 With `--browser-tabs N` only N of the tabs (of each part) are Chromium pages; the others
 are protocol clients: real websockets that read and decode everything the server sends,
@@ -75,7 +78,7 @@ def landing_src(browser, port: int, vport: int, query: str = "") -> str:
     lp.wait_for_function("() => document.getElementById('live').src")
     src = lp.get_attribute("#live", "src")
     probe.close()
-    return src
+    return f"http://127.0.0.1:{port}{src}" if src.startswith("/") else src
 
 
 class Tabs:
@@ -109,6 +112,11 @@ def fps_all(pages: list, seconds: float) -> list[float]:
     counts = [p.evaluate("() => window.__frames") for p in pages]
     dt = time.perf_counter() - t0
     return [n / dt for n in counts]
+
+
+def light_draws(page) -> int:
+    """How many times a light follow page has redrawn its map (0 for the full view)."""
+    return page.evaluate("() => window.__lite ? window.__lite.draws : 0")
 
 
 def wait_all(what: str, cond, timeout: float = 300.0):
@@ -240,7 +248,9 @@ def followers_part(pw, args, port, vport, api) -> dict:
         sid = wait_all("the presenter's session",
                        lambda: [s["id"] for s in api.get("/live/sessions").json()])[0]
         teacher.get_by_role("tab", name="Run").wait_for(timeout=120_000)
-        furl = landing_src(b0, port, vport, f"?follow={sid}")
+        furl = landing_src(b0, port, vport, f"?follow={sid}" +
+                           ("&view=full" if args.full_followers else ""))
+        view = "light" if "/static/follow.html" in furl else "full"
         nb = n_browsers(args, args.followers)
         pages = [tabs.new(furl) for _ in range(nb)]
         ptabs = protocol_tabs(args.followers - nb, port, vport, f"/follow/{sid}")
@@ -255,7 +265,10 @@ def followers_part(pw, args, port, vport, api) -> dict:
         teacher.get_by_role("button", name="Play").click()
         time.sleep(3.0)
         st0, t0 = api.get("/live/stats").json(), time.perf_counter()
+        draws0 = [light_draws(p) for p in pages]
         fps = fps_all(pages + [teacher], args.seconds)
+        draws = [(light_draws(p) - a) / (time.perf_counter() - t0)
+                 for p, a in zip(pages, draws0, strict=True)]
         st1, s1, t1 = api.get("/live/stats").json(), api.get("/live/sessions").json(), \
             time.perf_counter()
         speeds = sampler.stop()  # the run's own stretch of play (it stops at its goal)
@@ -281,12 +294,16 @@ def followers_part(pw, args, port, vport, api) -> dict:
                 if v >= 0:
                     pms.append(v)
         f = fps[:-1] or [float("nan")]
-        out = {"tabs": len(pages), "fps_median": statistics.median(f), "fps_min": min(f),
+        out = {"tabs": len(pages), "view": view, "fps_median": statistics.median(f),
+               "fps_min": min(f),
                "fps_max": max(f), "presenter_fps": fps[-1], **pointer_figures(ms),
                "sessions": len(s1), "sim_speed": sim,
                "server_ticks_per_s": (st1["ticks"] - st0["ticks"]) / (t1 - t0),
                "render_tick_cpu_ms": st1["render_tick_cpu_ms"],
                "server_cores": (st1["cpu_s"] - st0["cpu_s"]) / (t1 - t0)}
+        if view == "light" and draws:  # how often each light page redrew its map
+            out["map_updates_median"] = statistics.median(draws)
+            out["map_updates_min"] = min(draws)
         if ptabs:
             out["protocol"] = protocol_summary(ptabs, t0, t1, pms)
         return out
@@ -390,6 +407,9 @@ def main() -> int:
     ap.add_argument("--clicks", type=int, default=2, help="pointer answers per follower")
     ap.add_argument("--tabs-per-browser", type=int, default=10)
     ap.add_argument("--part", choices=("followers", "students", "both"), default="both")
+    ap.add_argument("--full-followers", action="store_true",
+                    help="the followers open the full (WebGL) follow view, not the light "
+                    "one a follow link gives a browser without a GPU")
     ap.add_argument("--browser-tabs", type=count, default=None,
                     help="only this many tabs of each part are browsers, the rest protocol "
                     "clients (default: all browsers)")
@@ -408,7 +428,8 @@ def main() -> int:
                 out["followers"] = followers_part(pw, args, port, vport, api)
                 loads.append(os.getloadavg()[0])
                 f = out["followers"]
-                print(f"followers: {f['tabs']} tabs on one session playing at 1x: page "
+                print(f"followers: {f['tabs']} tabs ({f['view']} view) on one session "
+                      f"playing at 1x: page "
                       f"frames/s median {f['fps_median']:.1f}, min {f['fps_min']:.1f} "
                       f"(target >= 15), presenter {f['presenter_fps']:.1f}; pointer "
                       f"median {f['pointer_ms_median']:.0f} ms, p90 "
@@ -417,6 +438,10 @@ def main() -> int:
                       f"{f['sim_speed']:.2f}x; server {f['server_ticks_per_s']:.0f} "
                       f"render ticks/s, {f['render_tick_cpu_ms']:.2f} ms CPU a tick, "
                       f"{f['server_cores']:.2f} cores; load {loads[-1]:.1f}", flush=True)
+                if "map_updates_median" in f:
+                    print(f"  the light pages redrew their maps {f['map_updates_median']:.1f} "
+                          f"times a second (median; min {f['map_updates_min']:.1f}): each "
+                          "paces itself to what its device keeps up with", flush=True)
                 if "protocol" in f:
                     print(protocol_line(f["protocol"]), flush=True)
             if args.part in ("students", "both"):

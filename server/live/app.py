@@ -165,7 +165,8 @@ def live_router(live: Live) -> APIRouter:
 
     @router.get("/live/stats")
     def stats() -> dict[str, Any]:
-        """Frames sent to the browsers so far (render ticks that sent something), render
+        """The tabs open (`views`, the light follow pages among them: `light_views`),
+        frames sent to the browsers so far (render ticks that sent something), render
         ticks run, the ticks' wall time (median, p95, max) and CPU time (median) over the
         last 200 of each tab, and this process's memory and CPU seconds so far
         (benchmarks)."""
@@ -179,8 +180,12 @@ def live_router(live: Live) -> APIRouter:
             pass
         views = live.server.views if live.server else {}
         tick = live.server.tick_ms() if live.server else {}
-        return {"views": len(views), "sessions": len(live.manager.list()) if live.manager
-                else 0, "frames_sent": live.server.frames_sent() if live.server else 0,
+        from server.live.lite import lite_feeds
+
+        light = sum(len(f.subs) for f in lite_feeds(live.server)) if live.server else 0
+        return {"views": len(views) + light, "light_views": light,
+                "sessions": len(live.manager.list()) if live.manager else 0,
+                "frames_sent": live.server.frames_sent() if live.server else 0,
                 "ticks": live.server.ticks() if live.server else 0, "rss_mb": rss,
                 "cpu_s": time.process_time(),
                 "render_tick_ms": tick.get("wall", 0.0),
@@ -252,5 +257,8 @@ def build_app(live: Live, settings: Any = None) -> FastAPI:
 
     app = create_app(settings, lifespan_hooks=[live.hook])
     app.include_router(live_router(live))
+    from server.live.lite_routes import lite_router
+
+    app.include_router(lite_router(live))
     mount_static(app)
     return app

@@ -75,8 +75,10 @@ def cmd_serve(args: argparse.Namespace) -> int:
     app = build_app(live, settings)
     from server.api.protocol import header_timeout_protocol  # 408 for unfinished headers
 
+    # a stop waits at most 2 s for open requests (the light follow pages' streams)
     uvicorn.run(app, host=args.host, port=args.port, log_level="warning",
-                http=header_timeout_protocol(settings.header_timeout_s))
+                http=header_timeout_protocol(settings.header_timeout_s),
+                timeout_graceful_shutdown=2)
     return 0
 
 

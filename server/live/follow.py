@@ -136,17 +136,7 @@ class Follower:
         """The presenter's layer choices (field, switches, overlays) for this tab."""
         if presenter is None:
             return
-        src, dst = presenter.state, self.state
-        changed = False
-        for f in dataclasses.fields(ViewState):
-            if f.name in ("version", "selected"):
-                continue
-            v = getattr(src, f.name)
-            if getattr(dst, f.name) != v:
-                setattr(dst, f.name, v)
-                changed = True
-        if changed:
-            dst.changed()
+        mirror_state(presenter.state, self.state)
         beyond = getattr(getattr(presenter, "panel", None), "beyond", None)
         ov = getattr(beyond, "overlays", None)
         if ov is not None and ov.chosen != self.controls.overlays.chosen:
@@ -203,6 +193,30 @@ class Follower:
             cam.look_at = tuple(float(v) for v in look)
 
 
+def mirror_state(src: ViewState, dst: ViewState) -> bool:
+    """Copy the presenter's choices (all but its selection) onto a follower's state;
+    whether any changed (then `dst.changed()` was called)."""
+    changed = False
+    for f in dataclasses.fields(ViewState):
+        if f.name in ("version", "selected"):
+            continue
+        v = getattr(src, f.name)
+        if getattr(dst, f.name) != v:
+            setattr(dst, f.name, v)
+            changed = True
+    if changed:
+        dst.changed()
+    return changed
+
+
+def presenter_camera(presenter: Any | None) -> tuple | None:
+    """The presenter tab's camera (position, look-at, vertical fov), or None."""
+    if presenter is None:
+        return None
+    c = presenter.client.camera
+    return np.asarray(c.position, float), np.asarray(c.look_at, float), c.fov
+
+
 class FollowHub:
     """The followers of one target (a session id, or a class's presenter) and the one
     thread that draws the target's frames for all of them."""
@@ -220,7 +234,8 @@ class FollowHub:
 
     def add(self, f: Follower) -> None:
         with self._lock:
-            self.followers.append(f)
+            if f not in self.followers:
+                self.followers.append(f)
             if self._thread is None or not self._thread.is_alive():
                 self._thread = threading.Thread(target=self._loop, daemon=True,
                                                 name=f"follow-{self.key}")
@@ -288,18 +303,15 @@ class FollowHub:
         for f in followers:
             f.mirror(presenter)
         fr = self._take(session, followers)
-        cam = None
-        if presenter is not None:
-            c = presenter.client.camera
-            cam = (np.asarray(c.position, float), np.asarray(c.look_at, float), c.fov)
+        cam = presenter_camera(presenter)
         for f in followers:
             if not f.closed:
                 f.render(fr, self.label, cam, now)
 
 
-def attach(live: Any, client: Any, role: Any) -> Follower:
-    """A follower tab for `role` (follow SESSION, or follow-class CODE); raises
-    ClassError / KeyError-as-ScenarioError for an unknown target."""
+def hub_for(live: Any, role: Any) -> FollowHub:
+    """The hub drawing `role`'s target (follow SESSION, or follow-class CODE), made on
+    first use; raises ClassError / ScenarioError for an unknown target."""
     from planner.contract.scenario import ScenarioError
 
     hubs: dict[str, FollowHub] = live.follow_hubs
@@ -329,6 +341,13 @@ def attach(live: Any, client: Any, role: Any) -> Follower:
         hub = hubs.get(key)
         if hub is None:
             hub = hubs[key] = FollowHub(live, key, resolve, label)
+    return hub
+
+
+def attach(live: Any, client: Any, role: Any) -> Follower:
+    """A follower tab for `role` (follow SESSION, or follow-class CODE); raises
+    ClassError / KeyError-as-ScenarioError for an unknown target."""
+    hub = hub_for(live, role)
     follower = Follower(hub, client)
     live.views[client.client_id] = follower
     hub.add(follower)

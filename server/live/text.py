@@ -28,17 +28,25 @@ def status_text(fr: Frame, session_id: str) -> str:
     return f"**{fr.scenario.name}** · session `{session_id}` · {msg}"
 
 
+def readout_rows(r: dict[str, Any]) -> list[tuple[str, str]]:
+    """The main run's read-outs as (name, value with its unit) rows."""
+    fb = f" · fallback {r['fallback']}" if r["fallback"] else ""
+    return [("time", f"{_f(r['t'], '.1f')} s"), ("speed", f"{_f(r['speed'])} m/s"),
+            ("distance to goal", f"{_f(r['distance_to_goal'], '.1f')} m"),
+            ("h at vehicle", _f(r["h"], ".3f")),
+            ("min clearance", f"{_f(r['min_clearance'])} m"),
+            ("solver", f"{r['solver_status']}{fb}"),
+            ("step time", f"{_f(r['step_ms'])} ms"),
+            ("infeasible steps", str(r["infeasible_steps"])),
+            ("status", f"{r['status']} ({r['planner']})")]
+
+
 def readout_text(r: dict[str, Any]) -> str:
-    fb = f" · fallback **{r['fallback']}**" if r["fallback"] else ""
-    return (f"| | |\n|---|---|\n| time | {_f(r['t'], '.1f')} s |\n"
-            f"| speed | {_f(r['speed'])} m/s |\n"
-            f"| distance to goal | {_f(r['distance_to_goal'], '.1f')} m |\n"
-            f"| h at vehicle | {_f(r['h'], '.3f')} |\n"
-            f"| min clearance | {_f(r['min_clearance'])} m |\n"
-            f"| solver | {r['solver_status']}{fb} |\n"
-            f"| step time | {_f(r['step_ms'])} ms |\n"
-            f"| infeasible steps | {r['infeasible_steps']} |\n"
-            f"| status | **{r['status']}** ({r['planner']}) |")
+    rows = readout_rows(r)
+    rows[-1] = ("status", f"**{r['status']}** ({r['planner']})")
+    if r["fallback"]:
+        rows[5] = ("solver", f"{r['solver_status']} · fallback **{r['fallback']}**")
+    return "| | |\n|---|---|\n" + "\n".join(f"| {k} | {v} |" for k, v in rows)
 
 
 def metrics_markdown(rows) -> str:
