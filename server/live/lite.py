@@ -153,7 +153,7 @@ class LiteFeed:
         self.hub = hub
         self._lock = threading.Lock()
         self.subs: list[Subscriber] = []
-        self.messages = 0  # messages built (one a tick, for every page)
+        self.messages = 0  # messages built (at most one a tick, for every page)
         self._reset()
 
     def _reset(self, is_3d: bool = False) -> None:
@@ -211,9 +211,7 @@ class LiteFeed:
         self._reset(self.is_3d if is_3d is None else is_3d)
 
     def say(self, text: str) -> None:
-        panel = json.dumps({"title": self.hub.label, "note": text})
-        self.last["panel"] = panel
-        self._publish({"panel": panel}, {})
+        self._publish({"panel": json.dumps({"title": self.hub.label, "note": text})}, {})
 
     def _legend(self, kind: Any, vr: tuple | None) -> None:
         """The field layer's colour bar in words (the full view's legend), as HTML."""
@@ -234,7 +232,6 @@ class LiteFeed:
         if not self.is_3d:
             self.field.update(fr)
             tiles = self.sink.take()
-            self.tiles_json.update(tiles)
             key = (fr.world_version, fr.run_version, self.state.presenter)
             if key != self.world_key:
                 self.world_key = key
@@ -247,7 +244,6 @@ class LiteFeed:
         parts = {k: v for k, v in parts.items() if self.last.get(k) != v}
         if not parts and not tiles:
             return
-        self.last.update(parts)
         self.messages += 1
         self._publish(parts, tiles)
 
@@ -255,7 +251,11 @@ class LiteFeed:
         return sorted(n for n, t in self.sink.tiles.items() if t.visible)
 
     def _publish(self, parts: dict[str, str], tiles: dict[str, str]) -> None:
+        """Offer the parts to every page; kept as the newest for pages that come later
+        (under the lock `subscribe` reads them under)."""
         with self._lock:
+            self.last.update(parts)
+            self.tiles_json.update(tiles)
             subs = list(self.subs)
         for s in subs:
             s.offer(parts, tiles)
