@@ -113,3 +113,33 @@ def _shots():
     from tests.server.live.browser.conftest import SHOTS
 
     return SHOTS
+
+
+def test_a_class_follow_link_on_the_light_view_shows_the_presenter(browser, server):
+    """`/?class=CODE&follow` on this browser: the light view of whoever presents the
+    class, its map the teacher's world (the goal disc where the map puts it)."""
+    ctx_t = browser.new_context(viewport=VIEWPORT)
+    ctx_f = browser.new_context(viewport=VIEWPORT)
+    try:
+        t = Live(ctx_t.new_page(), server)
+        t.open()
+        t.tab("Share")
+        t.page.get_by_role("button", name="Start a class").click()
+        code = t.poll(lambda: re.search(r"Class ([A-Z0-9]{5}) \(you present it\)",
+                                        t.page.inner_text("body")),
+                      what="the class code").group(1)
+        page = ctx_f.new_page()
+        page.goto(f"{server['base']}/?class={code}&follow")
+        src = page.get_attribute("#live", "src")
+        assert src == f"/static/follow.html?class={code}&follow="
+        page.goto(f"{server['base']}{src}")
+        t.poll(lambda: f"Following class {code}" in page.inner_text("#title"), timeout=40,
+               what="the class's light view")
+        sc = t.scenario()
+        f = Light(page, sc)
+        page.get_by_role("checkbox", name="Follow the presenter's camera").click()
+        t.poll(lambda: f.count(f.pixels(), sc["goal"]["x"], sc["goal"]["y"], RED) > 40,
+               timeout=20, what="the goal disc of the teacher's world")
+    finally:
+        ctx_f.close()
+        ctx_t.close()
