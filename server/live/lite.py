@@ -1,10 +1,10 @@
-"""The light follow view: a follow link drawn on a plain 2D canvas instead of WebGL.
+"""The light follow view: a follow link drawn as a plain SVG page instead of WebGL.
 
-A browser without a GPU (SwiftShader, llvmpipe: a classroom's thin clients, most
-Chromebooks in software mode) redraws viser's WebGL map in tens of milliseconds of CPU;
-thirty such tabs on one machine show a frame a second. The light view (static/follow.html)
-draws the same world, runs and playback on a 2D canvas, only when new data comes, from
-one stream of JSON events (`GET /live/follow/{session}/events`, server-sent events).
+A browser without a GPU (SwiftShader, llvmpipe: a thin client, a virtual machine) redraws
+viser's WebGL map in tens of milliseconds of CPU; thirty such tabs on one machine show a
+frame a second. The light view (static/follow.html) draws the same world, runs and
+playback as SVG, only when new data comes, from one stream of JSON events
+(`GET /live/follow/{session}/events`, server-sent events).
 
 One `LiteFeed` per followed target is a member of that target's `FollowHub` (follow.py),
 beside the viser followers: the hub takes ONE frame a tick for all of them, and the feed
@@ -30,7 +30,7 @@ import shapely
 from planner.world.geometry import obstacle_geometry
 from server.live import render
 from server.live.follow import FOV, mirror_state
-from server.live.layers import ViewState, drawn_pose, drawn_time, whole_span
+from server.live.layers import ViewState, drawn_pose, drawn_time, pixel_m, whole_span
 from server.live.layers.field import FieldLayer
 from server.live.layers.palette import palette
 from server.live.layers.world import map_size
@@ -280,7 +280,7 @@ def world_message(fr: Frame, state: ViewState) -> dict[str, Any]:
     sc = fr.scenario
     m = sc.map
     pal = palette(state)
-    tol = render.PX_TOL * max(m.width, m.height) / render.SCREEN_PX
+    tol = render.PX_TOL * pixel_m(fr)  # the whole map's drawing tolerance
     obstacles = []
     for i, o in enumerate(sc.obstacles):
         geom = obstacle_geometry(o)
@@ -317,14 +317,11 @@ def dynamic_message(fr: Frame, state: ViewState, camera: tuple | None, shown: li
     """What changes as the run plays: the runs, the movers' time, the cameras, the
     layers' switches and which ground tiles show."""
     m = fr.scenario.map
-    tol = render.PX_TOL * max(m.width, m.height) / render.SCREEN_PX
+    tol = render.PX_TOL * pixel_m(fr)
     runs = []
     for r in fr.runs:
         x, y, psi = drawn_pose(fr, r)
-        trail = r.trail
-        if len(trail) > 2:
-            trail = shapely.get_coordinates(shapely.simplify(
-                shapely.linestrings(trail), tol, preserve_topology=False))
+        trail = render.simplified(r.trail, tol)
         runs.append({"planner": r.planner, "status": r.status, "x": round(x, 3),
                      "y": round(y, 3), "psi": round(psi, 4),
                      "trail": _xy(trail) if len(trail) else [],

@@ -167,11 +167,19 @@ def polyline_segments(xy: np.ndarray, z: float = 0.0, tol: float = 0.0) -> np.nd
     xy = np.asarray(xy, float).reshape(-1, 2)
     if len(xy) < 2:
         xy = np.concatenate([xy, xy]) if len(xy) else np.zeros((2, 2))
-    elif tol > 0 and len(xy) > 2:
-        xy = shapely.get_coordinates(shapely.simplify(shapely.linestrings(xy), tol,
-                                                      preserve_topology=False))
+    else:
+        xy = simplified(xy, tol)
     s = np.stack([xy[:-1], xy[1:]], axis=1)
     return np.concatenate([s, np.full(s.shape[:2] + (1,), z)], axis=2).astype(np.float32)
+
+
+def simplified(xy: np.ndarray, tol: float) -> np.ndarray:
+    """A polyline (n, 2) without the points whose removal moves it by at most `tol`
+    metres (Douglas-Peucker; the ends kept; as it is for tol <= 0 or 2 points or fewer)."""
+    if tol <= 0 or len(xy) <= 2:
+        return xy
+    return shapely.get_coordinates(shapely.simplify(shapely.linestrings(xy), tol,
+                                                    preserve_topology=False))
 
 
 def arc_segments(radius: float, tol: float, most: int = 72) -> int:
